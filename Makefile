@@ -1,0 +1,34 @@
+# Set-up, demo and tests.  `make demo` and `make test` both run `make setup` first.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.setup-stamp
+DEMO_OUT ?= demo-out
+
+.PHONY: setup demo test test-fast bench clean
+
+setup: $(STAMP)
+
+# Re-installs only when pyproject.toml or this Makefile change.  torch and torchvision are pinned
+# first: on these machines those exact versions come from local files (any other version downloads).
+$(STAMP): pyproject.toml Makefile
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip setuptools wheel
+	$(BIN)/pip install -q torch==2.14.1 torchvision==0.29.1
+	$(BIN)/pip install -q -e '.[perceptual,denoise,test]'
+	touch $(STAMP)
+
+demo: setup
+	$(BIN)/translucency demo --out $(DEMO_OUT)
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
+
+bench: setup
+	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(DEMO_OUT) .pytest_cache test-artifacts

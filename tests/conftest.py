@@ -1,0 +1,38 @@
+"""Shared fixtures.
+
+``shared_data`` resolves ``../shared/data`` from the repository root (or ``$TRANSLUCENCY_SHARED_DATA``).
+When it is absent a test that needs it is skipped with the reason, except under CI (``CI=true``),
+where its absence fails the test: a real-data test must never pass CI unnoticed.
+``artifacts_dir`` is where tests leave screenshots and failing renders for a person to look at.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def _shared_data_root() -> Path:
+    env = os.environ.get("TRANSLUCENCY_SHARED_DATA")
+    return Path(env) if env else REPO_ROOT.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    root = _shared_data_root()
+    if not root.is_dir():
+        message = f"shared test data not found at {root} (set TRANSLUCENCY_SHARED_DATA)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(message + ": it must be present under CI")
+        pytest.skip(message)
+    return root
+
+
+@pytest.fixture(scope="session")
+def artifacts_dir() -> Path:
+    path = REPO_ROOT / "test-artifacts"
+    path.mkdir(exist_ok=True)
+    return path

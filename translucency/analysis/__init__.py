@@ -1,0 +1,3 @@
+"""Analysis: metric accuracy, repeated-measures ANOVA, Wilcoxon, Mantel, Procrustes, agreement statistics."""
+
+__all__: list[str] = []

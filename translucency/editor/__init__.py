@@ -1,0 +1,3 @@
+"""The editing interface (web), served by 'translucency serve'."""
+
+__all__: list[str] = []

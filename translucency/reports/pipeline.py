@@ -1,0 +1,97 @@
+"""The whole pipeline, step by step, writing one report folder.
+
+Each step is an area module with ``run(ctx: PipelineContext) -> None`` that does that area's work
+in ``ctx.work_dir``, records what later steps need in ``ctx.artifacts`` and adds its sections to
+``ctx.report``. ``translucency demo`` runs it on the small built-in configuration;
+``translucency report`` on a configuration of the user's choice.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from .._io import write_provenance
+from ..errors import TranslucencyError
+from .report import Report
+
+__all__ = ["PipelineConfig", "PipelineContext", "STEPS", "DEMO_CONFIG", "PAPER_CONFIG", "run_pipeline"]
+
+#: Step modules in order; each has ``run(ctx)``.
+STEPS = (
+    "translucency.stimuli._report",    # render the stimulus set, contact sheet, noise figures
+    "translucency.metrics._report",    # distance matrices of every metric
+    "translucency.studies._report",    # 2AFC study with simulated observers, Table 1
+    "translucency.manifold._report",   # manifold, Figures 2-4, stability, Table 2
+    "translucency.analysis._report",   # editing-study statistics, Figures 7 and 11
+)
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Scale and inputs of a pipeline run.
+
+    ``materials`` materials are rendered on ``geometry`` under ``lightings`` at ``resolution`` and
+    ``spp``; ``study_materials`` of them form the 2AFC study. ``data_dir``, when given, points at
+    the real data sets (``lagunas2019``, ``lanza2021_dynamic``, ``meshes``) whose analyses are added.
+    """
+
+    materials: int = 12
+    study_materials: int = 6
+    geometry: str = "sphere"
+    lightings: tuple[str, ...] = ("front", "side", "back")
+    resolution: int = 48
+    spp: int = 32
+    seed: int = 1
+    variant: str | None = None
+    cache_dir: Path | None = None
+    data_dir: Path | None = None
+    generality_geometries: tuple[str, ...] = ("sphere", "cube")
+    grid_size: int = 4
+    invert: bool = False
+    simulated_participants: int = 12
+    label: str = "demo"
+
+
+DEMO_CONFIG = PipelineConfig()
+PAPER_CONFIG = PipelineConfig(
+    materials=100, study_materials=16, geometry="statue", resolution=128, spp=512,
+    generality_geometries=("sphere", "cube"), grid_size=12, invert=True, simulated_participants=60,
+    label="paper",
+)
+
+
+@dataclass
+class PipelineContext:
+    """What the steps share: the config, the work folder, the report and the artifacts so far."""
+
+    config: PipelineConfig
+    work_dir: Path
+    report: Report
+    artifacts: dict[str, Any] = field(default_factory=dict)
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, steps: tuple[str, ...] = STEPS) -> dict[str, Any]:
+    """Run ``steps`` and write the report into ``out_dir`` (work files under ``out_dir/work``)."""
+    out = Path(out_dir)
+    report = Report(out, title=f"translucency report ({config.label})")
+    ctx = PipelineContext(config=config, work_dir=out / "work", report=report)
+    ctx.work_dir.mkdir(parents=True, exist_ok=True)
+    for step in steps:
+        module = importlib.import_module(step)
+        t0 = time.perf_counter()
+        module.run(ctx)
+        ctx.timings[step.split(".")[1]] = round(time.perf_counter() - t0, 2)
+    report.add_section(
+        "Run",
+        "Seconds per step: " + ", ".join(f"{k} {v:.1f}" for k, v in ctx.timings.items()) + ".",
+        order=1000,
+    )
+    index = report.write()
+    config_record = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(config).items()}
+    write_provenance(out, config=config_record, seeds={"seed": config.seed}, variant=ctx.artifacts.get("variant"))
+    return {"out": str(out), "report": str(index), "seconds": ctx.timings, "sections": len(report.sections)}

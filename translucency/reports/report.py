@@ -1,0 +1,128 @@
+"""A report folder: sections of prose, tables and figures written as Markdown, HTML and PNG.
+
+Each area of the pipeline adds its sections (``<area>/_report.py``); :meth:`Report.write` writes
+``index.md``, ``index.html``, ``tables/*.csv`` and ``figures/*.png`` (figures are saved by the area
+into :meth:`Report.figure_path`).
+"""
+from __future__ import annotations
+
+import html
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir
+
+__all__ = ["Report", "Section", "markdown_table"]
+
+
+@dataclass
+class Section:
+    """One section: a title, paragraphs, tables (name -> DataFrame) and figures (file name, caption)."""
+
+    title: str
+    paragraphs: list[str] = field(default_factory=list)
+    tables: list[tuple[str, pd.DataFrame, str]] = field(default_factory=list)
+    figures: list[tuple[str, str]] = field(default_factory=list)
+    order: int = 100
+
+
+def markdown_table(frame: pd.DataFrame, float_format: str = "{:.3g}") -> str:
+    """A GitHub pipe table of ``frame`` (its index is not shown; reset it first to keep it)."""
+    def cell(v: object) -> str:
+        if isinstance(v, float):
+            return "" if pd.isna(v) else float_format.format(v)
+        return str(v).replace("|", "\\|")
+
+    header = "| " + " | ".join(str(c) for c in frame.columns) + " |"
+    rule = "| " + " | ".join("---" for _ in frame.columns) + " |"
+    rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
+    return "\n".join([header, rule, *rows])
+
+
+class Report:
+    """Collects sections and writes the report folder ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : path
+        The report folder (created).
+    title : str
+        Title of ``index.md`` / ``index.html``.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, title: str = "translucency report") -> None:
+        self.out_dir = ensure_writable_dir(out_dir)
+        self.title = title
+        self.sections: list[Section] = []
+
+    def figure_path(self, name: str) -> Path:
+        """Where to save figure ``name`` (a PNG file name)."""
+        path = self.out_dir / "figures" / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def add_section(
+        self,
+        title: str,
+        *paragraphs: str,
+        tables: Sequence[tuple[str, pd.DataFrame, str]] = (),
+        figures: Sequence[tuple[str, str]] = (),
+        order: int = 100,
+    ) -> Section:
+        """Add a section. ``tables``: (file stem, DataFrame, caption); ``figures``: (PNG name, caption)."""
+        section = Section(title, list(paragraphs), list(tables), list(figures), order)
+        self.sections.append(section)
+        return section
+
+    def _ordered(self) -> list[Section]:
+        return sorted(self.sections, key=lambda s: s.order)
+
+    def to_markdown(self) -> str:
+        parts = [f"# {self.title}", ""]
+        for s in self._ordered():
+            parts += [f"## {s.title}", ""]
+            for p in s.paragraphs:
+                parts += [p, ""]
+            for stem, frame, caption in s.tables:
+                parts += [f"**{caption}** ([CSV](tables/{stem}.csv))", "", markdown_table(frame), ""]
+            for name, caption in s.figures:
+                parts += [f"![{caption}](figures/{name})", "", f"*{caption}*", ""]
+        return "\n".join(parts)
+
+    def to_html(self) -> str:
+        body = [f"<h1>{html.escape(self.title)}</h1>"]
+        for s in self._ordered():
+            body.append(f"<h2>{html.escape(s.title)}</h2>")
+            body += [f"<p>{html.escape(p)}</p>" for p in s.paragraphs]
+            for stem, frame, caption in s.tables:
+                body.append(
+                    f"<figure><figcaption>{html.escape(caption)} (<a href='tables/{stem}.csv'>CSV</a>)</figcaption>"
+                    + frame.to_html(index=False, float_format=lambda v: f"{v:.3g}", border=0)
+                    + "</figure>"
+                )
+            for name, caption in s.figures:
+                body.append(
+                    f"<figure><img src='figures/{html.escape(name)}' alt='{html.escape(caption)}'>"
+                    f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+                )
+        style = (
+            "body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+            "img{max-width:100%}table{border-collapse:collapse}td,th{padding:2px 8px;border-bottom:1px solid #ddd;text-align:right}"
+            "figcaption{font-style:italic;margin:.3em 0}"
+        )
+        return (
+            f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(self.title)}</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n"
+        )
+
+    def write(self) -> Path:
+        """Write tables, ``index.md`` and ``index.html``; returns the path of ``index.md``."""
+        for s in self.sections:
+            for stem, frame, _ in s.tables:
+                atomic_write_csv(self.out_dir / "tables" / f"{stem}.csv", frame)
+        atomic_write_text(self.out_dir / "index.html", self.to_html())
+        return atomic_write_text(self.out_dir / "index.md", self.to_markdown())

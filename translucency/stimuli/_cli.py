@@ -1,0 +1,5 @@
+"""Subcommands of this area (being built)."""
+
+
+def register(top, groups) -> None:
+    return None
