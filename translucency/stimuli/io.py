@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Sequence
 
 import pandas as pd
@@ -11,7 +12,10 @@ from .._io import atomic_write_csv
 from ..errors import InputFileError, StimulusError
 from .materials import PARAMETERS, Material
 
-__all__ = ["MATERIAL_COLUMNS", "materials_frame", "write_materials_csv", "read_materials_csv"]
+__all__ = [
+    "MATERIAL_COLUMNS", "STIMULUS_COLUMNS", "StimulusSet", "materials_frame", "write_materials_csv",
+    "read_materials_csv", "read_stimulus_set",
+]
 
 MATERIAL_COLUMNS = ("material_id", "roughness", "sigma_t", "albedo", "g", "sigma_t_reduced", "albedo_reduced")
 
@@ -69,3 +73,99 @@ def read_materials_csv(path: str | os.PathLike) -> tuple[list[str], list[Materia
         except StimulusError as exc:
             raise StimulusError(f"{p} row {i}: {exc}") from None
     return ids, materials
+
+
+STIMULUS_COLUMNS = (
+    "stimulus_id", "material_id", "geometry", "lighting", "width", "height", "spp", "seed",
+    "image", "preview", "render_seconds",
+)
+
+
+@dataclass(frozen=True)
+class StimulusSet:
+    """A stimulus-set folder read back: ``materials.csv``, ``stimuli.csv`` and the image paths.
+
+    Attributes
+    ----------
+    root : Path
+        The folder.
+    materials : DataFrame
+        ``materials.csv`` (columns of :data:`MATERIAL_COLUMNS`).
+    stimuli : DataFrame
+        ``stimuli.csv`` (at least :data:`STIMULUS_COLUMNS`; optional extras such as ``mask`` or
+        noise estimates are kept).
+    """
+
+    root: Path
+    materials: pd.DataFrame
+    stimuli: pd.DataFrame
+
+    @property
+    def material_ids(self) -> list[str]:
+        return [str(x) for x in self.materials["material_id"]]
+
+    @property
+    def lightings(self) -> list[str]:
+        return list(dict.fromkeys(str(x) for x in self.stimuli["lighting"]))
+
+    def material(self, material_id: str) -> Material:
+        row = self.materials.loc[self.materials["material_id"].astype(str) == str(material_id)]
+        if row.empty:
+            raise StimulusError(f"{self.root}: unknown material_id {material_id!r}")
+        r = row.iloc[0]
+        return Material(r["roughness"], r["sigma_t"], r["albedo"], r["g"])
+
+    def rows(self, lighting: str | None = None) -> pd.DataFrame:
+        """Stimuli rows for ``lighting`` (all when None), in ``materials.csv`` order."""
+        frame = self.stimuli
+        if lighting is not None:
+            if lighting not in self.lightings:
+                raise StimulusError(
+                    f"{self.root}: no stimuli under lighting {lighting!r}; it has {', '.join(self.lightings)}"
+                )
+            frame = frame[frame["lighting"].astype(str) == lighting]
+        order = {m: i for i, m in enumerate(self.material_ids)}
+        return frame.assign(_o=frame["material_id"].astype(str).map(order)).sort_values(["_o", "lighting"]).drop(columns="_o")
+
+    def image_path(self, row: pd.Series | dict, column: str = "image") -> Path:
+        return self.root / str(row[column])
+
+    def load_images(self, lighting: str) -> tuple[list[str], "np.ndarray"]:
+        """Material ids and the stacked linear images (N x H x W x C) under ``lighting``."""
+        import numpy as np
+
+        from ..images import read_image
+
+        rows = self.rows(lighting)
+        images = [read_image(self.image_path(r)) for _, r in rows.iterrows()]
+        return [str(m) for m in rows["material_id"]], np.stack(images)
+
+
+def read_stimulus_set(folder: str | os.PathLike) -> StimulusSet:
+    """Read a stimulus-set folder written by ``translucency render``.
+
+    Raises
+    ------
+    InputFileError
+        The folder, ``materials.csv`` or ``stimuli.csv`` is missing, or a column is missing.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise InputFileError(f"stimulus set {root} not found (run 'translucency render --out {root}' first)")
+    tables = {}
+    for name, columns in (("materials.csv", MATERIAL_COLUMNS[:5]), ("stimuli.csv", STIMULUS_COLUMNS)):
+        p = root / name
+        try:
+            frame = pd.read_csv(p)
+        except FileNotFoundError:
+            raise InputFileError(f"{p} not found: is {root} a stimulus set?") from None
+        except (OSError, ValueError, pd.errors.ParserError) as exc:
+            raise InputFileError(f"{p} cannot be read as CSV: {exc}") from None
+        missing = [c for c in columns if c not in frame.columns]
+        if missing:
+            raise InputFileError(f"{p} lacks column(s) {', '.join(missing)}")
+        tables[name] = frame
+    unknown = set(tables["stimuli.csv"]["material_id"].astype(str)) - set(tables["materials.csv"]["material_id"].astype(str))
+    if unknown:
+        raise InputFileError(f"{root / 'stimuli.csv'} names material(s) not in materials.csv: {', '.join(sorted(unknown)[:5])}")
+    return StimulusSet(root, tables["materials.csv"], tables["stimuli.csv"])
