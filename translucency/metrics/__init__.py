@@ -1,3 +1,12 @@
-"""Image distances: cubic_root, anisoshading, ms_ssim, fovvideovdp, lpips; one registry, pairwise matrices."""
+"""Image distances: cubic_root, anisoshading, ms_ssim, fovvideovdp, lpips; one registry, pairwise matrices.
 
-__all__: list[str] = []
+``get(name, **options)`` returns a :class:`Metric` with ``distance(a, b)`` and ``pairwise(images)``;
+``names()`` lists the registry. The torch-based metrics (``ms_ssim``, ``fovvideovdp``, ``lpips``) are
+imported only when asked for, so this package imports without torch.
+"""
+from .base import *  # noqa: F401,F403
+from .base import __all__ as _base_all
+from .cubic_root import *  # noqa: F401,F403
+from .cubic_root import __all__ as _cubic_root_all
+
+__all__ = [*_base_all, *_cubic_root_all]
