@@ -25,11 +25,16 @@ __all__ = ["cubic_root_distance", "cubic_root_pairwise", "cube_root_features", "
 def cube_root_features(images: np.ndarray) -> np.ndarray:
     """Per-pixel cube roots of an N x H x W x C batch, flattened to N x (H*W*C), float64.
 
-    ``np.cbrt`` keeps the sign, so slightly negative values (denoisers, reconstruction filters)
-    stay continuous instead of turning into NaN.
+    Negative values (floating-point residue of a renderer or denoiser; radiance is never negative)
+    count as 0, as in :func:`translucency.metrics.debias.cube_root_transform`, so the noise
+    estimates of the stimulus set and the distances share one transform.
     """
     batch = np.asarray(images)
-    return np.cbrt(batch.reshape(len(batch), -1).astype(np.float64))
+    return _cbrt(batch.reshape(len(batch), -1))
+
+
+def _cbrt(values: np.ndarray) -> np.ndarray:
+    return np.cbrt(np.maximum(values.astype(np.float64), 0.0))
 
 
 def cubic_root_distance(image_a: ImageLike, image_b: ImageLike) -> float:
@@ -57,7 +62,7 @@ def cubic_root_distance(image_a: ImageLike, image_b: ImageLike) -> float:
     1.4142135623730951
     """
     a, b = check_image_pair(image_a, image_b)
-    diff = np.cbrt(a.astype(np.float64)) - np.cbrt(b.astype(np.float64))
+    diff = _cbrt(a) - _cbrt(b)
     return float(np.sqrt(np.sum(diff * diff)))
 
 
