@@ -1,8 +1,16 @@
 """Stimuli: materials, geometry, lighting rigs, scenes, rendering, the render cache and batches."""
 from .materials import BOUNDS, IOR, Material, MaterialSampler, sample_materials
 from .io import StimulusSet, materials_frame, read_materials_csv, read_stimulus_set, write_materials_csv
+from ._mitsuba import mitsuba_module, set_variant
+from .lighting import LIGHTINGS, LightingRig, get_lighting
+from .scene import TRAVERSAL_KEYS, build_scene, material_parameters
+from .render import SplitRender, load_scene, object_mask, render_halves, render_image
 
 __all__ = [
     "BOUNDS", "IOR", "Material", "MaterialSampler", "sample_materials",
     "StimulusSet", "materials_frame", "read_materials_csv", "read_stimulus_set", "write_materials_csv",
+    "mitsuba_module", "set_variant",
+    "LIGHTINGS", "LightingRig", "get_lighting",
+    "TRAVERSAL_KEYS", "build_scene", "material_parameters",
+    "SplitRender", "load_scene", "object_mask", "render_halves", "render_image",
 ]

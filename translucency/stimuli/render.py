@@ -1,0 +1,194 @@
+"""Rendering scene dicts with Mitsuba 3: images, split renders with a noise estimate, object masks.
+
+Scene dicts come from :func:`translucency.stimuli.scene.build_scene`: pure data, with 4 x 4 numpy
+matrices for transforms and numpy arrays for bitmaps. :func:`load_scene` turns them into Mitsuba
+objects; :func:`render_image` renders one image. Mitsuba is imported through
+:mod:`translucency.stimuli._mitsuba` only, when a function here is first called.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import RenderError
+from ._mitsuba import mitsuba_module
+
+__all__ = [
+    "load_scene",
+    "render_image",
+    "render_halves",
+    "SplitRender",
+    "object_mask",
+    "half_seeds",
+    "cubic_root_noise",
+]
+
+
+def _to_mitsuba(value: Any, mi: Any, key: str = "") -> Any:
+    """Copy of a scene dict with numpy matrices/bitmaps turned into Mitsuba objects."""
+    if isinstance(value, Mapping):
+        return {k: _to_mitsuba(v, mi, k) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        if key == "to_world" and value.shape == (4, 4):
+            return mi.ScalarTransform4f(np.asarray(value, dtype=np.float64).tolist())
+        if key == "bitmap":
+            return mi.Bitmap(np.array(value, dtype=np.float32))
+        return value.tolist()
+    return value
+
+
+def load_scene(scene: Mapping[str, Any] | Any, *, variant: str | None = None) -> Any:
+    """A loaded ``mi.Scene`` from a scene dict (a loaded scene is returned as is).
+
+    Raises
+    ------
+    RenderError
+        Mitsuba rejects the dict (e.g. an unreadable mesh file); the message is its first line.
+    """
+    mi = mitsuba_module(variant)
+    if not isinstance(scene, Mapping):
+        return scene
+    try:
+        return mi.load_dict(_to_mitsuba(scene, mi))
+    except Exception as exc:  # Mitsuba raises RuntimeError with a multi-line message
+        first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise RenderError(f"Mitsuba cannot load the scene: {first.strip()}") from None
+
+
+def _check_spp_seed(spp: int, seed: int) -> None:
+    if not isinstance(spp, (int, np.integer)) or int(spp) < 1:
+        raise RenderError(f"spp={spp!r} must be a positive integer")
+    if not isinstance(seed, (int, np.integer)) or not 0 <= int(seed) < 2**31:
+        raise RenderError(f"seed={seed!r} must be an integer in [0, 2**31)")
+
+
+def render_image(scene: Mapping[str, Any] | Any, *, spp: int, seed: int, variant: str | None = None) -> np.ndarray:
+    """Render ``scene`` (a dict or a loaded scene) with ``spp`` samples per pixel and ``seed``.
+
+    Returns
+    -------
+    ndarray
+        H x W x 3 float32, linear radiance. The same scene, spp, seed and variant give the same image.
+
+    Raises
+    ------
+    RenderError
+        Bad spp/seed, or Mitsuba cannot load the scene.
+    """
+    _check_spp_seed(spp, seed)
+    mi = mitsuba_module(variant)
+    loaded = load_scene(scene, variant=variant)
+    image = mi.render(loaded, spp=int(spp), seed=int(seed))
+    out = np.array(image, dtype=np.float32)
+    if out.ndim == 2:
+        out = out[..., None]
+    return np.ascontiguousarray(out[..., :3])
+
+
+def half_seeds(seed: int, count: int = 2) -> list[int]:
+    """Seeds of the independent partial renders of stimulus seed ``seed``: ``count*seed + j``.
+
+    Distinct stimulus seeds never share a partial seed, so partial renders are independent.
+    """
+    return [count * int(seed) + j for j in range(count)]
+
+
+@dataclass(frozen=True)
+class SplitRender:
+    """A stimulus rendered as independent parts and the noise estimate they give.
+
+    Attributes
+    ----------
+    image : ndarray
+        Mean of the parts, H x W x 3 float32 (the stimulus).
+    parts : tuple of ndarray
+        The partial renders, each with ``spp_per_part`` samples.
+    spp_per_part : int
+    noise_cubic_root : float
+        Estimated variance of ``image`` in cube-root space summed over pixels and channels: its
+        expected contribution to a squared cubic root distance. For two parts a, b:
+        ``sum((cbrt(a) - cbrt(b))**2) / 4``.
+    seconds : float
+        Time spent inside Mitsuba's render calls.
+    """
+
+    image: np.ndarray
+    parts: tuple
+    spp_per_part: int
+    noise_cubic_root: float
+    seconds: float
+
+    @property
+    def spp(self) -> int:
+        return self.spp_per_part * len(self.parts)
+
+
+def cubic_root_noise(parts) -> float:
+    """Variance of the mean of ``parts`` in cube-root space, summed (jackknife; halves: ||.||^2/4)."""
+    from ..metrics.debias import noise_variance_from_halves
+
+    return float(noise_variance_from_halves([np.asarray(p) for p in parts]))
+
+
+def render_halves(scene: Mapping[str, Any] | Any, *, spp: int, seed: int, variant: str | None = None,
+                  parts: int = 2) -> SplitRender:
+    """Render ``scene`` as ``parts`` independent renders of ``spp // parts`` samples each.
+
+    The seeds are :func:`half_seeds` ``(seed, parts)``. ``spp`` must be a multiple of ``parts``.
+
+    Raises
+    ------
+    RenderError
+        ``spp`` is not a positive multiple of ``parts``, or as :func:`render_image`.
+    """
+    _check_spp_seed(spp, seed)
+    if parts < 2 or spp % parts:
+        raise RenderError(f"spp={spp} must be a multiple of {parts} to render {parts} independent parts")
+    loaded = load_scene(scene, variant=variant)
+    images = []
+    t0 = time.perf_counter()
+    for s in half_seeds(seed, parts):
+        images.append(render_image(loaded, spp=spp // parts, seed=s, variant=variant))
+    seconds = time.perf_counter() - t0
+    mean = np.mean(images, axis=0).astype(np.float32)
+    return SplitRender(mean, tuple(images), spp // parts, cubic_root_noise(images), seconds)
+
+
+def object_mask(scene: Mapping[str, Any] | Any, *, shape_id: str = "obj", subsamples: int = 2,
+                variant: str | None = None) -> np.ndarray:
+    """Which pixels see the object directly: H x W bool.
+
+    Casts ``subsamples**2`` primary rays per pixel on a regular grid and marks a pixel when at
+    least half of them hit the shape ``shape_id`` first. No shading is computed: at 48 x 48 this is
+    a few milliseconds against a render's seconds.
+    """
+    mi = mitsuba_module(variant)
+    loaded = load_scene(scene, variant=variant)
+    import drjit as dr
+
+    sensor = loaded.sensors()[0]
+    width, height = (int(v) for v in sensor.film().crop_size())
+    target = next((s for s in loaded.shapes() if s.id() == shape_id), None)
+    if target is None:
+        raise RenderError(f"scene has no shape with id {shape_id!r}")
+    n = int(subsamples)
+    offsets = (np.arange(n) + 0.5) / n
+    ys, xs, oy, ox = np.meshgrid(np.arange(height), np.arange(width), offsets, offsets, indexing="ij")
+    u = ((xs + ox) / width).ravel()
+    v = ((ys + oy) / height).ravel()
+    if mi.variant().startswith("scalar"):
+        hits = np.zeros(u.size, dtype=bool)
+        for i in range(u.size):
+            ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(u[i], v[i]), mi.Point2f(0.5, 0.5))
+            si = loaded.ray_intersect(ray)
+            hits[i] = bool(si.is_valid()) and si.shape is not None and si.shape.id() == shape_id
+    else:
+        ray, _ = sensor.sample_ray(0.0, 0.5, mi.Point2f(mi.Float(u), mi.Float(v)), mi.Point2f(0.5, 0.5))
+        si = loaded.ray_intersect(ray)
+        hit = si.is_valid() & (si.shape == mi.ShapePtr(target))
+        hits = np.array(hit, dtype=bool)
+    coverage = hits.reshape(height, width, n * n).mean(axis=2)
+    return coverage >= 0.5

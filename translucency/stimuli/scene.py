@@ -1,0 +1,179 @@
+"""Scene dictionaries for one stimulus: material x geometry x lighting (pure; no Mitsuba import).
+
+The object (shape id ``obj``) is a rough dielectric boundary around a homogeneous medium:
+
+* BSDF ``roughdielectric``: interior IOR 1.5, exterior 1.0 (air), microfacet distribution GGX
+  (Trowbridge-Reitz) with ``alpha = material.roughness`` (isotropic), visible-normal sampling.
+  GGX is Mitsuba's default and the one the paper's Mitsuba 0.6 rough dielectric offered; the paper
+  does not name one (we read its rho as the GGX alpha).
+* Interior medium ``homogeneous``: ``sigma_t`` (per scene unit; the object is 1 unit across),
+  ``albedo``, Henyey-Greenstein phase with asymmetry ``g``, and ``sample_emitters: False`` because
+  shadow rays from inside a dielectric are always blocked (wasted work, up to 2x in dense media).
+* Integrator ``volpath`` with unbounded depth (``max_depth=-1``, like the paper's "no limit to the
+  number of bounces") and Russian roulette from ``rr_depth`` (default 5) on; ``prbvolpath`` for
+  gradients (its own default depth of 6 darkens dense media, so ``max_depth`` is always passed).
+
+Traversal keys of a loaded scene (``mi.traverse``), which inverse rendering uses:
+``obj.interior_medium.sigma_t.value.value``, ``obj.interior_medium.albedo.value.value``,
+``obj.interior_medium.phase_function.g``, ``obj.bsdf.alpha.value``.
+
+Transforms are 4 x 4 numpy matrices and the procedural environment a numpy array;
+:func:`translucency.stimuli.render.load_scene` converts them.
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any, Protocol
+
+import numpy as np
+
+from ..errors import StimulusError
+from .lighting import CAMERA_FOV, CAMERA_ORIGIN, CAMERA_TARGET, LightingRig, look_at_matrix
+from .materials import IOR, Material
+
+__all__ = [
+    "SCENE_VERSION",
+    "INTEGRATORS",
+    "SAMPLERS",
+    "TRAVERSAL_KEYS",
+    "build_scene",
+    "material_parameters",
+]
+
+#: Bump when anything here or in lighting.py changes the rendered image (it enters cache keys).
+SCENE_VERSION = 1
+
+INTEGRATORS = ("volpath", "prbvolpath")
+SAMPLERS = ("independent", "stratified", "multijitter", "ldsampler", "orthogonal")
+
+#: Material field -> traversal key of a loaded scene.
+TRAVERSAL_KEYS = {
+    "sigma_t": "obj.interior_medium.sigma_t.value.value",
+    "albedo": "obj.interior_medium.albedo.value.value",
+    "g": "obj.interior_medium.phase_function.g",
+    "roughness": "obj.bsdf.alpha.value",
+}
+
+
+class _GeometryLike(Protocol):
+    name: str
+    key: str
+
+    def shape_dict(self) -> dict: ...
+
+
+def material_parameters(material: Material) -> dict[str, float]:
+    """Traversal key -> value for ``material`` (to update a loaded scene in place)."""
+    return {key: float(getattr(material, field)) for field, key in TRAVERSAL_KEYS.items()}
+
+
+def build_scene(
+    material: Material,
+    geometry: _GeometryLike,
+    lighting: LightingRig,
+    *,
+    width: int,
+    height: int,
+    spp: int,
+    integrator: str = "volpath",
+    max_depth: int = -1,
+    sampler: str = "independent",
+    rr_depth: int = 5,
+) -> dict[str, Any]:
+    """The Mitsuba scene dict of one stimulus.
+
+    Parameters
+    ----------
+    material : Material
+        Optical parameters of the object.
+    geometry : Geometry
+        From :func:`translucency.stimuli.geometry.load_geometry`; its ``shape_dict()`` is placed
+        (largest extent 1, centred at x = z = 0, on y = 0).
+    lighting : LightingRig
+        From :func:`translucency.stimuli.lighting.get_lighting`.
+    width, height : int
+        Image size in pixels (1..8192).
+    spp : int
+        Samples per pixel of the sampler (``render_image`` may override it).
+    integrator : {"volpath", "prbvolpath"}, default="volpath"
+    max_depth : int, default=-1
+        -1 is unbounded (Russian roulette terminates paths).
+    sampler : {"independent", "stratified", "multijitter", "ldsampler", "orthogonal"}
+    rr_depth : int, default=5
+        Depth at which Russian roulette starts.
+
+    Returns
+    -------
+    dict
+        A scene dict with entries ``integrator``, ``sensor``, ``obj``, ``key_light``,
+        ``environment`` and ``ground``.
+
+    Raises
+    ------
+    StimulusError
+        A bad size, sample count, integrator or sampler name.
+
+    Examples
+    --------
+    >>> from translucency.stimuli.lighting import get_lighting
+    >>> class Ball:
+    ...     name, key = "ball", "ball"
+    ...     def shape_dict(self):
+    ...         return {"type": "sphere", "center": [0, 0.5, 0], "radius": 0.5}
+    >>> scene = build_scene(Material(0.1, 1.0, 0.9, 0.0), Ball(), get_lighting("side"), width=8, height=8, spp=4)
+    >>> scene["obj"]["bsdf"]["distribution"], scene["obj"]["interior"]["sample_emitters"]
+    ('ggx', False)
+    """
+    for name, value in (("width", width), ("height", height)):
+        if not isinstance(value, (int, np.integer)) or not 1 <= int(value) <= 8192:
+            raise StimulusError(f"image {name}={value!r} must be an integer in 1..8192")
+    if not isinstance(spp, (int, np.integer)) or int(spp) < 1:
+        raise StimulusError(f"spp={spp!r} must be a positive integer")
+    if integrator not in INTEGRATORS:
+        raise StimulusError(f"unknown integrator {integrator!r}: choose from {', '.join(INTEGRATORS)}")
+    if sampler not in SAMPLERS:
+        raise StimulusError(f"unknown sampler {sampler!r}: choose from {', '.join(SAMPLERS)}")
+    if not isinstance(max_depth, (int, np.integer)) or (max_depth < 1 and max_depth != -1):
+        raise StimulusError(f"max_depth={max_depth!r} must be -1 (unbounded) or at least 1")
+    if not isinstance(rr_depth, (int, np.integer)) or rr_depth < 1:
+        raise StimulusError(f"rr_depth={rr_depth!r} must be at least 1")
+
+    shape = copy.deepcopy(dict(geometry.shape_dict()))
+    shape.pop("bsdf", None)
+    shape.pop("interior", None)
+    shape["bsdf"] = {
+        "type": "roughdielectric",
+        "distribution": "ggx",
+        "alpha": float(material.roughness),
+        "int_ior": float(IOR),
+        "ext_ior": 1.0,
+    }
+    shape["interior"] = {
+        "type": "homogeneous",
+        "sigma_t": float(material.sigma_t),
+        "albedo": float(material.albedo),
+        "phase": {"type": "hg", "g": float(material.g)},
+        "sample_emitters": False,
+    }
+    scene: dict[str, Any] = {
+        "type": "scene",
+        "integrator": {"type": integrator, "max_depth": int(max_depth), "rr_depth": int(rr_depth)},
+        "sensor": {
+            "type": "perspective",
+            "fov": CAMERA_FOV,
+            "fov_axis": "smaller",
+            "to_world": look_at_matrix(CAMERA_ORIGIN, CAMERA_TARGET, (0.0, 1.0, 0.0)),
+            "film": {
+                "type": "hdrfilm",
+                "width": int(width),
+                "height": int(height),
+                "pixel_format": "rgb",
+                "component_format": "float32",
+                "rfilter": {"type": "gaussian"},
+            },
+            "sampler": {"type": sampler, "sample_count": int(spp)},
+        },
+        "obj": shape,
+    }
+    scene.update(lighting.scene_entries())
+    return scene
