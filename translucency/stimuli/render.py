@@ -7,7 +7,11 @@ objects; :func:`render_image` renders one image. Mitsuba is imported through
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -23,7 +27,9 @@ __all__ = [
     "SplitRender",
     "object_mask",
     "half_seeds",
+    "part_seed",
     "cubic_root_noise",
+    "clear_loaded_scenes",
 ]
 
 
@@ -38,6 +44,83 @@ def _to_mitsuba(value: Any, mi: Any, key: str = "") -> Any:
             return mi.Bitmap(np.array(value, dtype=np.float32))
         return value.tolist()
     return value
+
+
+_MATERIAL_PATHS = {
+    ("bsdf", "alpha"): "obj.bsdf.alpha.value",
+    ("interior", "sigma_t"): "obj.interior_medium.sigma_t.value.value",
+    ("interior", "albedo"): "obj.interior_medium.albedo.value.value",
+}
+_LOADED_MAX = 6
+_loaded: "OrderedDict[str, Any]" = OrderedDict()
+_loaded_lock = threading.RLock()
+
+
+def _canonical(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, np.ndarray):
+        return {"ndarray": hashlib.sha256(np.ascontiguousarray(value).tobytes()).hexdigest(),
+                "shape": list(value.shape), "dtype": str(value.dtype)}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(type(value).__name__)
+
+
+def _split_material(scene: Mapping[str, Any]) -> tuple[str, dict[str, float]] | None:
+    """(structure key, traversal values) of one of our scene dicts; None for another kind of dict."""
+    try:
+        obj = scene["obj"]
+        values = {key: float(obj[a][b]) for (a, b), key in _MATERIAL_PATHS.items()}
+        values["obj.interior_medium.phase_function.g"] = float(obj["interior"]["phase"]["g"])
+        structure = json.loads(json.dumps(_canonical(scene)))
+        for a, b in _MATERIAL_PATHS:
+            structure["obj"][a].pop(b)
+        structure["obj"]["interior"]["phase"].pop("g")
+        structure["sensor"]["sampler"].pop("sample_count", None)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return hashlib.sha256(json.dumps(structure, sort_keys=True).encode()).hexdigest(), values
+
+
+def _loaded_for(scene: Mapping[str, Any], variant: str | None) -> Any:
+    """A loaded scene for dict ``scene``, reusing a loaded one with the same structure."""
+    mi = mitsuba_module(variant)
+    split = _split_material(scene)
+    if split is None or mi.variant().startswith("scalar"):
+        return load_scene(scene, variant=variant)
+    structure, values = split
+    key = f"{mi.variant()}:{structure}"
+    with _loaded_lock:
+        entry = _loaded.get(key)
+        if entry is None:
+            entry = (load_scene(scene, variant=variant), None)
+            _loaded[key] = entry
+            while len(_loaded) > _LOADED_MAX:
+                _loaded.popitem(last=False)
+        _loaded.move_to_end(key)
+        loaded, params = entry
+        if params is None:
+            params = mi.traverse(loaded)
+            _loaded[key] = (loaded, params)
+        import drjit as dr
+
+        for k, v in values.items():
+            new = type(params[k])(v)
+            dr.make_opaque(new)
+            params[k] = new
+        params.update()
+        return loaded
+
+
+def clear_loaded_scenes() -> None:
+    """Forget the loaded scenes kept by :func:`render_image` (frees their memory)."""
+    with _loaded_lock:
+        _loaded.clear()
 
 
 def load_scene(scene: Mapping[str, Any] | Any, *, variant: str | None = None) -> Any:
@@ -80,20 +163,31 @@ def render_image(scene: Mapping[str, Any] | Any, *, spp: int, seed: int, variant
     """
     _check_spp_seed(spp, seed)
     mi = mitsuba_module(variant)
-    loaded = load_scene(scene, variant=variant)
-    image = mi.render(loaded, spp=int(spp), seed=int(seed))
+    if isinstance(scene, Mapping):
+        with _loaded_lock:  # the kept scene is shared: render it under the lock
+            loaded = _loaded_for(scene, variant)
+            image = mi.render(loaded, spp=int(spp), seed=int(seed))
+    else:
+        image = mi.render(scene, spp=int(spp), seed=int(seed))
     out = np.array(image, dtype=np.float32)
     if out.ndim == 2:
         out = out[..., None]
     return np.ascontiguousarray(out[..., :3])
 
 
-def half_seeds(seed: int, count: int = 2) -> list[int]:
-    """Seeds of the independent partial renders of stimulus seed ``seed``: ``count*seed + j``.
+def part_seed(seed: int, part: int) -> int:
+    """Mitsuba seed of partial render ``part`` of a stimulus with seed ``seed`` (31-bit hash).
 
-    Distinct stimulus seeds never share a partial seed, so partial renders are independent.
+    Hashing (rather than ``2 * seed + part``) keeps the parts of every stimulus and every later
+    adaptive batch distinct, so all partial renders are independent.
     """
-    return [count * int(seed) + j for j in range(count)]
+    digest = hashlib.sha256(f"translucency-part/{int(seed)}/{int(part)}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def half_seeds(seed: int, count: int = 2) -> list[int]:
+    """Seeds of the ``count`` independent partial renders of stimulus seed ``seed``."""
+    return [part_seed(seed, j) for j in range(count)]
 
 
 @dataclass(frozen=True)
@@ -147,11 +241,10 @@ def render_halves(scene: Mapping[str, Any] | Any, *, spp: int, seed: int, varian
     _check_spp_seed(spp, seed)
     if parts < 2 or spp % parts:
         raise RenderError(f"spp={spp} must be a multiple of {parts} to render {parts} independent parts")
-    loaded = load_scene(scene, variant=variant)
     images = []
     t0 = time.perf_counter()
     for s in half_seeds(seed, parts):
-        images.append(render_image(loaded, spp=spp // parts, seed=s, variant=variant))
+        images.append(render_image(scene, spp=spp // parts, seed=s, variant=variant))
     seconds = time.perf_counter() - t0
     mean = np.mean(images, axis=0).astype(np.float32)
     return SplitRender(mean, tuple(images), spp // parts, cubic_root_noise(images), seconds)
@@ -166,9 +259,12 @@ def object_mask(scene: Mapping[str, Any] | Any, *, shape_id: str = "obj", subsam
     a few milliseconds against a render's seconds.
     """
     mi = mitsuba_module(variant)
-    loaded = load_scene(scene, variant=variant)
-    import drjit as dr
+    with _loaded_lock:
+        loaded = _loaded_for(scene, variant) if isinstance(scene, Mapping) else scene
+        return _object_mask(mi, loaded, shape_id, subsamples)
 
+
+def _object_mask(mi: Any, loaded: Any, shape_id: str, subsamples: int) -> np.ndarray:
     sensor = loaded.sensors()[0]
     width, height = (int(v) for v in sensor.film().crop_size())
     target = next((s for s in loaded.shapes() if s.id() == shape_id), None)
