@@ -1,3 +1,11 @@
 """Analysis: metric accuracy, repeated-measures ANOVA, Wilcoxon, Mantel, Procrustes, agreement statistics."""
 
 __all__: list[str] = []
+
+# Mantel and Procrustes (manifold checks).
+from .mantel import *  # noqa: F401,F403,E402
+from .mantel import __all__ as _mantel_all  # noqa: E402
+from .procrustes import *  # noqa: F401,F403,E402
+from .procrustes import __all__ as _procrustes_all  # noqa: E402
+
+__all__ += [*_mantel_all, *_procrustes_all]
