@@ -1,0 +1,79 @@
+"""load_manifold / ManifoldModel: the API the editor codes against."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from translucency.errors import ManifoldError
+from translucency.manifold import load_manifold
+from translucency.manifold.build import build_manifold
+from translucency.metrics import cubic_root_pairwise
+from translucency.stimuli.io import read_stimulus_set
+
+
+def _mean_distances(stim_dir):
+    s = read_stimulus_set(stim_dir)
+    mats = [cubic_root_pairwise(s.load_images(l)[1]) for l in s.lightings]
+    ids = s.material_ids
+    return pd.DataFrame(np.mean(mats, axis=0), index=ids, columns=ids)
+
+
+@pytest.fixture()
+def built(synthetic_stimuli, tmp_path):
+    out = tmp_path / "manifold"
+    build_manifold(synthetic_stimuli, out, distances=_mean_distances(synthetic_stimuli))
+    return out
+
+
+def test_folder_contents(built):
+    for name in ("coords.csv", "distances.csv", "hull.json", "provenance.json"):
+        assert (built / name).is_file()
+    coords = pd.read_csv(built / "coords.csv")
+    assert list(coords.columns) == ["material_id", "x", "y"]
+
+
+def test_model_reproduces_samples_and_blends(built, synthetic_stimuli):
+    model = load_manifold(built)
+    s = read_stimulus_set(synthetic_stimuli)
+    assert model.lightings == ["front", "back"]
+    assert model.coords.shape == (16, 2) and model.hull_vertices.shape[1] == 2
+    ids, stack = s.load_images("back")
+    for i, mid in enumerate(model.material_ids):
+        xy = model.coords[i]
+        assert model.contains(xy)
+        np.testing.assert_array_equal(model.image_at(xy, "back"), stack[ids.index(mid)])
+        m = model.parameters_at(xy)
+        assert m.as_array() == pytest.approx(s.material(mid).as_array(), rel=1e-9)
+    centre = model.coords.mean(0)
+    idx, w = model.weights(centre)
+    img = model.image_at(centre, "front")
+    assert img.dtype == np.float32 and img.shape == (8, 8, 3)
+    expected = sum(wi * model.sample_image(model.material_ids[j], "front") for j, wi in zip(idx, w))
+    np.testing.assert_allclose(img, expected, rtol=1e-5)
+    far = model.coords.max(0) + 10.0
+    assert not model.contains(far)
+    assert model.contains(model.clamp(far))
+
+
+def test_image_at_is_fast(built):
+    model = load_manifold(built)
+    model.image_at(model.coords[0], "front")  # loads the images once
+    rng = np.random.default_rng(0)
+    lo, hi = model.coords.min(0), model.coords.max(0)
+    t0 = time.perf_counter()
+    for p in rng.uniform(lo, hi, size=(200, 2)):
+        model.image_at(p, "front")
+    assert (time.perf_counter() - t0) / 200 < 0.05
+
+
+def test_errors(built, tmp_path):
+    model = load_manifold(built)
+    with pytest.raises(ManifoldError, match="unknown lighting 'side'"):
+        model.image_at(model.coords[0], "side")
+    with pytest.raises(ManifoldError, match="no inverse-rendered points"):
+        model.parameters_at(model.coords[0], method="grid")
+    with pytest.raises(Exception, match="not found"):
+        load_manifold(tmp_path / "nowhere")

@@ -1,0 +1,115 @@
+"""``translucency manifold build``: stimulus set -> distances (mean over lightings) -> Isomap -> hull -> folder."""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .._io import hash_files
+from ..errors import ManifoldError
+from .embedding import IsomapManifold
+
+__all__ = ["build_manifold", "manifold_distances"]
+
+
+def manifold_distances(stimuli_dir: str | os.PathLike, metric: str = "cubic_root") -> pd.DataFrame:
+    """The material x material distance matrix of a stimulus set, averaged over its lightings."""
+    from ..metrics import distance_matrix
+    from ..stimuli.io import read_stimulus_set
+
+    return distance_matrix(read_stimulus_set(stimuli_dir), metric)
+
+
+def build_manifold(
+    stimuli_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    metric: str = "cubic_root",
+    n_neighbors: int = 5,
+    distances: str | os.PathLike | pd.DataFrame | None = None,
+) -> dict[str, Any]:
+    """Build a manifold folder from a stimulus set (the paper's Section 4.1).
+
+    Parameters
+    ----------
+    stimuli_dir : path
+        A stimulus set (``translucency render``); its images feed the interpolation later.
+    out_dir : path
+        The manifold folder to write (``coords.csv``, ``distances.csv``, ``hull.json``,
+        ``provenance.json``).
+    metric : str, default="cubic_root"
+        Metric of the distance matrix (mean over the lightings).
+    n_neighbors : int, default=5
+        Isomap neighbours.
+    distances : path or DataFrame, optional
+        A precomputed ``distances.csv`` (or matrix) to use instead of computing one; its materials
+        must be those of the stimulus set.
+
+    Returns
+    -------
+    dict
+        ``out``, ``materials``, ``neighbors``, ``metric``, ``hull_vertices``, ``reconstruction_error``,
+        ``seconds``.
+
+    Raises
+    ------
+    ManifoldError
+        Materials that do not match, or a neighbourhood graph in pieces.
+    """
+    from ..stimuli.io import read_stimulus_set
+    from ..metrics.io import read_distances
+
+    t0 = time.perf_counter()
+    stimulus_set = read_stimulus_set(stimuli_dir)
+    if distances is None:
+        from ..metrics import distance_matrix
+
+        frame = distance_matrix(stimulus_set, metric)
+        source = f"{metric} over {', '.join(stimulus_set.lightings)}"
+    elif isinstance(distances, pd.DataFrame):
+        frame, source = distances, "given matrix"
+    else:
+        frame, source = read_distances(distances), str(Path(distances).resolve())
+    frame = frame.copy()
+    frame.index = [str(i) for i in frame.index]
+    frame.columns = [str(c) for c in frame.columns]
+    ids = stimulus_set.material_ids
+    missing = [m for m in ids if m not in frame.index]
+    if missing:
+        raise ManifoldError(
+            f"the distance matrix ({source}) lacks material(s) {', '.join(missing[:5])} of {stimulus_set.root}: "
+            "compute it from the same stimulus set"
+        )
+    frame = frame.loc[ids, ids]
+    fitted = IsomapManifold(n_neighbors=n_neighbors).fit(frame)
+    inputs = [stimulus_set.root / "materials.csv", stimulus_set.root / "stimuli.csv"]
+    if distances is not None and not isinstance(distances, pd.DataFrame):
+        inputs.append(Path(distances))
+    from .io import write_manifold_folder
+
+    out = write_manifold_folder(
+        out_dir,
+        coords=fitted.coords_,
+        distances=fitted.distances_,
+        hull_ids=[fitted.material_ids_[i] for i in fitted.hull_vertices_],
+        stimuli_dir=stimulus_set.root,
+        metric=metric,
+        n_neighbors=n_neighbors,
+        lightings=stimulus_set.lightings,
+        config={"metric": metric, "n_neighbors": n_neighbors, "n_components": 2, "distances": source},
+        inputs_hash=hash_files(inputs),
+        extra={"reconstruction_error": fitted.reconstruction_error_},
+    )
+    return {
+        "out": str(out),
+        "materials": len(ids),
+        "neighbors": int(n_neighbors),
+        "metric": metric,
+        "lightings": stimulus_set.lightings,
+        "hull_vertices": len(fitted.hull_vertices_),
+        "reconstruction_error": fitted.reconstruction_error_,
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
