@@ -10,7 +10,9 @@ from .cubic_root import *  # noqa: F401,F403
 from .cubic_root import __all__ as _cubic_root_all
 from .anisoshading import *  # noqa: F401,F403
 from .anisoshading import __all__ as _anisoshading_all
+from .matrix import *  # noqa: F401,F403
+from .matrix import __all__ as _matrix_all
 from .io import *  # noqa: F401,F403
 from .io import __all__ as _io_all
 
-__all__ = [*_base_all, *_cubic_root_all, *_anisoshading_all, *_io_all]
+__all__ = [*_base_all, *_cubic_root_all, *_anisoshading_all, *_matrix_all, *_io_all]

@@ -1,5 +1,38 @@
-"""Subcommands of this area (being built)."""
+"""``translucency distances``: a stimulus set's material x material distance matrix."""
+from __future__ import annotations
+
+import argparse
+from typing import Any
 
 
 def register(top, groups) -> None:
-    return None
+    from translucency.cli import add_command
+
+    from .base import names
+
+    p = add_command(top, "distances", _distances, "material x material distance matrix of a stimulus set")
+    p.add_argument("--stimuli", required=True, metavar="DIR", help="stimulus-set folder (translucency render --out)")
+    p.add_argument("--metric", required=True, choices=names(), help="image distance")
+    p.add_argument("--lighting", metavar="L", help="only this lighting (default: mean over all lightings)")
+    p.add_argument("--out", required=True, metavar="FILE", help="distances.csv to write (+ FILE.provenance.json)")
+    p.add_argument("--debias", action="store_true", help="subtract render-noise variances (cubic_root only)")
+    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
+    p.add_argument("--lpips-weights", metavar="PATH",
+                   help="LPIPS backbone weights file (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)")
+    p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
+
+
+def _distances(args: argparse.Namespace) -> dict[str, Any]:
+    from .matrix import compute_distances
+
+    run = compute_distances(
+        args.stimuli, args.metric, args.out, lighting=args.lighting, debias=args.debias,
+        lpips_net=args.lpips_net, lpips_weights=args.lpips_weights, device=args.device,
+    )
+    return {
+        "metric": run.metric,
+        "materials": run.materials,
+        "lightings": run.lightings,
+        "seconds": round(run.seconds, 3),
+        "out": str(run.out),
+    }

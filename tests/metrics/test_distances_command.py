@@ -1,0 +1,131 @@
+"""distance_matrix and ``translucency distances`` on a tiny synthetic stimulus set (no rendering)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from translucency.cli import main
+from translucency.errors import MetricError, StimulusError
+from translucency.images import write_exr, write_png
+from translucency.metrics import cubic_root_distance, distance_matrix, get, read_distances
+from translucency.metrics.debias import debias_distance_matrix
+
+LIGHTINGS = ("front", "back")
+
+
+def _image(material, lighting, size=24):
+    y, x = (np.mgrid[0:size, 0:size] + 0.5) / size * 2 - 1
+    inside = x * x + y * y < 0.7
+    gain = {"front": 1.0, "back": 0.6}[lighting]
+    shade = 0.2 + 0.15 * material + 1.2 * np.exp(-((x - 0.2 * (material + 1)) ** 2 + (y + 0.3) ** 2) / 0.02)
+    img = np.where(inside, shade * gain * (1 + 0.2 * np.sin(5 * x * (material + 1))), 0.01)
+    return (img[..., None] * np.array([1.0, 0.9, 0.7])).astype(np.float32), inside
+
+
+def make_stimulus_set(root, n=4, *, noise=True, masks=True):
+    root.mkdir(parents=True, exist_ok=True)
+    ids = [f"m{i:03d}" for i in range(n)]
+    pd.DataFrame(
+        {"material_id": ids, "roughness": 0.2, "sigma_t": np.linspace(1, 10, n), "albedo": 0.9, "g": 0.0,
+         "sigma_t_reduced": np.linspace(1, 10, n), "albedo_reduced": 0.9}
+    ).to_csv(root / "materials.csv", index=False)
+    rows = []
+    for lighting in LIGHTINGS:
+        for i, mid in enumerate(ids):
+            img, mask = _image(i, lighting)
+            stem = f"{mid}_{lighting}"
+            write_exr(root / "images" / f"{stem}.exr", img)
+            write_png(root / "previews" / f"{stem}.png", img)
+            row = {"stimulus_id": stem, "material_id": mid, "geometry": "sphere", "lighting": lighting,
+                   "width": 24, "height": 24, "spp": 16, "seed": 1, "image": f"images/{stem}.exr",
+                   "preview": f"previews/{stem}.png", "render_seconds": 0.1}
+            if masks:
+                Image.fromarray((mask * 255).astype(np.uint8)).save(root / "images" / f"{stem}_mask.png")
+                row["mask"] = f"images/{stem}_mask.png"
+            if noise:
+                row["noise_cubic_root"] = 0.01 * (i + 1)
+            rows.append(row)
+    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
+    return root, ids
+
+
+def test_distance_matrix_is_the_mean_over_lightings(tmp_path):
+    root, ids = make_stimulus_set(tmp_path / "set")
+    frame = distance_matrix(root, "cubic_root")
+    assert list(frame.index) == list(frame.columns) == ids
+    per = [np.array([[cubic_root_distance(_image(i, L)[0], _image(j, L)[0]) for j in range(4)] for i in range(4)]) for L in LIGHTINGS]
+    np.testing.assert_allclose(frame.to_numpy(), (per[0] + per[1]) / 2, rtol=1e-6)
+    back = distance_matrix(root, "cubic_root", lighting="back")
+    np.testing.assert_allclose(back.to_numpy(), per[1], rtol=1e-6)
+    with pytest.raises(StimulusError, match="no stimuli under lighting 'side'"):
+        distance_matrix(root, "cubic_root", lighting="side")
+
+
+def test_debias_per_lighting_before_averaging(tmp_path):
+    root, _ = make_stimulus_set(tmp_path / "set")
+    v = 0.01 * np.arange(1, 5)
+    expected = np.mean(
+        [debias_distance_matrix(distance_matrix(root, "cubic_root", lighting=L).to_numpy(), v) for L in LIGHTINGS], axis=0
+    )
+    np.testing.assert_allclose(distance_matrix(root, "cubic_root", debias=True).to_numpy(), expected, rtol=1e-12)
+    with pytest.raises(MetricError, match="holds only for metrics whose squared distances.*not for 'anisoshading'"):
+        distance_matrix(root, "anisoshading", debias=True)
+    bare, _ = make_stimulus_set(tmp_path / "bare", noise=False)
+    with pytest.raises(MetricError, match="no 'noise_cubic_root' column.*re-render"):
+        distance_matrix(bare, "cubic_root", debias=True)
+
+
+def test_anisoshading_uses_the_mask_column(tmp_path):
+    with_masks, _ = make_stimulus_set(tmp_path / "a")
+    frame = distance_matrix(with_masks, "anisoshading", lighting="front")
+    images = [_image(i, "front") for i in range(4)]
+    expected = get("anisoshading").pairwise(np.stack([im for im, _ in images]), [m for _, m in images])
+    np.testing.assert_allclose(frame.to_numpy(), expected, rtol=1e-6)
+
+
+def test_command_writes_matrix_and_provenance(tmp_path, capsys):
+    root, ids = make_stimulus_set(tmp_path / "set")
+    out = tmp_path / "out" / "distances.csv"
+    rc = main(["distances", "--stimuli", str(root), "--metric", "cubic_root", "--out", str(out), "--json"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["metric"] == "cubic_root" and result["materials"] == 4
+    assert result["lightings"] == ["front", "back"] and result["out"] == str(out) and result["seconds"] >= 0
+    frame = read_distances(out)
+    np.testing.assert_allclose(frame.to_numpy(), distance_matrix(root, "cubic_root").to_numpy())
+    prov = json.loads((tmp_path / "out" / "distances.csv.provenance.json").read_text())
+    assert prov["config"]["metric"] == "cubic_root" and len(prov["inputs_hash"]) == 64
+    rc = main(["distances", "--stimuli", str(root), "--metric", "cubic_root", "--lighting", "back", "--debias",
+               "--out", str(out), "--json"])
+    assert rc == 0 and json.loads(capsys.readouterr().out)["lightings"] == ["back"]
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--metric", "anisoshading", "--debias"], "--debias holds only"),
+        (["--metric", "cubic_root", "--lpips-net", "squeeze"], "--lpips-net applies to --metric lpips only"),
+        (["--metric", "cubic_root", "--lighting", "side"], "no stimuli under lighting 'side'"),
+    ],
+)
+def test_command_errors_are_one_line_and_write_nothing(tmp_path, capsys, extra, match):
+    root, _ = make_stimulus_set(tmp_path / "set", n=2)
+    out = tmp_path / "distances.csv"
+    assert main(["distances", "--stimuli", str(root), "--out", str(out), *extra]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("translucency: ") and len(err.splitlines()) == 1
+    assert pytest.importorskip("re").search(match, err)
+    assert not out.exists()
+
+
+def test_command_rejects_unknown_metric_from_registry(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["distances", "--stimuli", str(tmp_path), "--metric", "psnr", "--out", str(tmp_path / "d.csv")])
+    assert "cubic_root" in capsys.readouterr().err
+
+
+def test_missing_stimulus_set_is_clear(tmp_path, capsys):
+    assert main(["distances", "--stimuli", str(tmp_path / "nope"), "--metric", "cubic_root", "--out", str(tmp_path / "d.csv")]) == 1
+    assert "not found" in capsys.readouterr().err

@@ -1,0 +1,291 @@
+"""Material x material distance matrices of a stimulus set, and the ``translucency distances`` run.
+
+:func:`distance_matrix` computes one metric's pairwise distances under each lighting of a stimulus
+set (optionally debiased for render noise) and averages them over lightings;
+:func:`compute_distances` does that, writes ``distances.csv`` and its provenance, and returns the
+figures the command prints.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .._io import atomic_write_json, hash_files, package_versions
+from .._progress import progress
+from ..errors import MetricError
+from .base import get
+from .io import write_distances
+
+__all__ = [
+    "NOISE_COLUMN", "MASK_COLUMN", "DistancesRun", "distance_matrix", "compute_distances", "provenance_path",
+    "metric_options",
+]
+
+#: ``stimuli.csv`` column with each stimulus's noise variance in cube-root space (summed over pixels
+#: and channels), written by ``translucency render`` (see :mod:`translucency.metrics.debias`).
+NOISE_COLUMN = "noise_cubic_root"
+#: ``stimuli.csv`` column with the relative path of each stimulus's object-mask PNG.
+MASK_COLUMN = "mask"
+#: Metrics whose squared distances add independent noise variances, so that debiasing holds.
+_DEBIASABLE = ("cubic_root",)
+
+
+def _as_stimulus_set(stimulus_set: Any):
+    from ..stimuli.io import StimulusSet, read_stimulus_set
+
+    if isinstance(stimulus_set, StimulusSet):
+        return stimulus_set
+    return read_stimulus_set(stimulus_set)
+
+
+def _read_mask(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    from ..errors import InputFileError
+
+    try:
+        with Image.open(path) as im:
+            return np.asarray(im.convert("L")) > 127
+    except FileNotFoundError:
+        raise InputFileError(f"object mask {path} not found (named in stimuli.csv column '{MASK_COLUMN}')") from None
+    except Exception as exc:  # decoder errors come in many types
+        raise InputFileError(f"object mask {path} cannot be read ({exc})") from None
+
+
+def _lighting_rows(sset, lighting: str) -> pd.DataFrame:
+    rows = sset.rows(lighting)
+    ids = rows["material_id"].astype(str)
+    dup = ids[ids.duplicated()]
+    if not dup.empty:
+        raise MetricError(
+            f"{sset.root / 'stimuli.csv'}: {int((ids == dup.iloc[0]).sum())} stimuli for material {dup.iloc[0]!r} under"
+            f" lighting {lighting!r}; a distance matrix needs exactly one per material and lighting"
+        )
+    missing = [m for m in sset.material_ids if m not in set(ids)]
+    if missing:
+        raise MetricError(
+            f"{sset.root / 'stimuli.csv'}: no stimulus for material(s) {', '.join(missing[:5])} under lighting"
+            f" {lighting!r}; render them or name another --lighting"
+        )
+    return rows
+
+
+def distance_matrix(
+    stimulus_set: Any,
+    metric_name: str,
+    lighting: str | None = None,
+    debias: bool = False,
+    *,
+    show_progress: bool | None = False,
+    **options: Any,
+) -> pd.DataFrame:
+    """The material x material matrix of ``metric_name`` on a stimulus set, the mean over lightings.
+
+    Parameters
+    ----------
+    stimulus_set : StimulusSet or path
+        A stimulus set (:func:`translucency.stimuli.io.read_stimulus_set`) or its folder.
+    metric_name : str
+        A registry name (:func:`translucency.metrics.names`).
+    lighting : str, optional
+        Only this lighting; by default every lighting of the set, and the matrices are averaged.
+    debias : bool, default=False
+        Subtract each stimulus's render-noise variance (``stimuli.csv`` column ``noise_cubic_root``)
+        from the squared distances, per lighting before averaging
+        (:func:`translucency.metrics.debias.debias_distance_matrix`). Only for ``cubic_root``.
+    show_progress : bool or None, default=False
+        A progress bar on stderr (None: when stderr is a terminal).
+    **options
+        Options of the metric (:func:`translucency.metrics.get`).
+
+    Returns
+    -------
+    DataFrame
+        N x N float64, index (named ``material_id``) and columns the material ids in ``materials.csv``
+        order; symmetric with a zero diagonal.
+
+    Raises
+    ------
+    MetricError
+        Unknown metric, a lighting with missing or repeated stimuli, ``debias`` for a metric other
+        than ``cubic_root``, or a set without noise estimates.
+    InputFileError
+        The folder, a table, an image or a mask is missing or unreadable.
+    """
+    sset = _as_stimulus_set(stimulus_set)
+    if debias and metric_name not in _DEBIASABLE:
+        raise MetricError(
+            f"--debias holds only for metrics whose squared distances add the noise variances of both images"
+            f" ({', '.join(_DEBIASABLE)}), not for {metric_name!r}; drop --debias"
+        )
+    if debias and NOISE_COLUMN not in sset.stimuli.columns:
+        raise MetricError(
+            f"{sset.root / 'stimuli.csv'} has no '{NOISE_COLUMN}' column, so it cannot be debiased; re-render the set"
+            " with 'translucency render' (which records a noise estimate per stimulus) or drop --debias"
+        )
+    metric = get(metric_name, **options)
+    lightings = [lighting] if lighting is not None else sset.lightings
+    if not lightings:
+        raise MetricError(f"{sset.root / 'stimuli.csv'} has no stimuli")
+    for name in lightings:
+        _lighting_rows(sset, name)  # fail on a bad lighting before any work
+    total = None
+    for name in progress(lightings, total=len(lightings), desc=f"{metric_name} per lighting", enabled=show_progress):
+        rows = _lighting_rows(sset, name)
+        ids, images = sset.load_images(name)
+        masks = None
+        if metric.uses_masks and MASK_COLUMN in rows.columns:
+            masks = [
+                None if pd.isna(p) or str(p) == "" else _read_mask(sset.root / str(p)) for p in rows[MASK_COLUMN]
+            ]
+        matrix = metric.pairwise(images, masks)
+        if debias:
+            from .debias import debias_distance_matrix
+
+            noise = pd.to_numeric(rows[NOISE_COLUMN], errors="coerce").to_numpy(dtype=np.float64)
+            if np.isnan(noise).any():
+                bad = rows["stimulus_id"].iloc[int(np.flatnonzero(np.isnan(noise))[0])]
+                raise MetricError(
+                    f"{sset.root / 'stimuli.csv'}: stimulus {bad!r} has no '{NOISE_COLUMN}' value; re-render it or drop --debias"
+                )
+            matrix = debias_distance_matrix(matrix, noise)
+        total = matrix if total is None else total + matrix
+    mean = total / len(lightings)
+    ids = sset.material_ids
+    return pd.DataFrame(mean, index=pd.Index(ids, name="material_id"), columns=ids)
+
+
+def metric_options(
+    metric_name: str, *, lpips_net: str | None = None, lpips_weights: str | os.PathLike | None = None,
+    device: str | None = None,
+) -> dict[str, Any]:
+    """The metric options of the command line's ``--lpips-net``, ``--lpips-weights`` and ``--device``.
+
+    ``--device`` is dropped for the NumPy metrics (``cubic_root``, ``anisoshading`` always run on the
+    CPU); the LPIPS options with another metric are an error rather than silently ignored.
+
+    Raises
+    ------
+    MetricError
+        ``--lpips-net`` or ``--lpips-weights`` with a metric other than ``lpips``.
+    """
+    options: dict[str, Any] = {}
+    if lpips_net is not None or lpips_weights is not None:
+        if metric_name != "lpips":
+            flag = "--lpips-net" if lpips_net is not None else "--lpips-weights"
+            raise MetricError(f"{flag} applies to --metric lpips only, not {metric_name!r}; drop it")
+        if lpips_net is not None:
+            options["net"] = lpips_net
+        if lpips_weights is not None:
+            options["weights"] = lpips_weights
+    if device is not None and metric_name not in ("cubic_root", "anisoshading"):
+        options["device"] = device
+    return options
+
+
+def provenance_path(out: str | os.PathLike) -> Path:
+    """Where the provenance of a distance matrix file goes: ``<out>.provenance.json`` next to it.
+
+    A folder may hold the matrices of several metrics (``distances/cubic_root.csv``,
+    ``distances/lpips.csv``, ...), so each file gets its own record instead of one shared
+    ``provenance.json`` that the next one would overwrite.
+    """
+    p = Path(out)
+    return p.with_name(p.name + ".provenance.json")
+
+
+@dataclass(frozen=True)
+class DistancesRun:
+    """What :func:`compute_distances` did.
+
+    Attributes
+    ----------
+    metric : str
+    materials : int
+        Rows (and columns) of the matrix.
+    lightings : list of str
+        The lightings averaged.
+    seconds : float
+        Wall time of the distance computation (image loading included).
+    out : Path
+        The CSV written.
+    provenance : Path
+        Its provenance record.
+    frame : DataFrame
+        The matrix.
+    """
+
+    metric: str
+    materials: int
+    lightings: list[str]
+    seconds: float
+    out: Path
+    provenance: Path
+    frame: pd.DataFrame = field(repr=False)
+
+
+def compute_distances(
+    stimuli: str | os.PathLike,
+    metric_name: str,
+    out: str | os.PathLike,
+    *,
+    lighting: str | None = None,
+    debias: bool = False,
+    lpips_net: str | None = None,
+    lpips_weights: str | os.PathLike | None = None,
+    device: str | None = None,
+    show_progress: bool | None = None,
+    **options: Any,
+) -> DistancesRun:
+    """Compute a stimulus set's distance matrix, write ``out`` (``distances.csv``) and ``<out>.provenance.json``.
+
+    Nothing is written unless the whole matrix was computed; both files are written atomically.
+    ``lpips_net``, ``lpips_weights`` and ``device`` are the command line's options (see
+    :func:`metric_options`); ``options`` go to the metric as they are.
+
+    Returns
+    -------
+    DistancesRun
+
+    Raises
+    ------
+    MetricError, InputFileError
+        As :func:`distance_matrix`; an unwritable output path.
+    """
+    from .._io import ensure_writable_dir
+    from ..stimuli.io import read_stimulus_set
+
+    options = {**metric_options(metric_name, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device), **options}
+    out_path = Path(out)
+    ensure_writable_dir(out_path.parent if str(out_path.parent) else Path("."))
+    sset = read_stimulus_set(stimuli)
+    t0 = time.perf_counter()
+    frame = distance_matrix(sset, metric_name, lighting, debias, show_progress=show_progress, **options)
+    seconds = time.perf_counter() - t0
+    lightings = [lighting] if lighting is not None else sset.lightings
+    write_distances(out_path, frame)
+    rows = sset.stimuli[sset.stimuli["lighting"].astype(str).isin(lightings)]
+    inputs = [sset.root / "materials.csv", sset.root / "stimuli.csv", *(sset.root / str(p) for p in rows["image"])]
+    record = {
+        "command": sys.argv,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "config": {
+            "stimuli": str(sset.root), "metric": metric_name, "lighting": lighting, "lightings": lightings,
+            "debias": debias, "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in options.items()},
+        },
+        "seeds": {},
+        "versions": package_versions(),
+        "mitsuba_variant": None,
+        "inputs_hash": hash_files(inputs),
+        "output": out_path.name,
+        "seconds": round(seconds, 3),
+    }
+    prov = atomic_write_json(provenance_path(out_path), record)
+    return DistancesRun(metric_name, len(frame), lightings, seconds, out_path, prov, frame)
