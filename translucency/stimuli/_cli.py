@@ -1,5 +1,50 @@
-"""Subcommands of this area (being built)."""
+"""``translucency render``: a stimulus set (materials x lightings on one geometry), cached."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+
+def _lightings(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
 
 
 def register(top, groups) -> None:
-    return None
+    from translucency.cli import add_command
+
+    p = add_command(top, "render", _render, "render a stimulus set (materials x lightings on one geometry), cached")
+    p.add_argument("--count", type=int, metavar="N", help="sample N materials (Halton, paper's warps; default 16)")
+    p.add_argument("--materials", type=Path, metavar="FILE",
+                   help="render the rows of this materials CSV (roughness,sigma_t,albedo,g[,material_id]) instead")
+    p.add_argument("--geometry", metavar="NAME|PATH", help="statue (default), sphere, cube, or a .ply/.obj mesh")
+    p.add_argument("--lightings", type=_lightings, metavar="L,L", help="comma-separated rigs (default front,side,back)")
+    p.add_argument("--resolution", type=int, metavar="R", help="square image size in pixels (default 128)")
+    p.add_argument("--spp", type=int, metavar="S", help="samples per pixel, even: two halves (default 256)")
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the material sampling and the renders")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
+    p.add_argument("--cache", type=Path, metavar="DIR", help="render cache (default: the user cache dir)")
+    p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
+    p.add_argument("--envmap", type=Path, metavar="PATH", help="HDR/EXR lat-long fill environment instead of the procedural sky")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address, e.g. tcp://host:8786")
+    p.add_argument("--sampler", choices=("independent", "stratified", "multijitter", "ldsampler", "orthogonal"),
+                   help="Mitsuba sampler (default independent)")
+    p.add_argument("--noise-target", type=float, metavar="R",
+                   help="add samples until each stimulus's noise is below R x the median inter-material distance")
+    p.add_argument("--max-spp", type=int, metavar="N", help="most spp per stimulus with --noise-target (default 4096)")
+    p.add_argument("--noise-scale", type=float, metavar="D",
+                   help="absolute cubic root distance to use as the noise scale instead of the median")
+
+
+def _render(args: argparse.Namespace) -> dict[str, Any]:
+    from .batch import render_set
+
+    return render_set(
+        out=args.out, count=args.count, materials_file=args.materials, seed=args.seed,
+        geometry=args.geometry, lightings=args.lightings, resolution=args.resolution, spp=args.spp,
+        cache_dir=args.cache, variant=args.variant, envmap=args.envmap, scheduler=args.scheduler,
+        sampler=args.sampler, noise_target=args.noise_target, max_spp=args.max_spp,
+        noise_scale=args.noise_scale,
+    )

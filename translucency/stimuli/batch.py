@@ -1,0 +1,562 @@
+"""Batch rendering of a stimulus set: materials x lightings on one geometry, cached and resumable.
+
+Every stimulus is rendered as two independent halves (seeds :func:`~.render.part_seed`, ``spp/2``
+samples each) and stored as their mean; the halves give the stimulus's noise estimate
+``noise_cubic_root`` (the variance of the mean image in cube-root space, summed over pixels and
+channels: ``sum((cbrt(a) - cbrt(b))**2) / 4``; DESIGN.md's debiased distances read it). Each half
+is one entry of the :class:`~.cache.RenderCache`, stored as soon as it is rendered, so a batch
+killed at any moment loses at most the renders in flight and the next run renders only what is
+missing.
+
+With a noise target (``noise_target=R``) batches of samples are added to each half of every
+stimulus whose noise ratio ``sqrt(2 * noise_cubic_root) / D`` is above ``R``, where ``D`` is the
+median debiased cubic root distance between the set's materials under the same lighting,
+estimated on the way (or a fixed ``noise_scale``). ``sqrt(2 v)`` is the expected cubic root
+distance between two independent renders of the same stimulus, so the ratio is the benchmark's
+"noise floor". Stimuli that cannot reach ``R`` within ``max_spp`` are reported, never ignored.
+
+Outputs (``out``): ``materials.csv``, ``stimuli.csv``, ``<stimulus_id>.exr`` (linear float32),
+``<stimulus_id>.png`` (sRGB preview at :data:`PREVIEW_EXPOSURE`), ``masks/mask.png`` (the pixels
+that see the object) and ``provenance.json``.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .._io import atomic_write_csv, ensure_writable_dir, write_provenance
+from .._progress import progress
+from ..errors import InputFileError, StimulusError, TranslucencyError
+from .cache import RenderCache, default_cache_dir, description_key, software_versions
+from .io import STIMULUS_COLUMNS, write_materials_csv
+from .lighting import LIGHTINGS, get_lighting
+from .materials import Material
+from .render import part_seed
+from .scene import SCENE_VERSION, build_scene
+
+__all__ = [
+    "DEFAULT_SPP",
+    "DEFAULT_RESOLUTION",
+    "DEFAULT_MAX_SPP",
+    "PREVIEW_EXPOSURE",
+    "NOISE_SCALE_DESCRIPTION",
+    "STIMULUS_EXTRA_COLUMNS",
+    "stimulus_seed",
+    "render_stimulus_set",
+    "noise_ratios",
+    "render_set",
+]
+
+#: Default samples per pixel (both halves together); see docs/stimuli.md for the measurement.
+DEFAULT_SPP = 256
+DEFAULT_RESOLUTION = 128
+DEFAULT_MAX_SPP = 4096
+#: Preview exposure in stops: 0 maps linear radiance 1.0 to white before the sRGB curve.
+PREVIEW_EXPOSURE = 0.0
+NOISE_SCALE_DESCRIPTION = (
+    "median debiased cubic root distance between different materials under the same lighting"
+)
+#: Columns of stimuli.csv beyond DESIGN.md's.
+STIMULUS_EXTRA_COLUMNS = ("mask", "noise_cubic_root", "noise_ratio", "render_seed", "cached")
+
+
+def stimulus_seed(seed: int, material_id: str, lighting: str) -> int:
+    """The stimulus's own seed (31-bit hash of the set seed, material id and lighting).
+
+    Every stimulus gets independent noise: with one seed for all, the background noise would be
+    identical across materials, which breaks the independence that debiased distances assume.
+    """
+    digest = hashlib.sha256(f"translucency-stimulus/{int(seed)}/{material_id}/{lighting}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def _render_part_task(scene: dict, spp: int, seed: int, variant: str | None) -> tuple[np.ndarray, float, str]:
+    """One partial render (runs in-process or on a dask worker)."""
+    from ._mitsuba import set_variant
+    from .render import render_image
+
+    used = set_variant(variant)
+    t0 = time.perf_counter()
+    image = render_image(scene, spp=spp, seed=seed, variant=used)
+    return image, time.perf_counter() - t0, used
+
+
+@dataclass
+class _Stimulus:
+    stimulus_id: str
+    material_id: str
+    material: Material
+    lighting: str
+    seed: int
+    scene: dict
+    base: dict
+    batches: list[int] = field(default_factory=list)  # spp per half of each batch
+    halves: list[list[np.ndarray]] = field(default_factory=lambda: [[], []])
+    seconds: float = 0.0
+    rendered_parts: int = 0
+    cached_parts: int = 0
+
+    @property
+    def spp(self) -> int:
+        return 2 * sum(self.batches)
+
+    def half_means(self) -> tuple[np.ndarray, np.ndarray]:
+        weights = np.asarray(self.batches, dtype=np.float64)
+        out = []
+        for images in self.halves:
+            acc = np.zeros_like(images[0], dtype=np.float64)
+            for w, img in zip(weights, images):
+                acc += w * img
+            out.append((acc / weights.sum()).astype(np.float32))
+        return out[0], out[1]
+
+    def image(self) -> np.ndarray:
+        a, b = self.half_means()
+        return ((a.astype(np.float64) + b) / 2.0).astype(np.float32)
+
+    def noise(self) -> float:
+        from ..metrics.debias import noise_variance_from_halves
+
+        return float(noise_variance_from_halves(list(self.half_means())))
+
+
+def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, float]:
+    """Noise ratio of each image against the set's spread, and that spread.
+
+    Parameters
+    ----------
+    images : ndarray, N x H x W x C
+        Mean images of N materials under one lighting (linear).
+    noise : ndarray, N
+        Their ``noise_cubic_root`` estimates.
+
+    Returns
+    -------
+    ratios : ndarray, N
+        ``sqrt(2 * noise) / D``: the expected cubic root distance between two independent renders
+        of a stimulus, as a fraction of ``D``.
+    D : float
+        The median over pairs of the debiased cubic root distance
+        ``sqrt(max(||cbrt(a) - cbrt(b)||**2 - v_a - v_b, 0))``; NaN for fewer than 2 images.
+    """
+    n = len(images)
+    noise = np.asarray(noise, dtype=np.float64)
+    if n < 2:
+        return np.full(n, np.nan), float("nan")
+    x = np.cbrt(np.maximum(np.asarray(images, dtype=np.float64).reshape(n, -1), 0.0))
+    sq = np.einsum("ij,ij->i", x, x)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (x @ x.T)
+    iu = np.triu_indices(n, 1)
+    debiased = np.maximum(d2[iu] - noise[iu[0]] - noise[iu[1]], 0.0)
+    scale = float(np.median(np.sqrt(debiased)))
+    ratios = np.sqrt(2.0 * np.maximum(noise, 0.0)) / scale if scale > 0 else np.full(n, np.inf)
+    return ratios, scale
+
+
+def _validate_spp(name: str, value: int) -> int:
+    if not isinstance(value, (int, np.integer)) or value < 2 or value % 2:
+        raise StimulusError(f"{name}={value!r} must be an even number >= 2 (every stimulus is two independent halves)")
+    return int(value)
+
+
+def render_stimulus_set(
+    materials: Sequence[Material],
+    *,
+    out: str | os.PathLike,
+    material_ids: Sequence[str] | None = None,
+    geometry: str | os.PathLike = "statue",
+    lightings: Sequence[str] = ("front", "side", "back"),
+    resolution: int = DEFAULT_RESOLUTION,
+    spp: int = DEFAULT_SPP,
+    seed: int = 0,
+    cache_dir: str | os.PathLike | None = None,
+    variant: str | None = None,
+    envmap: str | os.PathLike | None = None,
+    scheduler: str | Any | None = None,
+    sampler: str = "independent",
+    integrator: str = "volpath",
+    noise_target: float | None = None,
+    max_spp: int = DEFAULT_MAX_SPP,
+    noise_scale: float | None = None,
+    show_progress: bool | None = None,
+    config: dict | None = None,
+) -> dict[str, Any]:
+    """Render ``materials`` under ``lightings`` on ``geometry`` into the stimulus-set folder ``out``.
+
+    Parameters
+    ----------
+    materials : sequence of Material
+    out : path
+        The stimulus-set folder (created; files in it are replaced atomically).
+    material_ids : sequence of str, optional
+        Default ``m000``, ``m001``, ...
+    geometry : str or path, default="statue"
+        A built-in name or a PLY/OBJ path (:func:`~.geometry.load_geometry`).
+    lightings : sequence of str
+        Rig names (:data:`~.lighting.LIGHTINGS`).
+    resolution : int
+        Square image size in pixels.
+    spp : int
+        Samples per pixel (two halves of ``spp/2``); with ``noise_target``, the first batch.
+    seed : int
+        Set seed; each stimulus derives its own (:func:`stimulus_seed`).
+    cache_dir : path, optional
+        Render cache (default :func:`~.cache.default_cache_dir`); geometry is cached in
+        ``cache_dir/geometry``.
+    variant : str, optional
+        Mitsuba variant (default ``llvm_ad_rgb``).
+    envmap : path, optional
+        HDR/EXR environment instead of the procedural sky.
+    scheduler : str or distributed.Client, optional
+        Address of a running dask.distributed scheduler (or a client): renders run on its
+        workers, which must see the same files (geometry cache, envmap). Default: in-process.
+    sampler, integrator : str
+        Passed to :func:`~.scene.build_scene`.
+    noise_target : float, optional
+        Add samples until every stimulus's noise ratio is at most this (see module docstring).
+    max_spp : int, default=4096
+        Most samples per pixel a stimulus gets with ``noise_target``.
+    noise_scale : float, optional
+        Absolute cubic root distance to use as the noise scale instead of the median
+        inter-material distance (needed for a single material).
+    show_progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+    config : dict, optional
+        Extra record for ``provenance.json`` (e.g. the command-line options).
+
+    Returns
+    -------
+    dict
+        ``stimuli`` (count), ``rendered`` (stimuli with at least one new render), ``cached``
+        (stimuli entirely from the cache), ``parts_rendered``, ``seconds`` (wall time),
+        ``render_seconds`` (inside Mitsuba's render calls), ``out``, ``variant``, ``spp``
+        (total samples per pixel per stimulus: min, max, mean), ``noise_scale`` (description and
+        value per lighting), and with ``noise_target``: ``noise_target``, ``max_spp``,
+        ``unreached`` (stimulus ids above the target at ``max_spp``).
+
+    Raises
+    ------
+    StimulusError, InputFileError, RenderError
+        Bad input (unknown geometry or lighting, unreadable mesh, bad spp, unwritable folder);
+        raised before anything is rendered.
+    """
+    t_start = time.perf_counter()
+    materials = list(materials)
+    if not materials:
+        raise StimulusError("no materials to render: give --count N >= 1 or a --materials file with rows")
+    for m in materials:
+        if not isinstance(m, Material):
+            raise StimulusError(f"materials must be Material objects, got {type(m).__name__}")
+    ids = [f"m{i:03d}" for i in range(len(materials))] if material_ids is None else [str(x) for x in material_ids]
+    if len(ids) != len(materials) or len(set(ids)) != len(ids):
+        raise StimulusError("material_ids must be unique and one per material")
+    lightings = [str(x).strip() for x in lightings if str(x).strip()]
+    if not lightings:
+        raise StimulusError(f"no lightings given: choose from {', '.join(LIGHTINGS)}")
+    if len(set(lightings)) != len(lightings):
+        raise StimulusError(f"lightings {','.join(lightings)} repeat a name")
+    spp = _validate_spp("spp", spp)
+    if not isinstance(resolution, (int, np.integer)) or not 8 <= resolution <= 4096:
+        raise StimulusError(f"resolution={resolution!r} must be an integer in 8..4096")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise StimulusError(f"seed={seed!r} must be a non-negative integer")
+    if noise_target is not None:
+        if not (isinstance(noise_target, (int, float)) and math.isfinite(noise_target) and noise_target > 0):
+            raise StimulusError(f"noise target {noise_target!r} must be a positive number (e.g. 0.05)")
+        max_spp = _validate_spp("max_spp", max_spp)
+        if max_spp < spp:
+            raise StimulusError(f"max_spp={max_spp} is below spp={spp}: raise --max-spp or lower --spp")
+        if noise_scale is None and len(materials) < 2:
+            raise StimulusError("a noise target needs at least 2 materials to measure the set's spread, or --noise-scale")
+    if noise_scale is not None and not (math.isfinite(noise_scale) and noise_scale > 0):
+        raise StimulusError(f"noise scale {noise_scale!r} must be a positive cubic root distance")
+
+    rigs = {name: get_lighting(name, envmap=envmap) for name in lightings}
+    out_dir = ensure_writable_dir(out)
+    cache = RenderCache(Path(cache_dir) if cache_dir is not None else default_cache_dir()).check_writable()
+    from .geometry import load_geometry
+
+    geom = load_geometry(geometry, cache_dir=cache.root / "geometry")
+
+    from ._mitsuba import set_variant
+
+    used_variant = set_variant(variant)
+    versions = software_versions()
+
+    stimuli: list[_Stimulus] = []
+    for mid, material in zip(ids, materials):
+        for lighting in lightings:
+            rig = rigs[lighting]
+            scene = build_scene(material, geom, rig, width=resolution, height=resolution, spp=spp,
+                                integrator=integrator, sampler=sampler)
+            s_seed = stimulus_seed(seed, mid, lighting)
+            base = {
+                "scene_version": SCENE_VERSION, "material": material.to_dict(), "geometry": geom.key,
+                "lighting": rig.key(), "width": resolution, "height": resolution, "integrator": integrator,
+                "max_depth": -1, "rr_depth": 5, "sampler": sampler, "variant": used_variant,
+                "versions": versions,
+            }
+            stimuli.append(_Stimulus(f"{mid}_{lighting}", mid, material, lighting, s_seed, scene, base))
+
+    runner = _Runner(cache, used_variant, scheduler, show_progress)
+    try:
+        # First batch: two halves of spp/2 for every stimulus.
+        runner.run([(s, spp // 2) for s in stimuli])
+        scale_values: dict[str, float] = {}
+        unreached: list[str] = []
+        if noise_target is not None:
+            for _round in range(12):
+                ratios, scale_values = _ratios(stimuli, lightings, noise_scale)
+                wanted = []
+                for s in stimuli:
+                    ratio = ratios[s.stimulus_id]
+                    if not ratio > noise_target or s.spp >= max_spp:
+                        continue
+                    # Noise variance falls as 1/spp: aim 10% past the target to avoid creeping.
+                    need = s.spp * (ratio / noise_target) ** 2 * 1.1 if math.isfinite(ratio) else max_spp
+                    total = int(min(max_spp, max(need, s.spp + 2)))
+                    extra_half = max(1, (total - s.spp) // 2)
+                    wanted.append((s, extra_half))
+                if not wanted:
+                    break
+                runner.run(wanted)
+        ratios, scale_values = _ratios(stimuli, lightings, noise_scale)
+        if noise_target is not None:
+            unreached = [s.stimulus_id for s in stimuli if ratios[s.stimulus_id] > noise_target]
+            if unreached:
+                warnings.warn(
+                    f"{len(unreached)} of {len(stimuli)} stimuli stay above noise target {noise_target} at "
+                    f"max spp {max_spp} (e.g. {unreached[0]}): raise --max-spp or the target",
+                    stacklevel=2,
+                )
+    finally:
+        runner.close()
+
+    # Outputs: images, previews, mask, tables, provenance (every write atomic).
+    t_write = time.perf_counter()
+    from ..images import write_exr, write_png
+    from .render import object_mask
+
+    mask = object_mask(stimuli[0].scene, variant=used_variant)
+    mask_rel = "masks/mask.png"
+    write_png(out_dir / mask_rel, (mask.astype(np.uint8) * 255), linear=False)
+    rows = []
+    for s in stimuli:
+        image = s.image()
+        write_exr(out_dir / f"{s.stimulus_id}.exr", image)
+        write_png(out_dir / f"{s.stimulus_id}.png", image, exposure=PREVIEW_EXPOSURE)
+        rows.append({
+            "stimulus_id": s.stimulus_id, "material_id": s.material_id, "geometry": geom.name,
+            "lighting": s.lighting, "width": resolution, "height": resolution, "spp": s.spp, "seed": int(seed),
+            "image": f"{s.stimulus_id}.exr", "preview": f"{s.stimulus_id}.png",
+            "render_seconds": round(s.seconds, 4), "mask": mask_rel,
+            "noise_cubic_root": s.noise(), "noise_ratio": ratios[s.stimulus_id],
+            "render_seed": s.seed, "cached": s.rendered_parts == 0,
+        })
+    write_materials_csv(out_dir / "materials.csv", materials, ids)
+    frame = pd.DataFrame(rows, columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS))
+    atomic_write_csv(out_dir / "stimuli.csv", frame)
+    write_seconds = time.perf_counter() - t_write
+
+    spps = np.array([s.spp for s in stimuli])
+    summary: dict[str, Any] = {
+        "stimuli": len(stimuli),
+        "rendered": sum(1 for s in stimuli if s.rendered_parts > 0),
+        "cached": sum(1 for s in stimuli if s.rendered_parts == 0),
+        "parts_rendered": runner.parts_rendered,
+        "seconds": round(time.perf_counter() - t_start, 3),
+        "render_seconds": round(runner.render_seconds, 3),
+        "write_seconds": round(write_seconds, 3),
+        "out": str(out_dir),
+        "variant": used_variant,
+        "spp": {"min": int(spps.min()), "max": int(spps.max()), "mean": float(spps.mean())},
+        "noise_scale": {
+            "description": NOISE_SCALE_DESCRIPTION if noise_scale is None else "absolute cubic root distance (--noise-scale)",
+            "values": scale_values,
+        },
+    }
+    if noise_target is not None:
+        summary.update({"noise_target": float(noise_target), "max_spp": int(max_spp), "unreached": unreached})
+    record = {
+        "geometry": {"spec": str(geometry), "name": geom.name, "key": geom.key},
+        "lightings": {name: rig.key() for name, rig in rigs.items()},
+        "resolution": resolution, "spp": spp, "sampler": sampler, "integrator": integrator,
+        "noise_target": noise_target, "max_spp": max_spp if noise_target is not None else None,
+        "noise_scale": noise_scale, "cache": str(cache.root), "preview_exposure": PREVIEW_EXPOSURE,
+        "scheduler": str(scheduler) if scheduler is not None else None,
+    }
+    record.update(config or {})
+    write_provenance(
+        out_dir, config=record, seeds={"seed": int(seed)}, variant=used_variant,
+        inputs_hash=description_key({"materials": [m.to_dict() for m in materials], "ids": ids, "geometry": geom.key}),
+        extra={"summary": {k: summary[k] for k in ("stimuli", "rendered", "cached", "parts_rendered")}},
+    )
+    return summary
+
+
+def _ratios(stimuli: list[_Stimulus], lightings: Sequence[str], noise_scale: float | None):
+    ratios: dict[str, float] = {}
+    scales: dict[str, float] = {}
+    for lighting in lightings:
+        group = [s for s in stimuli if s.lighting == lighting]
+        noise = np.array([s.noise() for s in group])
+        if noise_scale is None:
+            r, scale = noise_ratios(np.stack([s.image() for s in group]), noise)
+        else:
+            scale = float(noise_scale)
+            r = np.sqrt(2.0 * np.maximum(noise, 0.0)) / scale
+        scales[lighting] = scale
+        ratios.update({s.stimulus_id: float(x) for s, x in zip(group, r)})
+    return ratios, scales
+
+
+class _Runner:
+    """Renders (or fetches from the cache) batches of halves, in-process or on dask workers."""
+
+    def __init__(self, cache: RenderCache, variant: str, scheduler: Any, show_progress: bool | None) -> None:
+        self.cache = cache
+        self.variant = variant
+        self.show_progress = show_progress
+        self.parts_rendered = 0
+        self.render_seconds = 0.0
+        self.client = None
+        self._own_client = False
+        if scheduler is not None:
+            try:
+                from distributed import Client
+            except ImportError:  # pragma: no cover
+                raise StimulusError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+            if isinstance(scheduler, Client):
+                self.client = scheduler
+            else:
+                try:
+                    self.client = Client(str(scheduler), timeout=10)
+                except (OSError, TimeoutError, ValueError) as exc:
+                    raise StimulusError(f"cannot reach dask scheduler {scheduler}: {exc}") from None
+                self._own_client = True
+
+    def close(self) -> None:
+        if self._own_client and self.client is not None:
+            self.client.close()
+
+    def run(self, work: list[tuple[_Stimulus, int]]) -> None:
+        """Add one batch of ``half_spp`` samples to both halves of each listed stimulus."""
+        jobs = []  # (stimulus, half index, key, spp, seed)
+        for s, half_spp in work:
+            batch = len(s.batches)
+            s.batches.append(int(half_spp))
+            for h in (0, 1):
+                part = 2 * batch + h
+                seed = part_seed(s.seed, part)
+                key = description_key({**s.base, "spp": int(half_spp), "seed": seed, "part": part})
+                jobs.append((s, h, key, int(half_spp), seed))
+        results: dict[int, np.ndarray] = {}
+        missing = []
+        for i, (s, h, key, n, seed) in enumerate(jobs):
+            hit = self.cache.get(key)
+            if hit is None:
+                missing.append(i)
+            else:
+                results[i] = hit[0]
+                s.cached_parts += 1
+                s.seconds += float(hit[1].get("seconds", 0.0))
+        if missing:
+            self._render(jobs, missing, results)
+        for i, (s, h, *_rest) in enumerate(jobs):
+            s.halves[h].append(results[i])
+
+    def _store(self, job, image: np.ndarray, seconds: float) -> None:
+        s, h, key, n, seed = job
+        self.cache.put(key, image, {**s.base, "spp": n, "seed": seed, "seconds": seconds,
+                                    "stimulus_id": s.stimulus_id})
+        s.seconds += seconds
+        s.rendered_parts += 1
+        self.parts_rendered += 1
+        self.render_seconds += seconds
+
+    def _render(self, jobs, missing, results) -> None:
+        bar = progress(range(len(missing)), total=len(missing), desc="rendering", enabled=self.show_progress)
+        ticks = iter(bar)
+        if self.client is None:
+            for i in missing:
+                s, h, key, n, seed = jobs[i]
+                image, seconds, _ = _render_part_task(s.scene, n, seed, self.variant)
+                self._store(jobs[i], image, seconds)
+                results[i] = image
+                next(ticks, None)
+        else:
+            from distributed import as_completed
+
+            futures = {}
+            for i in missing:
+                s, h, key, n, seed = jobs[i]
+                futures[self.client.submit(_render_part_task, s.scene, n, seed, self.variant, pure=False)] = i
+            try:
+                for future in as_completed(list(futures)):
+                    i = futures[future]
+                    try:
+                        image, seconds, used = future.result()
+                    except TranslucencyError:
+                        raise
+                    except Exception as exc:
+                        raise StimulusError(f"render of {jobs[i][0].stimulus_id} failed on a dask worker: {exc}") from None
+                    if used != self.variant:
+                        raise StimulusError(
+                            f"dask worker rendered with variant {used}, not {self.variant}: install libllvm19 on the workers "
+                            "or pass --variant scalar_rgb"
+                        )
+                    self._store(jobs[i], image, seconds)
+                    results[i] = image
+                    next(ticks, None)
+            finally:
+                for future in futures:
+                    future.cancel()
+        close = getattr(bar, "close", None)
+        if close:
+            close()
+
+
+def render_set(
+    *,
+    out: str | os.PathLike,
+    count: int | None = None,
+    materials_file: str | os.PathLike | None = None,
+    seed: int = 0,
+    **options: Any,
+) -> dict[str, Any]:
+    """``translucency render``: sample ``count`` materials (Halton, seed ``seed``; default 16) or read
+    ``materials_file``, then :func:`render_stimulus_set` with ``options``.
+
+    Raises
+    ------
+    StimulusError
+        Both or a bad ``count``; as :func:`render_stimulus_set`.
+    InputFileError
+        The materials file is missing, lacks a column or has an out-of-range value (with its row).
+    """
+    from .io import read_materials_csv
+    from .materials import MaterialSampler
+
+    if materials_file is not None and count is not None:
+        raise StimulusError("give --count (sampled materials) or --materials FILE, not both")
+    if materials_file is not None:
+        ids, materials = read_materials_csv(materials_file)
+    else:
+        n = 16 if count is None else count
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise StimulusError(f"--count {n!r} must be a positive integer")
+        materials = MaterialSampler(seed=int(seed)).sample(int(n))
+        ids = None
+    options = {k: v for k, v in options.items() if v is not None}
+    config = {"count": count, "materials_file": str(materials_file) if materials_file else None,
+              "material_sampler": "MaterialSampler(seed=seed)" if materials_file is None else None}
+    return render_stimulus_set(materials, material_ids=ids, out=out, seed=seed, config=config, **options)
