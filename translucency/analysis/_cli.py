@@ -1,5 +1,121 @@
-"""Subcommands of this area (being built)."""
+"""Subcommands: ``analyze user-study`` and ``study import-sessions``.
+
+Parsing only: every default lives in the library function called (an option left out is not
+passed on).
+"""
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+__all__ = ["register"]
 
 
-def register(top, groups) -> None:
-    return None
+def _names(text: str) -> list[str]:
+    return [part.strip() for part in text.split(",") if part.strip()]
+
+
+def _given(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
+
+
+def _format_analysis(result: dict[str, Any]) -> str:
+    def num(v: Any, spec: str = ".4g") -> str:
+        return "nan" if v is None else format(v, spec)
+
+    lines = [
+        f"task: {result['task']}  conditions: {' vs '.join(result['conditions'])}  "
+        f"subjects: {result['n_subjects']}  trials: {result['n_trials']}"
+    ]
+    for row in result["anova"]:
+        lines.append(
+            f"ANOVA {row['dv']}: F({num(row['df1'], 'g')}, {num(row['df2'], 'g')}) = {num(row['F'], '.2f')}, "
+            f"p = {num(row['p'])}, p_bonferroni = {num(row['p_bonferroni'])}, eta2_partial = {num(row['eta2_partial'], '.3f')}"
+            + (f", GG eps = {num(row['epsilon_gg'], '.3f')}, p_GG = {num(row['p_gg'])}" if "p_gg" in row else "")
+        )
+    for row in result["wilcoxon"]:
+        pair = f" ({row['condition_a']} vs {row['condition_b']})" if "condition_a" in row else ""
+        lines.append(
+            f"Wilcoxon {row['dv']}{pair}: W = {num(row['W'], '.1f')}, z = {num(row['z'], '.3f')}, p = {num(row['p'])}, "
+            f"n_pairs = {row['n_pairs']}, rbc = {num(row['rbc'], '.3f')}"
+        )
+    lines.append("descriptives (mean, sd, median over trials; 95% t-CI of the per-subject means):")
+    for row in result["descriptives"]:
+        lines.append(
+            f"  {row['dv']:>14} {row['condition']:>12}: n = {row['n']}, mean = {num(row['mean'])}, sd = {num(row['sd'])}, "
+            f"median = {num(row['median'])}, CI [{num(row['ci_low'])}, {num(row['ci_high'])}]"
+        )
+    for note in result["notes"]:
+        lines.append(f"note: {note}")
+    if result.get("figure"):
+        lines.append(f"figure: {result['figure']}")
+    return "\n".join(lines)
+
+
+def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
+    from .user_study import analyze_trials_file
+
+    options = _given(args, "condition", "subject", "task", "wilcoxon_method", "targets", "geometry",
+                     "resolution", "spp", "seed", "variant", "figure")
+    if args.dv is not None:
+        options["dvs"] = _names(args.dv)
+    if args.no_likert:
+        options["likert"] = None
+    elif args.likert is not None:
+        options["likert"] = args.likert
+    if args.pair_keys is not None:
+        options["pair_keys"] = _names(args.pair_keys)
+    if args.conditions is not None:
+        options["conditions"] = _names(args.conditions)
+    result = analyze_trials_file(args.trials, drop_incomplete=args.drop_incomplete, renders=args.renders, **options)
+    result["_text"] = _format_analysis(result)
+    return result
+
+
+def _import_sessions(args: argparse.Namespace) -> dict[str, Any]:
+    from ..studies.lanza2021 import import_sessions
+
+    return import_sessions(args.dir, args.out, **_given(args, "format"))
+
+
+def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubParsersAction]) -> None:
+    """Add ``analyze user-study`` and ``study import-sessions``."""
+    from ..cli import add_command
+
+    p = add_command(
+        groups["analyze"], "user-study", _analyze_user_study,
+        "repeated-measures ANOVA, Wilcoxon signed-rank and descriptives of an editing study's trials table",
+    )
+    p.add_argument("--trials", required=True, metavar="FILE", help="trials CSV (DESIGN.md user-study trials table)")
+    p.add_argument("--dv", metavar="A,B", help="variables for the repeated-measures ANOVA (default: error,time_s, "
+                   "leaving out those empty in the task)")
+    p.add_argument("--likert", metavar="COLUMN", help="1..7 rating for the Wilcoxon test (default: satisfaction)")
+    p.add_argument("--no-likert", action="store_true", help="skip the Wilcoxon test")
+    p.add_argument("--condition", metavar="COLUMN", help="condition column (default: condition)")
+    p.add_argument("--conditions", metavar="A,B", help="conditions to compare, in order (default: all, sorted); "
+                   "signs of z and rbc are for A minus B")
+    p.add_argument("--subject", metavar="COLUMN", help="subject column (default: participant_id)")
+    p.add_argument("--pair-keys", metavar="A,B", help="columns matching trials across conditions within a subject "
+                   "(default: target_id,lighting)")
+    p.add_argument("--task", metavar="TASK", help="analyse only this task (matching|natural); needed when the file has both")
+    p.add_argument("--drop-incomplete", action="store_true", help="leave out subjects missing a condition (named in the output)")
+    p.add_argument("--wilcoxon-method", choices=("auto", "exact", "asymptotic"), help="how the Wilcoxon p is computed "
+                   "(default: auto)")
+    p.add_argument("--figure", metavar="PNG", help="also draw the per-condition figure (Figure 7/11 style) to this PNG")
+    r = p.add_argument_group("error from renders (--renders)")
+    r.add_argument("--renders", action="store_true", help="fill a missing error by rendering each result and its target "
+                   "and taking their cubic root distance")
+    r.add_argument("--targets", metavar="FILE", help="CSV of target_id, roughness, sigma_t, albedo, g")
+    r.add_argument("--geometry", metavar="NAME|PATH", help="object rendered (default: sphere)")
+    r.add_argument("--resolution", type=int, metavar="PX", help="image size (default: 64)")
+    r.add_argument("--spp", type=int, metavar="N", help="samples per pixel (default: 64)")
+    r.add_argument("--seed", type=int, metavar="K", help="render seed (default: 0)")
+    r.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: the toolkit's)")
+
+    p = add_command(
+        groups["study"], "import-sessions", _import_sessions,
+        "convert logged sessions of another study into the trials table (DESIGN.md)",
+    )
+    p.add_argument("dir", metavar="DIR", help="folder of the logged sessions (e.g. lanza2021_dynamic)")
+    p.add_argument("--format", choices=("lanza2021",), help="layout of the logs (default: lanza2021)")
+    p.add_argument("--out", required=True, metavar="FILE", help="trials CSV to write (atomically)")

@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -53,6 +55,9 @@ __all__ = [
     "describe_conditions",
     "select_complete_subjects",
     "partial_eta_squared",
+    "read_targets",
+    "render_errors",
+    "analyze_trials_file",
 ]
 
 DEFAULT_DVS = ("error", "time_s")
@@ -759,3 +764,195 @@ def analyze_user_study(
         wilcoxon=wilcoxon, descriptives=descriptives, subject_means=subject_means,
         n_trials=int(len(frame)), notes=tuple(notes),
     )
+
+
+_PARAMETERS = ("roughness", "sigma_t", "albedo", "g")
+
+
+def read_targets(path: str | os.PathLike) -> pd.DataFrame:
+    """Read the targets CSV of ``--renders``: ``target_id, roughness, sigma_t, albedo, g``.
+
+    Returns
+    -------
+    DataFrame
+        Indexed by ``target_id`` (str), float columns ``roughness, sigma_t, albedo, g``.
+
+    Raises
+    ------
+    AnalysisError
+        Missing file or column, a non-numeric value (names the row), a repeated target_id.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise AnalysisError(f"{p}: no such targets file; give a CSV of target_id, roughness, sigma_t, albedo, g")
+    try:
+        frame = pd.read_csv(p, dtype={"target_id": str})
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise AnalysisError(f"{p}: not a readable targets CSV ({str(exc).strip().splitlines()[0] if str(exc).strip() else 'empty'})") from None
+    missing = [c for c in ("target_id", *_PARAMETERS) if c not in frame.columns]
+    if missing:
+        raise AnalysisError(f"{p}: missing column {', '.join(missing)}; a targets CSV needs target_id, {', '.join(_PARAMETERS)}")
+    for column in _PARAMETERS:
+        number = pd.to_numeric(frame[column], errors="coerce")
+        if number.isna().any():
+            row = int(np.flatnonzero(number.isna().to_numpy())[0])
+            raise AnalysisError(f"{p}: row {row + 1}, column {column}: {frame[column].iloc[row]!r} is not a number")
+        frame[column] = number.astype(float)
+    dup = frame["target_id"].duplicated()
+    if dup.any():
+        raise AnalysisError(f"{p}: target_id {frame['target_id'][dup].iloc[0]!r} appears twice; list each target once")
+    return frame.set_index("target_id")[list(_PARAMETERS)]
+
+
+def render_errors(
+    trials: pd.DataFrame,
+    targets: pd.DataFrame,
+    *,
+    geometry: str = "sphere",
+    resolution: int = 64,
+    spp: int = 64,
+    seed: int = 0,
+    variant: str | None = None,
+    metric: str = "cubic_root",
+) -> pd.DataFrame:
+    """Fill missing ``error`` values by rendering each result and its target.
+
+    For every trial whose ``error`` is missing and whose final ``roughness, sigma_t, albedo, g``
+    are all present, the result material and the target material (``targets.loc[target_id]``)
+    are rendered with :func:`translucency.stimuli.scene.build_scene` and
+    :func:`translucency.stimuli.render.render_image` on ``geometry`` under the trial's
+    ``lighting`` rig (``front|side|back``), at ``resolution`` x ``resolution`` with ``spp`` and the
+    same ``seed``, and ``error`` is their distance under ``metric``
+    (:func:`translucency.metrics.get`). Each distinct image is rendered once.
+
+    Returns
+    -------
+    DataFrame
+        A copy of ``trials`` with ``error`` filled where it could be, and a column
+        ``error_source`` (``"logged"`` | ``"rendered"`` | ``"missing"``).
+
+    Raises
+    ------
+    AnalysisError
+        A trial's target is not in ``targets``; a parameter or lighting the renderer rejects
+        (names the row).
+    """
+    from .. import metrics
+    from ..errors import TranslucencyError
+    from ..stimuli.geometry import load_geometry
+    from ..stimuli.lighting import get_lighting
+    from ..stimuli.materials import Material
+    from ..stimuli.render import render_image
+    from ..stimuli.scene import build_scene
+    from .._progress import progress
+
+    _check_columns(trials, ["target_id", "lighting", *_PARAMETERS], "render_errors")
+    out = trials.copy()
+    if "error" not in out.columns:
+        out["error"] = np.nan
+    error = _numeric(out, "error")
+    parameters = pd.DataFrame({c: _numeric(out, c) for c in _PARAMETERS})
+    todo = error.isna() & parameters.notna().all(axis=1)
+    source = np.where(error.notna(), "logged", "missing").astype(object)
+    if not todo.any():
+        out["error"] = error
+        out["error_source"] = source
+        return out
+    distance = metrics.get(metric)
+    shape = load_geometry(geometry)
+    images: dict[tuple, np.ndarray] = {}
+
+    def image(values: tuple[float, ...], lighting: str, where: str) -> np.ndarray:
+        key = (values, lighting)
+        if key not in images:
+            try:
+                material = Material(**dict(zip(_PARAMETERS, values)))
+                scene = build_scene(material, shape, get_lighting(lighting), width=resolution,
+                                    height=resolution, spp=spp)
+                images[key] = render_image(scene, spp=spp, seed=seed, variant=variant)
+            except TranslucencyError as exc:
+                raise AnalysisError(f"{where}: cannot render ({exc})") from None
+        return images[key]
+
+    filled = error.to_numpy(dtype=float).copy()
+    positions = np.flatnonzero(todo.to_numpy())
+    for position in progress(positions, total=len(positions), desc="rendering results and targets"):
+        label = out.index[position]
+        where = f"trials {_row_label(label)}"
+        target_id = str(out["target_id"].iloc[position])
+        if target_id not in targets.index:
+            raise AnalysisError(f"{where}: target_id {target_id!r} is not in the targets file; add its parameters")
+        lighting = str(out["lighting"].iloc[position])
+        result = tuple(float(v) for v in parameters.iloc[position])
+        target = tuple(float(targets.at[target_id, c]) for c in _PARAMETERS)
+        filled[position] = distance.distance(image(result, lighting, where), image(target, lighting, f"target {target_id}"))
+        source[position] = "rendered"
+    out["error"] = filled
+    out["error_source"] = source
+    return out
+
+
+def analyze_trials_file(
+    path: str | os.PathLike,
+    *,
+    renders: bool = False,
+    targets: str | os.PathLike | None = None,
+    geometry: str = "sphere",
+    resolution: int = 64,
+    spp: int = 64,
+    seed: int = 0,
+    variant: str | None = None,
+    figure: str | os.PathLike | None = None,
+    **options: Any,
+) -> dict[str, Any]:
+    """``translucency analyze user-study``: read, optionally render errors, analyse, optionally draw.
+
+    Parameters
+    ----------
+    path : path
+        Trials CSV, read with :func:`translucency.studies.trials.read_trials`.
+    renders : bool, default=False
+        Fill missing errors with :func:`render_errors` (needs ``targets``).
+    targets : path, optional
+        Targets CSV for ``renders`` (:func:`read_targets`).
+    geometry, resolution, spp, seed, variant
+        Render settings for ``renders``.
+    figure : path, optional
+        Also draw the per-condition figure (the layout of Figures 7 and 11: time, the other ANOVA
+        variables, the rating) to this PNG, written atomically.
+    **options
+        Passed to :func:`analyze_user_study`.
+
+    Returns
+    -------
+    dict
+        :meth:`UserStudyAnalysis.to_dict`, plus ``trials_file``, ``rendered_errors`` (count,
+        with ``renders``) and ``figure`` (path, with ``figure``).
+    """
+    from ..studies.trials import read_trials
+
+    trials = read_trials(path)
+    rendered = None
+    if renders:
+        if targets is None:
+            raise AnalysisError("--renders needs --targets FILE (target_id, roughness, sigma_t, albedo, g)")
+        trials = render_errors(trials, read_targets(targets), geometry=geometry, resolution=resolution,
+                               spp=spp, seed=seed, variant=variant)
+        rendered = int((trials["error_source"] == "rendered").sum())
+    elif targets is not None:
+        raise AnalysisError("--targets is only used with --renders; add --renders or drop --targets")
+    result = analyze_user_study(trials, **options)
+    record = result.to_dict()
+    record["trials_file"] = str(path)
+    if rendered is not None:
+        record["rendered_errors"] = rendered
+    if figure is not None:
+        from ..reports.user_study import condition_comparison_figure, save_figure, significance_table
+
+        title = f"{result.task or 'study'}: {' vs '.join(result.conditions)} ({Path(path).name})"
+        dvs = ["time_s", *[d for d in result.dvs if d != "time_s"], *([result.likert] if result.likert else [])]
+        fig = condition_comparison_figure(result.descriptives, result.subject_means,
+                                          significance_table(result.anova, result.wilcoxon),
+                                          conditions=result.conditions, title=title, dvs=dvs)
+        record["figure"] = str(save_figure(fig, figure))
+    return record

@@ -158,6 +158,11 @@ def _where(source: str, index: int, column: str) -> str:
     return f"{source}: row {index + 1}, column {column}"
 
 
+def _show(value: object) -> str:
+    # numpy scalars would print as np.int64(9); show what the file holds
+    return repr(str(value))
+
+
 def _first_bad(mask: np.ndarray) -> int | None:
     hits = np.flatnonzero(mask)
     return int(hits[0]) if hits.size else None
@@ -174,7 +179,7 @@ def _parse_float_column(values: pd.Series, column: str, source: str, *, optional
     bad = _first_bad(~empty.to_numpy() & ~np.isfinite(number))
     if bad is not None:
         raise StudyError(
-            f"{_where(source, bad, column)}: {values.iloc[bad]!r} is not a finite number; "
+            f"{_where(source, bad, column)}: {_show(values.iloc[bad])} is not a finite number; "
             f"write {_FLOAT_RANGES[column][3]}" + (" or leave it empty" if optional else "")
         )
     low, high, open_ends, what = _FLOAT_RANGES[column]
@@ -182,7 +187,7 @@ def _parse_float_column(values: pd.Series, column: str, source: str, *, optional
         outside = (number <= low) | (number >= high) if open_ends else (number < low) | (number > high)
     bad = _first_bad(~empty.to_numpy() & outside)
     if bad is not None:
-        raise StudyError(f"{_where(source, bad, column)}: {values.iloc[bad]!r} is out of range; write {what}")
+        raise StudyError(f"{_where(source, bad, column)}: {_show(values.iloc[bad])} is out of range; write {what}")
     return number
 
 
@@ -200,7 +205,7 @@ def _parse_integer_column(
         integral = np.isfinite(number) & (number == np.round(number))
     bad = _first_bad(~empty & ~integral)
     if bad is not None:
-        raise StudyError(f"{_where(source, bad, column)}: {values.iloc[bad]!r} is not an integer; write {what}")
+        raise StudyError(f"{_where(source, bad, column)}: {_show(values.iloc[bad])} is not an integer; write {what}")
     outside = np.zeros(len(number), dtype=bool)
     if low is not None:
         outside |= number < low
@@ -208,7 +213,7 @@ def _parse_integer_column(
         outside |= number > high
     bad = _first_bad(~empty & outside)
     if bad is not None:
-        raise StudyError(f"{_where(source, bad, column)}: {values.iloc[bad]!r} is out of range; write {what}")
+        raise StudyError(f"{_where(source, bad, column)}: {_show(values.iloc[bad])} is out of range; write {what}")
     return pd.Series(np.where(empty, np.nan, number), index=values.index).astype("Int64")
 
 
