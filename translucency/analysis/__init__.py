@@ -9,3 +9,9 @@ from .procrustes import *  # noqa: F401,F403,E402
 from .procrustes import __all__ as _procrustes_all  # noqa: E402
 
 __all__ += [*_mantel_all, *_procrustes_all]
+
+# Editing-study statistics (repeated-measures ANOVA, Wilcoxon signed-rank, descriptives).
+from .user_study import *  # noqa: F401,F403,E402
+from .user_study import __all__ as _user_study_all  # noqa: E402
+
+__all__ += [*_user_study_all]

@@ -111,7 +111,7 @@ def _check_likert(values: pd.Series, column: str, low: int = 1, high: int = 7) -
     if bad.any():
         position = int(np.flatnonzero(bad.to_numpy())[0])
         raise AnalysisError(
-            f"column {column}, {_row_label(finite.index[position])}: rating {finite.iloc[position]!r} "
+            f"column {column}, {_row_label(finite.index[position])}: rating {float(finite.iloc[position]):g} "
             f"is not an integer {low}..{high}; "
             "fix the rating or name the right Likert column"
         )
@@ -246,7 +246,10 @@ def _anova_one(means: pd.DataFrame, dv: str, order: tuple[str, ...]) -> dict[str
     if len(order) > 2:
         import pingouin
 
-        gg = pingouin.rm_anova(means, dv="mean", within="condition", subject="subject", correction=True)
+        with warnings.catch_warnings():
+            # pingouin 0.7 calls a pandas method pandas 3.1 deprecates; not our users' concern
+            warnings.filterwarnings("ignore", message="The inplace keyword")
+            gg = pingouin.rm_anova(means, dv="mean", within="condition", subject="subject", correction=True)
         p_column = next(c for c in gg.columns if "GG" in c)
         epsilon = float(gg["eps"].iloc[0])
         p_gg = float(gg[p_column].iloc[0])
