@@ -1,0 +1,255 @@
+"""Exports of an edited material: plain JSON, a Mitsuba 3 scene fragment, a Blender node recipe.
+
+The material model is the toolkit's (:class:`~translucency.stimuli.materials.Material`): a rough
+dielectric boundary (GGX, IOR 1.5) around a homogeneous achromatic medium with a Henyey-Greenstein
+phase function. The Mitsuba fragment states exactly that. Blender has no single node for it; the
+recipe maps it onto a *Glass BSDF* (surface) plus a *Principled Volume* (volume):
+
+===================  ==========================================  =====================================
+ours                 Blender                                     why
+===================  ==========================================  =====================================
+roughness (GGX a)    Glass BSDF Roughness ``r = sqrt(a)``        Cycles squares its roughness: a = r^2
+IOR 1.5              Glass BSDF IOR 1.5
+sigma_t              Principled Volume Density ``sigma_t / s``   s = object size in Blender units
+albedo               Principled Volume Color (grey ``albedo``)   with Absorption Color black, Cycles'
+                                                                 extinction is Density and its
+                                                                 single-scattering albedo is Color
+g                    Principled Volume Anisotropy ``g``          both Henyey-Greenstein
+===================  ==========================================  =====================================
+
+Scene scale: sigma_t is in inverse *scene units* of our renders, whose object is scaled so that its
+largest bounding-box extent is 1. An object whose largest extent is ``s`` Blender units needs
+``Density = sigma_t / s`` to look the same; the recipe takes ``object_size`` for that.
+"""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+from ..stimuli.materials import IOR, Material
+
+__all__ = [
+    "material_json",
+    "mitsuba_fragment_dict",
+    "mitsuba_fragment_xml",
+    "blender_recipe",
+    "blender_script",
+]
+
+
+def material_json(material: Material, *, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The material as a JSON-able dict: the four parameters, the IOR and the reduced coefficients.
+
+    Parameters
+    ----------
+    material : Material
+        The edited material.
+    extra : dict, optional
+        More keys to record (e.g. the manifold point it came from).
+
+    Returns
+    -------
+    dict
+        ``roughness, sigma_t, albedo, g, ior, sigma_t_reduced, albedo_reduced`` plus ``extra``.
+
+    Examples
+    --------
+    >>> material_json(Material(0.1, 10.0, 0.9, 0.5))["ior"]
+    1.5
+    """
+    out: dict[str, Any] = {**material.to_dict(), "ior": IOR}
+    out["sigma_t_reduced"] = material.sigma_t_reduced
+    out["albedo_reduced"] = material.albedo_reduced
+    if extra:
+        out.update(extra)
+    return out
+
+
+def mitsuba_fragment_dict(material: Material) -> dict[str, Any]:
+    """Mitsuba 3 dict entries for a shape: ``{"bsdf": ..., "interior": ...}``.
+
+    Merge them into a shape dict (``{"type": "ply", "filename": ..., **fragment}``) and load it with
+    ``mi.load_dict``; the medium is the shape's interior.
+
+    Returns
+    -------
+    dict
+        ``bsdf`` (``roughdielectric``, GGX, ``alpha`` = roughness, IOR 1.5 inside, 1.0 outside) and
+        ``interior`` (``homogeneous`` medium with grey ``albedo`` and ``sigma_t`` and an ``hg`` phase
+        function with ``g``).
+
+    Examples
+    --------
+    >>> mitsuba_fragment_dict(Material(0.1, 10.0, 0.9, 0.5))["interior"]["phase"]["g"]
+    0.5
+    """
+    return {
+        "bsdf": {
+            "type": "roughdielectric",
+            "distribution": "ggx",
+            "alpha": material.roughness,
+            "int_ior": IOR,
+            "ext_ior": 1.0,
+        },
+        "interior": {
+            "type": "homogeneous",
+            "albedo": {"type": "rgb", "value": [material.albedo] * 3},
+            "sigma_t": {"type": "rgb", "value": [material.sigma_t] * 3},
+            "scale": 1.0,
+            # Shadow rays from inside a dielectric are always blocked (DESIGN.md).
+            "sample_emitters": False,
+            "phase": {"type": "hg", "g": material.g},
+        },
+    }
+
+
+def _num(value: float) -> str:
+    return repr(float(value))
+
+
+def mitsuba_fragment_xml(material: Material, *, shape_filename: str = "object.ply") -> str:
+    """A Mitsuba 3 XML scene fragment: a ``<shape>`` with the rough dielectric and the medium.
+
+    Parameters
+    ----------
+    material : Material
+        The edited material.
+    shape_filename : str, default="object.ply"
+        The mesh the fragment's shape loads; replace it with yours.
+
+    Returns
+    -------
+    str
+        XML text (``<shape type="ply">`` with ``<bsdf type="roughdielectric">`` and
+        ``<medium name="interior" type="homogeneous">``) to paste inside a ``<scene version="3.0.0">``.
+    """
+    a, s, g, r = (_num(material.albedo), _num(material.sigma_t), _num(material.g), _num(material.roughness))
+    return (
+        f"<!-- translucency material: roughness={r} sigma_t={s} albedo={a} g={g} (IOR {IOR}) -->\n"
+        f"<shape type=\"ply\">\n"
+        f"    <string name=\"filename\" value={quoteattr(shape_filename)}/>\n"
+        f"    <bsdf type=\"roughdielectric\">\n"
+        f"        <string name=\"distribution\" value=\"ggx\"/>\n"
+        f"        <float name=\"alpha\" value=\"{r}\"/>\n"
+        f"        <float name=\"int_ior\" value=\"{IOR}\"/>\n"
+        f"        <float name=\"ext_ior\" value=\"1.0\"/>\n"
+        f"    </bsdf>\n"
+        f"    <medium name=\"interior\" type=\"homogeneous\">\n"
+        f"        <rgb name=\"albedo\" value=\"{a}, {a}, {a}\"/>\n"
+        f"        <rgb name=\"sigma_t\" value=\"{s}, {s}, {s}\"/>\n"
+        f"        <float name=\"scale\" value=\"1.0\"/>\n"
+        f"        <boolean name=\"sample_emitters\" value=\"false\"/>\n"
+        f"        <phase type=\"hg\">\n"
+        f"            <float name=\"g\" value=\"{g}\"/>\n"
+        f"        </phase>\n"
+        f"    </medium>\n"
+        f"</shape>\n"
+    )
+
+
+def blender_recipe(material: Material, *, object_size: float = 1.0) -> dict[str, Any]:
+    """A Blender (Cycles) node recipe: Glass BSDF on the surface, Principled Volume inside.
+
+    Parameters
+    ----------
+    material : Material
+        The edited material.
+    object_size : float, default=1.0
+        Largest bounding-box extent of the object in Blender units; ``Density = sigma_t /
+        object_size`` (our sigma_t is per unit of an object of largest extent 1).
+
+    Returns
+    -------
+    dict
+        ``nodes`` (name -> ``{"type": bpy node type, "inputs": {socket: value}, ...}``), ``links``
+        (``[from_node, from_socket, to_node, to_socket]``), ``mapping`` (one line per parameter) and
+        ``notes``.
+
+    Raises
+    ------
+    ValueError
+        If ``object_size`` is not positive.
+    """
+    if not (object_size > 0 and math.isfinite(object_size)):
+        raise ValueError(f"object_size={object_size!r} must be a positive number of Blender units")
+    glass_roughness = math.sqrt(material.roughness)
+    density = material.sigma_t / object_size
+    a = material.albedo
+    return {
+        "renderer": "CYCLES",
+        "nodes": {
+            "Glass BSDF": {
+                "type": "ShaderNodeBsdfGlass",
+                "distribution": "GGX",
+                "inputs": {"Color": [1.0, 1.0, 1.0, 1.0], "Roughness": glass_roughness, "IOR": IOR},
+            },
+            "Principled Volume": {
+                "type": "ShaderNodeVolumePrincipled",
+                "inputs": {
+                    "Color": [a, a, a, 1.0],
+                    "Density": density,
+                    "Anisotropy": material.g,
+                    "Absorption Color": [0.0, 0.0, 0.0, 1.0],
+                    "Emission Strength": 0.0,
+                    "Blackbody Intensity": 0.0,
+                },
+            },
+            "Material Output": {"type": "ShaderNodeOutputMaterial", "inputs": {}},
+        },
+        "links": [
+            ["Glass BSDF", "BSDF", "Material Output", "Surface"],
+            ["Principled Volume", "Volume", "Material Output", "Volume"],
+        ],
+        "mapping": {
+            "roughness": f"Glass Roughness = sqrt(alpha) = {glass_roughness:.6g} (Cycles uses alpha = Roughness^2)",
+            "ior": f"Glass IOR = {IOR}",
+            "sigma_t": f"Density = sigma_t / object_size = {material.sigma_t:.6g} / {object_size:.6g}",
+            "albedo": f"Volume Color = albedo = {a:.6g} (grey), Absorption Color black",
+            "g": f"Anisotropy = g = {material.g:.6g}",
+        },
+        "notes": [
+            "sigma_t is per unit of an object whose largest extent is 1; set object_size to your object's largest extent.",
+            "Mitsuba's rough dielectric is single-scattering GGX; Cycles' 'Multiscatter GGX' is a little brighter at high roughness.",
+        ],
+        "material": material.to_dict(),
+        "object_size": object_size,
+    }
+
+
+def blender_script(material: Material, *, object_size: float = 1.0, name: str = "translucency") -> str:
+    """A short ``bpy`` script that builds :func:`blender_recipe` as a material on the active object.
+
+    Returns
+    -------
+    str
+        Python source to run in Blender's text editor.
+    """
+    recipe = blender_recipe(material, object_size=object_size)
+    return (
+        "# Built by translucency: Glass BSDF + Principled Volume (see docs/editor.md for the mapping).\n"
+        "import bpy\n\n"
+        f"RECIPE = {json.dumps(recipe['nodes'])}\n"
+        f"LINKS = {json.dumps(recipe['links'])}\n\n"
+        f"mat = bpy.data.materials.new({name!r})\n"
+        "mat.use_nodes = True\n"
+        "tree = mat.node_tree\n"
+        "tree.nodes.clear()\n"
+        "nodes = {}\n"
+        "for label, spec in RECIPE.items():\n"
+        "    node = tree.nodes.new(spec['type'])\n"
+        "    node.label = label\n"
+        "    if 'distribution' in spec:\n"
+        "        node.distribution = spec['distribution']\n"
+        "    for socket, value in spec['inputs'].items():\n"
+        "        if socket in node.inputs:\n"
+        "            node.inputs[socket].default_value = value\n"
+        "    nodes[label] = node\n"
+        "for a, out_socket, b, in_socket in LINKS:\n"
+        "    tree.links.new(nodes[a].outputs[out_socket], nodes[b].inputs[in_socket])\n"
+        "obj = bpy.context.active_object\n"
+        "if obj is not None:\n"
+        "    obj.data.materials.clear()\n"
+        "    obj.data.materials.append(mat)\n"
+    )

@@ -1,0 +1,285 @@
+"""Progressive preview renders: one background worker, per-client generations, accumulation.
+
+Mitsuba on two cores renders one image at a time well and many at once badly, so one worker thread
+serves every client. A client's request (material, lighting) gets a new *generation* number; the
+worker renders it in small batches of samples with increasing seeds and accumulates their mean
+(4, 4, 8, 16, 32 spp: 4, 8, 16, 32, 64 in total), so the first frame comes quickly and the image
+refines while the selection rests. A batch whose generation is stale when it finishes is thrown
+away and the newest request is rendered next: moving the selection cancels the old render at the
+next batch boundary (a running Mitsuba render cannot be interrupted, which is why batches start
+small).
+"""
+from __future__ import annotations
+
+import io
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import EditorError
+from ..stimuli.materials import Material
+
+__all__ = ["RenderFunction", "PreviewFrame", "PreviewWorker", "mitsuba_preview_renderer", "encode_png"]
+
+#: ``render(material, lighting, spp, seed) -> H x W x 3 float32`` (linear).
+RenderFunction = Callable[[Material, str, int, int], np.ndarray]
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """sRGB 8-bit PNG bytes of a linear float image (:func:`translucency.images.preview_8bit`)."""
+    from PIL import Image
+
+    from ..images import preview_8bit
+
+    buf = io.BytesIO()
+    Image.fromarray(preview_8bit(image)).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+@dataclass(frozen=True)
+class PreviewFrame:
+    """The latest accumulated preview of one client.
+
+    Attributes
+    ----------
+    generation : int
+        The request this frame belongs to.
+    spp : int
+        Samples per pixel accumulated so far (0: nothing rendered yet).
+    target_spp : int
+        Samples per pixel at which refinement stops.
+    image : ndarray or None
+        H x W x 3 linear float32 mean of the batches so far.
+    seconds : float
+        Time from the request to this frame.
+    error : str or None
+        Why rendering failed, if it did.
+    """
+
+    generation: int
+    spp: int
+    target_spp: int
+    image: np.ndarray | None
+    seconds: float
+    error: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.spp >= self.target_spp or self.error is not None
+
+
+@dataclass
+class _Job:
+    generation: int
+    material: Material
+    lighting: str
+    requested: float
+    spp: int = 0
+    batches: int = 0
+    accum: np.ndarray | None = None
+    seconds: float = 0.0
+    error: str | None = None
+    png: tuple[int, bytes] | None = None  # (spp, bytes) cache of the last encoded frame
+
+
+@dataclass
+class PreviewWorker:
+    """One thread that renders the clients' preview requests progressively.
+
+    Parameters
+    ----------
+    render : RenderFunction
+        ``render(material, lighting, spp, seed)``.
+    first_spp : int, default=4
+        Samples of the first batch; later batches double the total.
+    max_spp : int, default=64
+        Refinement stops here.
+    max_clients : int, default=256
+        Least recently active clients beyond this are forgotten.
+    """
+
+    render: RenderFunction
+    first_spp: int = 4
+    max_spp: int = 64
+    max_clients: int = 256
+    _jobs: "OrderedDict[str, _Job]" = field(default_factory=OrderedDict, init=False, repr=False)
+    _generation: int = field(default=0, init=False, repr=False)
+    _cond: threading.Condition = field(default_factory=threading.Condition, init=False, repr=False)
+    _thread: threading.Thread | None = field(default=None, init=False, repr=False)
+    _stop: bool = field(default=False, init=False, repr=False)
+    rendered_batches: int = field(default=0, init=False)
+    dropped_batches: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        if not (1 <= self.first_spp <= self.max_spp):
+            raise EditorError(f"preview spp: need 1 <= first_spp ({self.first_spp}) <= max_spp ({self.max_spp})")
+
+    # -- life cycle -------------------------------------------------------------------------
+    def start(self) -> "PreviewWorker":
+        with self._cond:
+            if self._thread is None or not self._thread.is_alive():
+                self._stop = False
+                self._thread = threading.Thread(target=self._run, name="translucency-preview", daemon=True)
+                self._thread.start()
+        return self
+
+    def close(self, timeout: float = 30.0) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    # -- requests ---------------------------------------------------------------------------
+    def request(self, client: str, material: Material, lighting: str) -> int:
+        """Start rendering ``material`` under ``lighting`` for ``client``; returns the generation.
+
+        Asking again for what the client's current job already renders keeps its progress.
+        """
+        with self._cond:
+            job = self._jobs.get(client)
+            if job is not None and job.material == material and job.lighting == lighting and job.error is None:
+                self._jobs.move_to_end(client)
+                return job.generation
+            self._generation += 1
+            self._jobs[client] = _Job(self._generation, material, lighting, time.perf_counter())
+            self._jobs.move_to_end(client)
+            while len(self._jobs) > self.max_clients:
+                self._jobs.popitem(last=False)
+            self._cond.notify_all()
+            return self._generation
+
+    def frame(self, client: str) -> PreviewFrame | None:
+        """The client's latest frame, or None for an unknown client."""
+        with self._cond:
+            return self._frame(client)
+
+    def wait(self, client: str, *, generation: int | None = None, after_spp: int = 0, timeout: float = 2.0) -> PreviewFrame | None:
+        """Wait (up to ``timeout`` s) until the client's frame has more than ``after_spp`` samples,
+        is finished or belongs to a generation other than ``generation``; returns the frame then."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                frame = self._frame(client)
+                if frame is None:
+                    return None
+                if frame.spp > after_spp or frame.done or (generation is not None and frame.generation != generation):
+                    return frame
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return frame
+                self._cond.wait(left)
+
+    def frame_png(self, client: str) -> tuple[PreviewFrame, bytes | None] | None:
+        """The client's frame and its PNG encoding (cached per generation and spp)."""
+        with self._cond:
+            job = self._jobs.get(client)
+            if job is None:
+                return None
+            frame = self._frame(client)
+            cached = job.png
+        if frame.image is None:
+            return frame, None
+        if cached is not None and cached[0] == frame.spp:
+            return frame, cached[1]
+        data = encode_png(frame.image)
+        with self._cond:
+            if self._jobs.get(client) is job:
+                job.png = (frame.spp, data)
+        return frame, data
+
+    def _frame(self, client: str) -> PreviewFrame | None:
+        job = self._jobs.get(client)
+        if job is None:
+            return None
+        return PreviewFrame(job.generation, job.spp, self.max_spp, job.accum, job.seconds, job.error)
+
+    # -- the worker -------------------------------------------------------------------------
+    def _pick(self) -> tuple[str, _Job] | None:
+        best = None
+        for client, job in reversed(self._jobs.items()):  # most recent first
+            if job.error is not None or job.spp >= self.max_spp:
+                continue
+            if best is None or job.spp < best[1].spp:
+                best = (client, job)
+        return best
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                picked = None
+                while not self._stop:
+                    picked = self._pick()
+                    if picked is not None:
+                        break
+                    self._cond.wait()
+                if self._stop:
+                    return
+                client, job = picked
+                spp = self.first_spp if job.spp == 0 else min(job.spp, self.max_spp - job.spp)
+                seed, generation, material, lighting = job.batches, job.generation, job.material, job.lighting
+            try:
+                image = np.asarray(self.render(material, lighting, spp, seed), dtype=np.float32)
+                error = None
+            except Exception as exc:  # a failed render is reported to the client, not fatal to the server
+                image, error = None, f"{type(exc).__name__}: {exc}"
+            with self._cond:
+                current = self._jobs.get(client)
+                if current is None or current.generation != generation:
+                    self.dropped_batches += 1
+                    continue
+                if error is not None:
+                    current.error = error
+                else:
+                    if current.accum is None:
+                        current.accum = image
+                    else:
+                        current.accum = (current.accum * current.spp + image * spp) / (current.spp + spp)
+                    current.spp += spp
+                    current.batches += 1
+                    self.rendered_batches += 1
+                current.seconds = time.perf_counter() - current.requested
+                self._cond.notify_all()
+
+
+def mitsuba_preview_renderer(
+    geometry: str | Path,
+    *,
+    width: int = 128,
+    height: int = 128,
+    cache_dir: Path | None = None,
+    variant: str | None = None,
+) -> RenderFunction:
+    """A :data:`RenderFunction` that renders ``geometry`` with the stimuli pipeline.
+
+    The geometry and the lighting rigs are loaded once (lazily, on the first render); each call
+    builds the scene dict (:func:`translucency.stimuli.scene.build_scene`) and renders it
+    (:func:`translucency.stimuli.render.render_image`).
+    """
+    if width < 8 or height < 8 or width > 2048 or height > 2048:
+        raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
+    state: dict = {}
+    lock = threading.Lock()
+
+    def render(material: Material, lighting: str, spp: int, seed: int) -> np.ndarray:
+        from ..stimuli.geometry import load_geometry
+        from ..stimuli.lighting import get_lighting
+        from ..stimuli.render import render_image
+        from ..stimuli.scene import build_scene
+
+        with lock:
+            if "geometry" not in state:
+                state["geometry"] = load_geometry(geometry, cache_dir=cache_dir)
+            rigs = state.setdefault("rigs", {})
+            if lighting not in rigs:
+                rigs[lighting] = get_lighting(lighting)
+        scene = build_scene(material, state["geometry"], rigs[lighting], width=width, height=height, spp=spp)
+        return render_image(scene, spp=spp, seed=seed, variant=variant)
+
+    return render

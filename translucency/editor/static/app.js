@@ -1,0 +1,650 @@
+// translucency editor: manifold navigation, fine-tune sliders, progressive preview, editing study.
+// Plain JavaScript and canvas; everything it loads comes from this server.
+"use strict";
+
+const CTX = window.TRANSLUCENCY || { mode: "editor", interface: "manifold" };
+const $ = (id) => document.getElementById(id);
+const PARAMS = ["roughness", "sigma_t", "albedo", "g"];
+// Slider ranges: sigma_t on a log10 scale (0.01 .. 10000), g kept inside (-1, 1).
+const SLIDER = {
+  roughness: { lo: 0.01, hi: 0.6, log: false },
+  sigma_t: { lo: 0.01, hi: 10000, log: true },
+  albedo: { lo: 0.0, hi: 1.0, log: false },
+  g: { lo: -0.99, hi: 0.99, log: false },
+};
+const FIELD_CELLS = 12;
+const ZOOM_STEP = 1.5;
+
+function randomId() {
+  const a = new Uint8Array(12);
+  crypto.getRandomValues(a);
+  return Array.from(a, (b) => b.toString(16).padStart(2, "0")).join("");
+}
+
+function sliderToValue(name, pos) {
+  const s = SLIDER[name];
+  const t = pos / 1000;
+  if (s.log) return Math.pow(10, Math.log10(s.lo) + t * (Math.log10(s.hi) - Math.log10(s.lo)));
+  return s.lo + t * (s.hi - s.lo);
+}
+function valueToSlider(name, v) {
+  const s = SLIDER[name];
+  const t = s.log ? (Math.log10(v) - Math.log10(s.lo)) / (Math.log10(s.hi) - Math.log10(s.lo)) : (v - s.lo) / (s.hi - s.lo);
+  return Math.round(Math.min(1, Math.max(0, t)) * 1000);
+}
+function fmt(name, v) {
+  if (name === "sigma_t") return v >= 100 ? v.toFixed(0) : v >= 1 ? v.toFixed(2) : v.toFixed(3);
+  return v.toFixed(3);
+}
+
+// Point in a convex polygon (either orientation), boundary included.
+function insideHull(hull, x, y) {
+  let sign = 0;
+  for (let i = 0; i < hull.length; i++) {
+    const [ax, ay] = hull[i];
+    const [bx, by] = hull[(i + 1) % hull.length];
+    const c = (bx - ax) * (y - ay) - (by - ay) * (x - ax);
+    if (Math.abs(c) < 1e-12) continue;
+    const s = c > 0 ? 1 : -1;
+    if (sign === 0) sign = s;
+    else if (s !== sign) return false;
+  }
+  return true;
+}
+
+class Editor {
+  constructor(info, { onEvent = () => {}, interfaceName = "manifold" } = {}) {
+    this.info = info;
+    this.onEvent = onEvent;
+    this.clientId = randomId();
+    this.canvas = $("field");
+    this.g2d = this.canvas.getContext("2d");
+    const [x0, y0, x1, y1] = info.bounds;
+    const span = Math.max(x1 - x0, y1 - y0) || 1;
+    this.baseWidth = span * 1.15;
+    this.view = { cx: (x0 + x1) / 2, cy: (y0 + y1) / 2, w: this.baseWidth };
+    this.sel = { x: info.start[0], y: info.start[1] };
+    this.lighting = info.lightings[0];
+    this.params = null;
+    this.mode = "navigate";
+    this.history = [];
+    this.fieldImg = null; // {img, view}
+    this.fieldToken = 0;
+    this.previewToken = 0;
+    this.drag = null;
+    this.setInterface(interfaceName);
+    this.buildLightingButtons();
+    this.bind();
+  }
+
+  // ---------------------------------------------------------------- layout
+  setInterface(name) {
+    this.interfaceName = name;
+    const manifold = name === "manifold";
+    $("manifold-panel").hidden = !manifold;
+    $("finetune-toggle").hidden = !manifold;
+    if (!manifold) this.mode = "finetune";
+    this.showSliders();
+    $("interface-label").textContent = manifold ? "manifold navigation" : "sliders";
+    document.body.dataset.interface = name;
+  }
+  showSliders() {
+    $("slider-panel").hidden = !(this.mode === "finetune" || this.interfaceName === "sliders");
+    $("finetune-toggle").classList.toggle("active", this.mode === "finetune" && this.interfaceName === "manifold");
+  }
+  buildLightingButtons() {
+    const group = $("lighting-group");
+    group.innerHTML = "";
+    for (const l of this.info.lightings) {
+      const b = document.createElement("button");
+      b.type = "button";
+      b.id = "lighting-" + l;
+      b.textContent = l;
+      b.addEventListener("click", () => this.setLighting(l, true));
+      group.appendChild(b);
+    }
+    this.markLighting();
+  }
+  markLighting() {
+    for (const l of this.info.lightings) $("lighting-" + l).classList.toggle("active", l === this.lighting);
+    document.body.dataset.lighting = this.lighting;
+  }
+
+  // ---------------------------------------------------------------- state
+  snapshot() {
+    return { x: this.sel.x, y: this.sel.y, params: this.params ? { ...this.params } : null, mode: this.mode };
+  }
+  pushHistory() {
+    this.history.push(this.snapshot());
+    if (this.history.length > 200) this.history.shift();
+    $("undo").disabled = false;
+  }
+  statePayload() {
+    const p = { lighting: this.lighting };
+    if (this.params) p.params = { ...this.params };
+    if (this.interfaceName === "manifold") {
+      p.x = this.sel.x; p.y = this.sel.y; p.zoom = this.baseWidth / this.view.w;
+      p.center = [this.view.cx, this.view.cy]; p.mode = this.mode;
+    } else {
+      p.mode = "finetune";
+    }
+    return p;
+  }
+  restore(state) {
+    // Resume a stored editor state (a reload mid-trial).
+    if (!state) return;
+    if (state.lighting && this.info.lightings.includes(state.lighting)) this.lighting = state.lighting;
+    if (typeof state.x === "number" && typeof state.y === "number") this.sel = { x: state.x, y: state.y };
+    if (state.center) { this.view.cx = state.center[0]; this.view.cy = state.center[1]; }
+    if (state.zoom) this.view.w = this.baseWidth / state.zoom;
+    if (state.params) this.params = { ...state.params };
+    if (state.mode && this.interfaceName === "manifold") this.mode = state.mode;
+    this.markLighting();
+    this.showSliders();
+  }
+
+  // ---------------------------------------------------------------- coordinates
+  viewRect(v = this.view) {
+    const h = v.w * this.canvas.height / this.canvas.width;
+    return { x0: v.cx - v.w / 2, x1: v.cx + v.w / 2, y0: v.cy - h / 2, y1: v.cy + h / 2 };
+  }
+  toCanvas(x, y, v = this.view) {
+    const r = this.viewRect(v);
+    return [(x - r.x0) / (r.x1 - r.x0) * this.canvas.width, (r.y1 - y) / (r.y1 - r.y0) * this.canvas.height];
+  }
+  toWorld(px, py) {
+    const r = this.viewRect();
+    return [r.x0 + px / this.canvas.width * (r.x1 - r.x0), r.y1 - py / this.canvas.height * (r.y1 - r.y0)];
+  }
+
+  // ---------------------------------------------------------------- drawing
+  requestField() {
+    if (this.interfaceName !== "manifold") return;
+    const token = ++this.fieldToken;
+    const v = { ...this.view };
+    const r = this.viewRect(v);
+    const px = Math.ceil(this.canvas.width / FIELD_CELLS);
+    const url = `/api/field.png?lighting=${this.lighting}&x0=${r.x0}&y0=${r.y0}&x1=${r.x1}&y1=${r.y1}` +
+      `&cols=${FIELD_CELLS}&rows=${FIELD_CELLS}&px=${px}`;
+    const img = new Image();
+    img.onload = () => {
+      if (token !== this.fieldToken) return;
+      this.fieldImg = { img, view: v, lighting: this.lighting };
+      this.canvas.dataset.fieldLoads = String(Number(this.canvas.dataset.fieldLoads || 0) + 1);
+      this.canvas.dataset.fieldView = [r.x0, r.y0, r.x1, r.y1].map((a) => a.toFixed(5)).join(",");
+      this.canvas.dataset.fieldLighting = this.lighting;
+      this.draw();
+    };
+    img.src = url;
+  }
+  draw() {
+    const c = this.g2d, W = this.canvas.width, H = this.canvas.height;
+    c.fillStyle = "#111";
+    c.fillRect(0, 0, W, H);
+    if (this.fieldImg) {
+      // Draw the last field where it belongs in the current view (smooth pan/zoom while loading).
+      const r = this.viewRect(this.fieldImg.view);
+      const [ax, ay] = this.toCanvas(r.x0, r.y1);
+      const [bx, by] = this.toCanvas(r.x1, r.y0);
+      c.imageSmoothingEnabled = true;
+      c.drawImage(this.fieldImg.img, ax, ay, bx - ax, by - ay);
+    }
+    // Hull outline.
+    c.strokeStyle = "rgba(255,255,255,0.8)";
+    c.lineWidth = 1.5;
+    c.beginPath();
+    this.info.hull.forEach(([x, y], i) => {
+      const [px, py] = this.toCanvas(x, y);
+      if (i === 0) c.moveTo(px, py); else c.lineTo(px, py);
+    });
+    c.closePath();
+    c.stroke();
+    // Samples.
+    c.fillStyle = "rgba(255,255,255,0.35)";
+    for (const [x, y] of this.info.samples) {
+      const [px, py] = this.toCanvas(x, y);
+      c.fillRect(px - 1, py - 1, 2, 2);
+    }
+    // Selection.
+    const [sx, sy] = this.toCanvas(this.sel.x, this.sel.y);
+    c.strokeStyle = "#ff5252";
+    c.lineWidth = 2;
+    c.beginPath();
+    c.arc(sx, sy, 7, 0, 2 * Math.PI);
+    c.stroke();
+    c.beginPath();
+    c.moveTo(sx - 12, sy); c.lineTo(sx - 4, sy); c.moveTo(sx + 4, sy); c.lineTo(sx + 12, sy);
+    c.moveTo(sx, sy - 12); c.lineTo(sx, sy - 4); c.moveTo(sx, sy + 4); c.lineTo(sx, sy + 12);
+    c.stroke();
+    document.body.dataset.x = this.sel.x.toFixed(6);
+    document.body.dataset.y = this.sel.y.toFixed(6);
+    document.body.dataset.zoom = (this.baseWidth / this.view.w).toFixed(4);
+  }
+  updateInset() {
+    if (this.interfaceName !== "manifold") return;
+    const img = $("inset-img");
+    img.src = `/api/image.png?lighting=${this.lighting}&x=${this.sel.x}&y=${this.sel.y}&size=192`;
+    img.dataset.src = img.src;
+    $("coords").textContent = `(${this.sel.x.toFixed(3)}, ${this.sel.y.toFixed(3)})`;
+  }
+
+  // ---------------------------------------------------------------- actions
+  async select(x, y, { log = true, history = true } = {}) {
+    if (!insideHull(this.info.hull, x, y)) return false;
+    if (history) this.pushHistory();
+    this.sel = { x, y };
+    this.mode = "navigate";
+    this.showSliders();
+    this.keepInView();
+    this.draw();
+    this.updateInset();
+    await this.fetchParams();
+    this.requestPreview();
+    if (log) this.onEvent("navigate", this.statePayload());
+    return true;
+  }
+  async fetchParams() {
+    const r = await fetch(`/api/params?x=${this.sel.x}&y=${this.sel.y}`);
+    if (r.ok) {
+      const body = await r.json();
+      if (body.x === this.sel.x && body.y === this.sel.y) this.params = body.params;
+      else this.params = body.params;
+      this.syncSliders();
+    }
+  }
+  keepInView() {
+    const r = this.viewRect();
+    const mx = (r.x1 - r.x0) * 0.08, my = (r.y1 - r.y0) * 0.08;
+    let moved = false;
+    if (this.sel.x < r.x0 + mx || this.sel.x > r.x1 - mx) { this.view.cx = this.sel.x; moved = true; }
+    if (this.sel.y < r.y0 + my || this.sel.y > r.y1 - my) { this.view.cy = this.sel.y; moved = true; }
+    if (moved) this.requestField();
+  }
+  step(dx, dy) {
+    const s = this.view.w / FIELD_CELLS;
+    let x = this.sel.x + dx * s, y = this.sel.y + dy * s;
+    // Stop at the hull: halve the step until inside (or give up).
+    for (let k = 0; k < 6 && !insideHull(this.info.hull, x, y); k++) {
+      x = this.sel.x + dx * s / Math.pow(2, k + 1);
+      y = this.sel.y + dy * s / Math.pow(2, k + 1);
+    }
+    return this.select(x, y);
+  }
+  zoom(factor, anchor = null) {
+    const w = Math.min(this.baseWidth * 1.5, Math.max(this.baseWidth / 64, this.view.w / factor));
+    if (Math.abs(w - this.view.w) < 1e-12) return;
+    const [ax, ay] = anchor || [this.sel.x, this.sel.y];
+    // Keep the anchor at the same place on the canvas.
+    this.view.cx = ax + (this.view.cx - ax) * w / this.view.w;
+    this.view.cy = ay + (this.view.cy - ay) * w / this.view.w;
+    this.view.w = w;
+    this.draw();
+    this.requestField();
+    this.onEvent("zoom", this.statePayload());
+  }
+  pan(dxWorld, dyWorld, log = true) {
+    this.view.cx += dxWorld;
+    this.view.cy += dyWorld;
+    this.draw();
+    this.requestField();
+    if (log) this.onEvent("pan", this.statePayload());
+  }
+  setLighting(l, log) {
+    if (l === this.lighting) return;
+    this.lighting = l;
+    this.markLighting();
+    this.requestField();
+    this.updateInset();
+    this.requestPreview();
+    if (log) this.onEvent("lighting", this.statePayload());
+  }
+  toggleFinetune() {
+    if (this.interfaceName !== "manifold") return;
+    this.pushHistory();
+    this.mode = this.mode === "finetune" ? "navigate" : "finetune";
+    if (this.mode === "navigate") {
+      // Back to navigation: the selected point's parameters again.
+      this.fetchParams().then(() => this.requestPreview());
+    }
+    this.showSliders();
+    this.syncSliders();
+    this.onEvent("mode", this.statePayload());
+  }
+  undo() {
+    const prev = this.history.pop();
+    $("undo").disabled = this.history.length === 0;
+    if (!prev) return;
+    this.sel = { x: prev.x, y: prev.y };
+    this.params = prev.params;
+    this.mode = this.interfaceName === "manifold" ? prev.mode : "finetune";
+    this.showSliders();
+    this.syncSliders();
+    this.keepInView();
+    this.draw();
+    this.updateInset();
+    this.requestPreview();
+    this.onEvent("undo", this.statePayload());
+  }
+  syncSliders() {
+    if (!this.params) return;
+    for (const n of PARAMS) {
+      $("slider-" + n).value = valueToSlider(n, this.params[n]);
+      $("value-" + n).textContent = fmt(n, this.params[n]);
+    }
+  }
+  sliderMoved(name, commit) {
+    if (!this.params) return;
+    if (commit && !this.sliderDragging) this.pushHistory();
+    const v = sliderToValue(name, Number($("slider-" + name).value));
+    if (!commit && !this.sliderDragging) { this.pushHistory(); this.sliderDragging = true; }
+    if (commit) this.sliderDragging = false;
+    this.params = { ...this.params, [name]: Number(v.toPrecision(6)) };
+    $("value-" + name).textContent = fmt(name, this.params[name]);
+    this.requestPreview();
+    if (commit) this.onEvent("slider", { ...this.statePayload(), param: name });
+  }
+
+  // ---------------------------------------------------------------- preview
+  async requestPreview() {
+    if (!this.params) return;
+    const token = ++this.previewToken;
+    const body = { client: this.clientId, lighting: this.lighting, params: this.params };
+    let r;
+    try {
+      r = await fetch("/api/preview", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+    } catch (e) { return; }
+    if (!r.ok || token !== this.previewToken) return;
+    const { generation } = await r.json();
+    let after = 0;
+    while (token === this.previewToken) {
+      let f;
+      try {
+        f = await fetch(`/api/preview.png?client=${this.clientId}&generation=${generation}&after=${after}&wait=1.5`);
+      } catch (e) { return; }
+      if (token !== this.previewToken) return;
+      const status = $("preview-status");
+      if (f.status === 200) {
+        const gen = Number(f.headers.get("X-Preview-Generation"));
+        const spp = Number(f.headers.get("X-Preview-Spp"));
+        const blob = await f.blob();
+        if (token !== this.previewToken || gen !== generation) return;
+        const img = $("preview-img");
+        const old = img.src;
+        img.src = URL.createObjectURL(blob);
+        if (old.startsWith("blob:")) URL.revokeObjectURL(old);
+        status.textContent = `${spp} / ${this.info.preview.max_spp} spp`;
+        status.dataset.spp = String(spp);
+        status.dataset.generation = String(gen);
+        status.dataset.frames = String(Number(status.dataset.frames || 0) + 1);
+        after = spp;
+        if (f.headers.get("X-Preview-Done") === "1") return;
+      } else if (f.status === 204) {
+        continue;
+      } else {
+        const msg = await f.json().catch(() => ({ detail: f.statusText }));
+        status.textContent = "preview failed: " + msg.detail;
+        return;
+      }
+    }
+  }
+
+  // ---------------------------------------------------------------- input
+  bind() {
+    const cv = this.canvas;
+    cv.addEventListener("mousedown", (e) => {
+      this.drag = { x: e.offsetX, y: e.offsetY, moved: false, view: { ...this.view } };
+    });
+    window.addEventListener("mousemove", (e) => {
+      if (!this.drag) return;
+      const rect = cv.getBoundingClientRect();
+      const px = e.clientX - rect.left, py = e.clientY - rect.top;
+      const dx = px - this.drag.x, dy = py - this.drag.y;
+      if (Math.abs(dx) + Math.abs(dy) > 3) this.drag.moved = true;
+      if (this.drag.moved) {
+        const scale = this.view.w / cv.width;
+        this.view.cx = this.drag.view.cx - dx * scale;
+        this.view.cy = this.drag.view.cy + dy * scale;
+        this.draw();
+      }
+    });
+    window.addEventListener("mouseup", (e) => {
+      if (!this.drag) return;
+      const d = this.drag;
+      this.drag = null;
+      if (d.moved) { this.requestField(); this.onEvent("pan", this.statePayload()); return; }
+      if (e.target === cv) {
+        const [x, y] = this.toWorld(e.offsetX, e.offsetY);
+        this.select(x, y);
+      }
+    });
+    cv.addEventListener("wheel", (e) => {
+      e.preventDefault();
+      this.zoom(e.deltaY < 0 ? ZOOM_STEP : 1 / ZOOM_STEP, this.toWorld(e.offsetX, e.offsetY));
+    }, { passive: false });
+    document.addEventListener("keydown", (e) => {
+      if (e.target && (e.target.tagName === "INPUT" || e.target.tagName === "SELECT") && e.target.type !== "range") return;
+      if (!$("overlay").hidden) return;
+      const manifold = this.interfaceName === "manifold" && this.mode === "navigate";
+      const onRange = e.target && e.target.type === "range";
+      if ((e.ctrlKey || e.metaKey) && e.key === "z") { e.preventDefault(); this.undo(); return; }
+      if (onRange) return; // arrows move the focused slider
+      if (manifold && e.key.startsWith("Arrow")) {
+        e.preventDefault();
+        const d = { ArrowLeft: [-1, 0], ArrowRight: [1, 0], ArrowUp: [0, 1], ArrowDown: [0, -1] }[e.key];
+        this.step(d[0], d[1]);
+      } else if (this.interfaceName === "manifold" && (e.key === "+" || e.key === "=")) {
+        e.preventDefault(); this.zoom(ZOOM_STEP);
+      } else if (this.interfaceName === "manifold" && (e.key === "-" || e.key === "_")) {
+        e.preventDefault(); this.zoom(1 / ZOOM_STEP);
+      } else if (e.key === "u" || e.key === "U") {
+        this.undo();
+      } else if ((e.key === "f" || e.key === "F") && this.interfaceName === "manifold") {
+        this.toggleFinetune();
+      }
+    });
+    $("finetune-toggle").addEventListener("click", () => this.toggleFinetune());
+    $("undo").addEventListener("click", () => this.undo());
+    $("undo").disabled = true;
+    for (const n of PARAMS) {
+      const s = $("slider-" + n);
+      s.addEventListener("input", () => this.sliderMoved(n, false));
+      s.addEventListener("change", () => this.sliderMoved(n, true));
+    }
+  }
+
+  async start(initial = null) {
+    if (initial) this.restore(initial);
+    this.draw();
+    this.requestField();
+    this.updateInset();
+    if (!this.params && this.interfaceName === "manifold") await this.fetchParams();
+    this.syncSliders();
+    this.requestPreview();
+  }
+}
+
+// ---------------------------------------------------------------------------------- editor mode
+function exportLinks(editor) {
+  const update = () => {
+    if (!editor.params) return;
+    const q = PARAMS.map((n) => `${n}=${editor.params[n]}`).join("&");
+    const xy = editor.interfaceName === "manifold" ? `&x=${editor.sel.x}&y=${editor.sel.y}` : "";
+    $("export-json").href = `/api/export/json?${q}${xy}`;
+    $("export-mitsuba").href = `/api/export/mitsuba.xml?${q}`;
+    $("export-blender").href = `/api/export/blender.json?${q}`;
+    $("export-blender-py").href = `/api/export/blender.py?${q}`;
+  };
+  setInterval(update, 300);
+  const other = editor.interfaceName === "manifold" ? ["/sliders", "slider baseline"] : ["/", "manifold editor"];
+  $("interface-switch").href = other[0];
+  $("interface-switch").textContent = other[1];
+  $("interface-switch").removeAttribute("download");
+}
+
+// ---------------------------------------------------------------------------------- study mode
+class Study {
+  constructor(info) {
+    this.info = info;
+    this.editor = null;
+    this.trial = null;
+    this.queue = Promise.resolve();
+    this.pid = null;
+  }
+  setStage(stage) {
+    $("stage").dataset.stage = stage;
+    document.body.dataset.stage = stage;
+  }
+  async api(path, body) {
+    const r = await fetch(path, { method: body === undefined ? "GET" : "POST", headers: { "Content-Type": "application/json" },
+      body: body === undefined ? undefined : JSON.stringify(body), credentials: "same-origin" });
+    const data = await r.json().catch(() => ({}));
+    if (!r.ok) throw new Error(data.detail || r.statusText);
+    return data;
+  }
+  logEvent(type, payload) {
+    if (!this.trial) return;
+    const body = { participant_id: this.pid, seq: this.trial.seq, type, payload, client_event_id: randomId() };
+    // In order, one at a time; retried while the network is down (the id makes a retry harmless).
+    this.queue = this.queue.then(async () => {
+      for (let attempt = 0; attempt < 5; attempt++) {
+        try {
+          const r = await fetch("/api/study/event", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+          if (r.ok || (r.status >= 400 && r.status < 500)) {
+            document.body.dataset.eventsSent = String(Number(document.body.dataset.eventsSent || 0) + 1);
+            return;
+          }
+        } catch (e) { /* retry */ }
+        await new Promise((res) => setTimeout(res, 300 * (attempt + 1)));
+      }
+    });
+  }
+  overlay(html) {
+    $("overlay-box").innerHTML = html;
+    $("overlay").hidden = false;
+  }
+  hideOverlay() { $("overlay").hidden = true; }
+
+  async begin() {
+    for (const id of ["export-group"]) $(id).hidden = true;
+    const j = await this.api("/api/study/join", {});
+    this.pid = j.participant_id;
+    document.body.dataset.participant = this.pid;
+    this.show(await this.api("/api/study/state"));
+  }
+  show(state) {
+    this.setStage(state.stage);
+    $("submit").hidden = state.stage !== "trial";
+    if (state.stage === "demographics") return this.demographics();
+    if (state.stage === "trial") return this.runTrial(state);
+    if (state.stage === "rating") return this.rating(state);
+    if (state.stage === "break") return this.pause(state);
+    if (state.stage === "done") {
+      this.trial = null;
+      this.overlay(`<h2>Thank you!</h2><p id="done">You have finished the study (${state.completed} trials).</p>`);
+    }
+  }
+  demographics() {
+    this.overlay(`<h2>Before we start</h2>
+      <label>Age <input id="demo-age" type="number" min="16" max="110" required></label>
+      <label>Gender <select id="demo-gender"><option>female</option><option>male</option><option>non-binary</option>
+        <option>not listed</option><option>prefer not to say</option></select></label>
+      <label>Experience with 3D graphics <select id="demo-experience"><option>none</option><option>some</option>
+        <option>professional</option></select></label>
+      <p id="demo-error" class="error"></p>
+      <button id="demo-submit" type="button">Continue</button>`);
+    $("demo-submit").addEventListener("click", async () => {
+      const age = parseInt($("demo-age").value, 10);
+      try {
+        const state = await this.api("/api/study/demographics", { participant_id: this.pid, answers: {
+          age, gender: $("demo-gender").value, experience: $("demo-experience").value } });
+        this.hideOverlay();
+        this.show(state);
+      } catch (e) { $("demo-error").textContent = e.message; }
+    });
+  }
+  async runTrial(state) {
+    this.hideOverlay();
+    const t = state.trial;
+    const fresh = !this.trial || this.trial.seq !== t.seq;
+    this.trial = t;
+    const label = t.phase === "training" ? `Training ${t.trial} of 2 (${t.condition})` :
+      `Block ${t.block}, trial ${t.trial} (${t.condition})`;
+    $("trial-label").textContent = label;
+    $("trial-label").dataset.seq = String(t.seq);
+    $("target-area").hidden = false;
+    $("target-img").src = t.target_image;
+    if (fresh) {
+      if (this.editor) this.editor.previewToken++;
+      this.editor = new Editor(this.info, { interfaceName: t.condition, onEvent: (type, payload) => this.logEvent(type, payload) });
+      await this.editor.start(t.state);
+    }
+  }
+  submit() {
+    if (!this.trial || !this.editor || !this.editor.params) return;
+    const e = this.editor;
+    const body = { participant_id: this.pid, seq: this.trial.seq, params: e.params, lighting: e.lighting };
+    if (e.interfaceName === "manifold") { body.x = e.sel.x; body.y = e.sel.y; }
+    this.queue = this.queue.then(async () => {
+      try {
+        const out = await this.api("/api/study/submit", body);
+        this.show(out.state);
+      } catch (err) { alert(err.message); }
+    });
+  }
+  rating(state) {
+    this.trial = state.trial;
+    const radios = [1, 2, 3, 4, 5, 6, 7].map((v) =>
+      `<label><input type="radio" name="likert" id="rate-${v}" value="${v}">${v}</label>`).join("");
+    this.overlay(`<h2>How satisfied are you with your match?</h2>
+      <p>1 = not at all, 7 = completely</p><div class="likert">${radios}</div>
+      <p id="rate-error" class="error"></p><button id="rate-submit" type="button">Next</button>`);
+    $("rate-submit").addEventListener("click", async () => {
+      const chosen = document.querySelector("input[name=likert]:checked");
+      if (!chosen) { $("rate-error").textContent = "choose a value from 1 to 7"; return; }
+      try {
+        const out = await this.api("/api/study/rate", { participant_id: this.pid, seq: state.trial.seq, satisfaction: Number(chosen.value) });
+        this.hideOverlay();
+        this.show(out.state);
+      } catch (e) { $("rate-error").textContent = e.message; }
+    });
+  }
+  pause(state) {
+    let left = Math.ceil(state.break_left_s);
+    this.overlay(`<h2>Break</h2><p>Please rest for a moment before the second block.</p>
+      <p id="break-left"></p><button id="break-continue" type="button">Continue</button><p id="break-error" class="error"></p>`);
+    const tick = () => {
+      $("break-left").textContent = left > 0 ? `${left} s left` : "You can continue now.";
+      $("break-continue").disabled = left > 0;
+      if (left-- > 0) setTimeout(tick, 1000);
+    };
+    tick();
+    $("break-continue").addEventListener("click", async () => {
+      try {
+        const st = await this.api("/api/study/continue", {});
+        this.hideOverlay();
+        this.show(st);
+      } catch (e) { $("break-error").textContent = e.message; }
+    });
+  }
+}
+
+async function main() {
+  const info = await (await fetch("/api/manifold")).json();
+  if (CTX.mode === "study") {
+    const study = new Study(info);
+    $("submit").addEventListener("click", () => study.submit());
+    window.translucencyStudy = study;
+    await study.begin();
+  } else {
+    const editor = new Editor(info, { interfaceName: CTX.interface });
+    if (CTX.interface === "sliders") {
+      editor.params = { roughness: 0.3, sigma_t: 1.0, albedo: 0.5, g: 0.0 };
+    }
+    window.translucencyEditor = editor;
+    exportLinks(editor);
+    await editor.start();
+  }
+  document.body.dataset.ready = "1";
+}
+
+main();
