@@ -13,7 +13,7 @@ from translucency.studies.trials import (
     Trial,
     read_trials,
     simulated_editing_trials,
-    trials_frame,
+    trials_table,
     validate_trials,
     write_trials,
 )
@@ -115,7 +115,7 @@ def test_trial_dataclass_and_round_trip(tmp_path):
     t = Trial("p1", "matching", "manifold", 1, 1, "m1", "side", 42.0, 6, error=0.1)
     with pytest.raises(StudyError, match=r"Trial: row 1, column satisfaction: '9' is out of range"):
         Trial("p1", "matching", "manifold", 1, 1, "m1", "side", 42.0, 9)
-    frame = trials_frame([t, Trial("p1", "matching", "sliders", 2, 1, "m1", "side", 50.0, 3)])
+    frame = trials_table([t, Trial("p1", "matching", "sliders", 2, 1, "m1", "side", 50.0, 3)])
     path = write_trials(tmp_path / "out.csv", frame)
     back = read_trials(path)
     pd.testing.assert_frame_equal(back, validate_trials(frame, source="x"))

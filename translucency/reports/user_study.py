@@ -29,6 +29,7 @@ __all__ = [
     "DV_LABELS",
     "significance_stars",
     "significance_table",
+    "statistics_table",
     "condition_comparison_figure",
     "figure_7",
     "figure_11",
@@ -92,6 +93,32 @@ def significance_table(anova: pd.DataFrame, wilcoxon: pd.DataFrame) -> pd.DataFr
         rows.append({"dv": r["dv"], "test": "Wilcoxon", "p": p, "stars": significance_stars(p),
                      "text": f"W = {r['W']:g}, {_p_text(p)}"})
     return pd.DataFrame(rows, columns=["dv", "test", "p", "stars", "text"])
+
+
+def statistics_table(anova: pd.DataFrame, wilcoxon: pd.DataFrame) -> pd.DataFrame:
+    """The tests of one task in one table, for a report.
+
+    Returns
+    -------
+    DataFrame
+        One row per test: ``dv``, ``test`` ("rm-ANOVA" | "Wilcoxon"), ``comparison`` (conditions,
+        Wilcoxon only), ``statistic`` (F or W), ``df1``, ``df2`` (ANOVA), ``z`` (Wilcoxon),
+        ``p``, ``p_bonferroni`` (ANOVA: over its variables; Wilcoxon: over pairs of conditions),
+        ``effect`` ("eta2_partial" | "rank-biserial"), ``effect_size``, ``n`` (subjects for the
+        ANOVA, pairs for Wilcoxon).
+    """
+    rows = []
+    for _, r in anova.iterrows():
+        rows.append({"dv": r["dv"], "test": "rm-ANOVA", "comparison": "", "statistic": r["F"], "df1": r["df1"],
+                     "df2": r["df2"], "z": np.nan, "p": r["p"], "p_bonferroni": r["p_bonferroni"],
+                     "effect": "eta2_partial", "effect_size": r["eta2_partial"], "n": int(r["n_subjects"])})
+    for _, r in wilcoxon.iterrows():
+        rows.append({"dv": r["dv"], "test": "Wilcoxon", "comparison": f"{r['condition_a']} - {r['condition_b']}",
+                     "statistic": r["W"], "df1": np.nan, "df2": np.nan, "z": r["z"], "p": r["p"],
+                     "p_bonferroni": r["p_bonferroni"], "effect": "rank-biserial", "effect_size": r["rbc"],
+                     "n": int(r["n_pairs"])})
+    return pd.DataFrame(rows, columns=["dv", "test", "comparison", "statistic", "df1", "df2", "z", "p",
+                                       "p_bonferroni", "effect", "effect_size", "n"])
 
 
 def condition_comparison_figure(
@@ -168,11 +195,11 @@ def condition_comparison_figure(
         if significance is not None:
             hit = significance[significance["dv"] == dv]
             if len(hit):
-                top, bottom = ax.get_ylim()[1], ax.get_ylim()[0]
-                y = top - 0.06 * (top - bottom)
+                bottom, top = ax.get_ylim()
+                y = top + 0.02 * (top - bottom)   # above every point, so the bar hides nobody
                 ax.plot([x[0], x[-1]], [y, y], color="k", lw=0.8)
                 ax.text((x[0] + x[-1]) / 2, y, hit["stars"].iloc[0], ha="center", va="bottom", fontsize=11)
-                ax.set_ylim(bottom, top + 0.08 * (top - bottom))
+                ax.set_ylim(bottom, top + 0.13 * (top - bottom))
                 ax.set_title(hit["text"].iloc[0], fontsize=8)
     if title or note:
         fig.suptitle("\n".join(t for t in (title, note) if t), fontsize=10)

@@ -45,14 +45,14 @@ __all__ = [
     "TRIAL_COLUMNS",
     "REQUIRED_TRIAL_COLUMNS",
     "OPTIONAL_TRIAL_COLUMNS",
-    "TASKS",
+    "TRIAL_TASKS",
     "LIKERT_RANGE",
     "DUPLICATE_KEYS",
     "Trial",
     "read_trials",
     "validate_trials",
     "write_trials",
-    "trials_frame",
+    "trials_table",
     "simulated_editing_trials",
 ]
 
@@ -66,7 +66,7 @@ REQUIRED_TRIAL_COLUMNS = TRIAL_COLUMNS[:9]
 #: Columns that may be missing or empty (NaN after reading).
 OPTIONAL_TRIAL_COLUMNS = TRIAL_COLUMNS[9:]
 #: The two tasks of the paper's editing study (Section 5.2).
-TASKS = ("matching", "natural")
+TRIAL_TASKS = ("matching", "natural")
 #: Closed range of the satisfaction rating.
 LIKERT_RANGE = (1, 7)
 #: The two keys that make a trial a duplicate (see the module docstring).
@@ -147,7 +147,7 @@ class Trial:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def trials_frame(trials: Iterable[Trial]) -> pd.DataFrame:
+def trials_table(trials: Iterable[Trial]) -> pd.DataFrame:
     """A validated trials table from :class:`Trial` objects (columns :data:`TRIAL_COLUMNS`)."""
     rows = [t.to_row() for t in trials]
     frame = pd.DataFrame(rows, columns=list(TRIAL_COLUMNS))
@@ -262,10 +262,10 @@ def validate_trials(frame: pd.DataFrame, *, source: str = "trials") -> pd.DataFr
         if bad is not None:
             raise StudyError(f"{_where(source, bad, column)}: empty value; every trial needs a {column}")
         out[column] = text.astype(str)
-    bad = _first_bad(~out["task"].isin(TASKS).to_numpy())
+    bad = _first_bad(~out["task"].isin(TRIAL_TASKS).to_numpy())
     if bad is not None:
         raise StudyError(
-            f"{_where(source, bad, 'task')}: unknown task {out['task'].iloc[bad]!r}; write one of {', '.join(TASKS)}"
+            f"{_where(source, bad, 'task')}: unknown task {out['task'].iloc[bad]!r}; write one of {', '.join(TRIAL_TASKS)}"
         )
     for column in _INTEGER_COLUMNS:
         out[column] = _parse_integer_column(

@@ -1,0 +1,127 @@
+"""Pipeline step: the editing-study statistics and Figures 7 and 11.
+
+Figures 7 and 11 are drawn from a SIMULATED editing study
+(:func:`translucency.studies.trials.simulated_editing_trials`, seeded with the pipeline's seed),
+labelled "simulated" everywhere: the paper's own sessions are not public. When
+``ctx.config.data_dir`` holds ``lanza2021_dynamic``, the same analysis runs on those real logged
+sessions (static vs dynamic targets) and adds a table and a figure.
+"""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pandas as pd
+
+from .._io import ensure_writable_dir, hash_files, write_provenance
+from ..reports.pipeline import PipelineContext
+
+__all__ = ["run"]
+
+_ORDER = 70
+
+
+def _describe(result) -> str:
+    parts = []
+    for _, r in result.anova.iterrows():
+        parts.append(f"{r['dv']}: F({r['df1']:g}, {r['df2']:g}) = {r['F']:.2f}, p = {r['p']:.3g} "
+                     f"(Bonferroni {r['p_bonferroni']:.3g}), partial eta^2 = {r['eta2_partial']:.2f}")
+    for _, r in result.wilcoxon.iterrows():
+        parts.append(f"{r['dv']} ({r['condition_a']} - {r['condition_b']}): W = {r['W']:g}, z = {r['z']:.2f}, "
+                     f"p = {r['p']:.3g}, {r['n_pairs']} pairs, rank-biserial r = {r['rbc']:.2f}")
+    return "; ".join(parts) + "."
+
+
+def run(ctx: PipelineContext) -> None:
+    """Analyse the simulated editing study (and lanza2021 when present); add sections and figures."""
+    from ..reports.user_study import figure_7, figure_11, save_figure, significance_table, statistics_table
+    from ..studies.trials import simulated_editing_trials, write_trials
+    from .user_study import analyze_user_study
+
+    out = ensure_writable_dir(Path(ctx.work_dir) / "user_study")
+    seed = int(ctx.config.seed)
+    trials = simulated_editing_trials(participants=16, natural_participants=10, seed=seed)
+    trials_path = write_trials(out / "simulated_trials.csv", trials)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        matching = analyze_user_study(trials, task="matching")
+        natural = analyze_user_study(trials, task="natural")
+    note = "SIMULATED data (16 simulated participants, 10 of them in the natural task), not the paper's sessions"
+    fig7 = figure_7(matching.descriptives, matching.subject_means,
+                    significance_table(matching.anova, matching.wilcoxon), conditions=matching.conditions,
+                    title="Figure 7 (simulated): matching task", note=note)
+    save_figure(fig7, ctx.report.figure_path("figure7_matching_simulated.png"))
+    fig11 = figure_11(natural.descriptives, natural.subject_means,
+                      significance_table(natural.anova, natural.wilcoxon), conditions=natural.conditions,
+                      title="Figure 11 (simulated): natural task", note=note)
+    save_figure(fig11, ctx.report.figure_path("figure11_natural_simulated.png"))
+    tests = [("matching", matching), ("natural", natural)]
+    table = pd.concat(
+        [statistics_table(r.anova, r.wilcoxon).assign(task=task) for task, r in tests], ignore_index=True)
+    table = table[["task", *[c for c in table.columns if c != "task"]]]
+    descriptives = pd.concat(
+        [r.descriptives.assign(task=task) for task, r in tests], ignore_index=True)
+    descriptives = descriptives[["task", *[c for c in descriptives.columns if c != "task"]]]
+    ctx.report.add_section(
+        "Editing study (simulated): Figures 7 and 11",
+        "The paper's editing-study sessions are not public, so these figures come from a simulated "
+        f"study (seed {seed}) shaped like Section 5.2: 16 participants, manifold vs sliders, 4 targets "
+        "x 2 lightings per interface in the matching task; 10 of them, 4 targets, in the natural task. "
+        "The simulation builds in a lower error and a higher satisfaction for the manifold interface; "
+        "nothing here is a finding.",
+        "Error and time: repeated-measures ANOVA (statsmodels AnovaRM) on per-subject means, "
+        "Bonferroni over the variables; satisfaction: Wilcoxon signed-rank on trial pairs matched by "
+        "target and lighting. Points: 95% t-based confidence intervals of the per-subject means; grey: "
+        "each participant.",
+        "Matching (simulated): " + _describe(matching),
+        "Natural (simulated): " + _describe(natural),
+        tables=[("user_study_tests_simulated", table, "Editing-study tests (simulated data)"),
+                ("user_study_descriptives_simulated", descriptives, "Per-condition descriptives (simulated data)")],
+        figures=[("figure7_matching_simulated.png", "Figure 7 (simulated data): matching task, time, error and satisfaction per interface"),
+                 ("figure11_natural_simulated.png", "Figure 11 (simulated data): natural task, time and satisfaction per interface")],
+        order=_ORDER,
+    )
+    record = {"simulated_trials": str(trials_path), "matching": matching.to_dict(), "natural": natural.to_dict()}
+    inputs = [trials_path]
+
+    data_dir = getattr(ctx.config, "data_dir", None)
+    lanza_dir = Path(data_dir) / "lanza2021_dynamic" if data_dir else None
+    if lanza_dir is not None and lanza_dir.is_dir():
+        from ..reports.user_study import condition_comparison_figure
+        from ..studies.lanza2021 import find_lanza2021_raw_dir, read_lanza2021
+
+        # Read in place; the unlicensed data (and tables derived from it row by row) is not copied out.
+        lanza = read_lanza2021(lanza_dir)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            real = analyze_user_study(lanza, conditions=("static", "dynamic"))
+        fig = condition_comparison_figure(
+            real.descriptives, real.subject_means, significance_table(real.anova, real.wilcoxon),
+            dvs=["time_s", "error", "satisfaction"], conditions=real.conditions,
+            labels={"error": "|estimate - target| (log2 density)", "satisfaction": "confidence (1-7)"},
+            title="Lanza et al. 2022 (real data): static vs dynamic targets",
+            note=f"{len(real.subjects)} participants, {real.n_trials} trials",
+        )
+        save_figure(fig, ctx.report.figure_path("lanza2021_static_dynamic.png"))
+        ctx.report.add_section(
+            "Real logged sessions: Lanza et al. 2022, static vs dynamic targets",
+            f"The same analysis on real data: {real.n_trials} trials of {len(real.subjects)} participants matching "
+            "the log2 density of a translucent Lucy shown as a static image or under dynamic light "
+            "(D. Lanza, B. Masia, A. Jarabo, SAP 2022; no licence: internal use only). Error is "
+            "|estimate - target| in log2 density, the rating is the 7-point confidence, trials pair on "
+            "target (phase function and density) and match lighting.",
+            "Result: " + _describe(real),
+            tables=[("user_study_tests_lanza2021", statistics_table(real.anova, real.wilcoxon),
+                     "Tests on the lanza2021 sessions (static - dynamic)"),
+                    ("user_study_descriptives_lanza2021", real.descriptives,
+                     "Per-condition descriptives of the lanza2021 sessions")],
+            figures=[("lanza2021_static_dynamic.png",
+                      "Lanza et al. 2022 (real data): time, error and confidence for static and dynamic targets")],
+            order=_ORDER + 1,
+        )
+        record["lanza2021"] = real.to_dict()
+        inputs.extend(sorted(find_lanza2021_raw_dir(lanza_dir).glob("*.json")))
+    write_provenance(out, config={"participants": 16, "natural_participants": 10,
+                                  "data_dir": str(data_dir) if data_dir else None},
+                     seeds={"simulated_editing_trials": seed}, inputs_hash=hash_files(inputs))
+    ctx.artifacts["user_study"] = record
