@@ -1,14 +1,18 @@
 """Batch rendering of a stimulus set: materials x lightings on one geometry, cached and resumable.
 
-Every stimulus is rendered as two independent halves (seeds :func:`~.render.part_seed`, ``spp/2``
-samples each) and stored as their mean; the halves give the stimulus's noise estimate
-``noise_cubic_root`` (the variance of the mean image in cube-root space, summed over pixels and
-channels: ``sum((cbrt(a) - cbrt(b))**2) / 4``; DESIGN.md's debiased distances read it). Each half
-is one entry of the :class:`~.cache.RenderCache`, stored as soon as it is rendered, so a batch
-killed at any moment loses at most the renders in flight and the next run renders only what is
-missing.
+Every stimulus is rendered as :data:`PARTS` = 4 independent parts (seeds
+:func:`~.render.part_seed`, ``spp/4`` samples each) and stored as their mean; the parts give the
+stimulus's noise estimate ``noise_cubic_root``: the variance of the mean image in cube-root space,
+summed over pixels and channels (its expected contribution to a squared cubic root distance;
+:func:`translucency.metrics.debias.noise_variance_from_halves`, the delete-one jackknife; for two
+halves a, b it is ``sum((cbrt(a) - cbrt(b))**2) / 4``). Four parts rather than two because the
+two-halves estimate came out 3-18% below the measured seed-to-seed squared distance on our scenes
+(fireflies: the cube root compresses a bright sample in a half more than in the mean), the 4-part
+jackknife within 6% (docs/stimuli.md). Each part is one entry of the
+:class:`~.cache.RenderCache`, stored as soon as it is rendered, so a batch killed at any moment
+loses at most the renders in flight and the next run renders only what is missing.
 
-With a noise target (``noise_target=R``) batches of samples are added to each half of every
+With a noise target (``noise_target=R``) batches of samples are added to each part of every
 stimulus whose noise ratio ``sqrt(2 * noise_cubic_root) / D`` is above ``R``, where ``D`` is the
 median debiased cubic root distance between the set's materials under the same lighting,
 estimated on the way (or a fixed ``noise_scale``). ``sqrt(2 v)`` is the expected cubic root
@@ -45,6 +49,7 @@ from .scene import SCENE_VERSION, build_scene
 
 __all__ = [
     "DEFAULT_SPP",
+    "PARTS",
     "DEFAULT_RESOLUTION",
     "DEFAULT_MAX_SPP",
     "PREVIEW_EXPOSURE",
@@ -56,7 +61,9 @@ __all__ = [
     "render_set",
 ]
 
-#: Default samples per pixel (both halves together); see docs/stimuli.md for the measurement.
+#: Independent parts per stimulus (the noise estimate's jackknife).
+PARTS = 4
+#: Default samples per pixel (all parts together); see docs/stimuli.md for the measurement.
 DEFAULT_SPP = 256
 DEFAULT_RESOLUTION = 128
 DEFAULT_MAX_SPP = 4096
@@ -99,34 +106,34 @@ class _Stimulus:
     seed: int
     scene: dict
     base: dict
-    batches: list[int] = field(default_factory=list)  # spp per half of each batch
-    halves: list[list[np.ndarray]] = field(default_factory=lambda: [[], []])
+    batches: list[int] = field(default_factory=list)  # spp per part of each batch
+    parts: list[list[np.ndarray]] = field(default_factory=lambda: [[] for _ in range(PARTS)])
     seconds: float = 0.0
     rendered_parts: int = 0
     cached_parts: int = 0
 
     @property
     def spp(self) -> int:
-        return 2 * sum(self.batches)
+        return PARTS * sum(self.batches)
 
-    def half_means(self) -> tuple[np.ndarray, np.ndarray]:
+    def part_means(self) -> list[np.ndarray]:
+        """Each part's image: the spp-weighted mean of its batches."""
         weights = np.asarray(self.batches, dtype=np.float64)
         out = []
-        for images in self.halves:
+        for images in self.parts:
             acc = np.zeros_like(images[0], dtype=np.float64)
             for w, img in zip(weights, images):
                 acc += w * img
             out.append((acc / weights.sum()).astype(np.float32))
-        return out[0], out[1]
+        return out
 
     def image(self) -> np.ndarray:
-        a, b = self.half_means()
-        return ((a.astype(np.float64) + b) / 2.0).astype(np.float32)
+        return np.mean(np.stack(self.part_means()).astype(np.float64), axis=0).astype(np.float32)
 
     def noise(self) -> float:
         from ..metrics.debias import noise_variance_from_halves
 
-        return float(noise_variance_from_halves(list(self.half_means())))
+        return float(noise_variance_from_halves(self.part_means()))
 
 
 def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, float]:
@@ -163,8 +170,10 @@ def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, flo
 
 
 def _validate_spp(name: str, value: int) -> int:
-    if not isinstance(value, (int, np.integer)) or value < 2 or value % 2:
-        raise StimulusError(f"{name}={value!r} must be an even number >= 2 (every stimulus is two independent halves)")
+    if not isinstance(value, (int, np.integer)) or value < PARTS or value % PARTS:
+        raise StimulusError(
+            f"{name}={value!r} must be a multiple of {PARTS} (every stimulus is {PARTS} independent parts), e.g. 64"
+        )
     return int(value)
 
 
@@ -206,7 +215,7 @@ def render_stimulus_set(
     resolution : int
         Square image size in pixels.
     spp : int
-        Samples per pixel (two halves of ``spp/2``); with ``noise_target``, the first batch.
+        Samples per pixel (:data:`PARTS` parts of ``spp/4``); with ``noise_target``, the first batch.
     seed : int
         Set seed; each stimulus derives its own (:func:`stimulus_seed`).
     cache_dir : path, optional
@@ -309,8 +318,8 @@ def render_stimulus_set(
 
     runner = _Runner(cache, used_variant, scheduler, show_progress)
     try:
-        # First batch: two halves of spp/2 for every stimulus.
-        runner.run([(s, spp // 2) for s in stimuli])
+        # First batch: PARTS parts of spp/PARTS for every stimulus.
+        runner.run([(s, spp // PARTS) for s in stimuli])
         scale_values: dict[str, float] = {}
         unreached: list[str] = []
         if noise_target is not None:
@@ -323,9 +332,9 @@ def render_stimulus_set(
                         continue
                     # Noise variance falls as 1/spp: aim 10% past the target to avoid creeping.
                     need = s.spp * (ratio / noise_target) ** 2 * 1.1 if math.isfinite(ratio) else max_spp
-                    total = int(min(max_spp, max(need, s.spp + 2)))
-                    extra_half = max(1, (total - s.spp) // 2)
-                    wanted.append((s, extra_half))
+                    total = int(min(max_spp, max(need, s.spp + PARTS)))
+                    extra = max(1, (total - s.spp) // PARTS)
+                    wanted.append((s, extra))
                 if not wanted:
                     break
                 runner.run(wanted)
@@ -420,7 +429,7 @@ def _ratios(stimuli: list[_Stimulus], lightings: Sequence[str], noise_scale: flo
 
 
 class _Runner:
-    """Renders (or fetches from the cache) batches of halves, in-process or on dask workers."""
+    """Renders (or fetches from the cache) batches of parts, in-process or on dask workers."""
 
     def __init__(self, cache: RenderCache, variant: str, scheduler: Any, show_progress: bool | None) -> None:
         self.cache = cache
@@ -449,16 +458,16 @@ class _Runner:
             self.client.close()
 
     def run(self, work: list[tuple[_Stimulus, int]]) -> None:
-        """Add one batch of ``half_spp`` samples to both halves of each listed stimulus."""
-        jobs = []  # (stimulus, half index, key, spp, seed)
-        for s, half_spp in work:
+        """Add one batch of ``part_spp`` samples to every part of each listed stimulus."""
+        jobs = []  # (stimulus, part index, key, spp, seed)
+        for s, part_spp in work:
             batch = len(s.batches)
-            s.batches.append(int(half_spp))
-            for h in (0, 1):
-                part = 2 * batch + h
+            s.batches.append(int(part_spp))
+            for h in range(PARTS):
+                part = PARTS * batch + h
                 seed = part_seed(s.seed, part)
-                key = description_key({**s.base, "spp": int(half_spp), "seed": seed, "part": part})
-                jobs.append((s, h, key, int(half_spp), seed))
+                key = description_key({**s.base, "spp": int(part_spp), "seed": seed, "part": part})
+                jobs.append((s, h, key, int(part_spp), seed))
         results: dict[int, np.ndarray] = {}
         missing = []
         for i, (s, h, key, n, seed) in enumerate(jobs):
@@ -472,7 +481,7 @@ class _Runner:
         if missing:
             self._render(jobs, missing, results)
         for i, (s, h, *_rest) in enumerate(jobs):
-            s.halves[h].append(results[i])
+            s.parts[h].append(results[i])
 
     def _store(self, job, image: np.ndarray, seconds: float) -> None:
         s, h, key, n, seed = job

@@ -17,8 +17,8 @@ resting on the ground y = 0, Y up):
   ========  =======  =========  ==========================================================
   rig       azimuth  elevation  note
   ========  =======  =========  ==========================================================
-  front     30       35         behind the camera plane (z = 3.7 > 3.6): never in view,
-                                never between the camera and the object
+  front     30       35         above and right of the camera, outside its view, so it
+                                never stands between the camera and the object
   side      90       20         from the camera's right
   back      180      30         behind the object, above the top of the frame
   ========  =======  =========  ==========================================================
