@@ -14,3 +14,7 @@ __all__ = [
     "TRAVERSAL_KEYS", "build_scene", "material_parameters",
     "SplitRender", "load_scene", "object_mask", "render_halves", "render_image",
 ]
+
+from .geometry import BUILTIN_GEOMETRIES, Geometry, ThicknessStats, load_geometry, measure_thickness  # noqa: E402
+
+__all__ += ["BUILTIN_GEOMETRIES", "Geometry", "ThicknessStats", "load_geometry", "measure_thickness"]
