@@ -19,7 +19,7 @@ from translucency.errors import InputFileError, StimulusError
 from translucency.stimuli import geometry as geometry_module
 from translucency.stimuli._sdf import StatueParams
 from translucency.stimuli.geometry import (
-    BUILTIN_GEOMETRIES, Geometry, ThicknessStats, load_geometry, measure_thickness,
+    BUILTIN_GEOMETRIES, Geometry, ThicknessStats, load_geometry, measure_thickness, thickness_matched_size,
 )
 
 STANFORD = ("lucy", "armadillo", "bunny", "xyzrgb_dragon")
@@ -170,6 +170,16 @@ def test_thickness_of_a_slab_is_its_height():
     assert t.median == pytest.approx(0.05, rel=0.02)
 
 
+def test_thickness_matched_size(geometry_cache, statue):
+    sphere = load_geometry("sphere", cache_dir=geometry_cache)
+    size = thickness_matched_size(sphere, statue)
+    assert size == pytest.approx(statue.thickness.p95, rel=1e-6)  # a ball is as thick as it is wide
+    matched = load_geometry("sphere", cache_dir=geometry_cache, size=size)
+    assert matched.thickness.p95 == pytest.approx(statue.thickness.p95, rel=0.01)
+    with pytest.raises(StimulusError, match="unknown thickness statistic 'mean'"):
+        thickness_matched_size(sphere, statue, statistic="mean")
+
+
 def test_thickness_stats_validate():
     with pytest.raises(ValueError, match="positive and ordered"):
         ThicknessStats(p05=0.2, median=0.1, p95=0.3, maximum=0.4)
@@ -208,9 +218,10 @@ def test_non_watertight_mesh_warns(tmp_path):
     open_ball = trimesh.Trimesh(ball.vertices, ball.faces[:-10], process=False)
     path = tmp_path / "open.ply"
     open_ball.export(path)
-    with pytest.warns(UserWarning, match="open.ply is not watertight"):
+    with pytest.warns(UserWarning, match="open.ply is not watertight") as record:
         g = load_geometry(path, cache_dir=tmp_path / "cache")
     assert not g.watertight
+    assert record[0].filename == __file__  # stacklevel=2: points at the caller
     with pytest.warns(UserWarning, match="not watertight"):  # again from the cache
         load_geometry(path, cache_dir=tmp_path / "cache")
 
@@ -277,9 +288,13 @@ def test_file_key_follows_content(tmp_path):
     trimesh.creation.box().export(path)
     second = load_geometry(path, cache_dir=tmp_path / "cache")
     assert first.key != second.key and second.triangle_count == 12
-    copy = tmp_path / "elsewhere.obj"
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    copy = elsewhere / "thing.obj"
     copy.write_bytes(path.read_bytes())
-    assert load_geometry(copy, cache_dir=tmp_path / "cache").key == second.key
+    third = load_geometry(copy, cache_dir=tmp_path / "cache")
+    assert third.key == second.key and third.mesh_path == second.mesh_path
+    assert third.source == str(copy.resolve())
 
 
 def test_default_cache_dir(monkeypatch, tmp_path):
@@ -316,6 +331,7 @@ def test_unsupported_suffix(tmp_path):
         ("empty.obj", b"   \n", r"empty\.obj is empty"),
         ("text.ply", b"hello, not a ply\n", r"text\.ply is not a readable PLY mesh"),
         ("points.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", r"points\.obj has no triangles"),
+        ("line.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", r"line\.obj has only degenerate faces"),
     ],
 )
 def test_file_that_is_not_a_mesh(tmp_path, filename, content, message):

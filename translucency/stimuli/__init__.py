@@ -15,6 +15,8 @@ __all__ = [
     "SplitRender", "load_scene", "object_mask", "render_halves", "render_image",
 ]
 
-from .geometry import BUILTIN_GEOMETRIES, Geometry, ThicknessStats, load_geometry, measure_thickness  # noqa: E402
+from .geometry import (  # noqa: E402
+    BUILTIN_GEOMETRIES, Geometry, ThicknessStats, load_geometry, measure_thickness, thickness_matched_size,
+)
 
-__all__ += ["BUILTIN_GEOMETRIES", "Geometry", "ThicknessStats", "load_geometry", "measure_thickness"]
+__all__ += ["BUILTIN_GEOMETRIES", "Geometry", "ThicknessStats", "load_geometry", "measure_thickness", "thickness_matched_size"]

@@ -24,6 +24,7 @@ This module never imports mitsuba (STYLE.md rule 3): the shape dict holds only p
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -52,6 +53,7 @@ __all__ = [
     "default_geometry_cache",
     "load_geometry",
     "measure_thickness",
+    "thickness_matched_size",
 ]
 
 BUILTIN_GEOMETRIES = ("statue", "sphere", "cube")
@@ -289,6 +291,47 @@ def load_geometry(spec: str | os.PathLike, *, cache_dir: Path | None = None, siz
     return geometry
 
 
+def thickness_matched_size(geometry: Geometry, reference: Geometry, *, statistic: str = "p95") -> float:
+    """The ``size`` at which ``geometry`` is as thick as ``reference`` (the paper's re-scaling).
+
+    The paper re-scaled its other geometries "to have a thickness similar to the pedestal in the
+    Lucy statue, so that the level of translucency is comparable" (Sec. 4.4.3). Loading
+    ``geometry``'s spec with ``size=thickness_matched_size(geometry, reference)`` makes the chosen
+    thickness statistic equal to ``reference``'s. The default pipeline does not do this (every
+    geometry is framed at size 1); scaling ``sigma_t`` by ``geometry.size / returned size``
+    instead gives the same optical thickness at the same framing.
+
+    Parameters
+    ----------
+    geometry, reference : Geometry
+    statistic : {"p95", "median", "p05", "maximum"}, default="p95"
+        Which :class:`ThicknessStats` field to match; ``p95`` stands for the thick parts (for the
+        statue, its pedestal and torso).
+
+    Returns
+    -------
+    float
+        Largest bounding-box extent for ``geometry``, in scene units.
+
+    Raises
+    ------
+    StimulusError
+        An unknown ``statistic``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> cache = Path(tempfile.mkdtemp())
+    >>> ball, cube = load_geometry("sphere", cache_dir=cache), load_geometry("cube", cache_dir=cache)
+    >>> round(thickness_matched_size(ball, cube, statistic="maximum"), 3)
+    1.0
+    """
+    fields = ("p05", "median", "p95", "maximum")
+    if statistic not in fields:
+        raise StimulusError(f"unknown thickness statistic {statistic!r}: choose one of {', '.join(fields)}")
+    return geometry.size * getattr(reference.thickness, statistic) / getattr(geometry.thickness, statistic)
+
+
 def measure_thickness(
     vertices: np.ndarray, faces: np.ndarray, *, max_points: int = _THICKNESS_POINTS, seed: int = _THICKNESS_SEED
 ) -> ThicknessStats:
@@ -455,8 +498,8 @@ def _load_file(path: Path, cache: Path, size: float) -> Geometry:
     name = path.stem or "mesh"
     key = _hash({"geometry": "file", "suffix": suffix, "normalise_version": NORMALISE_VERSION, "size": size}, data)
     cached = _read_cached(cache, name, key)
-    if cached is not None:
-        return cached
+    if cached is not None:  # the same bytes may sit elsewhere under the same name: report this path
+        return dataclasses.replace(cached, source=str(path.resolve()))
     started = time.perf_counter()
     vertices, faces = _parse_mesh(path, data, suffix)
     return _normalise_and_store(
