@@ -1,5 +1,166 @@
-"""Subcommands of this area (being built)."""
+"""``translucency study design | export | import | filter | accuracy | simulate | table | agreement``.
+
+Parsing only: each handler calls one library function and formats its result.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
 
 
-def register(top, groups) -> None:
-    return None
+def _design(args: argparse.Namespace) -> dict:
+    from .design import DesignSpec, create_study
+
+    spec = DesignSpec(answers_per_triplet=args.answers_per_triplet, hit_size=args.hit_size,
+                      controls_per_hit=args.controls_per_hit, seed=args.seed)
+    lightings = [x.strip() for x in args.lightings.split(",") if x.strip()] if args.lightings else None
+    return create_study(args.stimuli, args.out, materials=args.materials, lightings=lightings, spec=spec)
+
+
+def _export(args: argparse.Namespace) -> dict:
+    from .mturk import export_mturk
+
+    return export_mturk(args.study, args.image_url, args.out)
+
+
+def _import(args: argparse.Namespace) -> dict:
+    from .importer import import_answers
+
+    return import_answers(args.study, args.out, batch_results=args.batch_results, runner_export=args.runner_export)
+
+
+def _filter(args: argparse.Namespace) -> dict:
+    from .filtering import filter_responses_file
+
+    result = filter_responses_file(args.responses, args.out, threshold=args.threshold, keep_unchecked=args.keep_unchecked)
+    ids = ", ".join(result["discarded_ids"]) or "none"
+    result["_text"] = (f"kept {result['kept']} of {result['participants']} participants; discarded {result['discarded']} "
+                       f"({100 * result['discarded_share']:.0f}%) with control accuracy < {result['threshold']}: {ids}\n"
+                       f"wrote {result['out']}")
+    return result
+
+
+def _format_accuracy(result: dict) -> str:
+    def line(name: str, r: dict) -> str:
+        return (f"{name:<10} majority {r['majority']:.3f} [{r['majority_ci'][0]:.3f}, {r['majority_ci'][1]:.3f}]  "
+                f"raw {r['raw']:.3f} [{r['raw_ci'][0]:.3f}, {r['raw_ci'][1]:.3f}]  ceiling {r['ceiling']:.3f}  "
+                f"triplets {r['triplets']} (ties {r['ties']})  answers {r['answers']}")
+
+    label = " (SIMULATED answers)" if result.get("simulated") else ""
+    lines = [f"metric {result['metric']}{label}; 95% bootstrap over {result['resampled']}"]
+    for lighting, r in result.get("by_lighting", {}).items():
+        lines.append(line(lighting, r))
+    lines.append(line("all", result))
+    return "\n".join(lines)
+
+
+def _accuracy(args: argparse.Namespace) -> dict:
+    from .evaluate import study_accuracy
+
+    result = study_accuracy(images=args.images, metric=args.metric, votes=args.votes, responses=args.responses,
+                            n_boot=args.bootstrap, confidence=args.confidence, seed=args.seed)
+    result["_text"] = _format_accuracy(result)
+    return result
+
+
+def _simulate(args: argparse.Namespace) -> dict:
+    from .simulate import simulate_study
+
+    return simulate_study(args.study, args.out, metric=args.metric, images_dir=args.images, participants=args.participants,
+                          random_fraction=args.random_fraction, slope=args.slope, lapse=args.lapse, seed=args.seed,
+                          answer_format=args.answer_format)
+
+
+def _table(args: argparse.Namespace) -> dict:
+    from .evaluate import study_table
+
+    metrics = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
+    result = study_table(images=args.images, metrics=metrics, out_dir=args.out, votes=args.votes, responses=args.responses,
+                         n_boot=args.bootstrap, seed=args.seed)
+    skipped = "".join(f"\nskipped {k}: {v}" for k, v in result["skipped"].items())
+    result["_text"] = Path(result["markdown"]).read_text() + f"\nwrote {result['csv']} and {result['markdown']}" + skipped
+    return result
+
+
+def _agreement(args: argparse.Namespace) -> dict:
+    from .evaluate import study_agreement
+
+    return study_agreement(votes=args.votes, responses=args.responses, raters=args.raters, seed=args.seed, out=args.out)
+
+
+def _answers_source(p: argparse.ArgumentParser) -> None:
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--votes", type=Path, help="votes CSV: reference, candidate_a, candidate_b, votes_a, votes_b[, lighting]")
+    source.add_argument("--responses", type=Path, help="responses CSV (one row per answer; from 'study import')")
+
+
+def register(top: argparse._SubParsersAction, groups: dict) -> None:
+    from ..cli import add_command
+
+    study = groups["study"]
+
+    p = add_command(study, "design", _design, "design a 2AFC study from a stimulus set: triplets, controls, HITs")
+    p.add_argument("--stimuli", type=Path, required=True, help="stimulus-set folder (translucency render)")
+    p.add_argument("--out", type=Path, required=True, help="study folder to write")
+    p.add_argument("--materials", help="a count (the first N materials) or comma-separated material ids (default: all)")
+    p.add_argument("--lightings", help="comma-separated lightings (default: all in the set)")
+    p.add_argument("--controls-per-hit", type=int, default=2, help="control trials per HIT (default 2)")
+    p.add_argument("--hit-size", type=int, default=40, help="test triplets per HIT (default 40)")
+    p.add_argument("--answers-per-triplet", type=int, default=5, help="participants per HIT = answers per triplet (default 5)")
+    p.add_argument("--seed", type=int, default=0)
+
+    p = add_command(study, "export", _export, "export a study for Mechanical Turk (layout, batch CSV, HTMLQuestion XML, images)")
+    p.add_argument("--study", type=Path, required=True)
+    p.add_argument("--format", choices=["mturk"], default="mturk")
+    p.add_argument("--image-url", required=True, help="URL prefix the exported images/ folder will be served from")
+    p.add_argument("--out", type=Path, help="export folder (default STUDY/mturk)")
+
+    p = add_command(study, "import", _import, "import MTurk Batch results or a runner export into a responses CSV")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--batch-results", type=Path, help="MTurk Batch results CSV")
+    source.add_argument("--runner-export", type=Path, help="CSV from the runner's /admin/export")
+    p.add_argument("--study", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="responses CSV to write")
+
+    p = add_command(study, "filter", _filter, "discard participants whose control-trial accuracy is below a threshold")
+    p.add_argument("--responses", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--threshold", type=float, default=0.75, help="minimum control accuracy (default 0.75; see docs/studies.md)")
+    p.add_argument("--keep-unchecked", action="store_true", help="keep participants who saw no control trial")
+
+    p = add_command(study, "accuracy", _accuracy, "raw, majority and ceiling accuracy of a metric, with bootstrap intervals")
+    _answers_source(p)
+    p.add_argument("--images", type=Path, required=True, help="image folder (by file stem) or a stimulus-set/study folder")
+    p.add_argument("--metric", required=True, help="a registered metric (translucency.metrics.names())")
+    p.add_argument("--bootstrap", type=int, default=1000, help="bootstrap replicates (0: no intervals; default 1000)")
+    p.add_argument("--confidence", type=float, default=0.95)
+    p.add_argument("--seed", type=int, default=0)
+
+    p = add_command(study, "simulate", _simulate, "simulated observers' answers in MTurk Batch-results format (SIMULATED)")
+    p.add_argument("--study", type=Path, required=True)
+    p.add_argument("--images", type=Path, help="images for the metric (default: the study's stimulus set)")
+    p.add_argument("--metric", default="cubic_root")
+    p.add_argument("--participants", type=int, default=20)
+    p.add_argument("--random-fraction", type=float, default=0.2, help="share of random clickers (default 0.2)")
+    p.add_argument("--slope", type=float, default=2.0, help="psychometric slope in median-difference units (default 2)")
+    p.add_argument("--lapse", type=float, default=0.02, help="attention-slip rate of attentive observers (default 0.02)")
+    p.add_argument("--answer-format", choices=["json", "flat"], default="json",
+                   help="Answer.taskAnswers JSON (default) or flattened Answer.* columns")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="Batch-results CSV to write")
+
+    p = add_command(study, "table", _table, "Table 1: metrics x majority/raw accuracy per lighting (CSV and Markdown)")
+    _answers_source(p)
+    p.add_argument("--images", type=Path, required=True)
+    p.add_argument("--metrics", help="comma-separated metrics (default: every registered one)")
+    p.add_argument("--out", type=Path, required=True, help="folder for table1.csv and table1.md")
+    p.add_argument("--bootstrap", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+
+    p = add_command(study, "agreement", _agreement, "per-triplet agreement and Fleiss' kappa")
+    _answers_source(p)
+    p.add_argument("--raters", type=int, help="answers per triplet for kappa (default: the most common count)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, help="per-triplet agreement CSV to write")

@@ -1,0 +1,117 @@
+"""Pipeline step: the 2AFC metric study with SIMULATED observers, Table 1, and real-data accuracy.
+
+From the stimulus set of the stimuli step it designs a study on ``config.study_materials``
+materials, exports it for MTurk, lets ``config.simulated_participants`` simulated observers answer
+(cubic root psychometric function, 20% random clickers), imports and filters their answers and
+tabulates every registered metric's accuracy (Table 1's shape), labelled SIMULATED. With
+``config.data_dir`` holding ``lagunas2019``, it adds cubic-root accuracy on that real data set's
+test split.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+__all__ = ["run"]
+
+_ORDER = 30
+
+
+def _stimuli_dir(artifact: Any) -> Path | None:
+    if artifact is None:
+        return None
+    if isinstance(artifact, (str, Path)):
+        return Path(artifact)
+    if isinstance(artifact, dict):
+        for key in ("dir", "path", "root", "out"):
+            if artifact.get(key):
+                return Path(artifact[key])
+        return None
+    root = getattr(artifact, "root", None)
+    return Path(root) if root is not None else None
+
+
+def _lagunas_section(ctx, data_dir: Path) -> list[str]:
+    from ..analysis.accuracy import triplet_distances, votes_accuracy
+    from ..metrics import get
+    from .io import load_images
+    from .lagunas2019 import lagunas2019_votes
+
+    votes, images_dir = lagunas2019_votes(data_dir / "lagunas2019", "test")
+    images = load_images(images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()))
+    r = votes_accuracy(triplet_distances(votes, images, get("cubic_root")), metric="cubic_root", n_boot=500, seed=ctx.config.seed)
+    return [
+        "**Real data (Lagunas et al. 2019, test split; not simulated).** "
+        f"Cubic root on the 100 judged JPEGs (decoded to linear): majority {r.majority:.3f} "
+        f"[{r.majority_ci[0]:.3f}, {r.majority_ci[1]:.3f}], raw {r.raw:.3f} [{r.raw_ci[0]:.3f}, {r.raw_ci[1]:.3f}], "
+        f"ceiling {r.ceiling:.3f}, over {r.triplets} triplets ({r.ties} tied, left out of majority) and {r.answers} answers "
+        "(95% bootstrap over triplets; the set has no participant ids). These are opaque MERL materials, not the "
+        "translucent stimuli of the paper: a check of the accuracy code on real crowd answers, not a reproduction of Table 1."
+    ]
+
+
+def run(ctx) -> None:
+    """Design, export, simulate, import, filter and tabulate; add the report section."""
+    from ..metrics import names
+    from .design import DesignSpec, create_study
+    from .evaluate import study_agreement, study_table
+    from .filtering import filter_responses_file
+    from .importer import import_answers
+    from .mturk import export_mturk
+    from .simulate import simulate_study
+
+    config = ctx.config
+    stimuli_dir = _stimuli_dir(ctx.artifacts.get("stimuli"))
+    if stimuli_dir is None or not (stimuli_dir / "stimuli.csv").is_file():
+        ctx.report.add_section("2AFC metric study (simulated)", "Skipped: the stimuli step left no stimulus set.", order=_ORDER)
+        return
+    work = ctx.work_dir / "study"
+    study_dir = work / "design"
+    spec = DesignSpec(answers_per_triplet=5, hit_size=30, controls_per_hit=2, seed=config.seed)
+    design = create_study(stimuli_dir, study_dir, materials=config.study_materials, spec=spec)
+    export = export_mturk(study_dir, "https://example.org/your-bucket/images/")
+    participants = max(int(config.simulated_participants), spec.answers_per_triplet)
+    sim = simulate_study(study_dir, work / "batch_results_SIMULATED.csv", metric="cubic_root", images_dir=stimuli_dir,
+                         participants=participants, random_fraction=0.2, slope=2.0, seed=config.seed)
+    imported = import_answers(study_dir, work / "responses_SIMULATED.csv", batch_results=work / "batch_results_SIMULATED.csv")
+    filtered = filter_responses_file(work / "responses_SIMULATED.csv", work / "responses_filtered_SIMULATED.csv")
+    table = study_table(images=stimuli_dir, metrics=names(), out_dir=work / "table1", responses=work / "responses_filtered_SIMULATED.csv",
+                        n_boot=200, seed=config.seed, title="Table 1 (SIMULATED observers)")
+    agreement = study_agreement(responses=work / "responses_filtered_SIMULATED.csv")
+    skipped = "; ".join(f"{k} ({v})" for k, v in table["skipped"].items())
+    paragraphs = [
+        "**Everything in this section up to the real-data paragraph comes from SIMULATED observers**, not people: "
+        "it shows the study pipeline working end to end (design, MTurk export, answers in MTurk's Batch-results format, "
+        "import, control-trial filtering, accuracy), not perceptual results.",
+        f"Design: {design['materials']} materials x {len(design['lightings'])} lightings give {design['triplets']} triplets "
+        f"(M x C(M-1, 2) per lighting), packed with {design['controls']} control trials into {design['hits']} HITs of "
+        f"{design['trials_per_hit']} trials, each HIT answered by {design['answers_per_triplet']} participants. "
+        f"The MTurk export has {export['hits']} batch rows with {export['variables']} layout variables.",
+        f"Simulated observers: {sim['participants']} workers, {sim['random_clickers']} of them random clickers; attentive ones "
+        f"choose candidate a with probability lapse/2 + (1 - lapse) Phi(slope (d_rb - d_ra) / scale) on cubic-root distances "
+        f"(slope {sim['slope']}, lapse {sim['lapse']}, scale {sim['scale']:.3g} = the median |d_rb - d_ra|). "
+        f"Imported {imported['responses']} answers from {imported['assignments']} assignments; the control filter "
+        f"(accuracy >= {filtered['threshold']}) discarded {filtered['discarded']} of {filtered['participants']} participants "
+        f"({', '.join(filtered['discarded_ids']) or 'none'}).",
+        f"Agreement among the kept simulated participants: mean per-triplet agreement {agreement['mean_agreement']:.3f}, "
+        f"Fleiss' kappa {agreement['kappa']:.3f} (on {agreement['kappa_triplets']} triplets reduced to "
+        f"{agreement['kappa_raters']} answers each).",
+        "Cubic root wins here by construction: the simulated observers use it. Majority and raw accuracy per lighting; "
+        "bootstrap intervals resample participants (table1.csv).",
+    ]
+    if skipped:
+        paragraphs.append(f"Metrics left out (could not be computed here): {skipped}.")
+    data_dir = Path(config.data_dir) if config.data_dir else None
+    if data_dir is not None and (data_dir / "lagunas2019").is_dir():
+        paragraphs.extend(_lagunas_section(ctx, data_dir))
+    shown = table["_table"].drop(columns=[c for c in table["_table"].columns if c.endswith(("_low", "_high"))])
+    ctx.report.add_section(
+        "2AFC metric study (SIMULATED observers): Table 1",
+        *paragraphs,
+        tables=[("table1_simulated", shown, "Table 1 shape from SIMULATED observers: majority and raw accuracy per lighting")],
+        order=_ORDER,
+    )
+    ctx.artifacts["study"] = {"dir": study_dir, "responses": work / "responses_filtered_SIMULATED.csv",
+                              "table1": table["csv"], "simulated": True}

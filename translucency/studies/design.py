@@ -1,0 +1,283 @@
+"""The 2AFC design: every triplet, control trials, and packing into HITs.
+
+For each lighting, every triplet of a reference material and two *different* other materials is
+shown once per participant-assignment: ``M * C(M-1, 2)`` triplets per lighting (1,680 for M = 16,
+5,040 over the paper's three lightings; Section 3.2.2). Which candidate goes left (``a``) or right
+(``b``) is drawn once per triplet from the seed.
+
+HIT packing: the shuffled triplets are split into HITs of (about) ``hit_size`` triplets; each HIT
+also gets ``controls_per_hit`` control trials (one candidate *is* the reference image, so the
+expected answer is known) at random positions. Every HIT is then given to ``answers_per_triplet``
+different participants (MTurk's ``MaxAssignments``; the runner hands each HIT to that many
+participants), so every triplet is answered by at least that many people. Mixing lightings within
+a HIT keeps a participant from adapting to one lighting.
+
+References
+----------
+Section 3.2 of "Navigating the manifold of translucent appearance" (the paper in /work/shared/paper).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import asdict, dataclass
+from itertools import combinations
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .._io import atomic_write_bytes, ensure_writable_dir, hash_files, write_provenance
+from ..errors import StudyError
+from .io import DESIGN_COLUMNS, write_design
+
+__all__ = ["DesignSpec", "all_triplets", "make_design", "select_stimuli", "create_study"]
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """Parameters of a 2AFC design.
+
+    Parameters
+    ----------
+    answers_per_triplet : int, default=5
+        Participants per HIT, hence answers per triplet (the paper: at least five).
+    hit_size : int, default=40
+        Test triplets per HIT (controls come on top). HITs are made as equal as possible, so some
+        hold one triplet fewer.
+    controls_per_hit : int, default=2
+        Control trials per HIT.
+    seed : int, default=0
+        Seed of the side assignment, the shuffles and the control draws.
+    """
+
+    answers_per_triplet: int = 5
+    hit_size: int = 40
+    controls_per_hit: int = 2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if int(self.answers_per_triplet) < 1:
+            raise StudyError(f"answers_per_triplet is {self.answers_per_triplet}; it must be at least 1")
+        if int(self.hit_size) < 1:
+            raise StudyError(f"hit_size is {self.hit_size}; it must be at least 1")
+        if int(self.controls_per_hit) < 0:
+            raise StudyError(f"controls_per_hit is {self.controls_per_hit}; it cannot be negative")
+
+
+def all_triplets(stimuli: pd.DataFrame) -> pd.DataFrame:
+    """Every (reference, unordered candidate pair) per lighting, in a canonical order.
+
+    Parameters
+    ----------
+    stimuli : DataFrame
+        ``stimulus_id, material_id, lighting``; one stimulus per material and lighting.
+
+    Returns
+    -------
+    DataFrame
+        ``reference, candidate_a, candidate_b, lighting`` (stimulus ids; ``candidate_a`` is the
+        first of the pair in ``stimuli`` order, before any side randomisation), ``M * C(M-1, 2)``
+        rows per lighting.
+
+    Examples
+    --------
+    >>> s = pd.DataFrame({"stimulus_id": list("wxyz"), "material_id": list("wxyz"), "lighting": "front"})
+    >>> len(all_triplets(s))  # 4 * C(3, 2)
+    12
+    """
+    rows = []
+    for lighting, group in stimuli.groupby("lighting", sort=False):
+        ids = list(group["stimulus_id"])
+        if len(ids) < 3:
+            raise StudyError(f"lighting {lighting!r} has {len(ids)} stimuli; a triplet needs at least 3 materials")
+        for r in ids:
+            others = [s for s in ids if s != r]
+            rows.extend((r, a, b, lighting) for a, b in combinations(others, 2))
+    return pd.DataFrame(rows, columns=["reference", "candidate_a", "candidate_b", "lighting"])
+
+
+def make_design(stimuli: pd.DataFrame, spec: DesignSpec = DesignSpec()) -> pd.DataFrame:
+    """The design table: triplets with randomised sides, packed into HITs with control trials.
+
+    Parameters
+    ----------
+    stimuli : DataFrame
+        ``stimulus_id, material_id, lighting`` (one stimulus per material and lighting).
+    spec : DesignSpec
+
+    Returns
+    -------
+    DataFrame
+        One row per trial, columns :data:`~translucency.studies.io.DESIGN_COLUMNS`:
+        ``hit_id`` (``h001``...), ``trial_id`` (``t00001``... for triplets, ``c0001``... for
+        controls; unique in the design), ``position`` (1-based page order within the HIT),
+        ``reference, candidate_a, candidate_b`` (stimulus ids), ``lighting``, ``is_control`` (bool),
+        ``expected`` (``a``/``b`` on controls: the side showing the reference; '' otherwise).
+    """
+    rng = np.random.default_rng(spec.seed)
+    triplets = all_triplets(stimuli)
+    swap = rng.random(len(triplets)) < 0.5
+    a = np.where(swap, triplets["candidate_b"], triplets["candidate_a"])
+    b = np.where(swap, triplets["candidate_a"], triplets["candidate_b"])
+    triplets = triplets.assign(candidate_a=a, candidate_b=b)
+    width = len(str(len(triplets)))
+    triplets.insert(0, "trial_id", [f"t{i + 1:0{width}d}" for i in range(len(triplets))])
+    triplets["is_control"] = False
+    triplets["expected"] = ""
+
+    order = rng.permutation(len(triplets))
+    n_hits = math.ceil(len(triplets) / spec.hit_size)
+    chunks = np.array_split(order, n_hits)
+    by_lighting = {lt: list(g["stimulus_id"]) for lt, g in stimuli.groupby("lighting", sort=False)}
+    lightings = list(by_lighting)
+    hit_width = max(3, len(str(n_hits)))
+    control_width = max(4, len(str(n_hits * spec.controls_per_hit)))
+    frames = []
+    control_no = 0
+    for h, chunk in enumerate(chunks):
+        hit = triplets.iloc[chunk].copy()
+        controls = []
+        for _ in range(spec.controls_per_hit):
+            control_no += 1
+            lighting = lightings[rng.integers(len(lightings))]
+            ref, other = rng.choice(by_lighting[lighting], size=2, replace=False)
+            ref_left = bool(rng.random() < 0.5)
+            controls.append({
+                "trial_id": f"c{control_no:0{control_width}d}", "reference": ref,
+                "candidate_a": ref if ref_left else other, "candidate_b": other if ref_left else ref,
+                "lighting": lighting, "is_control": True, "expected": "a" if ref_left else "b",
+            })
+        hit = pd.concat([hit, pd.DataFrame(controls, columns=hit.columns)], ignore_index=True)
+        hit = hit.iloc[rng.permutation(len(hit))].reset_index(drop=True)
+        hit.insert(0, "hit_id", f"h{h + 1:0{hit_width}d}")
+        hit["position"] = np.arange(1, len(hit) + 1)
+        frames.append(hit)
+    design = pd.concat(frames, ignore_index=True)
+    design["is_control"] = design["is_control"].astype(bool)
+    return design.loc[:, list(DESIGN_COLUMNS)]
+
+
+def select_stimuli(stimulus_table: pd.DataFrame, material_ids: Sequence[str], materials: str | int | None,
+                   lightings: Sequence[str] | None) -> pd.DataFrame:
+    """The stimuli of the chosen materials and lightings (one per material and lighting).
+
+    ``materials``: None (all), a count (the first N in ``materials.csv`` order) or a comma-separated
+    list of material ids.
+
+    Raises
+    ------
+    StudyError
+        Unknown material or lighting, fewer than 3 materials, or a material missing a lighting.
+    """
+    chosen: list[str]
+    if materials is None or str(materials).strip() == "":
+        chosen = list(material_ids)
+    elif str(materials).strip().isdigit():
+        n = int(str(materials).strip())
+        if n < 3 or n > len(material_ids):
+            raise StudyError(f"--materials {n}: choose between 3 and {len(material_ids)} materials")
+        chosen = list(material_ids[:n])
+    else:
+        chosen = [m.strip() for m in str(materials).split(",") if m.strip()]
+        unknown = [m for m in chosen if m not in material_ids]
+        if unknown:
+            raise StudyError(f"--materials names unknown material id(s) {', '.join(unknown[:5])}; the set has {', '.join(material_ids[:8])}...")
+    if len(set(chosen)) < 3:
+        raise StudyError(f"a 2AFC design needs at least 3 materials; got {len(set(chosen))}")
+    table = stimulus_table.assign(material_id=stimulus_table["material_id"].astype(str),
+                                  lighting=stimulus_table["lighting"].astype(str),
+                                  stimulus_id=stimulus_table["stimulus_id"].astype(str))
+    available = list(dict.fromkeys(table["lighting"]))
+    use_lightings = list(lightings) if lightings else available
+    unknown_l = [lt for lt in use_lightings if lt not in available]
+    if unknown_l:
+        raise StudyError(f"unknown lighting(s) {', '.join(unknown_l)}; the stimulus set has {', '.join(available)}")
+    rows = []
+    for lighting in use_lightings:
+        for m in dict.fromkeys(chosen):
+            match = table[(table["material_id"] == m) & (table["lighting"] == lighting)]
+            if match.empty:
+                raise StudyError(f"material {m} has no stimulus under lighting {lighting}; re-render it or leave it out")
+            rows.append(match.iloc[0])
+    return pd.DataFrame(rows).reset_index(drop=True)
+
+
+def _png_bytes(stimulus_set: Any, row: pd.Series) -> bytes:
+    """The participant-facing PNG of a stimulus: its preview, or its EXR display-encoded."""
+    preview = str(row.get("preview", "") or "")
+    if preview and preview != "nan" and (stimulus_set.root / preview).is_file():
+        p = stimulus_set.root / preview
+        if p.suffix.lower() == ".png":
+            return p.read_bytes()
+    import io as _bytes_io
+
+    from PIL import Image
+
+    from ..images import preview_8bit, read_image
+
+    image = read_image(stimulus_set.image_path(row))
+    buf = _bytes_io.BytesIO()
+    Image.fromarray(preview_8bit(image)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def create_study(
+    stimuli_dir: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    *,
+    materials: str | int | None = None,
+    lightings: Sequence[str] | None = None,
+    spec: DesignSpec = DesignSpec(),
+) -> dict[str, Any]:
+    """Design a study from a stimulus set and write the study folder (see :mod:`.io`).
+
+    Returns
+    -------
+    dict
+        ``study, materials, lightings, triplets, controls, hits, trials_per_hit`` (min..max),
+        ``answers_per_triplet, answers_needed`` (triplet answers = triplets x answers per triplet).
+    """
+    from ..stimuli.io import read_stimulus_set
+
+    stimulus_set = read_stimulus_set(stimuli_dir)
+    stimuli = select_stimuli(stimulus_set.stimuli, stimulus_set.material_ids, materials, lightings)
+    design = make_design(stimuli, spec)
+    out = ensure_writable_dir(out_dir)
+    images = out / "images"
+    images.mkdir(exist_ok=True)
+    for _, row in stimuli.iterrows():
+        atomic_write_bytes(images / f"{row['stimulus_id']}.png", _png_bytes(stimulus_set, row))
+    study_stimuli = pd.DataFrame({
+        "stimulus_id": stimuli["stimulus_id"], "material_id": stimuli["material_id"], "lighting": stimuli["lighting"],
+        "image": [f"images/{s}.png" for s in stimuli["stimulus_id"]],
+        "source": [str(stimulus_set.image_path(r).resolve()) for _, r in stimuli.iterrows()],
+    })
+    material_ids = list(dict.fromkeys(stimuli["material_id"]))
+    lighting_list = list(dict.fromkeys(stimuli["lighting"]))
+    sizes = design.groupby("hit_id").size()
+    n_triplets = int((~design["is_control"]).sum())
+    config = {
+        **asdict(spec),
+        "assignments_per_hit": spec.answers_per_triplet,
+        "stimuli_dir": str(Path(stimuli_dir).resolve()),
+        "materials": material_ids,
+        "lightings": lighting_list,
+        "triplets": n_triplets,
+        "hits": int(len(sizes)),
+    }
+    write_design(out, design, config, study_stimuli)
+    source_files = [stimulus_set.root / "stimuli.csv", stimulus_set.root / "materials.csv"]
+    write_provenance(out, config=config, seeds={"design": spec.seed}, inputs_hash=hash_files(source_files))
+    return {
+        "study": str(out),
+        "materials": len(material_ids),
+        "lightings": lighting_list,
+        "triplets": n_triplets,
+        "controls": int(design["is_control"].sum()),
+        "hits": int(len(sizes)),
+        "trials_per_hit": f"{sizes.min()}..{sizes.max()}" if sizes.min() != sizes.max() else str(sizes.min()),
+        "answers_per_triplet": spec.answers_per_triplet,
+        "answers_needed": n_triplets * spec.answers_per_triplet,
+    }

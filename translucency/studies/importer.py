@@ -1,0 +1,236 @@
+"""Import answers into the responses table of DESIGN.md: MTurk "Batch results" and runner exports.
+
+MTurk's Batch results CSV (requester UI, "Download CSV") has one row per assignment with
+``HITId, AssignmentId, WorkerId, AssignmentStatus, WorkTimeInSeconds``, one ``Input.<variable>``
+column per layout variable and the answers, either as one ``Answer.taskAnswers`` column holding a
+JSON list with one object (crowd-form's default) or as flattened ``Answer.<name>`` columns.
+Both are read. Rules:
+
+- ``AssignmentStatus`` ``Rejected``: left out and counted.
+- The same worker twice on one HIT (possible when HITs are re-posted): the first assignment in
+  ``SubmitTime`` order (file order when there is no ``SubmitTime``) is kept, the others are
+  reported.
+- A row whose inputs do not match the design, or whose answers are missing or not ``a``/``b``:
+  an error naming the row (1-based, after the header) and the column.
+- A file without the layout's ``Input.hit_id``/``Input.tNN_id`` columns or ``layout`` answer is
+  from another HIT layout: an error saying so.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputFileError, StudyError
+from .io import RESPONSE_COLUMNS, Study, read_csv_table, read_study, write_responses
+from .mturk import LAYOUT_VERSION
+
+__all__ = ["ImportResult", "BATCH_REQUIRED_COLUMNS", "import_batch_results", "import_runner_export", "import_answers"]
+
+BATCH_REQUIRED_COLUMNS = ("HITId", "AssignmentId", "WorkerId", "AssignmentStatus", "WorkTimeInSeconds")
+#: RequesterAnnotation written by ``translucency study simulate``.
+SIMULATED_ANNOTATION = "translucency simulated observers"
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """Answers read from one file.
+
+    Attributes
+    ----------
+    responses : DataFrame
+        :data:`~translucency.studies.io.RESPONSE_COLUMNS`, one row per answer.
+    assignments : int
+        Assignments (or runner participants) kept.
+    rejected : int
+        Rejected assignments left out.
+    duplicates : list of dict
+        ``{"participant_id", "hit_id", "assignment_id"}`` of repeated assignments left out.
+    simulated : bool
+        Whether the answers come from ``translucency study simulate``.
+    """
+
+    responses: pd.DataFrame
+    assignments: int
+    rejected: int = 0
+    duplicates: list = field(default_factory=list)
+    simulated: bool = False
+
+
+def _answers_of_row(row: pd.Series, answer_columns: list[str], i: int, p: Path) -> dict[str, str]:
+    if "Answer.taskAnswers" in row.index:
+        raw = row["Answer.taskAnswers"]
+        try:
+            parsed = json.loads(raw)
+        except (TypeError, ValueError):
+            raise StudyError(f"{p} row {i}: Answer.taskAnswers is not JSON ({str(raw)[:40]!r})") from None
+        if isinstance(parsed, list):
+            parsed = parsed[0] if parsed else {}
+        if not isinstance(parsed, dict):
+            raise StudyError(f"{p} row {i}: Answer.taskAnswers holds {type(parsed).__name__}, not an object")
+        return {str(k): "" if v is None else str(v) for k, v in parsed.items()}
+    return {c[len("Answer."):]: str(row[c]) for c in answer_columns}
+
+
+def import_batch_results(path: str | os.PathLike, study: Study) -> ImportResult:
+    """Read an MTurk Batch results CSV of ``study`` (see the module docstring).
+
+    Returns
+    -------
+    ImportResult
+
+    Raises
+    ------
+    InputFileError
+        Missing or empty file, or a missing MTurk column.
+    StudyError
+        Another HIT layout, or a malformed row (named).
+    """
+    p = Path(path)
+    frame = read_csv_table(p, BATCH_REQUIRED_COLUMNS, what="Batch results")
+    answer_columns = [c for c in frame.columns if c.startswith("Answer.")]
+    if "Input.hit_id" not in frame.columns or "Input.t01_id" not in frame.columns:
+        raise StudyError(
+            f"{p} is from another HIT layout: it lacks Input.hit_id/Input.t01_id; "
+            "import Batch results of a layout written by 'translucency study export'"
+        )
+    if "Answer.taskAnswers" not in frame.columns and "Answer.layout" not in frame.columns:
+        raise StudyError(f"{p} is from another HIT layout: no Answer.taskAnswers or Answer.layout column")
+    design = study.design.set_index("trial_id", drop=False)
+    known_hits = set(study.hit_ids)
+    if "SubmitTime" in frame.columns:
+        order = pd.to_datetime(frame["SubmitTime"], errors="coerce", format="mixed", utc=True)
+        frame = frame.assign(_order=order).sort_values("_order", kind="stable", na_position="last")
+    rows: list[dict[str, Any]] = []
+    seen: set[tuple[str, str]] = set()
+    rejected = 0
+    duplicates = []
+    kept = 0
+    simulated = "RequesterAnnotation" in frame.columns and frame["RequesterAnnotation"].eq(SIMULATED_ANNOTATION).any()
+    for index, row in frame.iterrows():
+        i = int(index) + 1
+        status = row["AssignmentStatus"].strip()
+        if status == "Rejected":
+            rejected += 1
+            continue
+        worker = row["WorkerId"].strip()
+        hit_id = row["Input.hit_id"].strip()
+        if not worker:
+            raise StudyError(f"{p} row {i}: WorkerId is empty")
+        if hit_id not in known_hits:
+            raise StudyError(f"{p} row {i}: Input.hit_id {hit_id!r} is not a HIT of study {study.root}; is it another study's results?")
+        answers = _answers_of_row(row, answer_columns, i, p)
+        if answers.get("layout", "") != LAYOUT_VERSION:
+            raise StudyError(
+                f"{p} row {i}: answer 'layout' is {answers.get('layout', '(missing)')!r}, not {LAYOUT_VERSION!r}: "
+                "results of another HIT layout"
+            )
+        if (worker, hit_id) in seen:
+            duplicates.append({"participant_id": worker, "hit_id": hit_id, "assignment_id": row["AssignmentId"]})
+            continue
+        seen.add((worker, hit_id))
+        kept += 1
+        trials = study.hit(hit_id)
+        width = max(2, len(str(len([c for c in frame.columns if c.startswith("Input.t") and c.endswith("_id")]))))
+        for n, (_, trial) in enumerate(trials.iterrows(), start=1):
+            slot = f"t{n:0{width}d}"
+            column = f"Input.{slot}_id"
+            if column not in frame.columns or row[column].strip() != trial["trial_id"]:
+                got = row[column] if column in frame.columns else "(no column)"
+                raise StudyError(f"{p} row {i}: {column} is {got!r} but HIT {hit_id} has trial {trial['trial_id']} there")
+            choice = answers.get(f"{slot}_choice", "").strip().lower()
+            if choice not in ("a", "b"):
+                raise StudyError(f"{p} row {i}: answer {slot}_choice is {choice!r}; expected a or b")
+            rt = pd.to_numeric(answers.get(f"{slot}_rt_ms", ""), errors="coerce")
+            rows.append({
+                "participant_id": worker, "trial_id": trial["trial_id"], "reference": trial["reference"],
+                "candidate_a": trial["candidate_a"], "candidate_b": trial["candidate_b"], "choice": choice,
+                "is_control": bool(trial["is_control"]), "expected": trial["expected"], "lighting": trial["lighting"],
+                "rt_ms": float(rt) if pd.notna(rt) else np.nan,
+            })
+    if kept == 0:
+        raise StudyError(f"{p}: no assignment left to import ({rejected} rejected)")
+    return ImportResult(pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS)), kept, rejected, duplicates, bool(simulated))
+
+
+def import_runner_export(path: str | os.PathLike, study: Study) -> ImportResult:
+    """Read the runner's export (``/admin/export``) and check it against the study's design.
+
+    The export has at least ``participant_id, trial_id, choice`` (and usually every responses
+    column); design columns are taken from the design. A repeated (participant, trial) keeps the
+    first answer and is reported.
+
+    Raises
+    ------
+    InputFileError
+        Missing or empty file, or a missing column.
+    StudyError
+        A trial not in the design, or a choice other than a/b (row named).
+    """
+    p = Path(path)
+    frame = read_csv_table(p, ("participant_id", "trial_id", "choice"), what="runner export")
+    design = study.design.set_index("trial_id", drop=False)
+    rows = []
+    seen: set[tuple[str, str]] = set()
+    duplicates = []
+    for index, row in frame.iterrows():
+        i = int(index) + 1
+        trial_id = row["trial_id"].strip()
+        participant = row["participant_id"].strip()
+        if trial_id not in design.index:
+            raise StudyError(f"{p} row {i}: trial_id {trial_id!r} is not in the design of {study.root}")
+        choice = row["choice"].strip().lower()
+        if choice not in ("a", "b"):
+            raise StudyError(f"{p} row {i}: choice is {row['choice']!r}; expected a or b")
+        if (participant, trial_id) in seen:
+            duplicates.append({"participant_id": participant, "hit_id": design.loc[trial_id, "hit_id"], "trial_id": trial_id})
+            continue
+        seen.add((participant, trial_id))
+        trial = design.loc[trial_id]
+        rt = pd.to_numeric(row.get("rt_ms", ""), errors="coerce")
+        rows.append({
+            "participant_id": participant, "trial_id": trial_id, "reference": trial["reference"],
+            "candidate_a": trial["candidate_a"], "candidate_b": trial["candidate_b"], "choice": choice,
+            "is_control": bool(trial["is_control"]), "expected": trial["expected"], "lighting": trial["lighting"],
+            "rt_ms": float(rt) if pd.notna(rt) else np.nan,
+        })
+    responses = pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS))
+    return ImportResult(responses, int(responses["participant_id"].nunique()), 0, duplicates, False)
+
+
+def import_answers(
+    study_dir: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    batch_results: str | os.PathLike | None = None,
+    runner_export: str | os.PathLike | None = None,
+) -> dict[str, Any]:
+    """Import one file (Batch results or runner export) and write the responses CSV ``out``.
+
+    Returns
+    -------
+    dict
+        ``out, responses, participants, assignments, rejected, duplicates, simulated``.
+    """
+    if (batch_results is None) == (runner_export is None):
+        raise StudyError("give exactly one of --batch-results or --runner-export")
+    study = read_study(study_dir)
+    if batch_results is not None:
+        result = import_batch_results(batch_results, study)
+    else:
+        result = import_runner_export(runner_export, study)
+    write_responses(out, result.responses)
+    return {
+        "out": str(out),
+        "responses": len(result.responses),
+        "participants": int(result.responses["participant_id"].nunique()),
+        "assignments": result.assignments,
+        "rejected": result.rejected,
+        "duplicates": result.duplicates,
+        "simulated": result.simulated,
+    }

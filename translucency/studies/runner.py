@@ -1,0 +1,318 @@
+"""The self-hosted 2AFC study runner: FastAPI + SQLite (``translucency serve --study STUDY``).
+
+Flow for a participant: ``/`` (consent; the id comes from ``PROLIFIC_PID`` or ``participant`` in
+the link, else one is generated) -> ``/instructions`` -> ``/trial`` (one trial at a time, keyboard
+or click) -> ``/done`` (completion code). On consent the participant is given the HIT (the
+design's page of trials, controls included) with the fewest participants so far, so each HIT
+collects ``answers_per_triplet`` participants before any gets more.
+
+Storage: one SQLite file in WAL mode. Each answer is one ``INSERT`` committed before the response
+goes back; ``UNIQUE(participant_id, trial_id)`` makes a repeated POST (double click, resubmitted
+form, retry after a lost connection) store the answer once (the first one counts). ``/trial``
+always shows the first unanswered trial, so a reload resumes.
+
+Rejected without storing anything: an unknown participant (403), a trial that does not exist
+(404), a trial of another participant's HIT (403), a choice other than a/b (422).
+Images are served only from the study's ``images/`` folder by plain file name (no path traversal);
+scripts and styles are served locally from the package (nothing is loaded from elsewhere).
+
+Admin (``?token=`` or ``Authorization: Bearer``): ``/admin/export`` (the responses CSV of
+DESIGN.md plus ``hit_id, answered_at``) and ``/admin/status``.
+"""
+from __future__ import annotations
+
+import io
+import re
+import secrets
+import sqlite3
+import time
+from contextlib import closing
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlencode
+
+import pandas as pd
+from fastapi import Request  # at module level: handler annotations are resolved from module globals
+
+from ..errors import StudyError
+from .io import RESPONSE_COLUMNS, read_study
+
+__all__ = ["create_app", "PARTICIPANT_ID_PATTERN", "export_responses"]
+
+PARTICIPANT_ID_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+_IMAGE_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
+_STATIC = Path(__file__).with_name("static")
+_STATIC_FILES = {"study.css": "text/css", "trial.js": "text/javascript", "instructions.js": "text/javascript"}
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS participants (
+    participant_id TEXT PRIMARY KEY,
+    hit_id TEXT NOT NULL,
+    consented_at TEXT NOT NULL,
+    completed_at TEXT,
+    completion_code TEXT
+);
+CREATE TABLE IF NOT EXISTS answers (
+    participant_id TEXT NOT NULL REFERENCES participants(participant_id),
+    trial_id TEXT NOT NULL,
+    choice TEXT NOT NULL CHECK (choice IN ('a', 'b')),
+    rt_ms REAL,
+    answered_at TEXT NOT NULL,
+    UNIQUE (participant_id, trial_id)
+);
+"""
+
+
+def _now() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+def _connect(db_path: Path) -> sqlite3.Connection:
+    # One connection per request: sqlite3 connections must not cross threads, and FastAPI runs
+    # plain handlers in a thread pool. isolation_level=None: we issue BEGIN/COMMIT ourselves.
+    con = sqlite3.connect(str(db_path), timeout=30, isolation_level=None)
+    con.execute("PRAGMA busy_timeout = 30000")
+    con.execute("PRAGMA synchronous = FULL")
+    return con
+
+
+def export_responses(db_path: Path, design: pd.DataFrame) -> pd.DataFrame:
+    """All stored answers joined with the design.
+
+    Returns
+    -------
+    DataFrame
+        :data:`~translucency.studies.io.RESPONSE_COLUMNS` plus ``hit_id, answered_at``, ordered by
+        participant and answer time.
+    """
+    with closing(_connect(db_path)) as con:
+        answers = pd.read_sql_query(
+            "SELECT a.participant_id, a.trial_id, a.choice, a.rt_ms, a.answered_at, p.hit_id "
+            "FROM answers a JOIN participants p USING (participant_id) ORDER BY a.participant_id, a.rowid", con)
+    merged = answers.merge(design.drop(columns=["hit_id"]), on="trial_id", how="left")
+    merged["is_control"] = merged["is_control"].astype(bool)
+    return merged[list(RESPONSE_COLUMNS) + ["hit_id", "answered_at"]]
+
+
+def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
+    """The FastAPI app running ``study_dir`` for participants (see the module docstring).
+
+    Parameters
+    ----------
+    study_dir : Path
+        A study folder (``translucency study design``).
+    db_path : Path
+        The SQLite file (created; WAL mode).
+    admin_token : str
+        Needed for ``/admin/*``.
+
+    Raises
+    ------
+    StudyError
+        Empty admin token, or a study whose images are missing.
+    """
+    import jinja2
+    from fastapi import FastAPI
+    from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
+
+    if not admin_token:
+        raise StudyError("the runner needs a non-empty admin token")
+    study = read_study(study_dir)
+    images_dir = study.images_dir.resolve()
+    missing = [s for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
+               if not (images_dir / f"{s}.png").is_file()]
+    if missing:
+        raise StudyError(f"{images_dir} lacks {len(missing)} image(s), e.g. {missing[0]}.png; re-run 'translucency study design'")
+    design = study.design
+    trials_by_hit = {h: study.hit(h) for h in study.hit_ids}
+    trial_hit = dict(zip(design["trial_id"], design["hit_id"]))
+    db_path = Path(db_path)
+    db_path.parent.mkdir(parents=True, exist_ok=True)
+    with closing(_connect(db_path)) as con:
+        con.execute("PRAGMA journal_mode = WAL")
+        con.executescript(_SCHEMA)
+
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates") / "runner")),
+        autoescape=jinja2.select_autoescape(["html"]),
+    )
+
+    def page(name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
+        context.setdefault("title", "Material similarity study")
+        return HTMLResponse(env.get_template(name).render(**context), status_code=status_code)
+
+    def refuse(status_code: int, message: str, request: Request) -> Response:
+        if "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", ""):
+            return JSONResponse({"error": message}, status_code=status_code)
+        return page("message.html", status_code, title="Cannot continue", message=message)
+
+    def participant_row(con: sqlite3.Connection, pid: str):
+        return con.execute("SELECT hit_id, completion_code FROM participants WHERE participant_id = ?", (pid,)).fetchone()
+
+    def answered(con: sqlite3.Connection, pid: str) -> set[str]:
+        return {r[0] for r in con.execute("SELECT trial_id FROM answers WHERE participant_id = ?", (pid,))}
+
+    def is_admin(request: Request) -> bool:
+        given = request.query_params.get("token") or ""
+        auth = request.headers.get("authorization", "")
+        if auth.lower().startswith("bearer "):
+            given = auth[7:].strip()
+        return bool(given) and secrets.compare_digest(given.encode(), admin_token.encode())
+
+    async def form_data(request: Request) -> dict[str, str]:
+        body = (await request.body()).decode("utf-8", errors="replace")
+        if "json" in request.headers.get("content-type", ""):
+            import json
+
+            try:
+                data = json.loads(body or "{}")
+            except ValueError:
+                return {}
+            return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+        # Parsed by hand: FastAPI's Form() needs python-multipart, which this toolkit does not depend on.
+        return {k: v[0] for k, v in parse_qs(body, keep_blank_values=True).items()}
+
+    app = FastAPI(title="translucency 2AFC study", docs_url=None, redoc_url=None, openapi_url=None)
+
+    @app.get("/", response_class=HTMLResponse)
+    def consent(request: Request):
+        pid = request.query_params.get("PROLIFIC_PID") or request.query_params.get("participant") or ""
+        if pid and not PARTICIPANT_ID_PATTERN.match(pid):
+            return refuse(400, "The participant id in this link is not valid (letters, digits, . _ - only).", request)
+        if pid:
+            with closing(_connect(db_path)) as con:
+                if participant_row(con, pid) is not None:
+                    return RedirectResponse(f"/trial?{urlencode({'participant': pid})}", status_code=303)
+        else:
+            pid = "P" + secrets.token_hex(6)
+        n_trials = int(max(len(t) for t in trials_by_hit.values()))
+        return page("consent.html", participant_id=pid, n_trials=n_trials, minutes=max(1, round(n_trials * 4 / 60)))
+
+    @app.post("/consent")
+    async def give_consent(request: Request):
+        data = await form_data(request)
+        pid = data.get("participant_id", "")
+        if not PARTICIPANT_ID_PATTERN.match(pid):
+            return refuse(400, "Missing or invalid participant id.", request)
+        if data.get("consent") != "yes":
+            return refuse(400, "Please tick the consent box to take part.", request)
+        with closing(_connect(db_path)) as con:
+            con.execute("BEGIN IMMEDIATE")
+            try:
+                if participant_row(con, pid) is None:
+                    counts = dict(con.execute("SELECT hit_id, COUNT(*) FROM participants GROUP BY hit_id").fetchall())
+                    hit = min(study.hit_ids, key=lambda h: (counts.get(h, 0), study.hit_ids.index(h)))
+                    con.execute("INSERT INTO participants (participant_id, hit_id, consented_at) VALUES (?, ?, ?)",
+                                (pid, hit, _now()))
+                con.execute("COMMIT")
+            except BaseException:
+                con.execute("ROLLBACK")
+                raise
+        return RedirectResponse(f"/instructions?{urlencode({'participant': pid})}", status_code=303)
+
+    @app.get("/instructions", response_class=HTMLResponse)
+    def instructions(request: Request, participant: str = ""):
+        with closing(_connect(db_path)) as con:
+            if not PARTICIPANT_ID_PATTERN.match(participant) or participant_row(con, participant) is None:
+                return RedirectResponse("/", status_code=303)
+        return page("instructions.html", participant_id=participant)
+
+    @app.get("/trial", response_class=HTMLResponse)
+    def trial(request: Request, participant: str = ""):
+        with closing(_connect(db_path)) as con:
+            row = participant_row(con, participant) if PARTICIPANT_ID_PATTERN.match(participant) else None
+            if row is None:
+                return RedirectResponse("/", status_code=303)
+            trials = trials_by_hit[row[0]]
+            done = answered(con, participant)
+        remaining = trials[~trials["trial_id"].isin(done)]
+        if remaining.empty:
+            return RedirectResponse(f"/done?{urlencode({'participant': participant})}", status_code=303)
+        t = remaining.iloc[0]
+        return page("trial.html", participant_id=participant, trial_id=t["trial_id"], reference=t["reference"],
+                    candidate_a=t["candidate_a"], candidate_b=t["candidate_b"], done=len(trials) - len(remaining),
+                    total=len(trials))
+
+    @app.post("/answer")
+    async def answer(request: Request):
+        data = await form_data(request)
+        pid, trial_id, choice = data.get("participant_id", ""), data.get("trial_id", ""), data.get("choice", "")
+        rt = pd.to_numeric(data.get("rt_ms", ""), errors="coerce")
+        with closing(_connect(db_path)) as con:
+            row = participant_row(con, pid) if PARTICIPANT_ID_PATTERN.match(pid) else None
+            if row is None:
+                return refuse(403, "Unknown participant: start from the study link.", request)
+            if trial_id not in trial_hit:
+                return refuse(404, f"No trial {trial_id!r} in this study.", request)
+            if trial_hit[trial_id] != row[0]:
+                return refuse(403, "That trial belongs to another participant's set.", request)
+            if choice not in ("a", "b"):
+                return refuse(422, "The answer must be a or b.", request)
+            cursor = con.execute(
+                "INSERT OR IGNORE INTO answers (participant_id, trial_id, choice, rt_ms, answered_at) VALUES (?, ?, ?, ?, ?)",
+                (pid, trial_id, choice, None if pd.isna(rt) else float(rt), _now()),
+            )  # autocommit: durable before we answer
+            stored = cursor.rowcount == 1
+        next_url = f"/trial?{urlencode({'participant': pid})}"
+        if "json" in request.headers.get("content-type", "") or "application/json" in request.headers.get("accept", ""):
+            return JSONResponse({"stored": stored, "next": next_url})
+        return RedirectResponse(next_url, status_code=303)
+
+    @app.get("/done", response_class=HTMLResponse)
+    def finished(request: Request, participant: str = ""):
+        with closing(_connect(db_path)) as con:
+            row = participant_row(con, participant) if PARTICIPANT_ID_PATTERN.match(participant) else None
+            if row is None:
+                return RedirectResponse("/", status_code=303)
+            trials = trials_by_hit[row[0]]
+            if len(answered(con, participant) & set(trials["trial_id"])) < len(trials):
+                return RedirectResponse(f"/trial?{urlencode({'participant': participant})}", status_code=303)
+            code = row[1]
+            if code is None:
+                code = secrets.token_hex(4).upper()
+                con.execute("UPDATE participants SET completion_code = ?, completed_at = ? "
+                            "WHERE participant_id = ? AND completion_code IS NULL", (code, _now(), participant))
+                code = participant_row(con, participant)[1]
+        return page("done.html", code=code, total=len(trials))
+
+    @app.get("/images/{name}")
+    def image(name: str):
+        if not _IMAGE_NAME.match(name):
+            return PlainTextResponse("not found", status_code=404)
+        path = (images_dir / name).resolve()
+        if path.parent != images_dir or not path.is_file():
+            return PlainTextResponse("not found", status_code=404)
+        return FileResponse(path, media_type="image/png")
+
+    @app.get("/static/{name}")
+    def static(name: str):
+        if name not in _STATIC_FILES:
+            return PlainTextResponse("not found", status_code=404)
+        return FileResponse(_STATIC / name, media_type=_STATIC_FILES[name])
+
+    @app.get("/admin/export")
+    def admin_export(request: Request):
+        if not is_admin(request):
+            return PlainTextResponse("admin token required", status_code=401)
+        buf = io.StringIO()
+        frame = export_responses(db_path, design)
+        frame.assign(is_control=frame["is_control"].map(lambda v: "true" if v else "false")).to_csv(buf, index=False)
+        return Response(buf.getvalue(), media_type="text/csv",
+                        headers={"Content-Disposition": 'attachment; filename="responses.csv"'})
+
+    @app.get("/admin/status")
+    def admin_status(request: Request):
+        if not is_admin(request):
+            return JSONResponse({"error": "admin token required"}, status_code=401)
+        with closing(_connect(db_path)) as con:
+            per_hit = dict(con.execute("SELECT hit_id, COUNT(*) FROM participants GROUP BY hit_id").fetchall())
+            n_answers = con.execute("SELECT COUNT(*) FROM answers").fetchone()[0]
+            completed = con.execute("SELECT COUNT(*) FROM participants WHERE completion_code IS NOT NULL").fetchone()[0]
+        wanted = study.answers_per_triplet
+        return JSONResponse({
+            "participants": int(sum(per_hit.values())), "completed": int(completed), "answers": int(n_answers),
+            "hits": len(study.hit_ids), "hits_with_enough_participants": sum(1 for h in study.hit_ids if per_hit.get(h, 0) >= wanted),
+            "participants_per_hit": {h: int(per_hit.get(h, 0)) for h in study.hit_ids},
+        })
+
+    return app
