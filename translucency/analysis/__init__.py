@@ -15,3 +15,11 @@ from .user_study import *  # noqa: F401,F403,E402
 from .user_study import __all__ as _user_study_all  # noqa: E402
 
 __all__ += [*_user_study_all]
+
+# 2AFC metric accuracy (raw, majority, ceiling, bootstrap) and agreement (per triplet, Fleiss' kappa).
+from .accuracy import *  # noqa: F401,F403,E402
+from .accuracy import __all__ as _accuracy_all  # noqa: E402
+from .agreement import *  # noqa: F401,F403,E402
+from .agreement import __all__ as _agreement_all  # noqa: E402
+
+__all__ += [*_accuracy_all, *_agreement_all]

@@ -9,3 +9,25 @@ from .lanza2021 import *  # noqa: F401,F403,E402
 from .lanza2021 import __all__ as _lanza2021_all  # noqa: E402
 
 __all__ += [*_trials_all, *_lanza2021_all]
+
+# The 2AFC metric study: design, MTurk export/import, filtering, simulated observers, file-level analyses.
+# (The runner, studies.runner.create_app, is imported by `translucency serve` only: it needs FastAPI.)
+from .io import *  # noqa: F401,F403,E402
+from .io import __all__ as _io_all  # noqa: E402
+from .design import *  # noqa: F401,F403,E402
+from .design import __all__ as _design_all  # noqa: E402
+from .mturk import *  # noqa: F401,F403,E402
+from .mturk import __all__ as _mturk_all  # noqa: E402
+from .importer import *  # noqa: F401,F403,E402
+from .importer import __all__ as _importer_all  # noqa: E402
+from .filtering import *  # noqa: F401,F403,E402
+from .filtering import __all__ as _filtering_all  # noqa: E402
+from .simulate import *  # noqa: F401,F403,E402
+from .simulate import __all__ as _simulate_all  # noqa: E402
+from .evaluate import *  # noqa: F401,F403,E402
+from .evaluate import __all__ as _evaluate_all  # noqa: E402
+from .lagunas2019 import *  # noqa: F401,F403,E402
+from .lagunas2019 import __all__ as _lagunas2019_all  # noqa: E402
+
+__all__ += [*_io_all, *_design_all, *_mturk_all, *_importer_all, *_filtering_all, *_simulate_all, *_evaluate_all,
+            *_lagunas2019_all]
