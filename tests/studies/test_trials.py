@@ -134,3 +134,13 @@ def test_simulated_study_is_seeded_and_shaped_like_the_paper():
     assert set(matching["lighting"]) == {"side", "back"}
     with pytest.raises(StudyError, match=r"need participants >= 2"):
         simulated_editing_trials(participants=1)
+
+
+def test_missing_tokens_and_bom(tmp_path):
+    rows = [GOOD_ROWS[0].replace(",0.12,", ",NA,"), GOOD_ROWS[1].replace(",0.2,", ",NaN,")]
+    path = tmp_path / "bom.csv"
+    path.write_bytes(("\ufeff" + "\n".join([HEADER, *rows]) + "\n").encode("utf-8"))
+    frame = read_trials(path)
+    assert frame["error"].isna().all() and frame["participant_id"].tolist() == ["p1", "p1"]
+    with pytest.raises(StudyError, match=r"row 1, column time_s: empty value"):
+        read_trials(_write(tmp_path, [GOOD_ROWS[0].replace(",30.5,", ",NA,")]))

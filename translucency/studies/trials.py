@@ -12,8 +12,8 @@ one line naming the file, the 1-based data row (the header is row 0) and the col
 
 Required columns are ``participant_id, task, condition, block, trial, target_id, lighting,
 time_s, satisfaction``. ``error, roughness, sigma_t, albedo, g, lighting_toggles`` may be absent
-or empty per row (an importer may not know them; the natural task has no error). Other columns are
-kept as text.
+or empty per row (an importer may not know them; the natural task has no error); in numeric
+columns ``NA``, ``NaN``, ``null`` and ``None`` also read as empty. Other columns are kept as text.
 
 A **duplicate trial** is either
 
@@ -158,6 +158,14 @@ def _where(source: str, index: int, column: str) -> str:
     return f"{source}: row {index + 1}, column {column}"
 
 
+#: Cell values read as "no value" in numeric columns (pandas writes NaN as ""; R writes NA).
+_MISSING_TOKENS = ("", "na", "nan", "null", "none", "<na>")
+
+
+def _is_missing(text: pd.Series) -> pd.Series:
+    return text.isna() | text.str.lower().isin(_MISSING_TOKENS)
+
+
 def _show(value: object) -> str:
     # numpy scalars would print as np.int64(9); show what the file holds
     return repr(str(value))
@@ -170,7 +178,7 @@ def _first_bad(mask: np.ndarray) -> int | None:
 
 def _parse_float_column(values: pd.Series, column: str, source: str, *, optional: bool) -> np.ndarray:
     text = values.astype("string").str.strip()
-    empty = text.isna() | (text == "")
+    empty = _is_missing(text)
     number = pd.to_numeric(text.where(~empty, None), errors="coerce").to_numpy(dtype=float)
     if not optional:
         bad = _first_bad(empty.to_numpy())
@@ -195,7 +203,7 @@ def _parse_integer_column(
     values: pd.Series, column: str, source: str, *, low: int | None, high: int | None, optional: bool, what: str
 ) -> pd.Series:
     text = values.astype("string").str.strip()
-    empty = (text.isna() | (text == "")).to_numpy()
+    empty = _is_missing(text).to_numpy()
     if not optional:
         bad = _first_bad(empty)
         if bad is not None:
@@ -340,7 +348,7 @@ def read_trials(path: str | os.PathLike) -> pd.DataFrame:
     if not p.is_file():
         raise StudyError(f"{p}: no such trials file; pass the CSV written by the editor or an importer")
     try:
-        frame = pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True)
+        frame = pd.read_csv(p, dtype=str, keep_default_na=False, skipinitialspace=True, encoding="utf-8-sig")
     except pd.errors.EmptyDataError:
         raise StudyError(f"{p}: the file is empty; a trials table needs a header row and one row per trial") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
