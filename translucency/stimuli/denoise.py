@@ -147,6 +147,7 @@ def render_features(
         Mitsuba cannot load or render the scene.
     """
     from ._mitsuba import mitsuba_module
+    from .render import load_scene
 
     if int(spp) < 1:
         raise RenderError(f"feature buffer spp must be at least 1, got {spp}")
@@ -154,8 +155,10 @@ def render_features(
     features = copy.deepcopy(dict(scene))
     features["integrator"] = dict(AOV_INTEGRATOR)
     try:
-        loaded = mi.load_dict(features)
+        loaded = load_scene(features, variant=variant)
         image = np.asarray(mi.render(loaded, spp=int(spp), seed=int(seed)), dtype=np.float32)
+    except RenderError:
+        raise
     except Exception as exc:  # Mitsuba raises RuntimeError/ValueError with long text
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise RenderError(f"cannot render the albedo/normal buffers of this scene: {first}") from None
