@@ -28,7 +28,9 @@ Choices (all stated in the docstrings and in ``docs/user-study.md``):
   approximation). The matched-pairs rank-biserial correlation is ``(R+ - R-) / (R+ + R-)``
   (Kerby 2014), positive when ``a`` is rated higher; it equals pingouin's ``RBC``.
 * The paper's "Z = 204.00" (matching task) and "Z = 107.5" (natural task) are rank sums, i.e.
-  Wilcoxon's W, not standard normal deviates; compare them with ``W`` here, not ``z``.
+  Wilcoxon's W, not standard normal deviates; compare them with ``W`` here, not ``z``. W = 204
+  also shows the paper paired trials: with 16 subject means min(R+, R-) <= 16 * 17 / 4 = 68,
+  while W = 204 needs at least 29 non-zero pairs (n(n+1)/2 >= 2W).
 """
 from __future__ import annotations
 
