@@ -377,3 +377,24 @@ def test_cli_renders_fills_the_error(tmp_path, capsys):
     argv[argv.index(str(tmp_path / "targets.csv"))] = str(tmp_path / "bad_targets.csv")
     assert main(argv) == 1
     assert "target_id 'm1' is not in the targets file" in capsys.readouterr().err
+
+
+def test_three_conditions_json_carries_gg_and_pairwise_wilcoxon():
+    rng = np.random.default_rng(11)
+    rows = []
+    for s in range(6):
+        for j, condition in enumerate(("a", "b", "c")):
+            for t in range(4):
+                rows.append({"participant_id": f"s{s}", "task": "matching", "condition": condition, "block": j,
+                             "trial": t, "target_id": f"t{t}", "lighting": "side",
+                             "time_s": float(rng.lognormal(3 + 0.2 * j, 0.3)), "error": float(rng.uniform()),
+                             "satisfaction": int(rng.integers(1, 8))})
+    result = analyze_user_study(pd.DataFrame(rows))
+    record = result.to_dict()
+    assert sorted(record["anova"][0]) == sorted(["dv", "F", "df1", "df2", "p", "p_bonferroni", "eta2_partial",
+                                                 "epsilon_gg", "p_gg", "p_gg_bonferroni"])
+    assert record["anova"][0]["df1"] == 2 and record["anova"][0]["df2"] == 10
+    assert [(w["condition_a"], w["condition_b"]) for w in record["wilcoxon"]] == [("a", "b"), ("a", "c"), ("b", "c")]
+    for w in record["wilcoxon"]:
+        assert w["p_bonferroni"] == pytest.approx(min(1.0, 3 * w["p"]))
+        assert w["n_pairs"] == 24
