@@ -74,12 +74,12 @@ import pandas as pd
 from .._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
 from ..errors import InputFileError, StudyError
 from ..stimuli.materials import BOUNDS, PARAMETERS, Material
+from .trials import TRIAL_COLUMNS, write_trials
 
 __all__ = [
     "TASKS",
     "CONDITIONS",
     "EVENT_TYPES",
-    "TRIALS_COLUMNS",
     "EVENTS_COLUMNS",
     "SessionConflict",
     "SessionAuthError",
@@ -92,6 +92,7 @@ __all__ = [
     "trials_frame",
     "events_frame",
     "export_sessions",
+    "export_sessions_from_server",
     "rendered_error",
     "validate_params",
 ]
@@ -103,11 +104,8 @@ EVENT_TYPES = ("start", "navigate", "zoom", "pan", "lighting", "slider", "mode",
 _MANIFOLD_ONLY_EVENTS = ("navigate", "zoom", "pan")
 LIKERT = (1, 7)
 
-#: The user-study trials table of DESIGN.md, in order.
-TRIALS_COLUMNS = (
-    "participant_id", "task", "condition", "block", "trial", "target_id", "lighting", "time_s",
-    "satisfaction", "error", "roughness", "sigma_t", "albedo", "g", "lighting_toggles",
-)
+#: The user-study trials table of DESIGN.md, in order (owned by :mod:`translucency.studies.trials`).
+TRIALS_COLUMNS = TRIAL_COLUMNS
 #: The event log for replay.
 EVENTS_COLUMNS = (
     "event_id", "participant_id", "seq", "phase", "block", "trial", "condition", "target_id", "type",
@@ -954,7 +952,8 @@ def export_sessions(
         config = log.meta("config") or {}
     finally:
         log.close()
-    trials_path = atomic_write_csv(out / "trials.csv", trials)
+    # write_trials validates the table the analysis reads (types, Likert range, duplicates).
+    trials_path = write_trials(out / "trials.csv", trials) if len(trials) else atomic_write_csv(out / "trials.csv", trials)
     events_path = atomic_write_csv(out / "events.csv", events)
     write_provenance(out, config={"db": str(db.resolve()), "study": config,
                                   "error": "cubic_root from renders" if error is not None else None},
@@ -1013,3 +1012,46 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
         return float(metric.distance(final, reference))
 
     return error
+
+
+def export_sessions_from_server(url: str, out_dir: str | os.PathLike, *, token: str | None, error: bool = True,
+                                timeout: float = 600.0) -> dict[str, Any]:
+    """Like :func:`export_sessions`, from a running study server's admin exports.
+
+    Raises
+    ------
+    StudyError
+        No token, an unreachable server or a refused token.
+    """
+    import io
+
+    import httpx
+
+    from .._io import atomic_write_bytes
+
+    if not token:
+        raise StudyError("exporting from a server needs --token (the admin token it printed at start)")
+    base = url.rstrip("/")
+    files = {}
+    try:
+        with httpx.Client(timeout=timeout) as client:
+            for name, params in (("trials.csv", {"error": "1"} if error else {}), ("events.csv", {})):
+                r = client.get(f"{base}/admin/{name}", params={"token": token, **params})
+                if r.status_code == 403:
+                    raise StudyError(f"{base} refused the admin token: use the one it printed at start")
+                if r.status_code != 200:
+                    raise StudyError(f"{base}/admin/{name} answered {r.status_code}: {r.text[:200]}")
+                files[name] = r.content
+    except httpx.HTTPError as exc:
+        raise StudyError(f"cannot reach the study server at {base}: {exc}") from None
+    out = ensure_writable_dir(out_dir)
+    for name, data in files.items():
+        atomic_write_bytes(out / name, data)
+    trials = pd.read_csv(io.BytesIO(files["trials.csv"]))
+    events = pd.read_csv(io.BytesIO(files["events.csv"]))
+    write_provenance(out, config={"server": base, "error": "cubic_root from renders" if error else None},
+                     inputs_hash=hashlib.sha256(files["trials.csv"] + files["events.csv"]).hexdigest())
+    return {
+        "trials": str(out / "trials.csv"), "events": str(out / "events.csv"), "n_trials": int(len(trials)),
+        "n_events": int(len(events)), "participants": int(trials["participant_id"].nunique()) if len(trials) else 0,
+    }

@@ -1,0 +1,109 @@
+"""The progressive preview worker: accumulation, spp schedule, cancellation of stale renders."""
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from translucency.editor.preview import PreviewWorker
+from translucency.errors import EditorError
+from translucency.stimuli.materials import Material
+
+A = Material(0.1, 1.0, 0.5, 0.0)
+B = Material(0.2, 5.0, 0.9, 0.3)
+
+
+def constant_render(calls):
+    def render(material, lighting, spp, seed):
+        calls.append((material, lighting, spp, seed))
+        # The value encodes the seed so the accumulated mean can be checked exactly.
+        return np.full((4, 4, 3), float(seed), np.float32)
+    return render
+
+
+def wait_done(worker, client, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        frame = worker.wait(client, after_spp=0, timeout=0.2)
+        if frame is not None and frame.done:
+            return frame
+    raise AssertionError("preview did not finish")
+
+
+def test_spp_schedule_and_sample_weighted_mean():
+    calls = []
+    worker = PreviewWorker(constant_render(calls), first_spp=4, max_spp=64).start()
+    try:
+        worker.request("c1", A, "front")
+        frame = wait_done(worker, "c1")
+    finally:
+        worker.close()
+    spps = [c[2] for c in calls]
+    assert spps == [4, 4, 8, 16, 32]  # totals 4, 8, 16, 32, 64
+    assert [c[3] for c in calls] == [0, 1, 2, 3, 4]  # increasing seeds
+    expected = sum(s * seed for s, seed in zip(spps, range(5))) / 64.0
+    assert frame.spp == 64 and frame.done
+    np.testing.assert_allclose(frame.image, expected, rtol=1e-6)
+
+
+def test_same_request_keeps_progress_new_request_gets_new_generation():
+    calls = []
+    worker = PreviewWorker(constant_render(calls), first_spp=2, max_spp=4).start()
+    try:
+        g1 = worker.request("c1", A, "front")
+        wait_done(worker, "c1")
+        assert worker.request("c1", A, "front") == g1
+        g2 = worker.request("c1", A, "side")
+        assert g2 > g1
+        assert wait_done(worker, "c1").generation == g2
+    finally:
+        worker.close()
+
+
+def test_moving_selection_cancels_the_stale_render():
+    started, release = threading.Event(), threading.Event()
+    seen = []
+
+    def render(material, lighting, spp, seed):
+        seen.append(material)
+        if material == A:
+            started.set()
+            release.wait(5)
+        return np.full((2, 2, 3), material.albedo, np.float32)
+
+    worker = PreviewWorker(render, first_spp=1, max_spp=2).start()
+    try:
+        worker.request("c1", A, "front")
+        assert started.wait(5)
+        g2 = worker.request("c1", B, "front")  # the selection moved while A renders
+        release.set()
+        frame = wait_done(worker, "c1")
+    finally:
+        worker.close()
+    assert frame.generation == g2
+    np.testing.assert_allclose(frame.image, B.albedo)
+    assert worker.dropped_batches == 1
+    assert seen.count(A) == 1  # A was never continued
+
+
+def test_render_failure_is_reported_not_fatal():
+    def render(material, lighting, spp, seed):
+        if material == A:
+            raise RuntimeError("boom")
+        return np.zeros((2, 2, 3), np.float32)
+
+    worker = PreviewWorker(render, first_spp=1, max_spp=1).start()
+    try:
+        worker.request("bad", A, "front")
+        assert "boom" in wait_done(worker, "bad").error
+        worker.request("good", B, "front")
+        assert wait_done(worker, "good").error is None
+    finally:
+        worker.close()
+
+
+def test_bad_spp_schedule():
+    with pytest.raises(EditorError, match="first_spp"):
+        PreviewWorker(lambda *a: None, first_spp=8, max_spp=4)

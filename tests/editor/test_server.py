@@ -1,0 +1,181 @@
+"""The editor app through FastAPI's TestClient: navigation images, parameters, preview, exports, safety."""
+from __future__ import annotations
+
+import io
+import os
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from translucency.editor import server as server_module
+from translucency.editor.server import create_app
+from translucency.errors import EditorError
+from translucency.images import preview_8bit
+from translucency.manifold import load_manifold
+
+TOKEN = "admin-token-for-tests"
+
+
+@pytest.fixture
+def client(synthetic_manifold, fake_renderer):
+    app = create_app(manifold_dir=synthetic_manifold, admin_token=TOKEN, renderer=fake_renderer)
+    with TestClient(app) as c:
+        yield c
+
+
+def png(response) -> np.ndarray:
+    assert response.status_code == 200, response.text
+    assert response.headers["content-type"] == "image/png"
+    return np.asarray(Image.open(io.BytesIO(response.content)))
+
+
+def test_manifold_info(client, synthetic_manifold):
+    info = client.get("/api/manifold").json()
+    model = load_manifold(synthetic_manifold)
+    assert info["lightings"] == ["front", "side", "back"]
+    np.testing.assert_allclose(info["hull"], model.hull_vertices)
+    assert model.contains(info["start"])
+    assert info["parameter_bounds"]["sigma_t"] == [0.01, 10000.0]
+
+
+def test_field_tiles_follow_the_view_and_hull(client):
+    view = dict(lighting="front", x0=-2.0, y0=-2.0, x1=2.0, y1=2.0, cols=8, rows=6, px=8)
+    a = png(client.get("/api/field.png", params=view))
+    assert a.shape == (6 * 8, 8 * 8, 4)
+    assert a[0, 0, 3] == 0  # cell centre (-1.75, 1.67) is outside the hull: transparent
+    assert a[24, 32, 3] == 255  # the middle is inside
+    zoomed = png(client.get("/api/field.png", params={**view, "x0": -0.5, "x1": 0.5, "y0": -0.5, "y1": 0.5}))
+    assert (zoomed[..., 3] == 255).all()  # a view inside the hull is filled
+    assert not np.array_equal(a, zoomed)
+
+
+def test_inset_is_eq3_at_the_point_and_changes_with_lighting(client, synthetic_manifold):
+    model = load_manifold(synthetic_manifold)
+    xy = (0.2, -0.1)
+    a = png(client.get("/api/image.png", params=dict(lighting="side", x=xy[0], y=xy[1], size=24)))
+    expected = preview_8bit(model.image_at(np.array(xy), "side"))
+    np.testing.assert_allclose(a[..., :3].astype(int), expected.astype(int), atol=1)
+    b = png(client.get("/api/image.png", params=dict(lighting="back", x=xy[0], y=xy[1], size=24)))
+    assert np.abs(a.astype(int) - b.astype(int)).max() > 10
+    right = png(client.get("/api/image.png", params=dict(lighting="side", x=0.6, y=-0.1, size=24)))
+    assert right.mean() > a.mean()  # the synthetic manifold brightens to the right
+
+
+def test_parameters_at_point(client, synthetic_manifold):
+    model = load_manifold(synthetic_manifold)
+    body = client.get("/api/params", params=dict(x=0.1, y=0.3)).json()
+    assert body["params"] == model.parameters_at(np.array([0.1, 0.3])).to_dict()
+
+
+@pytest.mark.parametrize("params, message", [
+    (dict(x=5, y=0), "outside the manifold's hull"),
+    (dict(x="abc", y=0), "not a number"),
+    (dict(x="nan", y=0), "not finite"),
+    (dict(y=0), "not a number"),
+])
+def test_bad_points_are_4xx(client, params, message):
+    r = client.get("/api/params", params=params)
+    assert r.status_code == 422 and message in r.json()["detail"]
+
+
+@pytest.mark.parametrize("params, message", [
+    (dict(lighting="moon", x0=0, y0=0, x1=1, y1=1), "lighting='moon'"),
+    (dict(lighting="front", x0=1, y0=0, x1=0, y1=1), "x1 > x0"),
+    (dict(lighting="front", x0=0, y0=0, x1=1, y1=1, cols=1000), "cols=1000"),
+    (dict(lighting="front", x0=0, y0=0, x1=1, y1=1, px=4096), "px=4096"),
+])
+def test_bad_views_are_4xx(client, params, message):
+    r = client.get("/api/field.png", params=params)
+    assert r.status_code == 422 and message in r.json()["detail"]
+
+
+def test_preview_progresses_and_restarts(client):
+    g1 = client.post("/api/preview", json=dict(client="tab-1", lighting="front", x=0.0, y=0.0)).json()["generation"]
+    deadline = time.monotonic() + 10
+    while True:
+        r = client.get("/api/preview.png", params=dict(client="tab-1", generation=g1, wait=1))
+        if r.headers.get("X-Preview-Done") == "1" or time.monotonic() > deadline:
+            break
+    assert r.status_code == 200 and int(r.headers["X-Preview-Spp"]) == 64
+    first = png(r)
+    params = dict(roughness=0.1, sigma_t=3.0, albedo=0.1, g=0.0)
+    g2 = client.post("/api/preview", json=dict(client="tab-1", lighting="front", params=params)).json()["generation"]
+    assert g2 > g1
+    r = client.get("/api/preview.png", params=dict(client="tab-1", generation=g2, after=0, wait=2))
+    assert int(r.headers["X-Preview-Generation"]) == g2
+    assert png(r).mean() < first.mean()  # lower albedo: darker (fake renderer)
+
+
+@pytest.mark.parametrize("body, message", [
+    (dict(client="tab-1", lighting="front", params=dict(roughness=0.9, sigma_t=1, albedo=0.5, g=0)), "roughness=0.9"),
+    (dict(client="tab-1", lighting="front", params=dict(roughness=0.1, sigma_t=1, albedo=0.5)), "missing parameter"),
+    (dict(client="x", lighting="front", x=0, y=0), "client"),
+    (dict(client="tab-1", lighting="front", x=9, y=0), "outside"),
+])
+def test_bad_preview_requests_are_4xx(client, body, message):
+    r = client.post("/api/preview", json=body)
+    assert r.status_code == 422 and message in r.json()["detail"]
+
+
+def test_preview_of_unknown_client_is_404(client):
+    assert client.get("/api/preview.png", params=dict(client="nobody")).status_code == 404
+
+
+def test_exports(client):
+    q = dict(roughness=0.16, sigma_t=40.0, albedo=0.9, g=0.2)
+    j = client.get("/api/export/json", params={**q, "x": 0.1, "y": 0.2})
+    assert j.json()["manifold_point"] == [0.1, 0.2] and "attachment" in j.headers["content-disposition"]
+    assert "roughdielectric" in client.get("/api/export/mitsuba.xml", params=q).text
+    assert client.get("/api/export/mitsuba.json", params=q).json()["interior"]["phase"]["g"] == 0.2
+    assert client.get("/api/export/blender.json", params=q).json()["nodes"]["Glass BSDF"]["inputs"]["Roughness"] == pytest.approx(0.4)
+    assert "import bpy" in client.get("/api/export/blender.py", params=q).text
+    bad = client.get("/api/export/json", params={**q, "sigma_t": 1e6})
+    assert bad.status_code == 422 and "sigma_t" in bad.json()["detail"]
+    assert client.get("/api/export/obj", params=q).status_code == 404
+
+
+def test_pages_and_static_files(client):
+    page = client.get("/")
+    assert page.status_code == 200 and "/static/app.js" in page.text and '"interface": "manifold"' in page.text
+    assert '"interface": "sliders"' in client.get("/sliders").text
+    # Everything the page loads is local: no http(s) URL in the page or its script and style.
+    for path in ("/", "/static/app.js", "/static/style.css"):
+        text = client.get(path).text
+        assert "http://" not in text and "https://" not in text, path
+    assert client.get("/static/app.js").headers["content-type"].startswith("text/javascript")
+
+
+@pytest.mark.parametrize("path", ["/static/../server.py", "/static/%2e%2e/server.py", "/static/..%2fserver.py",
+                                  "/static/%2e%2e%2f%2e%2e%2fpyproject.toml", "/static//etc/passwd", "/static/nope.js"])
+def test_static_cannot_leave_its_folder(client, path):
+    r = client.get(path)
+    assert r.status_code == 404 and "create_app" not in r.text and "[project]" not in r.text
+
+
+def test_static_symlink_escape_is_refused(client, tmp_path, monkeypatch):
+    static = tmp_path / "static"
+    static.mkdir()
+    (static / "ok.css").write_text("body{}")
+    secret = tmp_path / "secret.txt"
+    secret.write_text("secret")
+    os.symlink(secret, static / "link.css")
+    monkeypatch.setattr(server_module, "STATIC_DIR", static.resolve())
+    assert client.get("/static/ok.css").status_code == 200
+    assert client.get("/static/link.css").status_code == 404
+
+
+def test_study_routes_absent_in_editor_mode(client):
+    assert client.post("/api/study/join", json={}).status_code == 404
+    assert client.get("/admin", params={"token": TOKEN}).status_code == 404
+
+
+def test_create_app_errors(synthetic_manifold, tmp_path):
+    with pytest.raises(EditorError, match="exactly one"):
+        create_app(admin_token=TOKEN)
+    with pytest.raises(EditorError, match="at least 8"):
+        create_app(manifold_dir=synthetic_manifold, admin_token="short")
+    with pytest.raises(Exception, match="not found"):
+        create_app(manifold_dir=tmp_path / "missing", admin_token=TOKEN)
