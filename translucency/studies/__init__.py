@@ -31,3 +31,9 @@ from .lagunas2019 import __all__ as _lagunas2019_all  # noqa: E402
 
 __all__ += [*_io_all, *_design_all, *_mturk_all, *_importer_all, *_filtering_all, *_simulate_all, *_evaluate_all,
             *_lagunas2019_all]
+
+# The editing study (protocol from TOML, SQLite session log, trials/events export); served by translucency.editor.
+from .editing import *  # noqa: F401,F403,E402
+from .editing import __all__ as _editing_all  # noqa: E402
+
+__all__ += [*_editing_all]
