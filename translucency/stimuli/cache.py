@@ -131,7 +131,7 @@ class RenderCache:
                 record = json.loads(str(data["record"]))
         except FileNotFoundError:
             return None
-        except (OSError, ValueError, KeyError, EOFError) as exc:
+        except Exception as exc:  # zipfile.BadZipFile, ValueError, KeyError, EOFError, OSError...
             warnings.warn(f"render cache entry {p} is unreadable ({exc}); rendering it again", stacklevel=2)
             return None
         return image, record

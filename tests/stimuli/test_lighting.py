@@ -1,0 +1,84 @@
+"""Lighting rigs: directions, the key light stays out of view, deterministic environment."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from translucency.errors import InputFileError, StimulusError
+from translucency.stimuli.lighting import (
+    CAMERA_FOV, CAMERA_ORIGIN, CAMERA_TARGET, LIGHTINGS, get_lighting, look_at_matrix, procedural_envmap,
+)
+
+
+def _light_corners(rig):
+    m = rig.scene_entries()["key_light"]["to_world"]
+    return [m @ np.array([x, y, 0.0, 1.0]) for x in (-1, 1) for y in (-1, 1)]
+
+
+def _in_view(point):
+    cam = look_at_matrix(CAMERA_ORIGIN, CAMERA_TARGET)
+    local = np.linalg.inv(cam) @ point
+    if local[2] <= 0:
+        return False  # behind the camera
+    half = math.tan(math.radians(CAMERA_FOV / 2))
+    return abs(local[0] / local[2]) <= half and abs(local[1] / local[2]) <= half
+
+
+@pytest.mark.parametrize("name", list(LIGHTINGS))
+def test_key_light_is_never_in_view(name):
+    rig = get_lighting(name)
+    assert not any(_in_view(c) for c in _light_corners(rig))
+    # It faces the object: its normal (+z local) points at the target.
+    m = rig.scene_entries()["key_light"]["to_world"]
+    normal = m[:3, 2] / np.linalg.norm(m[:3, 2])
+    to_target = np.asarray(CAMERA_TARGET) - rig.light_position
+    assert np.dot(normal, to_target / np.linalg.norm(to_target)) > 0.999
+
+
+@pytest.mark.parametrize("name", list(LIGHTINGS))
+def test_light_does_not_occlude_the_object(name):
+    # No ray from the camera to a corner of the object's bounding box (1 unit, on y = 0) meets
+    # the light's rectangle.
+    m = get_lighting(name).scene_entries()["key_light"]["to_world"]
+    inv = np.linalg.inv(m)
+    o = inv @ np.array([*CAMERA_ORIGIN, 1.0])
+    for x in (-0.5, 0.5):
+        for y in (0.0, 1.0):
+            for z in (-0.5, 0.5):
+                p = inv @ np.array([x, y, z, 1.0])
+                t = o[2] / (o[2] - p[2]) if o[2] != p[2] else -1.0
+                if 0.0 < t < 1.0:
+                    hit = o + t * (p - o)
+                    assert not (abs(hit[0]) <= 1 and abs(hit[1]) <= 1)
+
+
+def test_directions_relative_to_camera():
+    cam_dir = np.asarray(CAMERA_ORIGIN) - np.asarray(CAMERA_TARGET)
+    cam_dir /= np.linalg.norm(cam_dir)
+    front, side, back = (get_lighting(n).light_direction for n in ("front", "side", "back"))
+    assert np.dot(front, cam_dir) > 0.5     # towards the camera
+    assert abs(np.dot(side, cam_dir)) < 0.1  # perpendicular
+    assert np.dot(back, cam_dir) < -0.5     # behind the object
+
+
+def test_procedural_envmap_is_deterministic_and_brighter_above():
+    a, b = procedural_envmap(), procedural_envmap(64, 32)
+    assert a.shape == (32, 64, 3) and a.dtype == np.float32
+    np.testing.assert_array_equal(a, b)
+    assert a[:16].mean() > 4 * a[16:].mean()  # sky over ground
+    assert not a.flags.writeable
+
+
+def test_errors_and_envmap_hash(tmp_path):
+    with pytest.raises(StimulusError, match="unknown lighting 'top'"):
+        get_lighting("top")
+    with pytest.raises(InputFileError, match="environment map .* not found"):
+        get_lighting("front", envmap=tmp_path / "none.exr")
+    from translucency.images import write_exr
+
+    env = write_exr(tmp_path / "env.exr", np.ones((8, 16, 3), np.float32))
+    rig = get_lighting("front", envmap=env)
+    assert rig.key() != get_lighting("front").key()
+    assert rig.scene_entries()["environment"]["filename"] == str(env)

@@ -1,0 +1,101 @@
+"""Scene dicts: pure data per the contract, loadable, with DESIGN.md's traversal keys."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from translucency.errors import StimulusError
+from translucency.stimuli import Material, get_lighting
+from translucency.stimuli.scene import TRAVERSAL_KEYS, build_scene, material_parameters
+
+
+class Ball:
+    """Stand-in with the Geometry contract (name, key, shape_dict)."""
+
+    name, key = "ball", "0" * 64
+
+    def shape_dict(self):
+        return {"type": "sphere", "center": [0.0, 0.5, 0.0], "radius": 0.5}
+
+
+MAT = Material(roughness=0.2, sigma_t=3.0, albedo=0.7, g=0.4)
+
+
+def _scene(**kw):
+    return build_scene(MAT, Ball(), get_lighting("side"), width=16, height=12, spp=4, **kw)
+
+
+def test_scene_follows_the_contract():
+    s = _scene()
+    obj = s["obj"]
+    assert obj["bsdf"] == {"type": "roughdielectric", "distribution": "ggx", "alpha": 0.2, "int_ior": 1.5, "ext_ior": 1.0}
+    assert obj["interior"]["type"] == "homogeneous" and obj["interior"]["sample_emitters"] is False
+    assert obj["interior"]["phase"] == {"type": "hg", "g": 0.4}
+    assert s["integrator"] == {"type": "volpath", "max_depth": -1, "rr_depth": 5}
+    film = s["sensor"]["film"]
+    assert (film["width"], film["height"]) == (16, 12)
+    assert s["sensor"]["sampler"] == {"type": "independent", "sample_count": 4}
+    assert {"key_light", "environment", "ground"} <= set(s)
+
+
+def test_scene_is_pure_data():
+    # Only plain values and numpy arrays: no Mitsuba objects, so it can be hashed, pickled, sent.
+    def check(v):
+        if isinstance(v, dict):
+            for x in v.values():
+                check(x)
+        elif isinstance(v, (list, tuple)):
+            for x in v:
+                check(x)
+        else:
+            assert isinstance(v, (str, int, float, bool, np.ndarray)), type(v)
+
+    check(_scene())
+    a, b = _scene(), _scene()
+    assert json.dumps(a, default=lambda x: x.tolist()) == json.dumps(b, default=lambda x: x.tolist())
+
+
+def test_geometry_dict_is_not_mutated():
+    g = Ball()
+    before = g.shape_dict()
+    build_scene(MAT, g, get_lighting("front"), width=8, height=8, spp=1)
+    assert g.shape_dict() == before
+
+
+def test_prbvolpath_gets_an_explicit_depth_and_samplers():
+    s = _scene(integrator="prbvolpath", max_depth=64, sampler="stratified")
+    assert s["integrator"]["type"] == "prbvolpath" and s["integrator"]["max_depth"] == 64
+    assert s["sensor"]["sampler"]["type"] == "stratified"
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"integrator": "path"}, "unknown integrator 'path'"),
+    ({"sampler": "sobol"}, "unknown sampler 'sobol'"),
+    ({"max_depth": 0}, "max_depth=0"),
+])
+def test_bad_options(kw, match):
+    with pytest.raises(StimulusError, match=match):
+        _scene(**kw)
+
+
+def test_bad_size_and_spp():
+    with pytest.raises(StimulusError, match="width=0"):
+        build_scene(MAT, Ball(), get_lighting("side"), width=0, height=8, spp=4)
+    with pytest.raises(StimulusError, match="spp=0"):
+        build_scene(MAT, Ball(), get_lighting("side"), width=8, height=8, spp=0)
+
+
+def test_traversal_keys_on_a_loaded_scene():
+    from translucency.stimuli._mitsuba import mitsuba_module
+    from translucency.stimuli.render import load_scene
+
+    mi = mitsuba_module()
+    params = mi.traverse(load_scene(_scene()))
+    for field, key in TRAVERSAL_KEYS.items():
+        assert key in params, key
+        value = params[key]
+        value = float(value[0]) if hasattr(value, "__len__") else float(value)
+        assert value == pytest.approx(getattr(MAT, field), rel=1e-6)
+    assert material_parameters(MAT)[TRAVERSAL_KEYS["g"]] == 0.4
