@@ -339,8 +339,11 @@ def test_render_errors_match_a_direct_render(tmp_path, artifacts_dir):
         {"participant_id": "s3", "condition": "a", "target_id": "m1", "lighting": "side", "error": 0.25,
          "roughness": 0.3, "sigma_t": 100.0, "albedo": 0.5, "g": 0.0},
     ])
+    natural = {**trials.iloc[0].to_dict(), "participant_id": "s4", "lighting": "envmap"}
+    trials = pd.concat([trials, pd.DataFrame([natural])], ignore_index=True)
+    trials["task"] = ["matching"] * 3 + ["natural"]
     out = render_errors(trials, targets, resolution=16, spp=8, seed=3)
-    assert out["error_source"].tolist() == ["rendered", "rendered", "logged"]
+    assert out["error_source"].tolist() == ["rendered", "rendered", "logged", "missing"]
     assert out["error"].iloc[0] == 0.0            # same material, same seed: the same image
     assert out["error"].iloc[2] == 0.25
     # independent: render both materials directly and take the cubic root distance

@@ -823,7 +823,8 @@ def render_errors(
     """Fill missing ``error`` values by rendering each result and its target.
 
     For every trial whose ``error`` is missing and whose final ``roughness, sigma_t, albedo, g``
-    are all present, the result material and the target material (``targets.loc[target_id]``)
+    are all present (matching-task trials only, when there is a ``task`` column: in the natural
+    task target and result differ in geometry and lighting), the result material and the target material (``targets.loc[target_id]``)
     are rendered with :func:`translucency.stimuli.scene.build_scene` and
     :func:`translucency.stimuli.render.render_image` on ``geometry`` under the trial's
     ``lighting`` rig (``front|side|back``), at ``resolution`` x ``resolution`` with ``spp`` and the
@@ -858,6 +859,9 @@ def render_errors(
     error = _numeric(out, "error")
     parameters = pd.DataFrame({c: _numeric(out, c) for c in _PARAMETERS})
     todo = error.isna() & parameters.notna().all(axis=1)
+    if "task" in out.columns:
+        # the natural task's target has another geometry and lighting: no image error exists there
+        todo &= out["task"].astype(str) == "matching"
     source = np.where(error.notna(), "logged", "missing").astype(object)
     if not todo.any():
         out["error"] = error
