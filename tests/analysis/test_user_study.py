@@ -401,3 +401,17 @@ def test_three_conditions_json_carries_gg_and_pairwise_wilcoxon():
     for w in record["wilcoxon"]:
         assert w["p_bonferroni"] == pytest.approx(min(1.0, 3 * w["p"]))
         assert w["n_pairs"] == 24
+
+
+def test_cli_drop_incomplete_says_so(tmp_path, capsys):
+    trials = simulated_editing_trials(seed=1)
+    trials = trials[~((trials["participant_id"] == "p05") & (trials["condition"] == "manifold"))]
+    path = write_trials(tmp_path / "t.csv", trials)
+    assert main(["analyze", "user-study", "--trials", str(path), "--task", "matching"]) == 1
+    assert "unbalanced design: 1 subject(s) miss a condition (p05 lacks manifold)" in capsys.readouterr().err
+    assert main(["analyze", "user-study", "--trials", str(path), "--task", "matching", "--drop-incomplete"]) == 0
+    assert "note: left out 1 subject(s) missing a condition: p05" in capsys.readouterr().out
+    assert main(["analyze", "user-study", "--trials", str(path), "--task", "matching", "--drop-incomplete",
+                 "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["dropped_subjects"] == ["p05"] and record["n_subjects"] == 15

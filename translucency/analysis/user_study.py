@@ -751,8 +751,9 @@ def analyze_user_study(
                                          conditions=order, method=wilcoxon_method)
                     if likert is not None else pd.DataFrame(columns=["dv", "W", "z", "p", "n_pairs", "rbc"]))
     for w in caught:
-        notes.append(str(w.message))
-        warnings.warn(str(w.message), stacklevel=2)
+        if w.category is UserWarning:   # ours: what was left out of a test
+            notes.append(str(w.message))
+        warnings.warn(w.message, stacklevel=2)
     for _, row in anova.iterrows():
         extra = tuple(s for s in row.get("dropped_subjects", ()) if s not in dropped)
         if extra:
