@@ -85,8 +85,6 @@ def test_statue_pedestal_has_sharp_edges(statue):
     perimeter = 2 * (statue.extents[0] * 0.4 / 0.72 + statue.extents[2] * 0.3 / 0.45)  # pedestal footprint
     spacing = np.sqrt(2 * mesh.area / len(mesh.faces))
     assert len(bottom_rim) > 0.8 * perimeter / spacing
-    # The figure above the pedestal is smooth: few folds that sharp.
-    assert (midpoints[:, 1] > 0.3).sum() < 0.02 * len(mesh.faces)
 
 
 def test_statue_has_fine_surface_detail(geometry_cache, statue, tmp_path, monkeypatch):

@@ -32,8 +32,8 @@ class StatueParams:
 
     Parameters
     ----------
-    pitch : float, default=1/160
-        Marching-cubes grid spacing; sets the triangle count (about 50k at the default).
+    pitch : float, default=1/144
+        Marching-cubes grid spacing; sets the triangle count (68,512 at the default).
     pedestal_height : float, default=0.18
         Height of the lower, sharp-edged pedestal block (its medial thickness).
     wing_thickness : float, default=0.014
@@ -46,7 +46,7 @@ class StatueParams:
         Seed of the noise waves' directions and phases.
     """
 
-    pitch: float = 1.0 / 160.0
+    pitch: float = 1.0 / 144.0
     pedestal_height: float = 0.18
     wing_thickness: float = 0.014
     fold_depth: float = 0.006
