@@ -415,3 +415,22 @@ def test_cli_drop_incomplete_says_so(tmp_path, capsys):
                  "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert record["dropped_subjects"] == ["p05"] and record["n_subjects"] == 15
+
+
+def test_lanza2021_agrees_with_pingouin(lanza):
+    # a second, independent implementation: pingouin's rm_anova and wilcoxon (its RBC is Kerby's r)
+    import pingouin
+
+    result = analyze_user_study(lanza)
+    means = lanza.groupby(["participant_id", "condition"], as_index=False)["error"].mean()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        aov = pingouin.rm_anova(means, dv="error", within="condition", subject="participant_id")
+    assert result.anova.set_index("dv").loc["error", "F"] == pytest.approx(float(aov["F"].iloc[0]), rel=1e-9)
+    wide = lanza.pivot_table(index=["participant_id", "target_id", "lighting"], columns="condition",
+                             values="satisfaction")
+    pw = pingouin.wilcoxon(wide["dynamic"], wide["static"], correction=False)
+    row = result.wilcoxon.iloc[0]
+    assert row["W"] == float(pw["W_val"].iloc[0])
+    assert row["rbc"] == pytest.approx(float(pw["RBC"].iloc[0]), rel=1e-12)
+    assert row["p"] == pytest.approx(float(pw["p_val"].iloc[0]), rel=1e-9)
