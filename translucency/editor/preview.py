@@ -85,6 +85,7 @@ class _Job:
     seconds: float = 0.0
     error: str | None = None
     png: tuple[int, bytes] | None = None  # (spp, bytes) cache of the last encoded frame
+    max_spp: int | None = None
 
 
 @dataclass
@@ -137,10 +138,11 @@ class PreviewWorker:
             self._thread = None
 
     # -- requests ---------------------------------------------------------------------------
-    def request(self, client: str, material: Material, lighting: str) -> int:
+    def request(self, client: str, material: Material, lighting: str, *, max_spp: int | None = None) -> int:
         """Start rendering ``material`` under ``lighting`` for ``client``; returns the generation.
 
         Asking again for what the client's current job already renders keeps its progress.
+        ``max_spp`` (default: the worker's) stops this job earlier, e.g. for a warm-up render.
         """
         with self._cond:
             job = self._jobs.get(client)
@@ -148,7 +150,8 @@ class PreviewWorker:
                 self._jobs.move_to_end(client)
                 return job.generation
             self._generation += 1
-            self._jobs[client] = _Job(self._generation, material, lighting, time.perf_counter())
+            self._jobs[client] = _Job(self._generation, material, lighting, time.perf_counter(),
+                                      max_spp=min(max_spp or self.max_spp, self.max_spp))
             self._jobs.move_to_end(client)
             while len(self._jobs) > self.max_clients:
                 self._jobs.popitem(last=False)
@@ -198,13 +201,13 @@ class PreviewWorker:
         job = self._jobs.get(client)
         if job is None:
             return None
-        return PreviewFrame(job.generation, job.spp, self.max_spp, job.accum, job.seconds, job.error)
+        return PreviewFrame(job.generation, job.spp, job.max_spp or self.max_spp, job.accum, job.seconds, job.error)
 
     # -- the worker -------------------------------------------------------------------------
     def _pick(self) -> tuple[str, _Job] | None:
         best = None
         for client, job in reversed(self._jobs.items()):  # most recent first
-            if job.error is not None or job.spp >= self.max_spp:
+            if job.error is not None or job.spp >= (job.max_spp or self.max_spp):
                 continue
             if best is None or job.spp < best[1].spp:
                 best = (client, job)
@@ -222,7 +225,8 @@ class PreviewWorker:
                 if self._stop:
                     return
                 client, job = picked
-                spp = self.first_spp if job.spp == 0 else min(job.spp, self.max_spp - job.spp)
+                cap = job.max_spp or self.max_spp
+                spp = min(self.first_spp, cap) if job.spp == 0 else min(job.spp, cap - job.spp)
                 seed, generation, material, lighting = job.batches, job.generation, job.material, job.lighting
             try:
                 image = np.asarray(self.render(material, lighting, spp, seed), dtype=np.float32)

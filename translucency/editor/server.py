@@ -264,9 +264,13 @@ def create_app(
     async def lifespan(app: Any):  # noqa: ANN202
         worker.start()
         if warm_up:
+            # Mitsuba's first render of a scene pays for loading and kernel compilation (seconds on
+            # the statue): do it now, once per lighting, so that a user's first frame is quick.
             centre = model.coords.mean(axis=0)
             xy = model.clamp(centre) if hasattr(model, "clamp") else centre
-            worker.request("__warm_up__", model.parameters_at(xy), f"{s.geometry}|{lightings[0]}")
+            for lighting in lightings:
+                worker.request(f"__warm_up_{lighting}", model.parameters_at(xy), f"{s.geometry}|{lighting}",
+                               max_spp=first_spp)
         try:
             yield
         finally:

@@ -100,7 +100,7 @@ class Editor {
       b.type = "button";
       b.id = "lighting-" + l;
       b.textContent = l;
-      b.addEventListener("click", () => this.setLighting(l, true));
+      b.addEventListener("click", () => { if (!this.dead) this.setLighting(l, true); });
       group.appendChild(b);
     }
     this.markLighting();
@@ -168,7 +168,7 @@ class Editor {
       `&cols=${FIELD_CELLS}&rows=${FIELD_CELLS}&px=${px}`;
     const img = new Image();
     img.onload = () => {
-      if (token !== this.fieldToken) return;
+      if (token !== this.fieldToken || this.dead) return;
       this.fieldImg = { img, view: v, lighting: this.lighting };
       this.canvas.dataset.fieldLoads = String(Number(this.canvas.dataset.fieldLoads || 0) + 1);
       this.canvas.dataset.fieldView = [r.x0, r.y0, r.x1, r.y1].map((a) => a.toFixed(5)).join(",");
@@ -389,12 +389,22 @@ class Editor {
   }
 
   // ---------------------------------------------------------------- input
+  destroy() {
+    // The study makes a new editor per trial; the old one must stop listening and drawing.
+    this.dead = true;
+    this.previewToken++;
+    this.fieldToken++;
+  }
+
   bind() {
     const cv = this.canvas;
-    cv.addEventListener("mousedown", (e) => {
+    // Every listener goes through live(): a destroyed editor ignores input.
+    const live = (fn) => (...args) => { if (!this.dead) fn(...args); };
+    const on = (target, type, fn, opts) => target.addEventListener(type, live(fn), opts);
+    on(cv, "mousedown", (e) => {
       this.drag = { x: e.offsetX, y: e.offsetY, moved: false, view: { ...this.view } };
     });
-    window.addEventListener("mousemove", (e) => {
+    on(window, "mousemove", (e) => {
       if (!this.drag) return;
       const rect = cv.getBoundingClientRect();
       const px = e.clientX - rect.left, py = e.clientY - rect.top;
@@ -407,7 +417,7 @@ class Editor {
         this.draw();
       }
     });
-    window.addEventListener("mouseup", (e) => {
+    on(window, "mouseup", (e) => {
       if (!this.drag) return;
       const d = this.drag;
       this.drag = null;
@@ -417,11 +427,11 @@ class Editor {
         this.select(x, y);
       }
     });
-    cv.addEventListener("wheel", (e) => {
+    on(cv, "wheel", (e) => {
       e.preventDefault();
       this.zoom(e.deltaY < 0 ? ZOOM_STEP : 1 / ZOOM_STEP, this.toWorld(e.offsetX, e.offsetY));
     }, { passive: false });
-    document.addEventListener("keydown", (e) => {
+    on(document, "keydown", (e) => {
       if (e.target && (e.target.tagName === "INPUT" || e.target.tagName === "SELECT") && e.target.type !== "range") return;
       if (!$("overlay").hidden) return;
       const manifold = this.interfaceName === "manifold" && this.mode === "navigate";
@@ -442,13 +452,13 @@ class Editor {
         this.toggleFinetune();
       }
     });
-    $("finetune-toggle").addEventListener("click", () => this.toggleFinetune());
-    $("undo").addEventListener("click", () => this.undo());
+    on($("finetune-toggle"), "click", () => this.toggleFinetune());
+    on($("undo"), "click", () => this.undo());
     $("undo").disabled = true;
     for (const n of PARAMS) {
       const s = $("slider-" + n);
-      s.addEventListener("input", () => this.sliderMoved(n, false));
-      s.addEventListener("change", () => this.sliderMoved(n, true));
+      on(s, "input", () => this.sliderMoved(n, false));
+      on(s, "change", () => this.sliderMoved(n, true));
     }
   }
 
@@ -574,7 +584,7 @@ class Study {
     $("target-area").hidden = false;
     $("target-img").src = t.target_image;
     if (fresh) {
-      if (this.editor) this.editor.previewToken++;
+      if (this.editor) this.editor.destroy();
       this.editor = new Editor(this.info, { interfaceName: t.condition, onEvent: (type, payload) => this.logEvent(type, payload) });
       await this.editor.start(t.state);
     }
