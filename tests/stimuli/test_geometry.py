@@ -69,8 +69,8 @@ def test_statue_has_thick_and_thin_parts(statue):
     assert statue.thickness_ratio == t.p95 / t.p05 >= 10.0
     # Thin: the wing sheets (designed 0.014 design units = 0.013 scene units at their rim).
     assert t.p05 < 0.02
-    # Thick: the pedestal (0.18 + 0.024 design units high).
-    assert t.p95 > 0.12
+    # Thick: the pedestal (0.12 + 0.024 design units = 0.135 scene units high).
+    assert t.p95 > 0.09
 
 
 def test_statue_pedestal_has_sharp_edges(statue):
@@ -356,6 +356,25 @@ def test_unreadable_file(tmp_path):
             load_geometry(path, cache_dir=tmp_path / "cache")
     finally:
         path.chmod(0o644)
+
+
+def test_unwritable_cache(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    with pytest.raises(InputFileError, match=r"cannot write to output folder .*a-file/geometry"):
+        load_geometry("cube", cache_dir=blocker / "geometry")
+
+
+def test_read_only_cache_still_serves_hits(tmp_path, monkeypatch):
+    g = load_geometry("cube", cache_dir=tmp_path)
+
+    def refuse(path):
+        raise InputFileError(f"cannot write to output folder {path}: read-only")
+
+    monkeypatch.setattr(geometry_module, "ensure_writable_dir", refuse)
+    assert load_geometry("cube", cache_dir=tmp_path) == g
+    with pytest.raises(InputFileError, match="read-only"):
+        load_geometry("sphere", cache_dir=tmp_path)
 
 
 @pytest.mark.parametrize("size", [0.0, -1.0, float("nan")])

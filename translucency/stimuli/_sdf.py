@@ -34,8 +34,9 @@ class StatueParams:
     ----------
     pitch : float, default=1/144
         Marching-cubes grid spacing; sets the triangle count (68,512 at the default).
-    pedestal_height : float, default=0.18
-        Height of the lower, sharp-edged pedestal block (its medial thickness).
+    pedestal_height : float, default=0.12
+        Height of the lower, sharp-edged pedestal block; with the plinth on top (0.024) it sets
+        the thickest parts, chosen so the statue's thickness statistics come close to Lucy's.
     wing_thickness : float, default=0.014
         Thickness of the wing sheets at their rim (the thinnest part, about 2 grid cells).
     fold_depth : float, default=0.006
@@ -47,7 +48,7 @@ class StatueParams:
     """
 
     pitch: float = 1.0 / 144.0
-    pedestal_height: float = 0.18
+    pedestal_height: float = 0.12
     wing_thickness: float = 0.014
     fold_depth: float = 0.006
     noise_amplitude: float = 0.0015

@@ -29,6 +29,7 @@ import hashlib
 import io
 import json
 import math
+import numbers
 import os
 import re
 import time
@@ -160,8 +161,11 @@ class Geometry:
     generation_seconds: float = field(default=0.0, compare=False)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "mesh_path", Path(self.mesh_path))
         if not self.name:
             raise StimulusError("geometry name must not be empty")
+        if not isinstance(self.thickness, ThicknessStats):
+            raise StimulusError(f"geometry thickness must be ThicknessStats, got {type(self.thickness).__name__}")
         if not re.fullmatch(r"[0-9a-f]{64}", self.key):
             raise StimulusError(f"geometry key {self.key!r} must be a 64-digit hex SHA-256")
         if Path(self.mesh_path).suffix.lower() != ".ply":
@@ -266,10 +270,11 @@ def load_geometry(spec: str | os.PathLike, *, cache_dir: Path | None = None, siz
     >>> g.name, g.watertight, round(g.size, 6), round(g.bbox_min[1], 6)
     ('sphere', True, 1.0, 0.0)
     """
-    if not (isinstance(size, (int, float)) and math.isfinite(size) and size > 0):
+    if isinstance(size, bool) or not (isinstance(size, numbers.Real) and math.isfinite(size) and size > 0):
         raise StimulusError(f"geometry size={size!r} must be a positive number of scene units")
     size = float(size)
-    cache = ensure_writable_dir(default_geometry_cache() if cache_dir is None else Path(cache_dir))
+    # Only a cache miss needs a writable folder: a read-only, pre-filled cache still serves hits.
+    cache = (default_geometry_cache() if cache_dir is None else Path(cache_dir)).expanduser()
     text = os.fspath(spec)
     if isinstance(spec, str) and text.strip().lower() in BUILTIN_GEOMETRIES:
         geometry = _load_builtin(text.strip().lower(), cache, size)
@@ -472,6 +477,7 @@ def _load_builtin(name: str, cache: Path, size: float) -> Geometry:
     cached = _read_cached(cache, name, key)
     if cached is not None:
         return cached
+    ensure_writable_dir(cache)
     started = time.perf_counter()
     vertices, faces = _generate_builtin(name)
     return _normalise_and_store(
@@ -500,6 +506,7 @@ def _load_file(path: Path, cache: Path, size: float) -> Geometry:
     cached = _read_cached(cache, name, key)
     if cached is not None:  # the same bytes may sit elsewhere under the same name: report this path
         return dataclasses.replace(cached, source=str(path.resolve()))
+    ensure_writable_dir(cache)
     started = time.perf_counter()
     vertices, faces = _parse_mesh(path, data, suffix)
     return _normalise_and_store(
