@@ -9,8 +9,9 @@ resting on the ground y = 0, Y up):
 
 * The camera sits at :data:`CAMERA_ORIGIN` = (0, 0.6, 3.6) and looks at :data:`CAMERA_TARGET`
   = (0, 0.45, 0) with a 26 degree field of view, i.e. along -z.
-* The key light is a square of side :attr:`LightingRig.light_size` (default 1) at
-  :attr:`LightingRig.light_distance` (default 5) from the target, facing it, in the direction
+* The key light is a square of side :attr:`LightingRig.light_size` (default 4) at
+  :attr:`LightingRig.light_distance` (default 20) from the target (it subtends about 11 degrees),
+  facing it, in the direction
   given by an azimuth (degrees around +y, 0 = towards the camera, 90 = camera's right) and an
   elevation above the horizon:
 
@@ -24,12 +25,18 @@ resting on the ground y = 0, Y up):
   ========  =======  =========  ==========================================================
 
   Its radiance (default 100) gives an irradiance of about 4 at the object (radiance x area /
-  distance^2), about four times what the environment adds, so the direction dominates.
-* The environment map is, by default, a procedural, deterministic lat-long sky: achromatic,
-  radiance 0.35 at the horizon falling to 0.2 at the zenith, 0.05 below the horizon (64 x 32
-  texels, made in numpy; no file). ``envmap=PATH`` uses an HDR/EXR lat-long map instead (its hash
+  distance^2), about four times what the environment adds, so the direction dominates. It is
+  far away so that it acts nearly like a directional light on the object.
+* The environment map is, by default, a procedural, deterministic lat-long backdrop:
+  achromatic, radiance 0.35 at the horizon falling to 0.2 at the zenith, 0.3 below the horizon
+  (64 x 32 texels, made in numpy; no file). It is the nearly uniform background of the paper's
+  stimuli. ``envmap=PATH`` uses an HDR/EXR lat-long map instead (its hash
   enters the cache key) scaled by ``env_scale``.
-* The ground is a diffuse square of side 20 at y = 0 with reflectance 0.5.
+* The ground is a diffuse square of side 8 at y = 0 with reflectance 0.5: large enough for the
+  side light's shadow (2.7 units long), small enough that the key light's "foot" (the ground
+  point below the light, where a finite light is brightest) is off it: an unbounded ground made a
+  clipped hot spot behind the object under the back light. Its far edge shows behind the
+  object's lower half.
 """
 from __future__ import annotations
 
@@ -69,8 +76,8 @@ LIGHTINGS = {
 
 @lru_cache(maxsize=4)
 def procedural_envmap(width: int = 64, height: int = 32, *, horizon: float = 0.35, zenith: float = 0.2,
-                      ground: float = 0.05) -> np.ndarray:
-    """The default fill: a smooth achromatic sky over a dark ground, lat-long, ``height x width x 3``.
+                      ground: float = 0.3) -> np.ndarray:
+    """The default fill: a smooth achromatic sky over a grey floor, lat-long, ``height x width x 3``.
 
     Row 0 is the zenith (+y) as Mitsuba's ``envmap`` expects. Deterministic (no randomness); the
     returned array is read-only because it is cached.
@@ -120,7 +127,7 @@ class LightingRig:
     azimuth, elevation : float
         Key-light direction in degrees (0 azimuth = towards the camera, 90 = camera's right);
         elevation in [5, 85].
-    light_distance, light_size, light_radiance : float, default 5, 1, 100
+    light_distance, light_size, light_radiance : float, default 20, 4, 100
         Placement, side length and radiance of the square key light.
     envmap : Path, optional
         Lat-long HDR/EXR environment; None uses :func:`procedural_envmap`.
@@ -140,8 +147,8 @@ class LightingRig:
     name: str
     azimuth: float | None = None
     elevation: float | None = None
-    light_distance: float = 5.0
-    light_size: float = 1.0
+    light_distance: float = 20.0
+    light_size: float = 4.0
     light_radiance: float = 100.0
     envmap: Path | None = None
     env_scale: float = 1.0
@@ -214,8 +221,8 @@ class LightingRig:
             },
             "ground": {
                 "type": "rectangle",
-                # The rectangle's normal +z turned to +y; side 20.
-                "to_world": np.array([[10.0, 0, 0, 0], [0, 0, 10.0, 0], [0, -10.0, 0, 0], [0, 0, 0, 1]]),
+                # The rectangle's normal +z turned to +y; side 8.
+                "to_world": np.array([[4.0, 0, 0, 0], [0, 0, 4.0, 0], [0, -4.0, 0, 0], [0, 0, 0, 1]]),
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [self.ground_reflectance] * 3}},
             },
         }
