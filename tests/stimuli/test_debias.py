@@ -127,3 +127,95 @@ def test_noise_estimate_errors():
         noise_variance_from_halves([image, np.full((4, 4, 3), np.nan)])
     with pytest.raises(MetricError, match="mask has shape"):
         noise_variance_from_halves([image, image], mask=np.ones((3, 3), bool))
+
+
+# --- On renders (Mitsuba, 32 x 32, seeded): the estimate and the debiasing against references ---
+
+class _Ball:
+    """A sphere primitive on the ground (a mesh is not needed to test noise)."""
+
+    name, key = "ball", "ball-test"
+
+    def shape_dict(self) -> dict:
+        return {"type": "sphere", "center": [0.0, 0.5, 0.0], "radius": 0.5}
+
+
+def _render_split(material, *, spp: int, seed: int, lighting: str = "back", parts: int = 4):
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_halves
+    from translucency.stimuli.scene import build_scene
+
+    scene = build_scene(material, _Ball(), get_lighting(lighting), width=32, height=32, spp=spp)
+    return render_halves(scene, spp=spp, seed=seed, parts=parts)
+
+
+def _save(artifacts_dir, name, *images):
+    from translucency.images import write_exr
+
+    for k, image in enumerate(images):
+        write_exr(artifacts_dir / f"{name}-{k}.exr", image)
+
+
+@pytest.mark.slow
+def test_render_noise_estimate_matches_seed_to_seed_distance(artifacts_dir):
+    # E[d(A, B)^2] = v_A + v_B for two independent split renders of one stimulus (4 parts each).
+    # Measured ratio d^2 / (v_A + v_B) for these 4 materials at 16 spp: 0.95-1.14 (without the
+    # compression correction 0.95-1.27; with two halves 0.85-1.55). Allow 0.7-1.4 each, mean within 15%.
+    from translucency.stimuli.materials import Material
+
+    ratios = []
+    for k, material in enumerate([Material(0.05, 2.0, 0.9, 0.0), Material(0.3, 20.0, 0.5, 0.5),
+                                  Material(0.1, 0.5, 0.99, -0.3), Material(0.5, 200.0, 0.8, 0.2)]):
+        a = _render_split(material, spp=16, seed=10 + 2 * k)
+        b = _render_split(material, spp=16, seed=11 + 2 * k)
+        squared = _cubic_root_distance(a.image, b.image) ** 2
+        ratios.append(squared / (a.noise_cubic_root + b.noise_cubic_root))
+        if not 0.7 < ratios[-1] < 1.4:
+            _save(artifacts_dir, f"debias-seed-to-seed-{k}", a.image, b.image)
+    assert all(0.7 < r < 1.4 for r in ratios), ratios
+    assert np.mean(ratios) == pytest.approx(1.0, abs=0.15), ratios
+
+
+@pytest.mark.slow
+def test_render_debiased_same_material_near_zero_and_pair_near_reference(artifacts_dir):
+    from translucency.stimuli.materials import Material
+
+    same = Material(0.1, 5.0, 0.9, 0.2)
+    other = Material(0.1, 5.0, 0.7, 0.2)  # a difference of the size of the 32-spp noise
+    a = _render_split(same, spp=32, seed=1)
+    b = _render_split(same, spp=32, seed=2)
+    c = _render_split(other, spp=32, seed=3)
+    raw = np.array([[_cubic_root_distance(x.image, y.image) for y in (a, b, c)] for x in (a, b, c)])
+    debiased = debias_distance_matrix(raw, np.array([s.noise_cubic_root for s in (a, b, c)]))
+    # Same material: the raw distance is all noise, the debiased one near zero.
+    assert raw[0, 1] > 1.0
+    assert debiased[0, 1] < 0.3 * raw[0, 1], (raw[0, 1], debiased[0, 1])
+    # Different materials against 1024-spp references (their own noise taken out too).
+    ref_a = _render_split(same, spp=1024, seed=100)
+    ref_c = _render_split(other, spp=1024, seed=101)
+    reference = debias_distance_matrix(
+        _pair_matrix(_cubic_root_distance(ref_a.image, ref_c.image)),
+        np.array([ref_a.noise_cubic_root, ref_c.noise_cubic_root]),
+    )[0, 1]
+    # Measured over 4 seed pairs: raw 32-spp distance 1.5-1.7x the reference, debiased 0.93-1.08x
+    # (debiasing removes the bias, not the spread of one noisy realisation); allow 15%.
+    if abs(debiased[0, 2] - reference) > 0.15 * reference:
+        _save(artifacts_dir, "debias-pair", a.image, c.image, ref_a.image, ref_c.image)
+    assert raw[0, 2] > 1.3 * reference
+    assert debiased[0, 2] == pytest.approx(reference, rel=0.15)
+
+
+def _pair_matrix(d: float) -> np.ndarray:
+    return np.array([[0.0, d], [d, 0.0]])
+
+
+def test_compression_correction_extrapolates_from_pairs():
+    rng = np.random.default_rng(6)
+    clean = rng.uniform(0.05, 1.0, (16, 16, 3))
+    parts = [_noisy(clean, rng) for _ in range(4)]
+    plain = noise_variance_from_halves(parts, compression_correction=False)
+    pairs = noise_variance_from_halves([(parts[0] + parts[1]) / 2, (parts[2] + parts[3]) / 2])
+    # J_4 + (J_4 - J_2) / 2 for four parts; two halves and odd counts are never corrected.
+    assert noise_variance_from_halves(parts) == pytest.approx(plain + 0.5 * (plain - pairs))
+    assert noise_variance_from_halves(parts[:2]) == noise_variance_from_halves(parts[:2], compression_correction=False)
+    assert noise_variance_from_halves(parts[:3]) == noise_variance_from_halves(parts[:3], compression_correction=False)
