@@ -520,7 +520,7 @@ def _parse_mesh(path: Path, data: bytes, suffix: str) -> tuple[np.ndarray, np.nd
     import trimesh
 
     if not data.strip():
-        raise InputFileError(f"mesh file {path} is empty: give a {suffix.upper()[1:]} file with vertices and faces")
+        raise InputFileError(f"mesh file {path} is empty: export the mesh again with its vertices and faces")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # trimesh warns about unknown OBJ keywords, materials, ...
@@ -533,7 +533,7 @@ def _parse_mesh(path: Path, data: bytes, suffix: str) -> tuple[np.ndarray, np.nd
     if faces.ndim != 2 or len(faces) == 0 or len(vertices) < 3:
         raise InputFileError(
             f"mesh file {path} has no triangles ({len(vertices)} vertices, {len(faces)} faces): "
-            f"give a {suffix.upper()[1:]} triangle mesh"
+            "export it as a triangle mesh"
         )
     if not np.isfinite(vertices).all():
         raise InputFileError(f"mesh file {path} has non-finite vertex coordinates: fix or re-export it")
