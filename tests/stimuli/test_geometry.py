@@ -118,6 +118,8 @@ def test_statue_is_deterministic(statue, tmp_path):
 def test_statue_is_the_default_and_names_are_case_insensitive(geometry_cache, statue):
     assert geometry_module.DEFAULT_GEOMETRY == "statue"
     assert load_geometry(" Statue ", cache_dir=geometry_cache).key == statue.key
+    # None (an option left unset on the command line) means the default too.
+    assert load_geometry(None, cache_dir=geometry_cache) == statue
 
 
 # --- sphere and cube ----------------------------------------------------------------------------
@@ -307,6 +309,11 @@ def test_unknown_name_lists_builtins(tmp_path):
     with pytest.raises(StimulusError, match=r"unknown geometry 'teapot': use one of statue, sphere, cube"):
         load_geometry("teapot", cache_dir=tmp_path)
     assert BUILTIN_GEOMETRIES == ("statue", "sphere", "cube")
+
+
+def test_spec_of_the_wrong_type(tmp_path):
+    with pytest.raises(StimulusError, match=r"geometry 3 must be a name \(statue, sphere, cube\) or a mesh path"):
+        load_geometry(3, cache_dir=tmp_path)
 
 
 def test_missing_file(tmp_path):

@@ -227,14 +227,16 @@ def default_geometry_cache() -> Path:
     return Path(platformdirs.user_cache_dir("translucency")) / "geometry"
 
 
-def load_geometry(spec: str | os.PathLike, *, cache_dir: Path | None = None, size: float = 1.0) -> Geometry:
+def load_geometry(
+    spec: str | os.PathLike | None, *, cache_dir: Path | None = None, size: float = 1.0
+) -> Geometry:
     """A built-in geometry by name or a PLY/OBJ mesh by path, normalised and cached.
 
     Parameters
     ----------
-    spec : str or path-like
-        ``statue`` (the default geometry of the toolkit), ``sphere``, ``cube``, or a path to a
-        ``.ply`` / ``.obj`` file.
+    spec : str or path-like or None
+        ``statue`` (the default geometry of the toolkit; None means it too, for options left
+        unset), ``sphere``, ``cube``, or a path to a ``.ply`` / ``.obj`` file.
     cache_dir : Path, optional
         Folder of normalised meshes; default :func:`default_geometry_cache`.
     size : float, default=1.0
@@ -248,7 +250,7 @@ def load_geometry(spec: str | os.PathLike, *, cache_dir: Path | None = None, siz
     Raises
     ------
     StimulusError
-        An unknown built-in name, or a non-positive ``size``.
+        An unknown built-in name, a spec that is neither a name nor a path, or a non-positive ``size``.
     InputFileError
         A missing or unreadable mesh file, one that is not a triangle mesh, an unsupported
         suffix, or an unwritable cache folder.
@@ -275,6 +277,10 @@ def load_geometry(spec: str | os.PathLike, *, cache_dir: Path | None = None, siz
     size = float(size)
     # Only a cache miss needs a writable folder: a read-only, pre-filled cache still serves hits.
     cache = (default_geometry_cache() if cache_dir is None else Path(cache_dir)).expanduser()
+    if spec is None:
+        spec = DEFAULT_GEOMETRY
+    if not isinstance(spec, (str, os.PathLike)):
+        raise StimulusError(f"geometry {spec!r} must be a name ({', '.join(BUILTIN_GEOMETRIES)}) or a mesh path")
     text = os.fspath(spec)
     if isinstance(spec, str) and text.strip().lower() in BUILTIN_GEOMETRIES:
         geometry = _load_builtin(text.strip().lower(), cache, size)
