@@ -52,6 +52,17 @@ def test_field_tiles_follow_the_view_and_hull(client):
     assert not np.array_equal(a, zoomed)
 
 
+def test_field_cell_is_the_thumbnail_of_eq3(synthetic_manifold):
+    # Blending the samples' thumbnails with the model's weights must equal the thumbnail of the
+    # full-size Eq. 3 image (both operations are linear).
+    model = load_manifold(synthetic_manifold)
+    tile = np.asarray(Image.open(io.BytesIO(server_module.field_png(model, "side", -0.6, -0.6, 0.6, 0.6, 2, 2, 8))))
+    for (r, q), centre in {(0, 0): (-0.3, 0.3), (1, 1): (0.3, -0.3)}.items():
+        expected = preview_8bit(server_module._resize(model.image_at(np.array(centre), "side"), 8))
+        cell = tile[r * 8:(r + 1) * 8, q * 8:(q + 1) * 8, :3]
+        np.testing.assert_allclose(cell.astype(int), expected.astype(int), atol=1)
+
+
 def test_inset_is_eq3_at_the_point_and_changes_with_lighting(client, synthetic_manifold):
     model = load_manifold(synthetic_manifold)
     xy = (0.2, -0.1)

@@ -34,13 +34,14 @@ from typing import Any, Callable, Mapping
 import numpy as np
 from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from starlette.concurrency import run_in_threadpool
 
 from ..errors import EditorError, InputFileError, ManifoldError, StimulusError, StudyError, TranslucencyError
 from ..stimuli.materials import BOUNDS, PARAMETERS, Material
 from .export import blender_recipe, blender_script, material_json, mitsuba_fragment_dict, mitsuba_fragment_xml
 from .preview import PreviewWorker, RenderFunction, encode_png, mitsuba_preview_renderer
 
-__all__ = ["create_app", "STATIC_DIR", "SESSION_COOKIE", "EditorSettings"]
+__all__ = ["create_app", "STATIC_DIR", "SESSION_COOKIE", "EditorSettings", "field_png", "sample_thumbnails"]
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 SESSION_COOKIE = "translucency_session"
@@ -131,24 +132,39 @@ class _LRU:
 # ------------------------------------------------------------------------------------------------
 # Manifold views (shared by the editor and the study)
 # ------------------------------------------------------------------------------------------------
-def field_png(model: Any, lighting: str, x0: float, y0: float, x1: float, y1: float, cols: int, rows: int, px: int) -> bytes:
+def sample_thumbnails(model: Any, lighting: str, px: int) -> np.ndarray:
+    """The M sample images under ``lighting`` box-filtered to px x px (M x px x px x 3, linear)."""
+    stack = model.images(lighting)
+    return np.stack([_resize(image, px) for image in stack])
+
+
+def field_png(model: Any, lighting: str, x0: float, y0: float, x1: float, y1: float, cols: int, rows: int, px: int,
+              thumbnails: np.ndarray | None = None) -> bytes:
     """The navigation field: ``rows x cols`` Eq. 3 thumbnails of ``px`` pixels over the view
-    ``[x0, x1] x [y0, y1]`` (row 0 at the top, i.e. at ``y1``), transparent outside the hull."""
+    ``[x0, x1] x [y0, y1]`` (row 0 at the top, i.e. at ``y1``), transparent outside the hull.
+
+    Eq. 3 is linear in the images and a box filter is linear too, so the thumbnail of the blend is
+    the blend of the samples' thumbnails with the model's weights (``model.weights``): blending
+    ``thumbnails`` (from :func:`sample_thumbnails`) costs (px / H)^2 of blending full images.
+    """
     from ..images import preview_8bit
 
+    if thumbnails is None:
+        thumbnails = sample_thumbnails(model, lighting, px)
     xs = x0 + (np.arange(cols) + 0.5) * (x1 - x0) / cols
     ys = y1 - (np.arange(rows) + 0.5) * (y1 - y0) / rows
     centres = np.array([(x, y) for y in ys for x in xs])
     inside = model.contains_many(centres) if hasattr(model, "contains_many") else np.array([model.contains(c) for c in centres])
-    out = np.zeros((rows * px, cols * px, 4), dtype=np.uint8)
-    for k, (c, ok) in enumerate(zip(centres, inside)):
-        if not ok:
-            continue
-        r, q = divmod(k, cols)
-        thumb = preview_8bit(_resize(model.image_at(c, lighting), px))
-        out[r * px:(r + 1) * px, q * px:(q + 1) * px, :3] = thumb
-        out[r * px:(r + 1) * px, q * px:(q + 1) * px, 3] = 255
-    return _png_rgba(out)
+    linear = np.zeros((rows * px, cols * px, 3), dtype=np.float32)
+    alpha = np.zeros((rows * px, cols * px), dtype=np.uint8)
+    for k in np.flatnonzero(inside):
+        idx, w = model.weights(centres[k])
+        keep = w > 0
+        r, q = divmod(int(k), cols)
+        linear[r * px:(r + 1) * px, q * px:(q + 1) * px] = np.tensordot(w[keep].astype(np.float32), thumbnails[idx[keep]], axes=1)
+        alpha[r * px:(r + 1) * px, q * px:(q + 1) * px] = 255
+    out = np.dstack([preview_8bit(linear), alpha])
+    return _png_rgba(np.ascontiguousarray(out))
 
 
 def _load_model(manifold_dir: Path) -> Any:
@@ -254,7 +270,7 @@ def create_app(
     s = EditorSettings(
         model=model, manifold_dir=manifold_dir, study=study, log=log, admin_token=admin_token,
         geometry=str(geometry), lightings=lightings, worker=worker, render_for=render_for,
-        preview_size=preview_size, field_cache=_LRU(256), inset_cache=_LRU(256), target_pngs={},
+        preview_size=preview_size, field_cache=_LRU(256), thumbnail_cache=_LRU(12), inset_cache=_LRU(256), target_pngs={},
         cache_dir=Path(cache_dir) if cache_dir else None, render_lock=render_lock,
     )
     if study is not None:
@@ -357,7 +373,11 @@ def _routes_common(app: Any, s: EditorSettings) -> None:
         key = (lighting, x0, y0, x1, y1, cols, rows, px)
         data = s.field_cache.get(key)
         if data is None:
-            data = field_png(model, lighting, x0, y0, x1, y1, cols, rows, px)
+            thumbs = s.thumbnail_cache.get((lighting, px))
+            if thumbs is None:
+                thumbs = sample_thumbnails(model, lighting, px)
+                s.thumbnail_cache.put((lighting, px), thumbs)
+            data = field_png(model, lighting, x0, y0, x1, y1, cols, rows, px, thumbs)
             s.field_cache.put(key, data)
         return Response(data, media_type="image/png")
 
@@ -614,10 +634,15 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
     def get_state(request: Request) -> dict:
         return public_state(session(request))
 
+    # Handlers read the body asynchronously, then do their SQLite work in the thread pool so that a
+    # commit (an fsync) never blocks the event loop that serves everyone else.
     @app.post("/api/study/demographics")
     async def demographics(request: Request) -> dict:
-        pid = session(request)
         body = await _json_body(request)
+        return await run_in_threadpool(_demographics, request, body)
+
+    def _demographics(request: Request, body: dict) -> dict:
+        pid = session(request)
         check_participant(pid, body)
         answers = body.get("answers")
         if not isinstance(answers, dict):
@@ -637,16 +662,22 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
 
     @app.post("/api/study/event")
     async def event(request: Request) -> dict:
-        pid = session(request)
         body = await _json_body(request)
+        return await run_in_threadpool(_event, request, body)
+
+    def _event(request: Request, body: dict) -> dict:
+        pid = session(request)
         check_participant(pid, body)
         return log.log_event(pid, body.get("seq"), str(body.get("type")), body.get("payload", {}),
                              client_event_id=body.get("client_event_id"), check=hull_check)
 
     @app.post("/api/study/submit")
     async def submit(request: Request) -> dict:
-        pid = session(request)
         body = await _json_body(request)
+        return await run_in_threadpool(_submit, request, body)
+
+    def _submit(request: Request, body: dict) -> dict:
+        pid = session(request)
         check_participant(pid, body)
         seq = body.get("seq")
         trial = current_trial(pid)
@@ -661,8 +692,11 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
 
     @app.post("/api/study/rate")
     async def rate(request: Request) -> dict:
-        pid = session(request)
         body = await _json_body(request)
+        return await run_in_threadpool(_rate, request, body)
+
+    def _rate(request: Request, body: dict) -> dict:
+        pid = session(request)
         check_participant(pid, body)
         out = log.rate(pid, body.get("seq"), body.get("satisfaction"))
         return {**out, "state": public_state(pid)}
