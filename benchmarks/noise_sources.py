@@ -42,7 +42,7 @@ from _noise_common import DEFAULT_WORK, RenderStore, cubic_root_sq, describe, fm
 from translucency.images import luminance  # noqa: E402
 from translucency.metrics.debias import debias_distance_matrix  # noqa: E402
 from translucency.stimuli.geometry import load_geometry  # noqa: E402
-from translucency.stimuli.lighting import LIGHTINGS, get_lighting, procedural_envmap  # noqa: E402
+from translucency.stimuli.lighting import LIGHTINGS, LightingRig, get_lighting, procedural_envmap  # noqa: E402
 from translucency.stimuli.materials import sample_materials  # noqa: E402
 from translucency.stimuli.render import object_mask  # noqa: E402
 from translucency.stimuli.scene import build_scene  # noqa: E402
@@ -196,15 +196,19 @@ def main(argv=None) -> int:
 
     if "lights" in sections:
         base = run_config(store, geometry, materials, lightings, spp=args.spp, **common)
-        table = [summarize("size 1, radiance 100 (default)", base, base, args.spp)]
-        for size in (0.5, 2.0):
+        default = LightingRig("back")
+        size0, radiance0 = default.light_size, default.light_radiance
+        table = [summarize(f"size {size0:g}, radiance {radiance0:g} (default)", base, base, args.spp)]
+        for factor in (0.5, 2.0):
+            size, radiance = size0 * factor, radiance0 / factor**2
             rows = run_config(store, geometry, materials, lightings, spp=args.spp,
-                              rig_options={"light_size": size, "light_radiance": 100.0 / size**2}, **common)
-            table.append(summarize(f"size {size:g}, radiance {100 / size**2:g} (same power)", rows, base, args.spp))
-        for radiance in (50.0, 200.0):
+                              rig_options={"light_size": size, "light_radiance": radiance}, **common)
+            table.append(summarize(f"size {size:g}, radiance {radiance:g} (same power)", rows, base, args.spp))
+        for factor in (0.5, 2.0):
+            radiance = radiance0 * factor
             rows = run_config(store, geometry, materials, lightings, spp=args.spp,
                               rig_options={"light_radiance": radiance}, **common)
-            table.append(summarize(f"size 1, radiance {radiance:g}", rows, base, args.spp))
+            table.append(summarize(f"size {size0:g}, radiance {radiance:g}", rows, base, args.spp))
         results["lights"] = table
         print("\n## key light (floor is against each configuration's own D)")
         print(fmt_table(table, ["config", "spp", "floor", "s/img", "equal-time"]))

@@ -68,3 +68,63 @@ def test_denoise_errors(kwargs, match):
 def test_denoise_render_rejects_unknown_features():
     with pytest.raises(RenderError, match="unknown denoise features"):
         denoise_render(np.zeros((8, 8, 3), np.float32), {}, features="depth")
+
+
+class _Ball:
+    """A sphere primitive on the ground (no mesh needed)."""
+
+    name, key = "ball", "ball-test"
+
+    def shape_dict(self) -> dict:
+        return {"type": "sphere", "center": [0.0, 0.5, 0.0], "radius": 0.5}
+
+
+def _scene(material, lighting="back", size=32):
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.scene import build_scene
+
+    return build_scene(material, _Ball(), get_lighting(lighting), width=size, height=size, spp=8)
+
+
+@pytest.mark.slow
+def test_render_features_albedo_and_normals():
+    from translucency.stimuli.materials import Material
+    from translucency.stimuli.render import object_mask
+    from translucency.stimuli.denoise import render_features
+
+    scene = _scene(Material(0.3, 50.0, 0.5, 0.0))
+    albedo, normal = render_features(scene, spp=16, seed=0)
+    assert albedo.shape == normal.shape == (32, 32, 3)
+    assert albedo.dtype == normal.dtype == np.float32
+    assert albedo.min() >= 0.0 and albedo.max() <= 1.0
+    mask = object_mask(scene)
+    # Unit normals on the object (edge pixels average several directions, so a little shorter).
+    assert np.linalg.norm(normal, axis=-1)[mask].mean() > 0.85
+    # The sphere's upper half faces up (+y), its lower half down (world-space normals).
+    rows = np.flatnonzero(mask.any(axis=1))
+    middle = (rows[0] + rows[-1]) // 2
+    upper = normal[: middle - 1][mask[: middle - 1]][:, 1].mean()
+    lower = normal[middle + 2 :][mask[middle + 2 :]][:, 1].mean()
+    assert upper > 0.3 and lower < 0.0, (upper, lower)
+    assert "integrator" in scene and scene["integrator"]["type"] == "volpath"  # the input is untouched
+
+
+@pytest.mark.slow
+def test_denoise_render_lowers_error_to_reference(artifacts_dir):
+    from translucency.images import write_exr
+    from translucency.stimuli.materials import Material
+    from translucency.stimuli.render import render_image
+
+    def cube_root_error(x, ref):
+        return float(((np.cbrt(np.maximum(x, 0)) - np.cbrt(np.maximum(ref, 0))) ** 2).sum())
+
+    scene = _scene(Material(0.3, 50.0, 0.5, 0.0))
+    reference = render_image(scene, spp=1024, seed=99)
+    noisy = render_image(scene, spp=8, seed=1)
+    denoised = denoise_render(noisy, scene, features="albedo+normal", aov_spp=16, seed=0)
+    raw_error, denoised_error = cube_root_error(noisy, reference), cube_root_error(denoised, reference)
+    # Measured: 3.47 -> 2.13 (cube-root squared error); demand a 15% reduction.
+    if not denoised_error < 0.85 * raw_error:
+        for name, image in (("noisy", noisy), ("denoised", denoised), ("reference", reference)):
+            write_exr(artifacts_dir / f"denoise-{name}.exr", image)
+    assert denoised_error < 0.85 * raw_error, (raw_error, denoised_error)
