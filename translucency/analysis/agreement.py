@@ -12,6 +12,7 @@ used and dropped are returned with the kappa.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,11 @@ def fleiss_kappa_votes(votes: pd.DataFrame, *, raters: int | None = None, seed: 
     ------
     AnalysisError
         ``raters`` < 2, or no triplet has that many answers.
+
+    Warns
+    -----
+    UserWarning
+        Every kept answer picks the same side (kappa is NaN).
     """
     from statsmodels.stats.inter_rater import fleiss_kappa
 
@@ -130,6 +136,12 @@ def fleiss_kappa_votes(votes: pd.DataFrame, *, raters: int | None = None, seed: 
     if bigger.any():
         kept_a[bigger] = rng.hypergeometric(a_use[bigger], n_use[bigger] - a_use[bigger], raters)
     table = np.column_stack([kept_a, raters - kept_a])
-    kappa = float(fleiss_kappa(table, method="fleiss"))
+    share_a = table[:, 0].sum() / table.sum()
+    if share_a in (0.0, 1.0):
+        # Every answer names the same side: chance agreement is 1 and kappa is 0/0.
+        warnings.warn("every answer picks the same side; Fleiss' kappa is undefined (NaN)", stacklevel=2)
+        kappa = float("nan")
+    else:
+        kappa = float(fleiss_kappa(table, method="fleiss"))
     return KappaResult(kappa=kappa, raters=raters, triplets=int(use.sum()), subsampled=int(bigger.sum()),
                        dropped=int((~use).sum()))
