@@ -275,6 +275,8 @@ class AnisoshadingMetric(Metric):
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
         return anisoshading_distance(image_a, image_b, mask_a=mask_a, mask_b=mask_b, **self._options)
 
-    def pairwise(self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None) -> np.ndarray:
+    def pairwise(
+        self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None, *, show_progress: bool | None = False
+    ) -> np.ndarray:
         r = self.ratios(images, masks)
         return symmetrize(np.abs(r[:, None] - r[None, :]))

@@ -29,6 +29,7 @@ __all__ = [
     "names",
     "register",
     "symmetrize",
+    "as_mask_batch",
 ]
 
 ImageLike = Union[np.ndarray, str, os.PathLike]
@@ -167,16 +168,23 @@ class Metric:
         """The distance between two linear images (masks are ignored unless :attr:`uses_masks`)."""
         raise NotImplementedError
 
-    def pairwise(self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None) -> np.ndarray:
+    def pairwise(
+        self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None, *, show_progress: bool | None = False
+    ) -> np.ndarray:
         """The N x N distance matrix of ``images`` (symmetric, zero diagonal, float64).
 
-        The default is the double loop over :meth:`distance`; metrics override it with batched code.
+        ``masks`` (one H x W boolean object mask or None per image) matter only where
+        :attr:`uses_masks`; ``show_progress`` draws a bar on stderr for the slow metrics (None: when
+        stderr is a terminal). The default is the double loop over :meth:`distance`; metrics
+        override it with batched code that must agree with that loop.
         """
+        from .._progress import progress
+
         batch = as_image_batch(images)
         mask_list = as_mask_batch(masks, len(batch), batch.shape[1:3])
         n = len(batch)
         out = np.zeros((n, n))
-        for i in range(n):
+        for i in progress(range(n), total=n, desc=f"{self.name} rows", enabled=show_progress):
             for j in range(i + 1, n):
                 out[i, j] = self.distance(batch[i], batch[j], mask_a=mask_list[i], mask_b=mask_list[j])
         return symmetrize(out + out.T)

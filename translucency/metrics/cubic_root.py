@@ -96,5 +96,7 @@ class CubicRootMetric(Metric):
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
         return cubic_root_distance(image_a, image_b)
 
-    def pairwise(self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None) -> np.ndarray:
+    def pairwise(
+        self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None, *, show_progress: bool | None = False
+    ) -> np.ndarray:
         return cubic_root_pairwise(images)

@@ -145,7 +145,7 @@ def distance_matrix(
             masks = [
                 None if pd.isna(p) or str(p) == "" else _read_mask(sset.root / str(p)) for p in rows[MASK_COLUMN]
             ]
-        matrix = metric.pairwise(images, masks)
+        matrix = metric.pairwise(images, masks, show_progress=show_progress)
         if debias:
             from .debias import debias_distance_matrix
 
