@@ -30,6 +30,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--token", help="admin token (default: a random one, printed at start)")
     p.add_argument("--geometry", default="statue", help="editor preview geometry: a built-in name or a mesh path")
     p.add_argument("--cache", type=Path, help="render cache folder for the preview")
+    p.add_argument("--preview-size", type=int, help="editor preview resolution in pixels (default 128)")
+    p.add_argument("--preview-spp", type=int, help="editor preview: samples per pixel at which refinement stops (default 64)")
 
 
 def build_app(args: argparse.Namespace, token: str):
@@ -51,6 +53,8 @@ def build_app(args: argparse.Namespace, token: str):
         admin_token=token,
         geometry=args.geometry,
         cache_dir=args.cache,
+        **{k: v for k, v in (("preview_size", getattr(args, "preview_size", None)),
+                             ("preview_spp", getattr(args, "preview_spp", None))) if v is not None},
     )
 
 
