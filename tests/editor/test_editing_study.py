@@ -388,3 +388,104 @@ def test_killed_server_loses_no_acknowledged_answer(config_path, tmp_path):
         assert trial["satisfaction"] == 7 and trial["roughness"] == PARAMS["roughness"]
     finally:
         log.close()
+
+
+# ------------------------------------------------------------------------------------------ error
+@pytest.mark.slow
+def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, synthetic_manifold):
+    """The error column renders the final parameters like the target (same scene, spp, seed), so
+    submitting the target's own parameters gives exactly 0 and other parameters a positive error."""
+    path = write_study_config(tmp_path / "s", synthetic_manifold, extra_targets=textwrap.dedent("""
+        [[targets]]
+        id = "jade"
+        roughness = 0.1
+        sigma_t = 20.0
+        albedo = 0.9
+        g = 0.3
+        [[targets]]
+        id = "milk"
+        roughness = 0.3
+        sigma_t = 200.0
+        albedo = 0.99
+        g = 0.0
+    """))
+    db = tmp_path / "log.sqlite"
+    app = create_app(user_study_config=path, db_path=db, admin_token=TOKEN, warm_up=False)
+    targets = {"jade": dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3), "milk": dict(roughness=0.3, sigma_t=200.0, albedo=0.99, g=0.0)}
+    with TestClient(app) as c:
+        state = joined(c)
+        while state["stage"] != "done":
+            if state["stage"] == "break":
+                state = c.post("/api/study/continue", json={}).json()
+                continue
+            t = state["trial"]
+            exact = t["phase"] == "main" and t["condition"] == "manifold"
+            params = targets.get(t["target_id"], PARAMS) if exact else dict(roughness=0.5, sigma_t=0.05, albedo=0.1, g=-0.5)
+            c.post("/api/study/submit", json={"seq": t["seq"], "params": params})
+            state = c.post("/api/study/rate", json={"seq": t["seq"], "satisfaction": 4}).json()["state"]
+    from translucency.studies.editing import rendered_error
+
+    export_sessions(db, tmp_path / "out", error=rendered_error())
+    trials = read_trials(tmp_path / "out" / "trials.csv")
+    exact = trials[trials["condition"] == "manifold"]["error"]
+    other = trials[trials["condition"] == "sliders"]["error"]
+    assert (exact == 0.0).all(), exact.tolist()
+    assert (other > 0.01).all(), other.tolist()
+
+
+def test_natural_task_has_no_error_and_serves_its_image(tmp_path, synthetic_manifold, fake_renderer):
+    from translucency.images import write_png
+
+    write_png(tmp_path / "dragon.png", np.full((12, 12, 3), 0.4, np.float32))
+    path = write_study_config(tmp_path, synthetic_manifold, task="natural",
+                              extra_targets='[[targets]]\nid = "d1"\nimage = "dragon.png"\n'
+                                            '[[targets]]\nid = "d2"\nimage = "dragon.png"\nlighting = "sunset"\n')
+    app = create_app(user_study_config=path, db_path=tmp_path / "n.sqlite", admin_token=TOKEN, renderer=fake_renderer)
+    with TestClient(app) as c:
+        state = joined(c)
+        while state["stage"] != "done":
+            if state["trial"]["phase"] == "main":
+                img = c.get(state["trial"]["target_image"])
+                assert img.status_code == 200 and img.headers["content-type"] == "image/png"
+            state = finish_trial(c, state)
+    export_sessions(tmp_path / "n.sqlite", tmp_path / "out", error=lambda row, cfg: 1.0)
+    trials = read_trials(tmp_path / "out" / "trials.csv")
+    assert set(trials["task"]) == {"natural"} and trials["error"].isna().all()
+    assert sorted(set(trials["lighting"])) == ["envmap", "sunset"]
+
+
+# ------------------------------------------------------------------------------------------ serve
+@pytest.mark.slow
+def test_translucency_serve_command(tmp_path, synthetic_manifold):
+    """The real command: prints the admin token, serves the page and the API on loopback."""
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    exe = Path(sys.executable).with_name("translucency")
+    proc = subprocess.Popen([str(exe), "serve", "--manifold", str(synthetic_manifold), "--port", str(port),
+                             "--geometry", "sphere", "--preview-size", "16", "--preview-spp", "2"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()
+        assert "admin token:" in line and f":{port}/" in line
+        base = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                r = httpx.get(base + "/", timeout=5)
+                break
+            except httpx.TransportError:
+                assert time.monotonic() < deadline and proc.poll() is None
+                time.sleep(0.2)
+        assert r.status_code == 200 and "app.js" in r.text
+        info = httpx.get(base + "/api/manifold", timeout=5).json()
+        assert info["preview"] == {"size": 16, "max_spp": 2, "first_spp": 2}
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10)
+        proc.stderr.close()

@@ -224,6 +224,9 @@ def create_app(
         raise EditorError("give exactly one of --manifold MDIR or --user-study CONFIG")
     if not admin_token or len(admin_token) < 8:
         raise EditorError("the admin token must have at least 8 characters")
+    if not (8 <= preview_size <= 2048) or not (1 <= preview_spp <= 1 << 16):
+        raise EditorError(f"preview size {preview_size} must be in 8..2048 and preview spp {preview_spp} in 1..65536")
+    first_spp = max(1, min(first_spp, preview_spp))
     study = None
     log = None
     if user_study_config is not None:
