@@ -416,8 +416,9 @@ def _render_pair(g: Geometry, artifacts_dir: Path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("spec", ["statue", "sphere", "cube", *STANFORD])
-def test_geometry_renders_visibly(spec, shared_data, geometry_cache, artifacts_dir):
-    path = shared_data / "meshes" / f"{spec}.obj" if spec in STANFORD else spec
+def test_geometry_renders_visibly(spec, request, geometry_cache, artifacts_dir):
+    # Only the Stanford meshes need the shared data (built-ins render without it).
+    path = request.getfixturevalue("shared_data") / "meshes" / f"{spec}.obj" if spec in STANFORD else spec
     g = load_geometry(path, cache_dir=geometry_cache)
     with_object, without, mask = _render_pair(g, artifacts_dir)
     difference = np.abs(with_object - without).mean(axis=2)
