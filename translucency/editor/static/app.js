@@ -341,7 +341,12 @@ class Editor {
     this.params = { ...this.params, [name]: Number(v.toPrecision(6)) };
     $("value-" + name).textContent = fmt(name, this.params[name]);
     this.requestPreview();
-    if (commit) this.onEvent("slider", { ...this.statePayload(), param: name });
+    // Log the release, and a drag at most every 250 ms on the way.
+    const now = performance.now();
+    if (commit || now - (this.lastSliderLog || 0) > 250) {
+      this.lastSliderLog = now;
+      this.onEvent("slider", { ...this.statePayload(), param: name });
+    }
   }
 
   // ---------------------------------------------------------------- preview
