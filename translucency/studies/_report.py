@@ -69,7 +69,8 @@ def run(ctx) -> None:
         return
     work = ctx.work_dir / "study"
     study_dir = work / "design"
-    spec = DesignSpec(answers_per_triplet=5, hit_size=30, controls_per_hit=2, seed=config.seed)
+    # 4 controls per HIT: with 2, a random clicker passes a 0.75 threshold on one HIT with p = 1/4.
+    spec = DesignSpec(answers_per_triplet=5, hit_size=30, controls_per_hit=4, seed=config.seed)
     design = create_study(stimuli_dir, study_dir, materials=config.study_materials, spec=spec)
     export = export_mturk(study_dir, "https://example.org/your-bucket/images/")
     participants = max(int(config.simulated_participants), spec.answers_per_triplet)
@@ -94,7 +95,9 @@ def run(ctx) -> None:
         f"(slope {sim['slope']}, lapse {sim['lapse']}, scale {sim['scale']:.3g} = the median |d_rb - d_ra|). "
         f"Imported {imported['responses']} answers from {imported['assignments']} assignments; the control filter "
         f"(accuracy >= {filtered['threshold']}) discarded {filtered['discarded']} of {filtered['participants']} participants "
-        f"({', '.join(filtered['discarded_ids']) or 'none'}).",
+        f"({', '.join(filtered['discarded_ids']) or 'none'}); "
+        f"{len(set(filtered['discarded_ids']) & set(sim['random_ids']))} of the {sim['random_clickers']} random clickers "
+        f"({', '.join(sim['random_ids']) or 'none'}) were caught.",
         f"Agreement among the kept simulated participants: mean per-triplet agreement {agreement['mean_agreement']:.3f}, "
         f"Fleiss' kappa {agreement['kappa']:.3f} (on {agreement['kappa_triplets']} triplets reduced to "
         f"{agreement['kappa_raters']} answers each).",

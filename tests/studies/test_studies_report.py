@@ -1,0 +1,36 @@
+"""The studies pipeline step: design -> export -> simulate -> import -> filter -> Table 1 (SIMULATED)."""
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from _twoafc_helpers import make_stimulus_set
+from translucency.reports.pipeline import PipelineConfig, PipelineContext
+from translucency.reports.report import Report
+
+
+@pytest.mark.slow
+def test_report_step(tmp_path):
+    from translucency.studies._report import run
+
+    stimuli = make_stimulus_set(tmp_path / "set", n_materials=5, size=16)
+    ctx = PipelineContext(config=PipelineConfig(study_materials=4, simulated_participants=8), work_dir=tmp_path / "work",
+                          report=Report(tmp_path / "report"))
+    ctx.artifacts["stimuli"] = stimuli
+    run(ctx)
+    (section,) = ctx.report.sections
+    assert "SIMULATED" in section.title and "SIMULATED" in section.paragraphs[0]
+    stem, table, caption = section.tables[0]
+    assert "SIMULATED" in caption and "cubic_root" in list(table["metric"])
+    assert {"majority_side", "majority_back", "majority_front", "raw_side", "raw_back", "raw_front"} <= set(table.columns)
+    assert ctx.artifacts["study"]["simulated"] is True
+    kept = pd.read_csv(ctx.artifacts["study"]["responses"])
+    assert len(kept) > 0 and kept["participant_id"].str.startswith("SIMW").all()
+
+
+def test_report_step_without_stimuli(tmp_path):
+    from translucency.studies._report import run
+
+    ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
+    run(ctx)
+    assert "Skipped" in ctx.report.sections[0].paragraphs[0]
