@@ -25,7 +25,7 @@ from .io import write_distances
 
 __all__ = [
     "NOISE_COLUMN", "MASK_COLUMN", "DistancesRun", "distance_matrix", "compute_distances", "provenance_path",
-    "metric_options",
+    "metric_options", "available_metrics",
 ]
 
 #: ``stimuli.csv`` column with each stimulus's noise variance in cube-root space (summed over pixels
@@ -188,6 +188,39 @@ def metric_options(
     if device is not None and metric_name not in ("cubic_root", "anisoshading"):
         options["device"] = device
     return options
+
+
+def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """Which registered metrics can run here, with the options they need, and why the others cannot.
+
+    Every metric is built once to find out (nothing is downloaded). LPIPS uses, in order, the
+    SqueezeNet 1.1 features in ``data_dir/lpips/squeezenet1_1_features.pth`` (``net='squeeze'``)
+    when ``data_dir`` has them, else its default AlexNet backbone from ``$TRANSLUCENCY_LPIPS_WEIGHTS``
+    or torch's cache.
+
+    Returns
+    -------
+    (dict, dict)
+        ``{name: options}`` for the metrics that can be built (pass the options to :func:`get`),
+        and ``{name: reason}`` (the one-line MetricError) for the others.
+    """
+    from .base import names
+
+    usable: dict[str, dict[str, Any]] = {}
+    reasons: dict[str, str] = {}
+    for name in names():
+        options: dict[str, Any] = {}
+        if name == "lpips" and data_dir is not None:
+            squeeze = Path(data_dir) / "lpips" / "squeezenet1_1_features.pth"
+            if squeeze.is_file():
+                options = {"net": "squeeze", "weights": squeeze}
+        try:
+            get(name, **options)
+        except MetricError as exc:
+            reasons[name] = str(exc)
+            continue
+        usable[name] = options
+    return usable, reasons
 
 
 def provenance_path(out: str | os.PathLike) -> Path:

@@ -1,0 +1,130 @@
+"""Pipeline step: the distance matrix of every available metric on the stimulus set.
+
+Reads the stimulus set of the stimuli step (``ctx.artifacts["stimuli"]``), writes
+``work_dir/distances/<metric>.csv`` (each with ``<metric>.csv.provenance.json``, and a
+``provenance.json`` for the folder), records ``ctx.artifacts["distances"] = {metric: path}`` and adds
+a section with each metric's seconds and the rank correlations between the metrics' distances.
+Metrics that cannot run here (no torch; no LPIPS backbone weights) are named in the report with the
+reason, never skipped silently.
+"""
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["run", "metric_correlations"]
+
+_ORDER = 20
+_FIGURE = "metrics_distance_matrices.png"
+
+
+def metric_correlations(frames: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Spearman and Pearson correlations between the off-diagonal distances of every two metrics.
+
+    Returns
+    -------
+    DataFrame
+        Columns ``metric_a, metric_b, spearman, pearson, pairs`` (one row per pair of metrics;
+        ``pairs`` is the number of material pairs compared).
+    """
+    from scipy.stats import pearsonr, spearmanr
+
+    rows = []
+    for a, b in itertools.combinations(frames, 2):
+        iu = np.triu_indices(len(frames[a]), k=1)
+        x = frames[a].to_numpy()[iu]
+        y = frames[b].loc[frames[a].index, frames[a].columns].to_numpy()[iu]
+        if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+            rho = r = float("nan")
+        else:
+            rho = float(spearmanr(x, y).statistic)
+            r = float(pearsonr(x, y).statistic)
+        rows.append({"metric_a": a, "metric_b": b, "spearman": rho, "pearson": r, "pairs": len(x)})
+    return pd.DataFrame(rows, columns=["metric_a", "metric_b", "spearman", "pearson", "pairs"])
+
+
+def _matrices_figure(frames: dict[str, pd.DataFrame], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(frames), figsize=(2.4 * len(frames), 2.6), squeeze=False)
+    for ax, (name, frame) in zip(axes[0], frames.items()):
+        ax.imshow(frame.to_numpy(), cmap="viridis")
+        ax.set_title(name, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=130)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def run(ctx: Any) -> None:
+    """Compute and write every available metric's matrix; add the report section."""
+    from .._io import write_provenance
+    from ..errors import MetricError
+    from .io import read_distances
+    from .matrix import available_metrics, compute_distances
+
+    stimuli = Path(ctx.artifacts["stimuli"])
+    out_dir = Path(ctx.work_dir) / "distances"
+    usable, skipped = available_metrics(ctx.config.data_dir)
+    paths: dict[str, Path] = {}
+    frames: dict[str, pd.DataFrame] = {}
+    summary = []
+    for name, options in usable.items():
+        try:
+            result = compute_distances(stimuli, name, out_dir / f"{name}.csv", show_progress=False, **options)
+        except MetricError as exc:
+            skipped[name] = str(exc)
+            continue
+        paths[name] = result.out
+        frames[name] = read_distances(result.out)
+        iu = np.triu_indices(result.materials, k=1)
+        off = frames[name].to_numpy()[iu]
+        summary.append({
+            "metric": name,
+            "options": ", ".join(f"{k}={Path(v).name if isinstance(v, Path) else v}" for k, v in options.items()) or "defaults",
+            "seconds": round(result.seconds, 2),
+            "median_distance": float(np.median(off)) if off.size else float("nan"),
+            "max_distance": float(off.max()) if off.size else float("nan"),
+        })
+    write_provenance(
+        out_dir,
+        config={"stimuli": str(stimuli), "metrics": {k: {o: str(v) for o, v in opts.items()} for k, opts in usable.items()},
+                "skipped": skipped},
+        seeds={"seed": ctx.config.seed},
+        variant=ctx.artifacts.get("variant"),
+        extra={"files": {k: v.name for k, v in paths.items()}},
+    )
+    ctx.artifacts["distances"] = paths
+
+    tables = [("metrics_seconds", pd.DataFrame(summary), "Distance matrices: seconds to compute (mean over lightings) and size")]
+    figures = []
+    if len(frames) >= 2:
+        tables.append((
+            "metrics_correlations", metric_correlations(frames),
+            "Rank (Spearman) and linear (Pearson) correlation between the metrics' distances over all material pairs",
+        ))
+    if frames:
+        _matrices_figure(frames, ctx.report.figure_path(_FIGURE))
+        figures.append((_FIGURE, "Material x material distance matrices (mean over lightings), one colour scale per metric"))
+    n = len(next(iter(frames.values()))) if frames else 0
+    paragraphs = [
+        f"Distances between the {n} materials of the stimulus set under every metric that can run here, each the mean "
+        "over lightings of the per-lighting matrices (`translucency distances`; files in `work/distances/`). Rendered "
+        "images, not simulated. HDR renders are compared as linear radiance (cubic root, anisoshading), display-encoded "
+        "(exposure 0, clipped, sRGB: MS-SSIM, LPIPS) or in absolute luminance (FovVideoVDP on pyfvvdp's "
+        "`standard_hdr_linear` display, linear 1.0 = 200 cd/m^2); see docs/metrics.md.",
+    ]
+    if skipped:
+        paragraphs.append("Not computed: " + "; ".join(f"**{k}**: {v}" for k, v in skipped.items()))
+    ctx.report.add_section("Image metrics", *paragraphs, tables=tables, figures=figures, order=_ORDER)
