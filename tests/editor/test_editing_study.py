@@ -394,7 +394,8 @@ def test_killed_server_loses_no_acknowledged_answer(config_path, tmp_path):
 @pytest.mark.slow
 def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, synthetic_manifold):
     """The error column renders the final parameters like the target (same scene, spp, seed), so
-    submitting the target's own parameters gives exactly 0 and other parameters a positive error."""
+    submitting the target's own parameters gives 0 (up to float rounding of the reused Mitsuba scene)
+    and other parameters a positive error."""
     path = write_study_config(tmp_path / "s", synthetic_manifold, extra_targets=textwrap.dedent("""
         [[targets]]
         id = "jade"
@@ -429,7 +430,7 @@ def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, 
     trials = read_trials(tmp_path / "out" / "trials.csv")
     exact = trials[trials["condition"] == "manifold"]["error"]
     other = trials[trials["condition"] == "sliders"]["error"]
-    assert (exact == 0.0).all(), exact.tolist()
+    assert (exact < 1e-6).all(), exact.tolist()
     assert (other > 0.01).all(), other.tolist()
 
 

@@ -554,7 +554,7 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
 
     def check_participant(pid: str, body: Mapping[str, Any]) -> None:
         if "participant_id" in body and body["participant_id"] != pid:
-            raise StudyError(f"participant_id {body['participant_id']!r} is not this session's participant")
+            raise _WrongParticipant(f"participant_id {body['participant_id']!r} is not this session's participant")
 
     def current_trial(pid: str) -> dict | None:
         return log.state(pid).get("trial")
@@ -579,8 +579,7 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
 
     @app.exception_handler(StudyError)
     async def _study_error(request: Request, exc: StudyError):  # noqa: ANN202
-        status = 403 if str(exc).startswith("participant_id") else None
-        return _error_response(exc, status)
+        return _error_response(exc, 403 if isinstance(exc, _WrongParticipant) else None)
 
     @app.get("/")
     def root() -> Any:
@@ -764,7 +763,11 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
 
 
 class _AdminDenied(Exception):
-    pass
+    """A missing or wrong admin token (403)."""
+
+
+class _WrongParticipant(StudyError):
+    """A posted participant id that is not the session's (403)."""
 
 
 def _esc(text: str) -> str:
