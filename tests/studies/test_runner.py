@@ -213,3 +213,13 @@ def test_browser_keyboard_and_resume(study_dir, tmp_path, artifacts_dir):
         server.should_exit = True
         thread.join(timeout=10)
     assert not thread.is_alive()
+
+
+def test_serve_dispatches_to_the_runner(study_dir, tmp_path):
+    from translucency._serve_cli import build_app
+    from translucency.cli import build_parser
+
+    args = build_parser().parse_args(["serve", "--study", str(study_dir), "--db", str(tmp_path / "s.sqlite")])
+    client = TestClient(build_app(args, TOKEN))
+    assert client.get("/", params={"participant": "zoe"}).status_code == 200
+    assert (tmp_path / "s.sqlite").is_file()

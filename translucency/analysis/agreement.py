@@ -9,6 +9,13 @@ same number of raters for every item (it asserts it). With unequal counts, every
 to ``raters`` answers (default: the most common count): triplets with more answers keep a random
 subset (a hypergeometric draw of the votes, seeded), triplets with fewer are left out; the numbers
 used and dropped are returned with the kappa.
+
+Fleiss' chance agreement comes from the margins of the two labels, ``a`` and ``b``. In 2AFC these
+labels are sides, so the kappa is meaningful only when sides were randomised (as
+``translucency study design`` does). Where the column order carries information, as in
+Lagunas et al. 2019 (``a`` is always the majority choice), Fleiss' margins are skewed and its kappa
+collapses towards 0; Randolph's free-marginal kappa (chance = 1/2 for two options; statsmodels
+``method="randolph"``) does not depend on the labelling and is returned alongside.
 """
 from __future__ import annotations
 
@@ -70,6 +77,9 @@ class KappaResult:
     Attributes
     ----------
     kappa : float
+        Fleiss' kappa (NaN when every answer names the same side).
+    randolph : float
+        Randolph's free-marginal kappa (chance agreement 1/2).
     raters : int
         Answers per triplet used.
     triplets : int
@@ -81,6 +91,7 @@ class KappaResult:
     """
 
     kappa: float
+    randolph: float
     raters: int
     triplets: int
     subsampled: int
@@ -143,5 +154,6 @@ def fleiss_kappa_votes(votes: pd.DataFrame, *, raters: int | None = None, seed: 
         kappa = float("nan")
     else:
         kappa = float(fleiss_kappa(table, method="fleiss"))
-    return KappaResult(kappa=kappa, raters=raters, triplets=int(use.sum()), subsampled=int(bigger.sum()),
+    randolph = float(fleiss_kappa(table, method="randolph"))
+    return KappaResult(kappa=kappa, randolph=randolph, raters=raters, triplets=int(use.sum()), subsampled=int(bigger.sum()),
                        dropped=int((~use).sum()))

@@ -35,6 +35,7 @@ def _stimuli_dir(artifact: Any) -> Path | None:
 
 def _lagunas_section(ctx, data_dir: Path) -> list[str]:
     from ..analysis.accuracy import triplet_distances, votes_accuracy
+    from ..analysis.agreement import fleiss_kappa_votes
     from ..metrics import get
     from .io import load_images
     from .lagunas2019 import lagunas2019_votes
@@ -42,13 +43,16 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
     votes, images_dir = lagunas2019_votes(data_dir / "lagunas2019", "test")
     images = load_images(images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()))
     r = votes_accuracy(triplet_distances(votes, images, get("cubic_root")), metric="cubic_root", n_boot=500, seed=ctx.config.seed)
+    kappa = fleiss_kappa_votes(votes, raters=2, seed=ctx.config.seed)
     return [
         "**Real data (Lagunas et al. 2019, test split; not simulated).** "
         f"Cubic root on the 100 judged JPEGs (decoded to linear): majority {r.majority:.3f} "
         f"[{r.majority_ci[0]:.3f}, {r.majority_ci[1]:.3f}], raw {r.raw:.3f} [{r.raw_ci[0]:.3f}, {r.raw_ci[1]:.3f}], "
         f"ceiling {r.ceiling:.3f}, over {r.triplets} triplets ({r.ties} tied, left out of majority) and {r.answers} answers "
         "(95% bootstrap over triplets; the set has no participant ids). These are opaque MERL materials, not the "
-        "translucent stimuli of the paper: a check of the accuracy code on real crowd answers, not a reproduction of Table 1."
+        "translucent stimuli of the paper: a check of the accuracy code on real crowd answers, not a reproduction of Table 1. "
+        f"Agreement (every triplet reduced to 2 answers): Randolph's free-marginal kappa {kappa.randolph:.3f}; Fleiss' kappa "
+        f"{kappa.kappa:.3f} is not meaningful here because the data set lists the majority choice first."
     ]
 
 
@@ -99,8 +103,8 @@ def run(ctx) -> None:
         f"{len(set(filtered['discarded_ids']) & set(sim['random_ids']))} of the {sim['random_clickers']} random clickers "
         f"({', '.join(sim['random_ids']) or 'none'}) were caught.",
         f"Agreement among the kept simulated participants: mean per-triplet agreement {agreement['mean_agreement']:.3f}, "
-        f"Fleiss' kappa {agreement['kappa']:.3f} (on {agreement['kappa_triplets']} triplets reduced to "
-        f"{agreement['kappa_raters']} answers each).",
+        f"Fleiss' kappa {agreement['kappa']:.3f}, Randolph's free-marginal kappa {agreement['randolph_kappa']:.3f} "
+        f"(on {agreement['kappa_triplets']} triplets reduced to {agreement['kappa_raters']} answers each).",
         "Cubic root wins here by construction: the simulated observers use it. Majority and raw accuracy per lighting; "
         "bootstrap intervals resample participants (table1.csv).",
     ]

@@ -166,7 +166,8 @@ def study_agreement(
     Returns
     -------
     dict
-        ``triplets, mean_agreement, mean_pairwise_agreement, kappa, kappa_raters, kappa_triplets,
+        ``triplets, mean_agreement, mean_pairwise_agreement, kappa`` (Fleiss), ``randolph_kappa``,
+        ``kappa_raters, kappa_triplets,
         kappa_subsampled, kappa_dropped, simulated`` (+ ``by_lighting`` means), and ``out`` when the
         per-triplet table was written.
     """
@@ -181,7 +182,7 @@ def study_agreement(
         "triplets": len(per_triplet),
         "mean_agreement": float(per_triplet["agreement"].mean()),
         "mean_pairwise_agreement": float(per_triplet["pairwise_agreement"].mean()),
-        "kappa": kappa.kappa, "kappa_raters": kappa.raters, "kappa_triplets": kappa.triplets,
+        "kappa": kappa.kappa, "randolph_kappa": kappa.randolph, "kappa_raters": kappa.raters, "kappa_triplets": kappa.triplets,
         "kappa_subsampled": kappa.subsampled, "kappa_dropped": kappa.dropped,
         "simulated": is_simulated(frame),
     }
