@@ -68,6 +68,14 @@ def test_registry_lists_the_five_metrics():
         get("cubic_root", exposure=1.0)
 
 
+def test_rms_option_divides_by_the_number_of_values():
+    rng = np.random.default_rng(7)
+    batch = rng.random((3, 4, 5, 3))
+    plain = cubic_root_pairwise(batch)
+    np.testing.assert_allclose(get("cubic_root", rms=True).pairwise(batch), plain / np.sqrt(60), rtol=1e-10)
+    assert cubic_root_distance(batch[0], batch[1], rms=True) == pytest.approx(plain[0, 1] / np.sqrt(60))
+
+
 def test_shape_mismatch_and_nonfinite_are_clear_errors():
     with pytest.raises(MetricError, match=r"differ in shape: \(4, 4, 3\) and \(4, 5, 3\)"):
         cubic_root_distance(np.zeros((4, 4, 3)), np.zeros((4, 5, 3)))

@@ -37,13 +37,17 @@ def _cbrt(values: np.ndarray) -> np.ndarray:
     return np.cbrt(np.maximum(values.astype(np.float64), 0.0))
 
 
-def cubic_root_distance(image_a: ImageLike, image_b: ImageLike) -> float:
+def cubic_root_distance(image_a: ImageLike, image_b: ImageLike, *, rms: bool = False) -> float:
     """The cubic root distance ``|| a^(1/3) - b^(1/3) ||_2`` over all pixels and channels.
 
     Parameters
     ----------
     image_a, image_b : ndarray or path
         Linear images of one shape (H x W or H x W x C); uint8 arrays are sRGB-decoded first.
+    rms : bool, default=False
+        Divide by ``sqrt(H * W * C)``: the root-mean-square difference per value, which does not
+        grow with the resolution (the scale of per-image errors such as the paper's 0.037-0.048
+        inverse-rendering errors). The default is the plain norm the noise estimates use.
 
     Returns
     -------
@@ -63,10 +67,11 @@ def cubic_root_distance(image_a: ImageLike, image_b: ImageLike) -> float:
     """
     a, b = check_image_pair(image_a, image_b)
     diff = _cbrt(a) - _cbrt(b)
-    return float(np.sqrt(np.sum(diff * diff)))
+    total = float(np.sum(diff * diff))
+    return float(np.sqrt(total / diff.size if rms else total))
 
 
-def cubic_root_pairwise(images: Sequence[ImageLike] | np.ndarray) -> np.ndarray:
+def cubic_root_pairwise(images: Sequence[ImageLike] | np.ndarray, *, rms: bool = False) -> np.ndarray:
     """The N x N cubic root distance matrix through one matrix product.
 
     ``||x_i - x_j||^2 = |x_i|^2 + |x_j|^2 - 2 x_i . x_j`` with the Gram matrix ``X X^T`` of the
@@ -85,18 +90,32 @@ def cubic_root_pairwise(images: Sequence[ImageLike] | np.ndarray) -> np.ndarray:
     sq_norms = np.diag(gram).copy()
     squared = sq_norms[:, None] + sq_norms[None, :] - 2.0 * gram
     np.maximum(squared, 0.0, out=squared)
+    if rms:
+        squared /= features.shape[1]
     return symmetrize(np.sqrt(squared))
 
 
 class CubicRootMetric(Metric):
-    """Registry wrapper of :func:`cubic_root_distance` (no options)."""
+    """Registry wrapper of :func:`cubic_root_distance`.
+
+    Parameters
+    ----------
+    rms : bool, default=False
+        Per-value root-mean-square instead of the plain norm (see :func:`cubic_root_distance`).
+    """
 
     name = "cubic_root"
 
+    def __init__(self, *, rms: bool = False) -> None:
+        self.rms = bool(rms)
+
+    def options(self) -> dict[str, Any]:
+        return {"rms": self.rms}
+
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
-        return cubic_root_distance(image_a, image_b)
+        return cubic_root_distance(image_a, image_b, rms=self.rms)
 
     def pairwise(
         self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None, *, show_progress: bool | None = False
     ) -> np.ndarray:
-        return cubic_root_pairwise(images)
+        return cubic_root_pairwise(images, rms=self.rms)

@@ -155,6 +155,8 @@ def distance_matrix(
                 raise MetricError(
                     f"{sset.root / 'stimuli.csv'}: stimulus {bad!r} has no '{NOISE_COLUMN}' value; re-render it or drop --debias"
                 )
+            if getattr(metric, "rms", False):  # per-value distances: the variances per value too
+                noise = noise / images[0].size
             matrix = debias_distance_matrix(matrix, noise)
         total = matrix if total is None else total + matrix
     mean = total / len(lightings)
