@@ -10,7 +10,7 @@ Figures (printed, never asserted):
 1. Server-side time to produce the interpolated image (Eq. 3, ``ManifoldModel.image_at``) for a new,
    random point inside the hull at 128 x 128, alone and with what the ``/api/image.png`` route adds
    (resize + sRGB PNG encoding); p50/p95/max over ``--points`` points. Also the navigation field
-   (12 x 12 thumbnails of 40 px). Without ``--manifold`` a synthetic manifold of 100 samples with
+   (16 x 16 thumbnails of 30 px, as the page asks). Without ``--manifold`` a synthetic manifold of 100 samples with
    128 x 128 images is written to a temporary folder (the cost does not depend on image content).
 2. Preview: time from the request to the first frame and to the 64-spp frame through the real
    :class:`~translucency.editor.preview.PreviewWorker` and Mitsuba at 128 x 128, cold (first render
@@ -115,14 +115,19 @@ def bench_interpolation(mdir: Path, points: int) -> None:
     summary("image_at (Eq. 3)", alone)
     summary("image_at + resize 192 + PNG (/api/image.png)", route)
     fields = []
+    from translucency.editor.server import sample_thumbnails
+
+    t = time.perf_counter()
+    thumbs = sample_thumbnails(model, lighting, 30)  # once per lighting and cell size, then cached
+    print(f"  sample thumbnails (once per lighting)       {1000 * (time.perf_counter() - t):8.2f} ms")
     lo, hi = model.coords.min(0), model.coords.max(0)
     for k in range(10):
         c = rng.uniform(lo, hi)
         half = (hi - lo).max() / (2 + k)
         t = time.perf_counter()
-        field_png(model, lighting, c[0] - half, c[1] - half, c[0] + half, c[1] + half, 12, 12, 40)
+        field_png(model, lighting, c[0] - half, c[1] - half, c[0] + half, c[1] + half, 16, 16, 30, thumbs)
         fields.append(time.perf_counter() - t)
-    summary("navigation field 12x12 cells of 40 px", fields)
+    summary("navigation field 16x16 cells of 30 px (the page)", fields)
 
 
 def bench_preview(geometry: str) -> None:

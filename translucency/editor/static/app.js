@@ -12,7 +12,7 @@ const SLIDER = {
   albedo: { lo: 0.0, hi: 1.0, log: false },
   g: { lo: -0.99, hi: 0.99, log: false },
 };
-const FIELD_CELLS = 12;
+const FIELD_CELLS = 16;
 const ZOOM_STEP = 1.5;
 
 function randomId() {
