@@ -490,3 +490,13 @@ def test_translucency_serve_command(tmp_path, synthetic_manifold):
             proc.kill()
             proc.wait(10)
         proc.stderr.close()
+
+
+def test_serve_with_a_bad_config_is_one_line(tmp_path, capsys, synthetic_manifold):
+    code = cli_main(["serve", "--user-study", str(tmp_path / "missing.toml"), "--token", TOKEN])
+    err = capsys.readouterr().err
+    assert code == 1 and err.strip() == f"translucency: study config {tmp_path / 'missing.toml'} not found"
+    bad = write_study_config(tmp_path / "b", synthetic_manifold)
+    bad.write_text(bad.read_text().replace('task = "matching"', 'task = "racing"'))
+    assert cli_main(["serve", "--user-study", str(bad), "--token", TOKEN]) == 1
+    assert "task='racing'" in capsys.readouterr().err

@@ -31,9 +31,8 @@ def test_mitsuba_xml_states_the_material():
     assert values["distribution"] == "ggx" and float(values["alpha"]) == 0.09 and float(values["int_ior"]) == 1.5
     medium = root.find("medium")
     assert medium.get("name") == "interior"
-    rgb = {e.get("name"): e.get("value") for e in medium.findall("rgb")}
-    assert [float(v) for v in rgb["sigma_t"].split(",")] == [25.0] * 3
-    assert [float(v) for v in rgb["albedo"].split(",")] == [0.8] * 3
+    floats = {e.get("name"): float(e.get("value")) for e in medium.findall("float")}
+    assert floats == {"sigma_t": 25.0, "albedo": 0.8}
     assert float(medium.find("phase/float").get("value")) == -0.4
 
 
@@ -50,10 +49,8 @@ def test_mitsuba_dict_matches_the_scene_builder():
 
     obj = build_scene(M, Ball(), get_lighting("side"), width=8, height=8, spp=1)["obj"]
     frag = mitsuba_fragment_dict(M)
-    assert frag["bsdf"]["alpha"] == obj["bsdf"]["alpha"]
-    assert frag["bsdf"]["int_ior"] == obj["bsdf"]["int_ior"]
-    assert frag["interior"]["phase"]["g"] == obj["interior"]["phase"]["g"]
-    assert frag["interior"]["sample_emitters"] == obj["interior"]["sample_emitters"]
+    assert frag["bsdf"] == obj["bsdf"]
+    assert frag["interior"] == obj["interior"]
 
 
 def test_blender_mapping():
@@ -74,3 +71,41 @@ def test_blender_mapping():
 def test_blender_rejects_bad_object_size():
     with pytest.raises(ValueError, match="object_size"):
         blender_recipe(M, object_size=0)
+
+
+@pytest.mark.slow
+def test_mitsuba_fragments_load_and_render(artifacts_dir):
+    """Both fragments load in Mitsuba as the interior and boundary of a shape, and the XML one
+    renders the same image as the dict one."""
+    import numpy as np
+
+    from translucency.stimuli._mitsuba import mitsuba_module
+
+    mi = mitsuba_module()
+    frag = mitsuba_fragment_dict(M)
+    common = {
+        "type": "scene",
+        "integrator": {"type": "volpath", "max_depth": -1},
+        "sensor": {"type": "perspective", "fov": 40, "to_world": mi.ScalarTransform4f().look_at(
+            origin=[0, 0, 4], target=[0, 0, 0], up=[0, 1, 0]),
+            "film": {"type": "hdrfilm", "width": 16, "height": 16}},
+        "light": {"type": "constant"},
+    }
+    scene_dict = mi.load_dict({**common, "obj": {"type": "sphere", **frag}})
+    xml = mitsuba_fragment_xml(M).replace('<shape type="ply">', '<shape type="sphere">').replace(
+        '    <string name="filename" value="object.ply"/>\n', "")
+    scene_xml = mi.load_string(
+        '<scene version="3.0.0"><integrator type="volpath"><integer name="max_depth" value="-1"/></integrator>'
+        '<sensor type="perspective"><float name="fov" value="40"/><transform name="to_world">'
+        '<lookat origin="0, 0, 4" target="0, 0, 0" up="0, 1, 0"/></transform>'
+        '<film type="hdrfilm"><integer name="width" value="16"/><integer name="height" value="16"/></film></sensor>'
+        '<emitter type="constant"/>' + xml + "</scene>")
+    a = np.array(mi.render(scene_dict, spp=16, seed=3))
+    b = np.array(mi.render(scene_xml, spp=16, seed=3))
+    if not np.allclose(a, b, atol=1e-5):
+        from translucency.images import write_exr
+
+        write_exr(artifacts_dir / "export_fragment_dict.exr", a)
+        write_exr(artifacts_dir / "export_fragment_xml.exr", b)
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert a.mean() > 0.01

@@ -77,8 +77,8 @@ def mitsuba_fragment_dict(material: Material) -> dict[str, Any]:
     -------
     dict
         ``bsdf`` (``roughdielectric``, GGX, ``alpha`` = roughness, IOR 1.5 inside, 1.0 outside) and
-        ``interior`` (``homogeneous`` medium with grey ``albedo`` and ``sigma_t`` and an ``hg`` phase
-        function with ``g``).
+        ``interior`` (``homogeneous`` medium with scalar ``sigma_t`` and ``albedo`` and an ``hg``
+        phase function with ``g``): the same entries as the stimuli's ``build_scene``.
 
     Examples
     --------
@@ -93,14 +93,15 @@ def mitsuba_fragment_dict(material: Material) -> dict[str, Any]:
             "int_ior": IOR,
             "ext_ior": 1.0,
         },
+        # Achromatic: plain floats, as the stimuli's scene builder writes them (an RGB sigma_t
+        # above 1 would be read as an out-of-range reflectance).
         "interior": {
             "type": "homogeneous",
-            "albedo": {"type": "rgb", "value": [material.albedo] * 3},
-            "sigma_t": {"type": "rgb", "value": [material.sigma_t] * 3},
-            "scale": 1.0,
+            "sigma_t": float(material.sigma_t),
+            "albedo": float(material.albedo),
+            "phase": {"type": "hg", "g": float(material.g)},
             # Shadow rays from inside a dielectric are always blocked (DESIGN.md).
             "sample_emitters": False,
-            "phase": {"type": "hg", "g": material.g},
         },
     }
 
@@ -137,9 +138,8 @@ def mitsuba_fragment_xml(material: Material, *, shape_filename: str = "object.pl
         f"        <float name=\"ext_ior\" value=\"1.0\"/>\n"
         f"    </bsdf>\n"
         f"    <medium name=\"interior\" type=\"homogeneous\">\n"
-        f"        <rgb name=\"albedo\" value=\"{a}, {a}, {a}\"/>\n"
-        f"        <rgb name=\"sigma_t\" value=\"{s}, {s}, {s}\"/>\n"
-        f"        <float name=\"scale\" value=\"1.0\"/>\n"
+        f"        <float name=\"sigma_t\" value=\"{s}\"/>\n"
+        f"        <float name=\"albedo\" value=\"{a}\"/>\n"
         f"        <boolean name=\"sample_emitters\" value=\"false\"/>\n"
         f"        <phase type=\"hg\">\n"
         f"            <float name=\"g\" value=\"{g}\"/>\n"
