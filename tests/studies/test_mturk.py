@@ -97,3 +97,50 @@ def test_export_bad_url(exported, capsys):
     assert rc == 1 and "--image-url" in err and len(err.strip().splitlines()) == 1
     with pytest.raises(StudyError, match="http"):
         export_mturk(study_dir, "ftp://x")
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_layout_keyboard_in_chromium(exported, artifacts_dir):
+    """The layout's own JavaScript (MTurk's script is blocked): keys fill the hidden answers in order."""
+    from playwright.sync_api import sync_playwright
+
+    from translucency.studies.mturk import substitute
+
+    study_dir, out = exported
+    with open(out / "batch_input.csv", newline="") as fh:
+        record = next(csv.DictReader(fh))
+    page_html = substitute((out / "layout.html").read_text(), record)
+    n_trials = sum(1 for k, v in record.items() if k.endswith("_id") and k != "hit_id" and v)
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path="/usr/bin/chromium",
+                                    args=["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"])
+        try:
+            page = browser.new_page()
+            def serve(route):  # the page and the images are served from the export; anything else is refused
+                url = route.request.url
+                if url == "https://hit.invalid/":
+                    return route.fulfill(body=page_html, content_type="text/html")
+                if url.startswith(URL):
+                    return route.fulfill(body=(out / "images" / url[len(URL):]).read_bytes(), content_type="image/png")
+                return route.abort()
+
+            page.route("**/*", serve)
+            page.goto("https://hit.invalid/")
+            assert page.inner_text("#tl-count") == f"Trial 1 of {n_trials}"
+            page.keyboard.press("f")
+            page.keyboard.press("ArrowRight")
+            page.keyboard.press("Backspace")
+            page.keyboard.press("j")
+            page.screenshot(path=str(artifacts_dir / "mturk_layout.png"))
+            values = page.eval_on_selector_all("input[name$='_choice']", "els => els.map(e => e.value)")
+            assert values[:2] == ["a", "b"] and all(v == "" for v in values[2:])
+            assert len(values) == n_trials  # empty slots removed
+            assert page.inner_text("#tl-count") == f"Trial 3 of {n_trials}"
+            for _ in range(n_trials - 2):
+                page.keyboard.press("f")
+            assert page.is_visible("#tl-done")
+            rts = page.eval_on_selector_all("input[name$='_rt_ms']", "els => els.map(e => e.value)")
+            assert all(v.isdigit() for v in rts)
+        finally:
+            browser.close()
