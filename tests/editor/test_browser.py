@@ -248,6 +248,14 @@ def test_study_trial_reload_and_export_feeds_the_analysis(browser, synthetic_man
         page.close()
         for k in (1, 2):
             api_participant(url, k)
+        # Export from the running server too (admin token needed).
+        assert cli_main(["study", "export-sessions", "--url", url, "--token", "wrong-token-123", "--out",
+                         str(tmp_path / "refused")]) == 1
+        assert "refused the admin token" in capsys.readouterr().err
+        assert cli_main(["study", "export-sessions", "--url", url, "--token", TOKEN, "--out", str(tmp_path / "remote"),
+                         "--no-error", "--json"]) == 0
+        assert json.loads(capsys.readouterr().out)["n_trials"] == 12
+        assert read_trials(tmp_path / "remote" / "trials.csv")["error"].isna().all()
     assert errors == []
 
     out = tmp_path / "export"
