@@ -11,7 +11,7 @@ the wall clock depends on the other processes, the CPU time much less (ratios us
 Run (from the repository root)::
 
     nice -n 10 .venv/bin/python benchmarks/metrics.py [--n 300] [--size 128] [--metrics cubic_root,...]
-        [--torch-threads 1] [--lpips-weights ../shared/data/lpips/squeezenet1_1_features.pth --lpips-net squeeze]
+        [--threads 1] [--lpips-weights ../shared/data/lpips/squeezenet1_1_features.pth --lpips-net squeeze]
 """
 from __future__ import annotations
 
@@ -75,7 +75,8 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=128)
     parser.add_argument("--metrics", default=",".join(names()))
     parser.add_argument("--sample", type=int, default=20, help="pairs timed on the plain path")
-    parser.add_argument("--torch-threads", type=int, default=None, help="torch.set_num_threads (default: torch's)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="torch and BLAS threads (torch.set_num_threads, threadpoolctl); default: the libraries'")
     default_weights = REPO.parent / "shared" / "data" / "lpips" / "squeezenet1_1_features.pth"
     parser.add_argument("--lpips-weights", default=str(default_weights) if default_weights.is_file() else None)
     parser.add_argument("--lpips-net", default="squeeze" if default_weights.is_file() else "alex")
@@ -85,15 +86,19 @@ def main(argv=None) -> int:
     try:
         import torch
 
-        if args.torch_threads:
-            torch.set_num_threads(args.torch_threads)
+        if args.threads:
+            torch.set_num_threads(args.threads)
         threads = torch.get_num_threads()
     except ImportError:
         pass
+    if args.threads:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=args.threads)  # BLAS/OpenMP for the rest of the process
     t0 = time.perf_counter()
     images, masks = structured_images(args.n, args.size)
     print(f"{args.n} structured synthetic images {args.size}x{args.size}x3 in {time.perf_counter() - t0:.1f} s; "
-          f"{os.cpu_count()} CPUs (shared), torch threads {threads}, load average {os.getloadavg()[0]:.1f}")
+          f"{os.cpu_count()} CPUs (shared), torch threads {threads}, BLAS threads {args.threads or 'default'}, load average {os.getloadavg()[0]:.1f}")
     pairs = args.n * (args.n - 1) // 2
     rng = np.random.default_rng(1)
     print("wall: elapsed seconds (inflated by other processes on a shared machine); cpu: this process's CPU seconds")

@@ -1,0 +1,14 @@
+"""The docstring examples of the metrics modules run and hold."""
+import doctest
+import importlib
+
+import pytest
+
+
+@pytest.mark.parametrize(
+    "module", ["base", "cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "matrix", "io"]
+)
+def test_docstring_examples(module):
+    mod = importlib.import_module(f"translucency.metrics.{module}")
+    result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0
