@@ -129,6 +129,12 @@ def test_command_rejects_unknown_metric_from_registry(tmp_path, capsys):
     assert "cubic_root" in capsys.readouterr().err
 
 
+def test_out_folder_is_clear(tmp_path, capsys):
+    root, _ = make_stimulus_set(tmp_path / "set", n=2)
+    assert main(["distances", "--stimuli", str(root), "--metric", "cubic_root", "--out", str(tmp_path)]) == 1
+    assert "is a folder; give a file name" in capsys.readouterr().err
+
+
 def test_missing_stimulus_set_is_clear(tmp_path, capsys):
     assert main(["distances", "--stimuli", str(tmp_path / "nope"), "--metric", "cubic_root", "--out", str(tmp_path / "d.csv")]) == 1
     assert "not found" in capsys.readouterr().err

@@ -20,6 +20,8 @@ computes that as one scalar per image:
 
 Opposite orientations of an odd-symmetric filter are negatives of each other, so after squaring the
 24 filters give 12 distinct energies; the bank is kept at 24 to follow the paper's description.
+The derivative of a Gaussian is steerable, so the 24 pooled energies are computed exactly from two
+basis convolutions and three pooled maps (see :func:`anisotropy_map`), batched over images.
 
 The object mask comes from the stimulus set (the ``mask`` column of ``stimuli.csv``: a PNG written by
 the renderer) where known. Without a mask, the object is every pixel whose luminance exceeds
@@ -113,19 +115,37 @@ def anisotropy_map(
     single = lum.ndim == 2
     if single:
         lum = lum[None]
-    bank = oriented_filter_bank(n_orientations, sigma=filter_sigma, size=filter_size)
+    oriented_filter_bank(n_orientations, sigma=filter_sigma, size=filter_size)  # validates the options
     r = filter_size // 2
+    # The first derivative of a Gaussian is steerable, exactly so on the sampled grid: the filter at
+    # angle t is (cos t * Gx + sin t * Gy) / n_t, with Gx, Gy the x- and y-derivative kernels and n_t
+    # its L2 norm. So each pooled energy blur(r_t^2) follows from three pooled maps
+    # blur(rx^2), blur(rx*ry), blur(ry^2): 2 convolutions and 3 blurs instead of 24 and 24, with the
+    # same values as filtering with the whole bank (tests/metrics/test_anisoshading.py does that).
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1].astype(np.float64)
+    gauss = np.exp(-(xx * xx + yy * yy) / (2.0 * filter_sigma * filter_sigma))
+    basis = np.stack([xx * gauss, yy * gauss])
+    angles = np.deg2rad(np.arange(n_orientations) * 360.0 / n_orientations)
+    cos, sin = np.cos(angles), np.sin(angles)
+    norms_sq = (((cos[:, None, None] * basis[0] + sin[:, None, None] * basis[1]) ** 2).sum(axis=(1, 2)))
     out = []
     for start in range(0, len(lum), _CHUNK):
         # Reflecting borders (the edge pixel repeated, scipy.ndimage's 'reflect'), then a 'valid'
-        # FFT convolution of the whole chunk with the whole bank at once.
+        # FFT convolution of the whole chunk with both basis kernels at once.
         padded = np.pad(lum[start : start + _CHUNK], ((0, 0), (r, r), (r, r)), mode="symmetric")
-        responses = fftconvolve(padded[:, None], bank[None], mode="valid", axes=(-2, -1))
-        energy = gaussian_filter(responses * responses, sigma=(0, 0, pooling_sigma, pooling_sigma), mode="reflect")
-        energy = energy[..., ::2, ::2]
-        e_min = energy.min(axis=1)
-        e_max = energy.max(axis=1)
-        # FFT round-off leaves tiny negatives where the true energy is 0; such pixels have no structure.
+        rx, ry = np.moveaxis(fftconvolve(padded[:, None], basis[None], mode="valid", axes=(-2, -1)), 1, 0)
+        pooled = [
+            gaussian_filter(m, sigma=(0, pooling_sigma, pooling_sigma), mode="reflect")[..., ::2, ::2]
+            for m in (rx * rx, rx * ry, ry * ry)
+        ]
+        energy = (
+            (cos * cos)[:, None, None, None] * pooled[0][None]
+            + (2 * cos * sin)[:, None, None, None] * pooled[1][None]
+            + (sin * sin)[:, None, None, None] * pooled[2][None]
+        ) / norms_sq[:, None, None, None]
+        e_min = energy.min(axis=0)
+        e_max = energy.max(axis=0)
+        # Round-off leaves tiny negatives where the true energy is 0; such pixels have no structure.
         floor = 1e-12 * max(float(e_max.max()), 1e-300)
         ok = e_max > floor
         ratio = np.where(ok, np.clip(e_min, 0.0, None) / np.where(ok, e_max, 1.0), 1.0)

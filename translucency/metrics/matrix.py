@@ -298,8 +298,12 @@ def compute_distances(
     from ..stimuli.io import read_stimulus_set
 
     options = {**metric_options(metric_name, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device), **options}
+    from ..errors import InputFileError
+
     out_path = Path(out)
-    ensure_writable_dir(out_path.parent if str(out_path.parent) else Path("."))
+    if out_path.is_dir():
+        raise InputFileError(f"--out {out_path} is a folder; give a file name such as {out_path / 'distances.csv'}")
+    ensure_writable_dir(out_path.parent)
     sset = read_stimulus_set(stimuli)
     t0 = time.perf_counter()
     frame = distance_matrix(sset, metric_name, lighting, debias, show_progress=show_progress, **options)
