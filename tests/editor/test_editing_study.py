@@ -24,7 +24,7 @@ from translucency.cli import main as cli_main
 from translucency.editor.server import SESSION_COOKIE, create_app
 from translucency.errors import InputFileError, StudyError
 from translucency.studies.editing import (
-    EVENTS_COLUMNS, SessionLog, events_frame, export_sessions, load_editing_study, plan_session, trials_frame,
+    EVENTS_COLUMNS, SessionLog, export_sessions, load_editing_study, plan_session,
 )
 from translucency.studies.trials import TRIAL_COLUMNS, read_trials
 

@@ -36,7 +36,7 @@ from fastapi import FastAPI, Request
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
-from ..errors import EditorError, InputFileError, ManifoldError, StimulusError, StudyError, TranslucencyError
+from ..errors import EditorError, InputFileError, StimulusError, StudyError, TranslucencyError
 from ..stimuli.materials import BOUNDS, PARAMETERS, Material
 from .export import blender_recipe, blender_script, material_json, mitsuba_fragment_dict, mitsuba_fragment_xml
 from .preview import PreviewWorker, RenderFunction, encode_png, mitsuba_preview_renderer

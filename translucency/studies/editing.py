@@ -74,7 +74,7 @@ import pandas as pd
 
 from .._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
 from ..errors import InputFileError, StudyError
-from ..stimuli.materials import BOUNDS, PARAMETERS, Material
+from ..stimuli.materials import PARAMETERS, Material
 from .trials import TRIAL_COLUMNS, write_trials
 
 __all__ = [
