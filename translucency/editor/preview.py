@@ -102,6 +102,16 @@ class PreviewWorker:
         Refinement stops here.
     max_clients : int, default=256
         Least recently active clients beyond this are forgotten.
+
+    Examples
+    --------
+    >>> grey = lambda material, lighting, spp, seed: np.full((2, 2, 3), material.albedo, np.float32)
+    >>> worker = PreviewWorker(grey, first_spp=2, max_spp=8).start()
+    >>> generation = worker.request("tab-1", Material(0.1, 1.0, 0.5, 0.0), "front")
+    >>> frame = worker.wait("tab-1", after_spp=7, timeout=10)
+    >>> frame.spp, frame.done, float(frame.image.mean())
+    (8, True, 0.5)
+    >>> worker.close()
     """
 
     render: RenderFunction

@@ -423,6 +423,18 @@ def plan_session(config: EditingStudyConfig, participant_index: int) -> tuple[Pl
     -------
     tuple of PlannedTrial
         Two training trials (one per interface, in block order), then block 1 and block 2.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> t = [StudyTarget(f"t{i}", Material(0.1, 10.0 ** i, 0.9, 0.0)) for i in range(4)]
+    >>> c = EditingStudyConfig(path=Path("s.toml"), name="s", task="matching", manifold=Path("m"),
+    ...     geometry="sphere", lightings=("side", "back"), conditions=("manifold", "sliders"),
+    ...     targets=tuple(t), training=StudyTarget("training", Material(0.02, 0.5, 0.99, 0.0)))
+    >>> [(p.phase, p.condition) for p in plan_session(c, 1)][:3]
+    [('training', 'sliders'), ('training', 'manifold'), ('main', 'sliders')]
+    >>> sorted(p.lighting for p in plan_session(c, 1) if p.block == 1)
+    ['back', 'back', 'side', 'side']
     """
     if participant_index < 0:
         raise StudyError(f"participant index {participant_index} must be >= 0")
@@ -484,7 +496,22 @@ def _finite(name: str, value: Any) -> float:
 
 
 def validate_params(params: Any) -> Material:
-    """A posted ``{"roughness", "sigma_t", "albedo", "g"}`` mapping as a Material (bounds checked)."""
+    """A posted ``{"roughness", "sigma_t", "albedo", "g"}`` mapping as a Material (bounds checked).
+
+    Raises
+    ------
+    StudyError
+        Not an object, a missing or unknown key, a non-number or a value out of bounds.
+
+    Examples
+    --------
+    >>> validate_params({"roughness": 0.1, "sigma_t": 2.0, "albedo": 0.5, "g": 0.0}).sigma_t
+    2.0
+    >>> validate_params({"roughness": 0.1, "sigma_t": 2.0, "albedo": 1.5, "g": 0.0})
+    Traceback (most recent call last):
+    ...
+    translucency.errors.StudyError: params out of range: material albedo=1.5 is out of range [0.0, 1.0]
+    """
     if not isinstance(params, Mapping):
         raise StudyError("params must be an object with roughness, sigma_t, albedo and g")
     missing = [k for k in PARAMETERS if k not in params]

@@ -1,0 +1,14 @@
+"""The docstring examples of the editor modules run and print what they say."""
+from __future__ import annotations
+
+import doctest
+import importlib
+
+import pytest
+
+
+@pytest.mark.parametrize("module", ["translucency.editor.export", "translucency.editor.preview",
+                                    "translucency.editor.server", "translucency.studies.editing"])
+def test_doctests(module):
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0
