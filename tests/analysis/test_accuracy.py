@@ -88,7 +88,8 @@ def test_responses_equal_votes_point_estimates():
     assert (a.raw, a.majority, a.ceiling, a.ties, a.answers) == pytest.approx((b.raw, b.majority, b.ceiling, b.ties, b.answers))
     for lt in ("side", "back"):
         assert a.by_lighting[lt].raw == pytest.approx(b.by_lighting[lt].raw)
-    assert b.resampled == "participants" and b.raw_ci[0] <= b.raw <= b.raw_ci[1]
+    assert b.resampled == {"raw": "participants", "majority": "triplets", "ceiling": "triplets"}
+    assert b.raw_ci[0] <= b.raw <= b.raw_ci[1] and b.majority_ci[0] <= b.majority <= b.majority_ci[1]
     assert b.raw_ci[1] - b.raw_ci[0] > 0
 
 
@@ -183,7 +184,7 @@ def test_cli_votes(tmp_path, image_dir, capsys):
     assert rc == 0 and result["metric"] == "cubic_root" and "by_lighting" not in result
     # x1 is closer to x0 than x3 (agrees with 3 of 4); x2 and its copy x4 are equally far from x1 (metric tie: half)
     assert result["raw"] == pytest.approx((3 + 1.5) / 7) and result["ties"] == 0
-    assert result["resampled"] == "triplets"
+    assert result["resampled"]["raw"] == "triplets"
 
 
 @pytest.mark.parametrize("content, message", [
@@ -208,3 +209,19 @@ def test_cli_unknown_metric(tmp_path, image_dir, capsys):
     rc, _, err = _cli(["study", "accuracy", "--votes", str(tmp_path / "v.csv"), "--images", str(image_dir),
                        "--metric", "no_such_metric"], capsys)
     assert rc == 1 and "cubic_root" in err  # the error lists the registered names
+
+
+def test_participant_bootstrap_intervals_contain_the_estimates():
+    # 600 triplets, 4 answers each from 20 participants who agree with the metric 80% of the time:
+    # resampling participants would re-draw (and bias) the majority labels; the intervals must
+    # still contain the estimates.
+    rng = np.random.default_rng(11)
+    rows = []
+    for t in range(600):
+        for p in rng.choice(20, size=4, replace=False):
+            rows.append({"participant_id": f"p{p}", "reference": f"r{t}", "candidate_a": f"a{t}", "candidate_b": f"b{t}",
+                         "choice": "a" if rng.random() < 0.8 else "b", "d_a": 0.1, "d_b": 0.2})
+    r = responses_accuracy(pd.DataFrame(rows), n_boot=300, seed=2)
+    for name in ("raw", "majority", "ceiling"):
+        lo, hi = getattr(r, f"{name}_ci")
+        assert lo <= getattr(r, name) <= hi, name

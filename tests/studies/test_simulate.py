@@ -89,7 +89,7 @@ def test_end_to_end_cli(tmp_path, capsys):
               "--metric", "cubic_root", "--bootstrap", "200")
     assert set(acc) >= {"metric", "majority", "raw", "ceiling", "triplets", "ties", "by_lighting"}
     assert set(acc["by_lighting"]) == {"front", "side", "back"}
-    assert acc["simulated"] is True and acc["resampled"] == "participants"
+    assert acc["simulated"] is True and acc["resampled"]["raw"] == "participants"
     # the observers use cubic root, so it predicts them well; raw cannot beat the ceiling
     assert acc["majority"] > 0.8 and acc["raw"] <= acc["ceiling"] + 1e-12
     assert acc["raw_ci"][0] <= acc["raw"] <= acc["raw_ci"][1]

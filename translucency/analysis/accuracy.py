@@ -10,9 +10,14 @@ With ``votes_a``/``votes_b`` the answers for each candidate:
   no predictor of the triplet alone can beat it on raw accuracy.
 
 A metric tie (equal distances, to a relative 1e-12) counts half in both. Confidence intervals are
-percentile bootstraps: participants are resampled when per-answer responses are given (their
-answers stay together, as the sampling unit of the study is the participant), triplets when only
-aggregated votes are (then within each lighting for the per-lighting figures).
+percentile bootstraps. For ``raw``, participants are resampled when per-answer responses are
+given (their answers stay together: the participant is the study's sampling unit), triplets when
+only aggregated votes are (within each lighting for the per-lighting figures). ``majority`` and
+``ceiling`` always resample triplets with their observed majority: both treat the majority answer
+as the triplet's label, and resampling participants would re-draw that label with extra noise (a
+participant drawn twice doubles their vote), which biases them. With about 4 answers per triplet,
+a participant bootstrap put the majority accuracy's whole 95% interval 2-5 points *below* the
+estimate.
 
 References
 ----------
@@ -40,6 +45,9 @@ __all__ = [
 ]
 
 _TIE_RTOL = 1e-12
+#: What each interval resamples (votes only: triplets; responses: participants for raw).
+_TRIPLETS = {"raw": "triplets", "majority": "triplets", "ceiling": "triplets"}
+_MIXED = {"raw": "participants", "majority": "triplets", "ceiling": "triplets"}
 
 
 @dataclass(frozen=True)
@@ -61,8 +69,9 @@ class AccuracyResult:
         All answers.
     metric_ties : int
         Triplets where the metric's two distances are equal.
-    resampled : str
-        ``participants`` or ``triplets``.
+    resampled : dict
+        What each interval resampled: ``{"raw": "participants" | "triplets", "majority": "triplets",
+        "ceiling": "triplets"}``.
     n_boot : int
     confidence : float
     by_lighting : dict
@@ -80,7 +89,7 @@ class AccuracyResult:
     ties: int
     answers: int
     metric_ties: int
-    resampled: str
+    resampled: dict
     n_boot: int
     confidence: float
     by_lighting: dict = field(default_factory=dict)
@@ -91,7 +100,7 @@ class AccuracyResult:
             "metric": self.metric, "majority": self.majority, "raw": self.raw, "ceiling": self.ceiling,
             "triplets": self.triplets, "ties": self.ties, "answers": self.answers, "metric_ties": self.metric_ties,
             "majority_ci": list(self.majority_ci), "raw_ci": list(self.raw_ci), "ceiling_ci": list(self.ceiling_ci),
-            "resampled": self.resampled, "n_boot": self.n_boot, "confidence": self.confidence,
+            "resampled": dict(self.resampled), "n_boot": self.n_boot, "confidence": self.confidence,
         }
         if self.by_lighting:
             out["by_lighting"] = {k: {kk: vv for kk, vv in v.to_dict().items() if kk != "metric"}
@@ -270,7 +279,7 @@ def _check_boot(n_boot: int, confidence: float) -> None:
         raise AnalysisError(f"confidence is {confidence}; use a value between 0 and 1, e.g. 0.95")
 
 
-def _result(metric: str, va, vb, s, boot: tuple[np.ndarray, np.ndarray, np.ndarray] | None, *, resampled: str,
+def _result(metric: str, va, vb, s, boot: tuple[np.ndarray, np.ndarray, np.ndarray] | None, *, resampled: dict,
             n_boot: int, confidence: float, by_lighting: dict | None = None) -> AccuracyResult:
     raw, majority, ceiling = (float(x[0]) for x in _count_stats(va[None], vb[None], s))
     nan2 = (float("nan"), float("nan"))
@@ -280,7 +289,7 @@ def _result(metric: str, va, vb, s, boot: tuple[np.ndarray, np.ndarray, np.ndarr
         majority_ci=_interval(boot[1], confidence) if boot else nan2,
         ceiling_ci=_interval(boot[2], confidence) if boot else nan2,
         triplets=int(((va + vb) > 0).sum()), ties=int((((va + vb) > 0) & (va == vb)).sum()),
-        answers=int((va + vb).sum()), metric_ties=int((s == 0.5).sum()), resampled=resampled,
+        answers=int((va + vb).sum()), metric_ties=int((s == 0.5).sum()), resampled=dict(resampled),
         n_boot=int(n_boot), confidence=float(confidence), by_lighting=by_lighting or {},
     )
 
@@ -338,10 +347,10 @@ def votes_accuracy(votes: pd.DataFrame, *, metric: str = "", n_boot: int = 1000,
     by_lighting = {}
     if "lighting" in votes.columns:
         for lighting, idx in votes.groupby("lighting", sort=False).indices.items():
-            by_lighting[str(lighting)] = _result(metric, va[idx], vb[idx], s[idx], boot(idx), resampled="triplets",
+            by_lighting[str(lighting)] = _result(metric, va[idx], vb[idx], s[idx], boot(idx), resampled=_TRIPLETS,
                                                  n_boot=n_boot, confidence=confidence)
     every = np.arange(len(votes))
-    return _result(metric, va, vb, s, boot(every), resampled="triplets", n_boot=n_boot, confidence=confidence,
+    return _result(metric, va, vb, s, boot(every), resampled=_TRIPLETS, n_boot=n_boot, confidence=confidence,
                    by_lighting=by_lighting)
 
 
@@ -362,7 +371,8 @@ def responses_accuracy(responses: pd.DataFrame, *, metric: str = "", n_boot: int
     Returns
     -------
     AccuracyResult
-        The point estimates equal :func:`votes_accuracy` on :func:`votes_from_responses`.
+        The point estimates equal :func:`votes_accuracy` on :func:`votes_from_responses`; the raw
+        interval resamples participants, majority and ceiling resample triplets (module docstring).
     """
     _check_columns(responses, ("participant_id", "reference", "candidate_a", "candidate_b", "choice", "d_a", "d_b"), "responses")
     _check_boot(n_boot, confidence)
@@ -401,26 +411,29 @@ def responses_accuracy(responses: pd.DataFrame, *, metric: str = "", n_boot: int
     rng = np.random.default_rng(seed)
     weights = rng.multinomial(P, np.full(P, 1.0 / P), size=n_boot).astype(float) if n_boot else None
 
+    va, vb = A.sum(axis=0), B.sum(axis=0)
+    triplet_rng = np.random.default_rng([seed, 1])
+
     def boot(cols: np.ndarray):
         if weights is None:
             return None
-        parts = [[], [], []]
+        raw = []
         for start in range(0, n_boot, chunk):
             w = weights[start:start + chunk]
-            stats = _count_stats(w @ A[:, cols], w @ B[:, cols], s[cols])
-            for k in range(3):
-                parts[k].append(stats[k])
-        return tuple(np.concatenate(p) for p in parts)
+            raw.append(_count_stats(w @ A[:, cols], w @ B[:, cols], s[cols])[0])
+        # majority and ceiling: triplets resampled with their observed majority (see module docstring)
+        tw = triplet_rng.multinomial(cols.size, np.full(cols.size, 1.0 / cols.size), size=n_boot).astype(float)
+        _, majority, ceiling = _weighted_stats(tw, va[cols], vb[cols], s[cols])
+        return np.concatenate(raw), majority, ceiling
 
-    va, vb = A.sum(axis=0), B.sum(axis=0)
     by_lighting = {}
     if lighting_of is not None:
         for lighting in pd.unique(lighting_of):
             cols = np.flatnonzero(lighting_of == lighting)
-            by_lighting[str(lighting)] = _result(metric, va[cols], vb[cols], s[cols], boot(cols), resampled="participants",
+            by_lighting[str(lighting)] = _result(metric, va[cols], vb[cols], s[cols], boot(cols), resampled=_MIXED,
                                                  n_boot=n_boot, confidence=confidence)
     every = np.arange(T)
-    return _result(metric, va, vb, s, boot(every), resampled="participants", n_boot=n_boot, confidence=confidence,
+    return _result(metric, va, vb, s, boot(every), resampled=_MIXED, n_boot=n_boot, confidence=confidence,
                    by_lighting=by_lighting)
 
 

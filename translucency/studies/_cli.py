@@ -49,7 +49,9 @@ def _format_accuracy(result: dict) -> str:
                 f"triplets {r['triplets']} (ties {r['ties']})  answers {r['answers']}")
 
     label = " (SIMULATED answers)" if result.get("simulated") else ""
-    lines = [f"metric {result['metric']}{label}; 95% bootstrap over {result['resampled']}"]
+    units = result["resampled"]
+    lines = [f"metric {result['metric']}{label}; 95% bootstrap intervals (raw over {units['raw']}, "
+             f"majority and ceiling over {units['majority']})"]
     for lighting, r in result.get("by_lighting", {}).items():
         lines.append(line(lighting, r))
     lines.append(line("all", result))

@@ -106,7 +106,7 @@ def run(ctx) -> None:
         f"Fleiss' kappa {agreement['kappa']:.3f}, Randolph's free-marginal kappa {agreement['randolph_kappa']:.3f} "
         f"(on {agreement['kappa_triplets']} triplets reduced to {agreement['kappa_raters']} answers each).",
         "Cubic root wins here by construction: the simulated observers use it. Majority and raw accuracy per lighting; "
-        "bootstrap intervals resample participants (table1.csv).",
+        "95% bootstrap intervals in table1.csv (raw: participants resampled; majority: triplets).",
     ]
     if skipped:
         paragraphs.append(f"Metrics left out (could not be computed here): {skipped}.")
