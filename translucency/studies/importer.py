@@ -101,8 +101,9 @@ def import_batch_results(path: str | os.PathLike, study: Study) -> ImportResult:
         )
     if "Answer.taskAnswers" not in frame.columns and "Answer.layout" not in frame.columns:
         raise StudyError(f"{p} is from another HIT layout: no Answer.taskAnswers or Answer.layout column")
-    design = study.design.set_index("trial_id", drop=False)
-    known_hits = set(study.hit_ids)
+    hit_trials = {h: study.hit(h).to_dict("records") for h in study.hit_ids}
+    n_slot_columns = len([c for c in frame.columns if c.startswith("Input.t") and c.endswith("_id")])
+    width = max(2, len(str(n_slot_columns)))
     if "SubmitTime" in frame.columns:
         order = pd.to_datetime(frame["SubmitTime"], errors="coerce", format="mixed", utc=True)
         frame = frame.assign(_order=order).sort_values("_order", kind="stable", na_position="last")
@@ -122,7 +123,7 @@ def import_batch_results(path: str | os.PathLike, study: Study) -> ImportResult:
         hit_id = row["Input.hit_id"].strip()
         if not worker:
             raise StudyError(f"{p} row {i}: WorkerId is empty")
-        if hit_id not in known_hits:
+        if hit_id not in hit_trials:
             raise StudyError(f"{p} row {i}: Input.hit_id {hit_id!r} is not a HIT of study {study.root}; is it another study's results?")
         answers = _answers_of_row(row, answer_columns, i, p)
         if answers.get("layout", "") != LAYOUT_VERSION:
@@ -135,9 +136,7 @@ def import_batch_results(path: str | os.PathLike, study: Study) -> ImportResult:
             continue
         seen.add((worker, hit_id))
         kept += 1
-        trials = study.hit(hit_id)
-        width = max(2, len(str(len([c for c in frame.columns if c.startswith("Input.t") and c.endswith("_id")]))))
-        for n, (_, trial) in enumerate(trials.iterrows(), start=1):
+        for n, trial in enumerate(hit_trials[hit_id], start=1):
             slot = f"t{n:0{width}d}"
             column = f"Input.{slot}_id"
             if column not in frame.columns or row[column].strip() != trial["trial_id"]:
