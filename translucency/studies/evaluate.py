@@ -17,7 +17,7 @@ import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir, write_provenance
 from ..errors import MetricError, StudyError, TranslucencyError
-from .io import load_images, read_responses, read_votes
+from .io import load_images, load_masks, read_responses, read_votes
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]
 
@@ -41,28 +41,30 @@ def read_answers(votes: str | os.PathLike | None, responses: str | os.PathLike |
     return "responses", frame
 
 
-def _with_distances(frame: pd.DataFrame, images: dict, metric_name: str) -> pd.DataFrame:
+def _with_distances(frame: pd.DataFrame, images: dict, metric_name: str, masks: dict | None) -> pd.DataFrame:
     from ..analysis.accuracy import triplet_distances
     from ..metrics import get
 
-    return triplet_distances(frame, images, get(metric_name))
+    return triplet_distances(frame, images, get(metric_name), masks=masks or None)
 
 
-def _accuracy(kind: str, frame: pd.DataFrame, images: dict, metric_name: str, *, n_boot: int, confidence: float, seed: int):
+def _accuracy(kind: str, frame: pd.DataFrame, images: dict, metric_name: str, *, n_boot: int, confidence: float, seed: int,
+              masks: dict | None = None):
     from ..analysis.accuracy import responses_accuracy, votes_accuracy
 
     if kind == "responses":
         frame = frame[~frame["is_control"]]
-    scored = _with_distances(frame, images, metric_name)
+    scored = _with_distances(frame, images, metric_name, masks)
     run = responses_accuracy if kind == "responses" else votes_accuracy
     return run(scored, metric=metric_name, n_boot=n_boot, confidence=confidence, seed=seed)
 
 
-def _images_for(frame: pd.DataFrame, images_dir: str | os.PathLike, kind: str) -> dict:
+def _images_for(frame: pd.DataFrame, images_dir: str | os.PathLike, kind: str) -> tuple[dict, dict]:
+    """The images the triplets name, and their object masks where the folder has them."""
     if kind == "responses":
         frame = frame[~frame["is_control"]]
     ids = pd.unique(frame[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
-    return load_images(images_dir, ids)
+    return load_images(images_dir, ids), load_masks(images_dir, ids)
 
 
 def study_accuracy(
@@ -83,7 +85,8 @@ def study_accuracy(
         :meth:`AccuracyResult.to_dict` plus ``simulated`` and ``input``.
     """
     kind, frame = read_answers(votes, responses)
-    result = _accuracy(kind, frame, _images_for(frame, images, kind), metric, n_boot=n_boot, confidence=confidence, seed=seed)
+    arrays, masks = _images_for(frame, images, kind)
+    result = _accuracy(kind, frame, arrays, metric, n_boot=n_boot, confidence=confidence, seed=seed, masks=masks)
     out = result.to_dict()
     out["simulated"] = is_simulated(frame)
     out["input"] = kind
@@ -127,12 +130,12 @@ def study_table(
     from ..metrics import names
 
     kind, frame = read_answers(votes, responses)
-    image_arrays = _images_for(frame, images, kind)
+    image_arrays, masks = _images_for(frame, images, kind)
     metric_names = list(metrics) if metrics else names()
     results, skipped = [], {}
     for name in metric_names:
         try:
-            results.append(_accuracy(kind, frame, image_arrays, name, n_boot=n_boot, confidence=0.95, seed=seed))
+            results.append(_accuracy(kind, frame, image_arrays, name, n_boot=n_boot, confidence=0.95, seed=seed, masks=masks))
         except (MetricError, ImportError, RuntimeError, ValueError) as exc:
             if isinstance(exc, MetricError) and "unknown metric" in str(exc):
                 raise

@@ -39,6 +39,7 @@ __all__ = [
     "write_votes",
     "image_paths",
     "load_images",
+    "load_masks",
 ]
 
 #: One row per trial of the design (``expected`` is ``a``/``b`` for controls, empty otherwise).
@@ -305,3 +306,35 @@ def load_images(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.n
         shown = ", ".join(unknown[:5]) + (f" and {len(unknown) - 5} more" if len(unknown) > 5 else "")
         raise StudyError(f"{len(unknown)} image id(s) not found in {folder}: {shown}; ids are stimulus ids or file stems")
     return {i: read_image(paths[i]) for i in wanted}
+
+
+def load_masks(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.ndarray]:
+    """Object masks (H x W bool) of ``ids`` from a stimulus set's ``mask`` column, where it has one.
+
+    Returns an empty dict for folders without ``stimuli.csv`` or without a ``mask`` column; ids
+    with an empty mask entry are left out (metrics then fall back to their own mask rule).
+    """
+    from PIL import Image
+
+    root = Path(folder)
+    table = root / "stimuli.csv"
+    if not table.is_file():
+        return {}
+    frame = pd.read_csv(table, dtype=str, keep_default_na=False)
+    if not {"stimulus_id", "mask"} <= set(frame.columns):
+        return {}
+    paths = dict(zip(frame["stimulus_id"], frame["mask"]))
+    masks: dict[str, np.ndarray] = {}
+    cache: dict[str, np.ndarray] = {}
+    for i in dict.fromkeys(str(x) for x in ids):
+        rel = paths.get(i, "")
+        if not rel:
+            continue
+        if rel not in cache:
+            try:
+                with Image.open(root / rel) as im:
+                    cache[rel] = np.asarray(im.convert("L")) > 127
+            except OSError as exc:
+                raise InputFileError(f"{root / rel}: cannot read the mask of {i} ({exc})") from None
+        masks[i] = cache[rel]
+    return masks

@@ -31,7 +31,7 @@ from scipy.stats import norm
 from .._io import atomic_write_csv
 from ..errors import StudyError
 from .importer import SIMULATED_ANNOTATION
-from .io import Study, load_images, read_study
+from .io import Study, load_images, load_masks, read_study
 from .mturk import LAYOUT_VERSION, batch_input
 
 __all__ = ["choice_probability", "simulate_batch_results", "simulate_study", "SIMULATED_IMAGE_URL"]
@@ -185,7 +185,7 @@ def simulate_study(
     design = study.design
     ids = set(design["reference"]) | set(design["candidate_a"]) | set(design["candidate_b"])
     images = load_images(images_dir, ids)
-    distances = triplet_distances(design, images, get(metric))
+    distances = triplet_distances(design, images, get(metric), masks=load_masks(images_dir, ids) or None)
     table, summary = simulate_batch_results(
         study, distances, participants=participants, random_fraction=random_fraction, slope=slope, lapse=lapse,
         seed=seed, answer_format=answer_format,
