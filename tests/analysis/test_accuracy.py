@@ -225,3 +225,32 @@ def test_participant_bootstrap_intervals_contain_the_estimates():
     for name in ("raw", "majority", "ceiling"):
         lo, hi = getattr(r, f"{name}_ci")
         assert lo <= getattr(r, name) <= hi, name
+
+
+def test_masks_reach_metrics_that_use_them():
+    class MaskedMetric(_CountingMetric):
+        uses_masks = True
+
+        def distance(self, a, b, mask_a=None, mask_b=None):
+            self.seen = (mask_a, mask_b)
+            return float(abs(a[mask_a].mean() - b[mask_b].mean()))
+
+        def pairwise(self, images, masks=None):
+            self.pairwise_masks = masks
+            n = len(images)
+            return np.array([[self.distance(images[i], images[j], masks[i], masks[j]) for j in range(n)] for i in range(n)])
+
+    images = {"x": np.zeros((2, 2, 3)), "y": np.ones((2, 2, 3)), "z": np.full((2, 2, 3), 3.0)}
+    mask = np.array([[True, False], [False, False]])
+    images["y"][1, 1] = 100.0  # outside the mask: must not count
+    masks = {"x": mask, "y": mask, "z": mask}
+    one = pd.DataFrame({"reference": ["x"], "candidate_a": ["y"], "candidate_b": ["z"]})
+    metric = MaskedMetric()
+    out = triplet_distances(one, images, metric, masks=masks)  # 2 of 3 pairs needed: the pairwise path
+    assert out["d_a"].item() == pytest.approx(1.0) and out["d_b"].item() == pytest.approx(3.0)
+    assert [m is mask for m in metric.pairwise_masks] == [True, True, True]
+    five = pd.DataFrame({"reference": ["x", "w0"], "candidate_a": ["y", "w1"], "candidate_b": ["z", "w2"]})
+    more = {**images, **{f"w{k}": np.zeros((2, 2, 3)) for k in range(3)}}
+    metric = MaskedMetric()
+    out = triplet_distances(five, more, metric, masks=masks)  # 4 of 15 pairs: the per-pair path
+    assert out["d_a"].iloc[0] == pytest.approx(1.0) and not hasattr(metric, "pairwise_masks")
