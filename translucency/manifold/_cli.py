@@ -1,5 +1,75 @@
-"""Subcommands of this area (being built)."""
+"""Subcommands ``translucency manifold build | stability | compare | grid | invert``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def _build(args):
+    from .build import build_manifold
+
+    return build_manifold(args.stimuli, args.out, metric=args.metric, n_neighbors=args.neighbors, distances=args.distances)
+
+
+def _stability(args):
+    from .checks import manifold_stability
+
+    return manifold_stability(args.manifold).to_dict()
+
+
+def _compare(args):
+    from .checks import compare_manifolds
+
+    return compare_manifolds(args.manifold_a, args.manifold_b, permutations=args.permutations, seed=args.seed)
+
+
+def _grid(args):
+    from .grid import compute_grid
+
+    return compute_grid(args.manifold, size=args.size, method=args.method, recipe=args.recipe,
+                        scheduler=args.scheduler, seed=args.seed, geometry=args.geometry, max_points=args.max_points)
+
+
+def _invert(args):
+    from .grid import invert_manifold_point
+
+    return invert_manifold_point(args.manifold, args.x, args.y, recipe=args.recipe, seed=args.seed, geometry=args.geometry)
 
 
 def register(top, groups) -> None:
-    return None
+    from ..cli import add_command
+
+    sub = groups["manifold"]
+    p = add_command(sub, "build", _build, "build a manifold: distances (mean over lightings) -> Isomap -> hull")
+    p.add_argument("--stimuli", required=True, type=Path, help="stimulus-set folder (translucency render)")
+    p.add_argument("--out", required=True, type=Path, help="manifold folder to write")
+    p.add_argument("--metric", default="cubic_root", help="metric of the distance matrix (default cubic_root)")
+    p.add_argument("--neighbors", type=int, default=5, help="Isomap neighbours (default 5, as the paper)")
+    p.add_argument("--distances", type=Path, help="use this distances.csv instead of computing one")
+
+    p = add_command(sub, "stability", _stability, "leave-one-out Procrustes stability of a manifold")
+    p.add_argument("--manifold", required=True, type=Path)
+
+    p = add_command(sub, "compare", _compare, "Mantel test between two manifolds' distance matrices")
+    p.add_argument("manifold_a", type=Path)
+    p.add_argument("manifold_b", type=Path)
+    p.add_argument("--permutations", type=int, default=999)
+    p.add_argument("--seed", type=int, default=0)
+
+    p = add_command(sub, "grid", _grid, "parameters and image errors on an S x S grid inside the hull (grid.csv)")
+    p.add_argument("--manifold", required=True, type=Path)
+    p.add_argument("--size", required=True, type=int, help="S of the S x S grid")
+    p.add_argument("--method", choices=("both", "interp", "invert"), default="both",
+                   help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)")
+    p.add_argument("--recipe", choices=("default", "paper"), default="default", help="inverse-rendering recipe")
+    p.add_argument("--scheduler", help="dask.distributed scheduler address (default: in-process)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--geometry", help="geometry spec when the stimulus set's is not loadable here")
+    p.add_argument("--max-points", type=int, help="only the first N grid points")
+
+    p = add_command(sub, "invert", _invert, "inverse-render the interpolated image at one manifold point (Eq. 4)")
+    p.add_argument("--manifold", required=True, type=Path)
+    p.add_argument("--x", required=True, type=float)
+    p.add_argument("--y", required=True, type=float)
+    p.add_argument("--recipe", choices=("default", "paper"), default="default")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--geometry", help="geometry spec when the stimulus set's is not loadable here")

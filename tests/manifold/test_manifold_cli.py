@@ -1,0 +1,59 @@
+"""translucency manifold build | stability | compare | invert (errors) through the command line."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from translucency.cli import main
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_build_stability_compare_json(synthetic_stimuli, tmp_path, capsys):
+    mdir = tmp_path / "m"
+    code, out, err = _run(capsys, "manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(mdir), "--json")
+    assert code == 0, err
+    built = json.loads(out)
+    assert built["materials"] == 16 and built["neighbors"] == 5 and built["metric"] == "cubic_root"
+    prov = json.loads((mdir / "provenance.json").read_text())
+    assert prov["stimuli"] == str(synthetic_stimuli.resolve()) and prov["metric"] == "cubic_root"
+
+    code, out, _ = _run(capsys, "manifold", "stability", "--manifold", str(mdir), "--json")
+    res = json.loads(out)
+    assert code == 0 and set(res) == {"procrustes_mean", "procrustes_max", "n"} and res["n"] == 16
+    assert 0.0 <= res["procrustes_mean"] <= res["procrustes_max"] <= 1.0
+
+    code, out, _ = _run(capsys, "manifold", "compare", str(mdir), str(mdir), "--permutations", "99", "--json")
+    res = json.loads(out)
+    assert code == 0 and res["mantel_r"] == pytest.approx(1.0) and res["n"] == 16 and res["p"] == pytest.approx(0.01)
+
+
+def test_build_from_a_distances_file_and_errors(synthetic_stimuli, tmp_path, capsys):
+    from translucency.metrics.io import write_distances
+
+    ids = [f"m{i:03d}" for i in range(16)]
+    # two far-apart clusters: the 5-NN graph falls apart
+    pts = np.r_[np.random.default_rng(0).normal(size=(10, 2)), np.random.default_rng(1).normal(size=(6, 2)) + 50]
+    d = pd.DataFrame(np.linalg.norm(pts[:, None] - pts[None], axis=-1), index=ids, columns=ids)
+    write_distances(tmp_path / "d.csv", d)
+    code, _, err = _run(capsys, "manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(tmp_path / "m"),
+                        "--distances", str(tmp_path / "d.csv"))
+    assert code == 1
+    assert err.startswith("translucency: the 5-nearest-neighbour graph falls apart into 2 pieces: m010, m011")
+    assert "--neighbors" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m" / "coords.csv").exists()
+
+    code, _, err = _run(capsys, "manifold", "stability", "--manifold", str(tmp_path / "nowhere"))
+    assert code == 1 and "not found" in err
+
+    code, _, err = _run(capsys, "manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(tmp_path / "m2"))
+    assert code == 0
+    code, _, err = _run(capsys, "manifold", "invert", "--manifold", str(tmp_path / "m2"), "--x", "1e6", "--y", "0")
+    assert code == 1 and "outside the manifold's hull" in err

@@ -1,0 +1,333 @@
+"""The continuous map (paper, Sections 4.3 and 4.4.1, Figure 3): parameters on a grid inside the hull.
+
+For each point of an S x S grid over the samples' bounding box that lies inside the hull, the target
+is the Eq. 3 image triplet; its parameters come from Eq. 5 (``interp``) and from inverse rendering,
+Eq. 4 (``invert``); each is rendered with the stimuli's integrator, sample count and size, and its
+``image_error`` is the cubic root distance to the target, averaged over the lightings.
+
+Every point's result is its own small JSON file under ``MDIR/grid_points/`` (written atomically,
+named by a hash of everything that determines it), so an interrupted run resumes where it stopped
+and a second run computes nothing; ``grid.csv`` is rebuilt from them at the end. With a dask
+scheduler address the points run on its workers (which must see the manifold and stimulus folders).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .._io import atomic_write_json, ensure_writable_dir
+from ..errors import ManifoldError
+from ..stimuli.materials import PARAMETERS, Material
+from .inverse import InverseRenderer, evaluate_error, get_recipe
+
+__all__ = [
+    "GRID_METHODS",
+    "grid_points",
+    "stimulus_geometry",
+    "render_settings",
+    "point_targets",
+    "invert_at",
+    "compute_point",
+    "compute_grid",
+    "invert_manifold_point",
+]
+
+#: ``--method`` choices and the grid.csv ``method`` values they produce.
+GRID_METHODS = {"both": ("interp", "invert"), "interp": ("interp",), "invert": ("invert",)}
+POINTS_DIR = "grid_points"
+
+
+def grid_points(model: Any, size: int) -> np.ndarray:
+    """The points of an ``size`` x ``size`` grid over the samples' bounding box inside the hull (P x 2).
+
+    The grid spans the bounding box with a half-cell margin (cell centres), row-major from the
+    lowest y; points outside the hull are dropped.
+    """
+    if not isinstance(size, (int, np.integer)) or size < 1:
+        raise ManifoldError(f"grid size {size!r} must be a positive integer")
+    x0, y0, x1, y1 = model.bounds
+    xs = x0 + (np.arange(size) + 0.5) / size * (x1 - x0)
+    ys = y0 + (np.arange(size) + 0.5) / size * (y1 - y0)
+    pts = np.array([[x, y] for y in ys for x in xs], dtype=np.float64)
+    inside = model.contains_many(pts)
+    return pts[inside]
+
+
+def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathLike | None = None) -> Any:
+    """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name)."""
+    from .._io import read_provenance
+    from ..stimuli.geometry import load_geometry
+
+    if override is not None:
+        return load_geometry(override)
+    root = Path(stimulus_root)
+    spec = None
+    try:
+        spec = read_provenance(root).get("config", {}).get("geometry", {}).get("spec")
+    except Exception:  # a hand-made stimulus set without provenance: fall back to the table
+        spec = None
+    if spec is None:
+        frame = pd.read_csv(root / "stimuli.csv", usecols=["geometry"])
+        spec = str(frame["geometry"].iloc[0])
+    return load_geometry(spec)
+
+
+def render_settings(model: Any) -> dict[str, Any]:
+    """Size and sample count of the stimuli (the target images and the evaluation renders)."""
+    from ..stimuli.io import read_stimulus_set
+    from .io import manifold_stimuli_dir
+
+    root = manifold_stimuli_dir(model.root)
+    stim = read_stimulus_set(root).stimuli
+    return {"stimuli": root, "width": int(stim["width"].iloc[0]), "height": int(stim["height"].iloc[0]),
+            "spp": int(stim["spp"].max())}
+
+
+def point_targets(model: Any, xy: Sequence[float]) -> dict[str, np.ndarray]:
+    """The Eq. 3 image of every lighting at ``xy``."""
+    return {light: model.image_at(xy, light) for light in model.lightings}
+
+
+def _sample_candidates(model: Any, xy: Sequence[float], targets: dict[str, np.ndarray]) -> list[tuple[str, Material, float]]:
+    """The nearest samples as starts, with their (free) cubic root errors against the target."""
+    from ..metrics import get
+
+    metric = get("cubic_root")
+    idx, _ = model.weights(xy)
+    out = []
+    for j in idx:
+        mid = model.material_ids[int(j)]
+        err = float(np.mean([metric.distance(t, model.sample_image(mid, light)) for light, t in targets.items()]))
+        out.append((f"sample:{mid}", model.sample_material(mid), err))
+    return out
+
+
+def invert_at(
+    model: Any,
+    xy: Sequence[float],
+    *,
+    recipe: str = "default",
+    geometry: Any = None,
+    renderer: InverseRenderer | None = None,
+    seed: int = 0,
+    eval_spp: int | None = None,
+    interp_error: float | None = None,
+) -> dict[str, Any]:
+    """Inverse-render the Eq. 3 target at ``xy`` (Eq. 4) and evaluate the result.
+
+    Returns
+    -------
+    dict
+        ``x, y, roughness, sigma_t, albedo, g, image_error, seconds, iterations, start, recipe``.
+    """
+    if geometry is None and renderer is None:
+        geometry = stimulus_geometry(render_settings(model)["stimuli"])
+    renderer = renderer or InverseRenderer(geometry, recipe=recipe, seed=seed)
+    renderer.recipe = recipe
+    spp = eval_spp or render_settings(model)["spp"]
+    targets = point_targets(model, xy)
+    init = model.parameters_at(xy, method="samples")
+    candidates = []
+    if get_recipe(recipe).start == "best":
+        candidates = _sample_candidates(model, xy, targets)
+        if interp_error is None:  # the Eq. 5 start's error, rendered like the evaluation below
+            interp_error = evaluate_error(targets, init, renderer.geometry, spp=spp, seed=seed)
+    renderer.fit(targets, init=init, candidates=candidates, init_error=interp_error)
+    error = evaluate_error(targets, renderer.material_, renderer.geometry, spp=spp, seed=seed)
+    return {
+        "x": float(xy[0]), "y": float(xy[1]), **renderer.material_.to_dict(), "image_error": error,
+        "seconds": round(renderer.seconds_, 3), "iterations": renderer.iterations_, "start": renderer.start_,
+        "recipe": get_recipe(recipe).name,
+    }
+
+
+@lru_cache(maxsize=2)
+def _cached_model(mdir: str) -> Any:
+    from .model import load_manifold
+
+    return load_manifold(mdir)
+
+
+_RENDERERS: dict[tuple[str, str], InverseRenderer] = {}
+
+
+def compute_point(mdir: str, xy: tuple[float, float], method: str, recipe: str, seed: int, geometry_spec: str | None = None,
+                  interp_error: float | None = None) -> dict[str, Any]:
+    """One grid point by one method (runs in-process or on a dask worker); returns its grid row."""
+    model = _cached_model(str(mdir))
+    settings = render_settings(model)
+    key = (str(settings["stimuli"]), str(geometry_spec))
+    if key not in _RENDERERS:
+        _RENDERERS[key] = InverseRenderer(stimulus_geometry(settings["stimuli"], geometry_spec), recipe=recipe, seed=seed)
+    renderer = _RENDERERS[key]
+    renderer.seed = seed
+    t0 = time.perf_counter()
+    if method == "interp":
+        material = model.parameters_at(xy, method="samples")
+        error = evaluate_error(point_targets(model, xy), material, renderer.geometry, spp=settings["spp"], seed=seed)
+        return {"x": float(xy[0]), "y": float(xy[1]), **material.to_dict(), "image_error": error, "method": "interp",
+                "seconds": round(time.perf_counter() - t0, 3), "iterations": 0, "start": "eq5", "recipe": ""}
+    row = invert_at(model, xy, recipe=recipe, renderer=renderer, seed=seed, eval_spp=settings["spp"], interp_error=interp_error)
+    row["method"] = "invert"
+    return row
+
+
+def _point_key(xy: np.ndarray, method: str, recipe: str, seed: int, stamp: str) -> str:
+    payload = json.dumps({"x": repr(float(xy[0])), "y": repr(float(xy[1])), "method": method,
+                          "recipe": asdict(get_recipe(recipe)) if method == "invert" else None,
+                          "seed": seed, "stamp": stamp}, sort_keys=True, default=str)
+    return hashlib.sha256(payload.encode()).hexdigest()[:20]
+
+
+def compute_grid(
+    mdir: str | os.PathLike,
+    *,
+    size: int,
+    method: str = "both",
+    recipe: str = "default",
+    scheduler: str | None = None,
+    seed: int = 0,
+    geometry: str | None = None,
+    max_points: int | None = None,
+    show_progress: bool | None = None,
+) -> dict[str, Any]:
+    """Compute (or resume) the grid of a manifold folder and write ``grid.csv``.
+
+    Parameters
+    ----------
+    mdir : path
+        A manifold folder.
+    size : int
+        S of the S x S grid (points outside the hull are skipped).
+    method : {"both", "interp", "invert"}
+    recipe : {"default", "paper"}
+        Inverse-rendering recipe.
+    scheduler : str, optional
+        Address of a dask.distributed scheduler; default in-process.
+    seed : int, default=0
+        Seed of the evaluation and inversion renders (the same for both methods at a point).
+    geometry : str, optional
+        Geometry spec, when the stimulus set's is not loadable where this runs.
+    max_points : int, optional
+        Only the first points (row-major), e.g. for a quick look.
+
+    Returns
+    -------
+    dict
+        ``out`` (grid.csv), ``points``, ``computed``, ``cached``, ``methods``, ``mean_error`` per
+        method, ``seconds``.
+    """
+    from .._progress import progress
+    from .io import read_hull, write_grid
+    from .model import load_manifold
+
+    t0 = time.perf_counter()
+    if method not in GRID_METHODS:
+        raise ManifoldError(f"unknown grid method {method!r}: choose from {', '.join(GRID_METHODS)}")
+    get_recipe(recipe)
+    mdir = Path(mdir)
+    model = load_manifold(mdir)
+    pts = grid_points(model, size)
+    if max_points is not None:
+        pts = pts[: int(max_points)]
+    if len(pts) == 0:
+        raise ManifoldError(f"no point of a {size} x {size} grid lies inside the hull: use a larger --size")
+    points_dir = ensure_writable_dir(mdir / POINTS_DIR)
+    from .._io import read_provenance
+
+    stamp = str(read_provenance(mdir).get("inputs_hash")) + json.dumps(read_hull(mdir)["vertices"].tolist())
+    jobs = []
+    for i, xy in enumerate(pts):
+        for m in GRID_METHODS[method]:
+            path = points_dir / f"{m}-{_point_key(xy, m, recipe, seed + i, stamp)}.json"
+            jobs.append((i, xy, m, path))
+    todo = [j for j in jobs if not j[3].is_file()]
+    if todo and any(m == "invert" for _, _, m, _ in todo):
+        from .inverse import require_ad_variant
+
+        require_ad_variant()
+    mdir_s = str(mdir.resolve())
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ManifoldError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+        try:
+            client = Client(str(scheduler), timeout=10)
+        except Exception as exc:  # dask raises OSError/TimeoutError subclasses
+            raise ManifoldError(f"cannot reach dask scheduler {scheduler}: {exc}") from None
+        try:
+            futures = {client.submit(compute_point, mdir_s, tuple(map(float, xy)), m, recipe, seed + i, geometry, pure=False): path
+                       for i, xy, m, path in todo}
+            from distributed import as_completed
+
+            for fut in progress(as_completed(futures), total=len(futures), desc="grid", enabled=show_progress):
+                atomic_write_json(futures[fut], {**fut.result(), "point": None})
+        finally:
+            client.close()
+    else:
+        _cached_model.cache_clear()
+        interp_errors = {i: json.loads(p.read_text())["image_error"] for i, _, m, p in jobs if m == "interp" and p.is_file()}
+        for i, xy, m, path in progress(todo, total=len(todo), desc="grid", enabled=show_progress):
+            row = compute_point(mdir_s, (float(xy[0]), float(xy[1])), m, recipe, seed + i, geometry,
+                                interp_error=interp_errors.get(i))
+            if m == "interp":
+                interp_errors[i] = row["image_error"]
+            atomic_write_json(path, row)
+    rows = []
+    for i, xy, m, path in jobs:
+        row = json.loads(path.read_text())
+        row["point"] = i
+        rows.append(row)
+    frame = pd.DataFrame(rows)
+    out = write_grid(mdir, frame)
+    means = frame.groupby("method")["image_error"].mean().to_dict()
+    return {
+        "out": str(out), "points": int(len(pts)), "computed": len(todo), "cached": len(jobs) - len(todo),
+        "methods": list(GRID_METHODS[method]), "mean_error": {k: float(v) for k, v in means.items()},
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+
+
+def invert_manifold_point(
+    mdir: str | os.PathLike, x: float, y: float, *, recipe: str = "default", seed: int = 0, geometry: str | None = None,
+) -> dict[str, Any]:
+    """``translucency manifold invert``: Eq. 4 at one point of a manifold folder.
+
+    Returns
+    -------
+    dict
+        ``x, y, roughness, sigma_t, albedo, g, image_error, seconds, iterations, start, recipe`` and
+        ``interp`` (the Eq. 5 parameters, for comparison).
+
+    Raises
+    ------
+    ManifoldError
+        The point is outside the hull, or no differentiable Mitsuba variant is available.
+    """
+    from .inverse import require_ad_variant
+    from .model import load_manifold
+
+    get_recipe(recipe)
+    model = load_manifold(mdir)
+    xy = np.array([float(x), float(y)])
+    if not np.isfinite(xy).all() or not model.contains(xy):
+        x0, y0, x1, y1 = model.bounds
+        raise ManifoldError(
+            f"point ({x}, {y}) is outside the manifold's hull (samples span x {x0:.3g}..{x1:.3g}, y {y0:.3g}..{y1:.3g})"
+        )
+    require_ad_variant()
+    settings = render_settings(model)
+    geom = stimulus_geometry(settings["stimuli"], geometry)
+    row = invert_at(model, xy, recipe=recipe, geometry=geom, seed=seed, eval_spp=settings["spp"])
+    row["interp"] = model.parameters_at(xy, method="samples").to_dict()
+    return row

@@ -1,0 +1,482 @@
+"""Inverse rendering (the paper's Eq. 4): from a target image per lighting back to the four parameters.
+
+``min_pi  mean_lightings  d(i_target, Render(pi))`` with ``d`` the cubic root distance, gradients
+from Mitsuba 3's ``prbvolpath`` (DESIGN.md: ``volpath`` under AD gives a sigma_t gradient about 7x
+too small and is 30x slower) and Adam (:class:`mitsuba.ad.Adam`).
+
+Bounds by reparameterisation. Adam moves each latent by about ``lr`` per step whatever the gradient's
+scale (DESIGN.md), so every latent is an unbounded number mapped into its range by a sigmoid:
+
+* roughness = 0.01 + 0.59 s(z), albedo = s(z), g = 0.99 (2 s(z) - 1);
+* sigma_t = exp(ln 0.01 + ln(10^6) s(z)): a sigmoid in *log* space over the whole 0.01 .. 10000
+  range. Its slope at the centre is ln(10^6) / 4 = 3.45 log units per latent unit, so 100 steps of
+  0.025 can move sigma_t by a factor of up to e^8.6 (about 5000), where a plain log(sigma_t) latent
+  would move only e^2.5 = 12.
+
+The differentiable loss is the cubic root distance written in Dr.Jit (the metrics module's numpy
+version has no gradient) with a small offset inside the cube root, ``cbrt(x + 1e-4)``, because the
+cube root's derivative is infinite at 0 (black pixels). Reported errors use
+``translucency.metrics.get("cubic_root")`` on a fresh forward render, never this surrogate.
+
+Recipes (:data:`RECIPES`):
+
+* ``paper``: the paper's Section 4.3, lr 0.025, 100 iterations at 128 x 128 from the Eq. 5 start;
+  the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint).
+* ``default``: coarse to fine, 1/4 -> 1/2 -> full resolution with few samples early and larger
+  steps early, from the best start among Eq. 5 and the nearest rendered samples (their images are
+  in the stimulus set, so comparing them with the target costs nothing), stopping a level when its
+  smoothed loss stops improving. ``benchmarks/invert.py`` measures both on the same grid points.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import ManifoldError, RenderError
+from ..stimuli.materials import BOUNDS, PARAMETERS, Material
+
+__all__ = [
+    "InverseLevel",
+    "InverseRecipe",
+    "RECIPES",
+    "get_recipe",
+    "InverseRenderer",
+    "InversionResult",
+    "latent_from_material",
+    "material_from_latent",
+    "resize_image",
+    "require_ad_variant",
+    "evaluate_error",
+]
+
+_LOG_SIGMA = (math.log(BOUNDS["sigma_t"][0]), math.log(BOUNDS["sigma_t"][1]))
+_ROUGH = BOUNDS["roughness"]
+_G_MAX = 0.99
+_CBRT_OFFSET = 1e-4
+_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class InverseLevel:
+    """One stage of an inverse-rendering recipe.
+
+    Parameters
+    ----------
+    scale : float
+        Image size as a fraction of the recipe's final resolution (0 < scale <= 1).
+    iterations : int
+        Adam steps at most.
+    spp : int
+        Samples per pixel of the primal render, whose residual ``cbrt(render) - cbrt(target)``
+        drives the gradient. Noise biases it: the mean cube root of a noisy pixel is below the
+        cube root of its mean (Jensen), so a noisy primal pulls the fit towards brighter materials
+        (measured: at 8 spp on a 32 x 32 sphere a darker wrong albedo scores better than the true
+        one). Keep it well above ``spp_grad``.
+    lr : float
+        Adam learning rate (latent units per step, roughly).
+    lightings_per_step : int, default=0
+        Lightings rendered per step, taken in turn (0: all). Fewer per step make a stochastic but
+        unbiased estimate of the mean-over-lightings gradient at a fraction of the cost; at these
+        sizes a step's cost is dominated by tracing the integrator in Python, not by pixels.
+    spp_grad : int, default=0
+        Samples per pixel of the adjoint (gradient) pass, with its own seed; 0: ``spp``.
+    """
+
+    scale: float
+    iterations: int
+    spp: int
+    lr: float
+    lightings_per_step: int = 0
+    spp_grad: int = 0
+
+    def __post_init__(self) -> None:
+        if not (0 < self.scale <= 1):
+            raise ManifoldError(f"level scale={self.scale} must be in (0, 1]")
+        if self.iterations < 0 or self.spp < 1 or not self.lr > 0 or self.lightings_per_step < 0 or self.spp_grad < 0:
+            raise ManifoldError(
+                f"level iterations={self.iterations}, spp={self.spp}, lr={self.lr}, "
+                f"lightings_per_step={self.lightings_per_step}: need >= 0, >= 1, > 0, >= 0"
+            )
+
+
+@dataclass(frozen=True)
+class InverseRecipe:
+    """How to run Eq. 4.
+
+    Parameters
+    ----------
+    name : str
+    levels : tuple of InverseLevel
+        Run in order, each continuing from the previous parameters.
+    resolution : int, default=128
+        Final inverse-rendering size (longest side); the target is box-downsampled to it when larger.
+    start : {"eq5", "best"}
+        ``eq5``: the Eq. 5 parameter blend; ``best``: whichever of Eq. 5 and the nearest samples has
+        the lowest cubic root error against the target.
+    patience : int, default=0
+        Stop a level after this many cycles over the lightings (steps, when every step renders all
+        of them) without a relative improvement of ``min_improvement`` of the smoothed loss
+        (0: never stop early).
+    min_improvement : float, default=0.002
+    smoothing : float, default=0.7
+        Weight of the previous value in the exponential moving average of the loss.
+    max_depth : int, default=-1
+        prbvolpath depth (-1 unbounded, Russian roulette; DESIGN.md: its default 6 darkens dense media).
+    """
+
+    name: str
+    levels: tuple[InverseLevel, ...]
+    resolution: int = 128
+    start: str = "eq5"
+    patience: int = 0
+    min_improvement: float = 0.002
+    smoothing: float = 0.7
+    max_depth: int = -1
+
+    def __post_init__(self) -> None:
+        if not self.levels:
+            raise ManifoldError("an inverse-rendering recipe needs at least one level")
+        if self.start not in ("eq5", "best"):
+            raise ManifoldError(f"recipe start={self.start!r} must be 'eq5' or 'best'")
+        if self.resolution < 4:
+            raise ManifoldError(f"recipe resolution={self.resolution} must be at least 4")
+
+    @property
+    def iterations(self) -> int:
+        return sum(level.iterations for level in self.levels)
+
+
+RECIPES: dict[str, InverseRecipe] = {
+    "paper": InverseRecipe("paper", (InverseLevel(1.0, 100, 16, 0.025),), resolution=128, start="eq5"),
+    "default": InverseRecipe(
+        "default",
+        (
+            InverseLevel(0.25, 30, 16, 0.08, lightings_per_step=1, spp_grad=4),
+            InverseLevel(0.5, 15, 16, 0.04, lightings_per_step=1, spp_grad=4),
+            InverseLevel(1.0, 3, 32, 0.01, spp_grad=8),
+        ),
+        resolution=128, start="best", patience=4,
+    ),
+}
+
+
+def get_recipe(name: str | InverseRecipe, **overrides: Any) -> InverseRecipe:
+    """A recipe by name (``paper`` or ``default``), optionally with fields replaced."""
+    if isinstance(name, InverseRecipe):
+        recipe = name
+    else:
+        if name not in RECIPES:
+            raise ManifoldError(f"unknown inverse-rendering recipe {name!r}: choose from {', '.join(RECIPES)}")
+        recipe = RECIPES[name]
+    return replace(recipe, **overrides) if overrides else recipe
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, _EPS), 1 - _EPS)
+    return math.log(p / (1 - p))
+
+
+def latent_from_material(material: Material) -> dict[str, float]:
+    """The latents (inverse sigmoids) of ``material``; values at a bound are pulled in by 1e-6."""
+    return {
+        "roughness": _logit((material.roughness - _ROUGH[0]) / (_ROUGH[1] - _ROUGH[0])),
+        "sigma_t": _logit((math.log(material.sigma_t) - _LOG_SIGMA[0]) / (_LOG_SIGMA[1] - _LOG_SIGMA[0])),
+        "albedo": _logit(material.albedo),
+        "g": _logit(0.5 * (material.g / _G_MAX + 1.0)),
+    }
+
+
+def _sigmoid(z: Any, dr: Any = None) -> Any:
+    if dr is None:
+        return 1.0 / (1.0 + math.exp(-z))
+    return dr.rcp(1.0 + dr.exp(-z))
+
+
+def _transform(name: str, z: Any, dr: Any = None) -> Any:
+    s = _sigmoid(z, dr)
+    if name == "roughness":
+        return _ROUGH[0] + (_ROUGH[1] - _ROUGH[0]) * s
+    if name == "sigma_t":
+        lo, hi = _LOG_SIGMA
+        return (dr.exp if dr is not None else math.exp)(lo + (hi - lo) * s)
+    if name == "albedo":
+        return s
+    return _G_MAX * (2.0 * s - 1.0)
+
+
+def material_from_latent(latent: Mapping[str, float]) -> Material:
+    """The material of a latent dict (inverse of :func:`latent_from_material`)."""
+    values = {name: float(_transform(name, float(latent[name]))) for name in PARAMETERS}
+    values["sigma_t"] = min(max(values["sigma_t"], BOUNDS["sigma_t"][0]), BOUNDS["sigma_t"][1])
+    values["roughness"] = min(max(values["roughness"], _ROUGH[0]), _ROUGH[1])
+    return Material(**values)
+
+
+def resize_image(image: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Area-average ``image`` (H x W x C, linear) to ``height`` x ``width`` (exact box for integer factors)."""
+    img = np.asarray(image, dtype=np.float32)
+    h, w = img.shape[:2]
+    if (h, w) == (height, width):
+        return img
+    if h % height == 0 and w % width == 0:
+        fh, fw = h // height, w // width
+        return img.reshape(height, fh, width, fw, -1).mean(axis=(1, 3)).astype(np.float32)
+    from skimage.transform import resize
+
+    return resize(img, (height, width) + img.shape[2:], order=1, anti_aliasing=True, preserve_range=True).astype(np.float32)
+
+
+def require_ad_variant(variant: str | None = None) -> Any:
+    """The mitsuba module with a differentiable (``*_ad_*``) variant set, or a clear ManifoldError."""
+    from ..stimuli._mitsuba import current_variant, mitsuba_module
+
+    wanted = variant or (current_variant() if (current_variant() or "").find("_ad_") > 0 else "llvm_ad_rgb")
+    if "_ad_" not in wanted:
+        raise ManifoldError(f"inverse rendering needs a differentiable Mitsuba variant such as llvm_ad_rgb, not {wanted}")
+    try:
+        return mitsuba_module(wanted)
+    except RenderError as exc:
+        raise ManifoldError(
+            f"inverse rendering needs Mitsuba's {wanted} variant (gradients), which cannot start here: {exc}"
+        ) from None
+
+
+@dataclass(frozen=True)
+class InversionResult:
+    """Outcome of one inversion.
+
+    Attributes
+    ----------
+    material : Material
+        Recovered parameters.
+    image_error : float
+        Cubic root distance (mean over lightings) between the target and a fresh forward render of
+        ``material`` at the target's resolution (NaN when not evaluated).
+    seconds : float
+        Wall time of the optimisation (start selection included, final evaluation excluded).
+    iterations : int
+        Adam steps taken.
+    start : str
+        ``eq5`` or ``sample:<material_id>``.
+    loss_history : tuple of float
+        Surrogate loss per step (its scale changes with the level's resolution).
+    """
+
+    material: Material
+    image_error: float
+    seconds: float
+    iterations: int
+    start: str
+    loss_history: tuple[float, ...] = field(default=(), repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            **self.material.to_dict(), "image_error": self.image_error, "seconds": self.seconds,
+            "iterations": self.iterations, "start": self.start,
+        }
+
+
+#: Loaded prbvolpath scenes of this process and their traversal maps, by (geometry key, lighting,
+#: width, height, max_depth, variant), shared by every InverseRenderer: loading and compiling a
+#: scene costs more than a step, and the material is set through the traversal map.
+_SCENES: dict[tuple, tuple[Any, Any]] = {}
+
+
+def _scene(mi: Any, geometry: Any, lighting: str, width: int, height: int, max_depth: int, material: Material) -> tuple[Any, Any]:
+    from ..stimuli.lighting import get_lighting
+    from ..stimuli.render import load_scene
+    from ..stimuli.scene import build_scene
+
+    key = (str(getattr(geometry, "key", id(geometry))), lighting, width, height, max_depth, mi.variant())
+    if key not in _SCENES:
+        scene_dict = build_scene(
+            material, geometry, get_lighting(lighting), width=width, height=height, spp=4,
+            integrator="prbvolpath", max_depth=max_depth,
+        )
+        scene = load_scene(scene_dict, variant=mi.variant())
+        _SCENES[key] = (scene, mi.traverse(scene))
+    return _SCENES[key]
+
+
+class InverseRenderer:
+    """Eq. 4 by differentiable rendering: fit parameters to target images, one per lighting.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The object of the stimulus set (``translucency.stimuli.geometry.load_geometry``).
+    recipe : str or InverseRecipe, default="default"
+    seed : int, default=0
+        Base seed of the renders (step k of level l uses distinct primal and adjoint seeds).
+    variant : str, optional
+        A differentiable Mitsuba variant (default ``llvm_ad_rgb``).
+
+    Attributes
+    ----------
+    material_ : Material
+        The recovered parameters.
+    loss_history_ : list of float
+    iterations_ : int
+    seconds_ : float
+    start_ : str
+
+    Examples
+    --------
+    ``InverseRenderer(geometry).fit({"side": img}, init=Material(0.1, 10, 0.9, 0)).material_``
+    (needs Mitsuba with LLVM; see tests/manifold/test_inverse.py).
+    """
+
+    def __init__(self, geometry: Any, *, recipe: str | InverseRecipe = "default", seed: int = 0, variant: str | None = None) -> None:
+        self.geometry = geometry
+        self.recipe = recipe
+        self.seed = seed
+        self.variant = variant
+
+    def fit(
+        self,
+        targets: Mapping[str, np.ndarray],
+        *,
+        init: Material,
+        candidates: Sequence[tuple[str, Material, float]] = (),
+        init_error: float | None = None,
+        free: Sequence[str] = PARAMETERS,
+    ) -> "InverseRenderer":
+        """Optimise the parameters so that renders match ``targets``.
+
+        Parameters
+        ----------
+        targets : mapping lighting -> H x W x 3 linear image
+        init : Material
+            The Eq. 5 start.
+        candidates : sequence of (label, Material, error)
+            Other starts with their known cubic root errors (e.g. the nearest rendered samples);
+            with the recipe's ``start="best"`` the lowest-error one wins against ``init`` (whose
+            error is ``init_error``, or measured by a forward render when needed).
+        init_error : float, optional
+        free : sequence of str
+            Parameters to optimise; the others stay at the start's values.
+        """
+        recipe = get_recipe(self.recipe)
+        if not targets:
+            raise ManifoldError("inverse rendering needs at least one target image")
+        unknown = [p for p in free if p not in PARAMETERS]
+        if unknown or not free:
+            raise ManifoldError(f"free parameters {list(free)} must be a non-empty subset of {', '.join(PARAMETERS)}")
+        mi = require_ad_variant(self.variant)
+        import drjit as dr
+
+        t0 = time.perf_counter()
+        shapes = {np.asarray(t).shape[:2] for t in targets.values()}
+        if len(shapes) != 1:
+            raise ManifoldError(f"target images differ in size: {sorted(shapes)}")
+        th, tw = shapes.pop()
+        factor = min(1.0, recipe.resolution / max(th, tw))
+        final_h, final_w = max(4, round(th * factor)), max(4, round(tw * factor))
+
+        start_material, start_label = init, "eq5"
+        if recipe.start == "best" and candidates:
+            best_label, best_material, best_error = min(candidates, key=lambda c: c[2])
+            if init_error is None:
+                init_error = evaluate_error(targets, init, self.geometry, spp=8, seed=self.seed)
+            if best_error < init_error:
+                start_material, start_label = best_material, best_label
+
+        latent = latent_from_material(start_material)
+        history: list[float] = []
+        steps = 0
+        for li, level in enumerate(recipe.levels):
+            if level.iterations == 0:
+                continue
+            h, w = max(4, round(final_h * level.scale)), max(4, round(final_w * level.scale))
+            cbrt_targets = {
+                light: mi.TensorXf(np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET))
+                for light, img in targets.items()
+            }
+            opt = mi.ad.Adam(lr=level.lr)
+            for name in free:
+                opt[name] = mi.Float(latent[name])
+            from ..stimuli.scene import TRAVERSAL_KEYS
+
+            names = list(cbrt_targets)
+            per_step = level.lightings_per_step or len(names)
+            cycle = max(1, math.ceil(len(names) / per_step))
+            ema, best_ema, since, cycle_losses = None, math.inf, 0, []
+            for it in range(level.iterations):
+                chosen = [names[(it * per_step + j) % len(names)] for j in range(min(per_step, len(names)))]
+                values = {name: (_transform(name, opt[name], dr) if name in free else mi.Float(_transform(name, latent[name])))
+                          for name in PARAMETERS}
+                loss = None
+                for light in chosen:
+                    scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, start_material)
+                    for name, value in values.items():
+                        params[TRAVERSAL_KEYS[name]] = value
+                    params.update()
+                    seed = (self.seed * 1_000_003 + li * 10_007 + it * 31 + names.index(light)) & 0x7FFFFFFF
+                    img = mi.render(scene, params, spp=level.spp, spp_grad=level.spp_grad or level.spp, seed=seed,
+                                    seed_grad=seed + 7919)
+                    diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
+                    term = dr.sqrt(dr.sum(dr.square(diff), axis=None))
+                    loss = term if loss is None else loss + term
+                loss = loss / len(chosen)
+                dr.backward(loss)
+                opt.step()
+                total_loss = float(loss.array[0]) * len(chosen)
+                steps += 1
+                value = total_loss / len(chosen)
+                history.append(value)
+                cycle_losses.append(value)
+                if len(cycle_losses) < cycle:
+                    continue  # compare whole cycles over the lightings (their losses differ in scale)
+                value, cycle_losses = float(np.mean(cycle_losses)), []
+                ema = value if ema is None else recipe.smoothing * ema + (1 - recipe.smoothing) * value
+                if recipe.patience:
+                    if ema < best_ema * (1 - recipe.min_improvement):
+                        best_ema, since = ema, 0
+                    else:
+                        since += 1
+                        if since >= recipe.patience:
+                            break
+            for name in free:
+                latent[name] = float(opt[name].array[0])
+        self.material_ = material_from_latent(latent)
+        self.loss_history_ = history
+        self.iterations_ = steps
+        self.seconds_ = time.perf_counter() - t0
+        self.start_ = start_label
+        self.start_material_ = start_material
+        return self
+
+
+def evaluate_error(
+    targets: Mapping[str, np.ndarray],
+    material: Material,
+    geometry: Any,
+    *,
+    spp: int,
+    seed: int = 0,
+    integrator: str = "volpath",
+    variant: str | None = None,
+) -> float:
+    """Cubic root distance, mean over lightings, between ``targets`` and forward renders of ``material``.
+
+    Renders at the targets' size with the stimuli's integrator (``volpath``, unbounded depth), so
+    the error is comparable with the distances between stimuli.
+    """
+    from ..metrics import get
+    from ..stimuli.lighting import get_lighting
+    from ..stimuli.render import render_image
+    from ..stimuli.scene import build_scene
+
+    metric = get("cubic_root")
+    errors = []
+    for k, (light, target) in enumerate(targets.items()):
+        h, w = np.asarray(target).shape[:2]
+        scene = build_scene(material, geometry, get_lighting(light), width=int(w), height=int(h), spp=int(spp),
+                            integrator=integrator, max_depth=-1)
+        image = render_image(scene, spp=int(spp), seed=int(seed) + k, variant=variant)
+        errors.append(metric.distance(np.asarray(target)[..., :3], image[..., :3]))
+    return float(np.mean(errors))
