@@ -141,3 +141,19 @@ def test_dask_local_cluster_renders_the_same_images(tmp_path):
     _, a = read_stimulus_set(tmp_path / "L").load_images("back")
     _, b = read_stimulus_set(tmp_path / "R").load_images("back")
     np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_scalar_variant_from_the_command_line(tmp_path):
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, "-m", "translucency", "render", "--count", "2", "--geometry", "cube", "--lightings", "side",
+         "--resolution", "16", "--spp", "4", "--out", str(tmp_path / "S"), "--cache", str(tmp_path / "c"),
+         "--variant", "scalar_rgb", "--json"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["variant"] == "scalar_rgb" and summary["rendered"] == 2
+    assert json.loads((tmp_path / "S" / "provenance.json").read_text())["mitsuba_variant"] == "scalar_rgb"

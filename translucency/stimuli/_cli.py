@@ -23,7 +23,7 @@ def register(top, groups) -> None:
     p.add_argument("--lightings", type=_lightings, metavar="L,L", help="comma-separated rigs (default front,side,back)")
     p.add_argument("--resolution", type=int, metavar="R", help="square image size in pixels (default 128)")
     p.add_argument("--spp", type=int, metavar="S", help="samples per pixel, a multiple of 4: four independent parts (default 256)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the material sampling and the renders")
+    p.add_argument("--seed", type=int, metavar="K", help="seed of the material sampling and the renders (default 0)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
     p.add_argument("--cache", type=Path, metavar="DIR", help="render cache (default: the user cache dir)")
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")

@@ -539,7 +539,7 @@ def render_set(
     out: str | os.PathLike,
     count: int | None = None,
     materials_file: str | os.PathLike | None = None,
-    seed: int = 0,
+    seed: int | None = 0,
     **options: Any,
 ) -> dict[str, Any]:
     """``translucency render``: sample ``count`` materials (Halton, seed ``seed``; default 16) or read
@@ -555,6 +555,7 @@ def render_set(
     from .io import read_materials_csv
     from .materials import MaterialSampler
 
+    seed = 0 if seed is None else seed
     if materials_file is not None and count is not None:
         raise StimulusError("give --count (sampled materials) or --materials FILE, not both")
     if materials_file is not None:
