@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -232,6 +233,11 @@ def read_votes(path: str | os.PathLike) -> pd.DataFrame:
     InputFileError
         Missing file or column, empty file, non-integer or negative counts, a triplet with no votes,
         or a triplet whose candidates repeat (row and column named).
+
+    Warns
+    -----
+    UserWarning
+        The same triplet (reference, candidate pair, lighting) on several rows.
     """
     p = Path(path)
     frame = read_csv_table(p, VOTE_COLUMNS, what="votes")
@@ -245,6 +251,14 @@ def read_votes(path: str | os.PathLike) -> pd.DataFrame:
     if same.any():
         i = int(np.flatnonzero(same.to_numpy())[0])
         raise InputFileError(f"{p} row {i + 1}: candidate_a and candidate_b are both {frame['candidate_a'].iloc[i]!r}")
+    lo = np.minimum(frame["candidate_a"], frame["candidate_b"])
+    hi = np.maximum(frame["candidate_a"], frame["candidate_b"])
+    key = frame["reference"] + "|" + lo + "|" + hi + ("|" + frame["lighting"] if "lighting" in frame.columns else "")
+    repeated = key.duplicated()
+    if repeated.any():
+        i = int(np.flatnonzero(repeated.to_numpy())[0])
+        warnings.warn(f"{p}: {int(repeated.sum())} triplet(s) appear more than once (first at row {i + 1}); "
+                      "each row is scored as its own triplet", stacklevel=2)
     return frame
 
 

@@ -133,7 +133,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
         con.executescript(_SCHEMA)
 
     env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates") / "runner")),
+        loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates"))),
         autoescape=jinja2.select_autoescape(["html"]),
     )
 
@@ -144,7 +144,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
     def refuse(status_code: int, message: str, request: Request) -> Response:
         if "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", ""):
             return JSONResponse({"error": message}, status_code=status_code)
-        return page("message.html", status_code, title="Cannot continue", message=message)
+        return page("runner_message.html", status_code, title="Cannot continue", message=message)
 
     def participant_row(con: sqlite3.Connection, pid: str):
         return con.execute("SELECT hit_id, completion_code FROM participants WHERE participant_id = ?", (pid,)).fetchone()
@@ -186,7 +186,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
         else:
             pid = "P" + secrets.token_hex(6)
         n_trials = int(max(len(t) for t in trials_by_hit.values()))
-        return page("consent.html", participant_id=pid, n_trials=n_trials, minutes=max(1, round(n_trials * 4 / 60)))
+        return page("runner_consent.html", participant_id=pid, n_trials=n_trials, minutes=max(1, round(n_trials * 4 / 60)))
 
     @app.post("/consent")
     async def give_consent(request: Request):
@@ -215,7 +215,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
         with closing(_connect(db_path)) as con:
             if not PARTICIPANT_ID_PATTERN.match(participant) or participant_row(con, participant) is None:
                 return RedirectResponse("/", status_code=303)
-        return page("instructions.html", participant_id=participant)
+        return page("runner_instructions.html", participant_id=participant)
 
     @app.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
@@ -229,7 +229,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
         if remaining.empty:
             return RedirectResponse(f"/done?{urlencode({'participant': participant})}", status_code=303)
         t = remaining.iloc[0]
-        return page("trial.html", participant_id=participant, trial_id=t["trial_id"], reference=t["reference"],
+        return page("runner_trial.html", participant_id=participant, trial_id=t["trial_id"], reference=t["reference"],
                     candidate_a=t["candidate_a"], candidate_b=t["candidate_b"], done=len(trials) - len(remaining),
                     total=len(trials))
 
@@ -273,7 +273,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
                 con.execute("UPDATE participants SET completion_code = ?, completed_at = ? "
                             "WHERE participant_id = ? AND completion_code IS NULL", (code, _now(), participant))
                 code = participant_row(con, participant)[1]
-        return page("done.html", code=code, total=len(trials))
+        return page("runner_done.html", code=code, total=len(trials))
 
     @app.get("/images/{name}")
     def image(name: str):
