@@ -223,3 +223,19 @@ def test_serve_dispatches_to_the_runner(study_dir, tmp_path):
     client = TestClient(build_app(args, TOKEN))
     assert client.get("/", params={"participant": "zoe"}).status_code == 200
     assert (tmp_path / "s.sqlite").is_file()
+
+
+def test_completion_link(study_dir, tmp_path):
+    app = create_app(study_dir, db_path=tmp_path / "c.sqlite", admin_token=TOKEN,
+                     completion_url="https://app.prolific.com/submissions/complete?cc={code}")
+    client = TestClient(app)
+    _join(client, "gina")
+    while (trial := _current_trial(client, "gina")) is not None:
+        _answer(client, "gina", trial)
+    page = client.get("/done", params={"participant": "gina"}).text
+    code = re.search(r'id="completion-code">([^<]+)<', page).group(1)
+    assert f'href="https://app.prolific.com/submissions/complete?cc={code}"' in page
+    from translucency.errors import StudyError
+
+    with pytest.raises(StudyError, match="http"):
+        create_app(study_dir, db_path=tmp_path / "d.sqlite", admin_token=TOKEN, completion_url="javascript:alert(1)")

@@ -94,7 +94,7 @@ def export_responses(db_path: Path, design: pd.DataFrame) -> pd.DataFrame:
     return merged[list(RESPONSE_COLUMNS) + ["hit_id", "answered_at"]]
 
 
-def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
+def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_url: str | None = None):
     """The FastAPI app running ``study_dir`` for participants (see the module docstring).
 
     Parameters
@@ -105,6 +105,9 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
         The SQLite file (created; WAL mode).
     admin_token : str
         Needed for ``/admin/*``.
+    completion_url : str, optional
+        Where the done page sends participants back to, with ``{code}`` replaced by their
+        completion code (e.g. ``https://app.prolific.com/submissions/complete?cc={code}``).
 
     Raises
     ------
@@ -117,6 +120,8 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
 
     if not admin_token:
         raise StudyError("the runner needs a non-empty admin token")
+    if completion_url is not None and not re.match(r"^https?://", completion_url):
+        raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
     study = read_study(study_dir)
     images_dir = study.images_dir.resolve()
     missing = [s for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
@@ -273,7 +278,8 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str):
                 con.execute("UPDATE participants SET completion_code = ?, completed_at = ? "
                             "WHERE participant_id = ? AND completion_code IS NULL", (code, _now(), participant))
                 code = participant_row(con, participant)[1]
-        return page("runner_done.html", code=code, total=len(trials))
+        back = completion_url.replace("{code}", code) if completion_url else None
+        return page("runner_done.html", code=code, total=len(trials), completion_link=back)
 
     @app.get("/images/{name}")
     def image(name: str):
