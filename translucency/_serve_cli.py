@@ -32,6 +32,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--cache", type=Path, help="render cache folder for the preview")
     p.add_argument("--preview-size", type=int, help="editor preview resolution in pixels (default 128)")
     p.add_argument("--preview-spp", type=int, help="editor preview: samples per pixel at which refinement stops (default 64)")
+    p.add_argument("--completion-url", help="2AFC runner: link on the done page, {code} = completion code "
+                   "(e.g. https://app.prolific.com/submissions/complete?cc={code})")
 
 
 def build_app(args: argparse.Namespace, token: str):
@@ -43,7 +45,7 @@ def build_app(args: argparse.Namespace, token: str):
         from .studies.runner import create_app
 
         db = args.db or Path(args.study) / "responses.sqlite"
-        return create_app(Path(args.study), db_path=db, admin_token=token)
+        return create_app(Path(args.study), db_path=db, admin_token=token, completion_url=getattr(args, "completion_url", None))
     from .editor.server import create_app
 
     return create_app(
