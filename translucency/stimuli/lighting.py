@@ -8,7 +8,8 @@ Geometry of the rig (scene units; the object is at most 1 unit across, centred a
 resting on the ground y = 0, Y up):
 
 * The camera sits at :data:`CAMERA_ORIGIN` = (0, 0.6, 3.6) and looks at :data:`CAMERA_TARGET`
-  = (0, 0.45, 0) with a 26 degree field of view, i.e. along -z.
+  = (0, 0.5, 0) with a 22 degree field of view, i.e. along -z: 1.4 units of the scene span the
+  image at the object, which fills about 70% of its height.
 * The key light is a square of side :attr:`LightingRig.light_size` (default 4) at
   :attr:`LightingRig.light_distance` (default 20) from the target (it subtends about 11 degrees),
   facing it, in the direction
@@ -63,8 +64,8 @@ __all__ = [
 ]
 
 CAMERA_ORIGIN = (0.0, 0.6, 3.6)
-CAMERA_TARGET = (0.0, 0.45, 0.0)
-CAMERA_FOV = 26.0
+CAMERA_TARGET = (0.0, 0.5, 0.0)
+CAMERA_FOV = 22.0
 
 #: Key-light direction of each rig: (azimuth, elevation) in degrees, relative to the camera.
 LIGHTINGS = {

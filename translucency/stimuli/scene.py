@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 #: Bump when anything here or in lighting.py changes the rendered image (it enters cache keys).
-SCENE_VERSION = 3
+SCENE_VERSION = 4
 
 INTEGRATORS = ("volpath", "prbvolpath")
 SAMPLERS = ("independent", "stratified", "multijitter", "ldsampler", "orthogonal")
