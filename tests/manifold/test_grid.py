@@ -1,0 +1,47 @@
+"""The continuous map: grid points inside the hull, grid.csv, caching/resume (renders: slow)."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from translucency.errors import ManifoldError
+from translucency.manifold import load_manifold
+from translucency.manifold.build import build_manifold
+from translucency.manifold.grid import compute_grid, grid_points
+from translucency.manifold.io import GRID_COLUMNS
+
+
+@pytest.fixture()
+def mdir(synthetic_stimuli, tmp_path):
+    out = tmp_path / "m"
+    build_manifold(synthetic_stimuli, out)
+    return out
+
+
+def test_grid_points_lie_inside_the_hull(mdir):
+    model = load_manifold(mdir)
+    pts = grid_points(model, 6)
+    assert 0 < len(pts) <= 36 and model.contains_many(pts).all()
+    with pytest.raises(ManifoldError, match="grid size 0"):
+        grid_points(model, 0)
+
+
+@pytest.mark.slow
+def test_grid_is_written_cached_and_feeds_parameters_at(mdir):
+    first = compute_grid(mdir, size=3, method="interp", show_progress=False)
+    frame = pd.read_csv(mdir / "grid.csv")
+    assert list(frame.columns[: len(GRID_COLUMNS)]) == list(GRID_COLUMNS)
+    assert (frame["method"] == "interp").all() and len(frame) == first["points"] == first["computed"]
+    assert np.isfinite(frame["image_error"]).all() and (frame["image_error"] >= 0).all()
+    again = compute_grid(mdir, size=3, method="interp", show_progress=False)
+    assert again["computed"] == 0 and again["cached"] == first["points"]
+    # one inverse-rendered point: grid.csv gains an invert row and parameters_at(method="grid") works
+    inv = compute_grid(mdir, size=3, method="both", max_points=2, show_progress=False)
+    assert inv["computed"] == 2 and inv["cached"] == 2  # both points' interp rows came from the cache
+    frame = pd.read_csv(mdir / "grid.csv")
+    assert set(frame["method"]) == {"interp", "invert"}
+    model = load_manifold(mdir)
+    assert model.has_inverse_grid
+    m = model.parameters_at(frame[["x", "y"]].iloc[0].to_numpy(), method="auto")
+    assert 0.0 <= m.albedo <= 1.0
