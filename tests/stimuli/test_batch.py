@@ -157,3 +157,41 @@ def test_scalar_variant_from_the_command_line(tmp_path):
     summary = json.loads(res.stdout)
     assert summary["variant"] == "scalar_rgb" and summary["rendered"] == 2
     assert json.loads((tmp_path / "S" / "provenance.json").read_text())["mitsuba_variant"] == "scalar_rgb"
+
+
+def test_killed_batch_resumes_with_only_the_missing_parts(tmp_path, capsys):
+    """SIGKILL a batch mid-way: every cache entry left is whole, and the rerun renders the rest."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from translucency.stimuli.cache import RenderCache
+
+    cache = tmp_path / "c"
+    args = ["render", "--count", "4", "--geometry", "cube", "--lightings", "side", "--resolution", "32",
+            "--spp", "256", "--seed", "3", "--out", str(tmp_path / "D"), "--cache", str(cache)]
+    proc = subprocess.Popen([sys.executable, "-m", "translucency", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and len(list(cache.glob("[0-9a-f][0-9a-f]/*.npz"))) < 3 and proc.poll() is None:
+            time.sleep(0.02)
+        finished_early = proc.poll() is not None
+        os.kill(proc.pid, signal.SIGKILL) if not finished_early else None
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    if finished_early:
+        pytest.skip("the batch finished before it could be killed")
+    entries = list(cache.glob("[0-9a-f][0-9a-f]/*.npz"))
+    store = RenderCache(cache)
+    for p in entries:  # whole entries only
+        assert store.get(p.stem) is not None
+    assert len(entries) < 4 * PARTS
+    code, summary, err = _run(capsys, " ".join(args), "--json")
+    assert code == 0, err
+    assert summary["parts_rendered"] == 4 * PARTS - len(entries)
+    assert len(read_stimulus_set(tmp_path / "D").stimuli) == 4
