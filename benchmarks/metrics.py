@@ -11,7 +11,7 @@ the wall clock depends on the other processes, the CPU time much less (ratios us
 Run (from the repository root)::
 
     nice -n 10 .venv/bin/python benchmarks/metrics.py [--n 300] [--size 128] [--metrics cubic_root,...]
-        [--threads 1] [--lpips-weights ../shared/data/lpips/squeezenet1_1_features.pth --lpips-net squeeze]
+        [--threads 1 (default; 0 = library defaults)] [--lpips-weights ../shared/data/lpips/squeezenet1_1_features.pth --lpips-net squeeze]
 """
 from __future__ import annotations
 
@@ -75,8 +75,10 @@ def main(argv=None) -> int:
     parser.add_argument("--size", type=int, default=128)
     parser.add_argument("--metrics", default=",".join(names()))
     parser.add_argument("--sample", type=int, default=20, help="pairs timed on the plain path")
-    parser.add_argument("--threads", type=int, default=None,
-                        help="torch and BLAS threads (torch.set_num_threads, threadpoolctl); default: the libraries'")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="torch and BLAS threads (torch.set_num_threads, threadpoolctl); 0: the libraries' defaults."
+                             " Default 1: on a shared machine extra threads spin against other processes"
+                             " (docs/metrics.md, 'Threads on a shared machine')")
     default_weights = REPO.parent / "shared" / "data" / "lpips" / "squeezenet1_1_features.pth"
     parser.add_argument("--lpips-weights", default=str(default_weights) if default_weights.is_file() else None)
     parser.add_argument("--lpips-net", default="squeeze" if default_weights.is_file() else "alex")
@@ -112,9 +114,14 @@ def main(argv=None) -> int:
         except Exception as exc:  # report and go on: a benchmark of what can run here
             print(f"{name:<13} skipped: {exc}")
             continue
-        t0, c0 = time.perf_counter(), time.process_time()
-        matrix = metric.pairwise(images, masks if metric.uses_masks else None)
-        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
+        # the fast metrics are timed 3 times (best kept: the first call also pays for fresh memory pages)
+        seconds = cpu = float("inf")
+        for _ in range(3):
+            t0, c0 = time.perf_counter(), time.process_time()
+            matrix = metric.pairwise(images, masks if metric.uses_masks else None)
+            seconds, cpu = min(seconds, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+            if seconds > 5.0:
+                break
         plain = _plain_seconds(metric, images, masks, args.sample, rng) * pairs
         note = f"median distance {np.median(matrix[np.triu_indices(args.n, 1)]):.3g}"
         if name == "cubic_root":
