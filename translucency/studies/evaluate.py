@@ -10,13 +10,12 @@ Responses whose participants are all simulated (worker ids ``SIMW...`` from
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Any, Sequence
 
 import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir, write_provenance
-from ..errors import MetricError, StudyError, TranslucencyError
+from ..errors import MetricError, StudyError
 from .io import load_images, load_masks, read_responses, read_votes
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import InputFileError, StudyError
+from ..errors import StudyError
 from .io import RESPONSE_COLUMNS, Study, read_csv_table, read_study, write_responses
 from .mturk import LAYOUT_VERSION
 

@@ -25,7 +25,6 @@ import html
 import io
 import os
 import re
-import shutil
 from pathlib import Path
 from typing import Any
 
