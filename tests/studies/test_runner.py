@@ -239,3 +239,20 @@ def test_completion_link(study_dir, tmp_path):
 
     with pytest.raises(StudyError, match="http"):
         create_app(study_dir, db_path=tmp_path / "d.sqlite", admin_token=TOKEN, completion_url="javascript:alert(1)")
+
+
+def test_abandoned_participants_free_their_hit(study_dir, tmp_path):
+    def hits_of(db, *pids):
+        with sqlite3.connect(db) as con:
+            got = dict(con.execute("SELECT participant_id, hit_id FROM participants"))
+        return [got[p] for p in pids]
+
+    patient = TestClient(create_app(study_dir, db_path=tmp_path / "a.sqlite", admin_token=TOKEN))
+    _join(patient, "p1")
+    _join(patient, "p2")
+    first, second = hits_of(tmp_path / "a.sqlite", "p1", "p2")
+    assert first != second  # p1 is active: the next participant gets another HIT
+    hasty = TestClient(create_app(study_dir, db_path=tmp_path / "b.sqlite", admin_token=TOKEN, abandon_after_s=-60))
+    _join(hasty, "q1")
+    _join(hasty, "q2")
+    assert len(set(hits_of(tmp_path / "b.sqlite", "q1", "q2"))) == 1  # q1 counts as gone: q2 gets the same HIT

@@ -4,7 +4,8 @@ Flow for a participant: ``/`` (consent; the id comes from ``PROLIFIC_PID`` or ``
 the link, else one is generated) -> ``/instructions`` -> ``/trial`` (one trial at a time, keyboard
 or click) -> ``/done`` (completion code). On consent the participant is given the HIT (the
 design's page of trials, controls included) with the fewest participants so far, so each HIT
-collects ``answers_per_triplet`` participants before any gets more.
+collects ``answers_per_triplet`` participants before any gets more. Participants who stop without
+finishing stop counting after ``abandon_after_s`` without an answer, so their HIT is handed out again.
 
 Storage: one SQLite file in WAL mode. Each answer is one ``INSERT`` committed before the response
 goes back; ``UNIQUE(participant_id, trial_id)`` makes a repeated POST (double click, resubmitted
@@ -63,8 +64,18 @@ CREATE TABLE IF NOT EXISTS answers (
 """
 
 
-def _now() -> str:
-    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+def _now(offset_s: float = 0.0) -> str:
+    # UTC with a fixed format, so that timestamps compare correctly as strings in SQL.
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() + offset_s))
+
+
+# Participants who count towards a HIT's quota: finished, or active within the abandonment window.
+_ACTIVE_PER_HIT = """
+SELECT p.hit_id, COUNT(*) FROM participants p
+LEFT JOIN (SELECT participant_id, MAX(answered_at) AS last FROM answers GROUP BY participant_id) a USING (participant_id)
+WHERE p.completion_code IS NOT NULL OR COALESCE(a.last, p.consented_at) >= ?
+GROUP BY p.hit_id
+"""
 
 
 def _connect(db_path: Path) -> sqlite3.Connection:
@@ -94,7 +105,8 @@ def export_responses(db_path: Path, design: pd.DataFrame) -> pd.DataFrame:
     return merged[list(RESPONSE_COLUMNS) + ["hit_id", "answered_at"]]
 
 
-def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_url: str | None = None):
+def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_url: str | None = None,
+               abandon_after_s: float = 1800.0):
     """The FastAPI app running ``study_dir`` for participants (see the module docstring).
 
     Parameters
@@ -108,6 +120,9 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     completion_url : str, optional
         Where the done page sends participants back to, with ``{code}`` replaced by their
         completion code (e.g. ``https://app.prolific.com/submissions/complete?cc={code}``).
+    abandon_after_s : float, default=1800
+        A participant who has not finished and has not answered for this long stops counting
+        towards their HIT's quota, so the HIT is handed to someone else (their answers are kept).
 
     Raises
     ------
@@ -205,7 +220,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
             con.execute("BEGIN IMMEDIATE")
             try:
                 if participant_row(con, pid) is None:
-                    counts = dict(con.execute("SELECT hit_id, COUNT(*) FROM participants GROUP BY hit_id").fetchall())
+                    counts = dict(con.execute(_ACTIVE_PER_HIT, (_now(-abandon_after_s),)).fetchall())
                     hit = min(study.hit_ids, key=lambda h: (counts.get(h, 0), study.hit_ids.index(h)))
                     con.execute("INSERT INTO participants (participant_id, hit_id, consented_at) VALUES (?, ?, ?)",
                                 (pid, hit, _now()))
