@@ -32,14 +32,14 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_csv, ensure_writable_dir, write_provenance
 from .._progress import progress
-from ..errors import InputFileError, StimulusError, TranslucencyError
+from ..errors import StimulusError, TranslucencyError
 from .cache import RenderCache, default_cache_dir, description_key, software_versions
 from .io import STIMULUS_COLUMNS, write_materials_csv
 from .lighting import LIGHTINGS, get_lighting
