@@ -5,6 +5,8 @@ from ._mitsuba import mitsuba_module, set_variant
 from .lighting import LIGHTINGS, LightingRig, get_lighting
 from .scene import TRAVERSAL_KEYS, build_scene, material_parameters
 from .render import SplitRender, load_scene, object_mask, render_halves, render_image
+from .cache import RenderCache, default_cache_dir
+from .batch import PARTS, render_set, render_stimulus_set
 
 __all__ = [
     "BOUNDS", "IOR", "Material", "MaterialSampler", "sample_materials",
@@ -13,6 +15,7 @@ __all__ = [
     "LIGHTINGS", "LightingRig", "get_lighting",
     "TRAVERSAL_KEYS", "build_scene", "material_parameters",
     "SplitRender", "load_scene", "object_mask", "render_halves", "render_image",
+    "RenderCache", "default_cache_dir", "PARTS", "render_set", "render_stimulus_set",
 ]
 
 from .geometry import (  # noqa: E402
