@@ -138,7 +138,7 @@ def study_table(
         except (MetricError, ImportError, RuntimeError, ValueError) as exc:
             if isinstance(exc, MetricError) and "unknown metric" in str(exc):
                 raise
-            skipped[name] = f"{type(exc).__name__}: {exc}".splitlines()[0][:200]
+            skipped[name] = f"{type(exc).__name__}: {exc}".splitlines()[0][:400]
     if not results:
         raise StudyError(f"no metric could be computed: {'; '.join(f'{k}: {v}' for k, v in skipped.items())}")
     table = accuracy_table(results, lightings)

@@ -125,7 +125,7 @@ def simulate_batch_results(
             p = np.full(len(trials), 0.5) if worker in random_ids else p_attentive
             choices = np.where(rng.random(len(trials)) < p, "a", "b")
             rts = np.round(rng.lognormal(np.log(1400.0), 0.4, size=len(trials)))
-            answers = {"layout": LAYOUT_VERSION}
+            answers = {"layout": LAYOUT_VERSION, "hit_id": hit_id}
             for n, (c, rt) in enumerate(zip(choices, rts), start=1):
                 answers[f"t{n:0{slot_width}d}_choice"] = str(c)
                 answers[f"t{n:0{slot_width}d}_rt_ms"] = str(int(rt))
