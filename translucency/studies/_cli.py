@@ -36,7 +36,7 @@ def _filter(args: argparse.Namespace) -> dict:
 
     result = filter_responses_file(args.responses, args.out, threshold=args.threshold, keep_unchecked=args.keep_unchecked)
     ids = ", ".join(result["discarded_ids"]) or "none"
-    result["_text"] = (f"kept {result['kept']} of {result['participants']} participants; discarded {result['discarded']} "
+    result["_text"] = ("(SIMULATED participants) " if result["simulated"] else "") + (f"kept {result['kept']} of {result['participants']} participants; discarded {result['discarded']} "
                        f"({100 * result['discarded_share']:.0f}%) with control accuracy < {result['threshold']}: {ids}\n"
                        f"wrote {result['out']}")
     return result

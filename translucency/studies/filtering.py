@@ -17,6 +17,7 @@ from typing import Any
 import pandas as pd
 
 from ..errors import StudyError
+from .evaluate import is_simulated
 from .io import read_responses, write_responses
 
 __all__ = ["DEFAULT_CONTROL_THRESHOLD", "control_accuracy", "FilterResult", "filter_participants", "filter_responses_file"]
@@ -99,7 +100,7 @@ def filter_responses_file(path: str | os.PathLike, out: str | os.PathLike, *, th
     -------
     dict
         ``out, threshold, participants, kept, discarded`` (count), ``discarded_ids``,
-        ``unchecked`` (participants without controls), ``discarded_share``.
+        ``unchecked`` (participants without controls), ``discarded_share``, ``simulated``.
     """
     responses = read_responses(path)
     result = filter_participants(responses, threshold=threshold, keep_unchecked=keep_unchecked)
@@ -116,4 +117,5 @@ def filter_responses_file(path: str | os.PathLike, out: str | os.PathLike, *, th
         "discarded_share": len(result.discarded) / n,
         "discarded_ids": result.discarded,
         "unchecked": int(result.participants["control_accuracy"].isna().sum()),
+        "simulated": is_simulated(responses),
     }
