@@ -69,7 +69,9 @@ def test_debias_per_lighting_before_averaging(tmp_path):
     expected = np.mean(
         [debias_distance_matrix(distance_matrix(root, "cubic_root", lighting=L).to_numpy(), v) for L in LIGHTINGS], axis=0
     )
-    np.testing.assert_allclose(distance_matrix(root, "cubic_root", debias=True).to_numpy(), expected, rtol=1e-12)
+    debiased = distance_matrix(root, "cubic_root", debias=True).to_numpy()
+    np.testing.assert_allclose(debiased, expected, rtol=1e-12)
+    assert np.array_equal(debiased, debiased.T)
     # per-value (rms) distances are debiased with per-value variances: the same matrix up to the scale
     rms = distance_matrix(root, "cubic_root", debias=True, rms=True).to_numpy()
     np.testing.assert_allclose(rms, expected / np.sqrt(24 * 24 * 3), rtol=1e-9)

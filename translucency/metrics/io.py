@@ -85,6 +85,9 @@ def write_distances(path: str | os.PathLike, frame: pd.DataFrame) -> Path:
         The matrix is not square, symmetric, finite and non-negative with matching ids.
     """
     checked = check_distance_frame(frame)
+    # entries within the symmetry tolerance are averaged, so the file is exactly symmetric
+    values = checked.to_numpy()
+    checked = pd.DataFrame(0.5 * (values + values.T), index=checked.index, columns=checked.columns)
     # repr-exact floats, so a matrix read back is bit-identical.
     text = checked.to_csv(index=True, index_label="material_id", float_format=None)
     return atomic_write_text(path, text)

@@ -20,7 +20,7 @@ import pandas as pd
 from .._io import atomic_write_json, hash_files, package_versions
 from .._progress import progress
 from ..errors import MetricError
-from .base import get
+from .base import get, symmetrize
 from .io import write_distances
 
 __all__ = [
@@ -159,7 +159,8 @@ def distance_matrix(
                 noise = noise / images[0].size
             matrix = debias_distance_matrix(matrix, noise)
         total = matrix if total is None else total + matrix
-    mean = total / len(lightings)
+    # exactly symmetric: debiasing subtracts v_i and v_j in different orders for (i, j) and (j, i)
+    mean = symmetrize(total / len(lightings))
     ids = sset.material_ids
     return pd.DataFrame(mean, index=pd.Index(ids, name="material_id"), columns=ids)
 
