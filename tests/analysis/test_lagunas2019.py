@@ -121,3 +121,14 @@ def test_cli_cubic_root_matches_a_plain_loop(lagunas, tmp_path, capsys):
     assert result["ceiling"] == pytest.approx(np.maximum(va, vb).sum() / (va + vb).sum())
     assert result["ties"] == 262 and result["triplets"] == 3000 and result["answers"] == 11800
     assert result["majority_ci"][0] < result["majority"] < result["majority_ci"][1]
+
+
+def test_mse_reference_on_the_train_split(lagunas):
+    """SOURCES.md: train split, plain MSE agrees with the majority on 0.657, weighted by votes 0.633."""
+    votes, images_dir = lagunas2019_votes(lagunas.parent, "train")
+    assert len(votes) == 22801 and votes[["votes_a", "votes_b"]].to_numpy().sum() == 92892
+    images = {p.stem: np.asarray(Image.open(p).convert("RGB"), np.float64) / 255 for p in sorted(images_dir.glob("*.jpg"))}
+    scored = triplet_distances(votes, images, _PlainMSE())
+    assert votes_accuracy(scored, n_boot=0).majority == pytest.approx(0.657, abs=6e-4)
+    diff = scored[scored["votes_a"] != scored["votes_b"]]
+    assert votes_accuracy(diff, n_boot=0).raw == pytest.approx(0.633, abs=1.5e-3)
