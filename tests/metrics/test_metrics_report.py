@@ -38,6 +38,7 @@ def test_all_five_with_the_shared_lpips_weights(tmp_path, shared_data):
         assert path == tmp_path / "work" / "distances" / f"{name}.csv"
         assert list(read_distances(path).index) == ids
         assert path.with_name(path.name + ".provenance.json").is_file()
+    assert ctx.artifacts["distances_debiased"]["cubic_root"].name == "cubic_root_debiased.csv"
     prov = json.loads((tmp_path / "work" / "distances" / "provenance.json").read_text())
     assert prov["config"]["metrics"]["lpips"]["net"] == "squeeze"
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]

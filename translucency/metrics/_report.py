@@ -2,7 +2,9 @@
 
 Reads the stimulus set of the stimuli step (``ctx.artifacts["stimuli"]``), writes
 ``work_dir/distances/<metric>.csv`` (each with ``<metric>.csv.provenance.json``, and a
-``provenance.json`` for the folder), records ``ctx.artifacts["distances"] = {metric: path}`` and adds
+``provenance.json`` for the folder), records ``ctx.artifacts["distances"] = {metric: path}`` (and,
+when the set has noise estimates, ``ctx.artifacts["distances_debiased"] = {"cubic_root": path}``
+for ``cubic_root_debiased.csv``) and adds
 a section with each metric's seconds and the rank correlations between the metrics' distances.
 Metrics that cannot run here (no torch; no LPIPS backbone weights) are named in the report with the
 reason, never skipped silently.
@@ -97,17 +99,32 @@ def run(ctx: Any) -> None:
             "median_distance": float(np.median(off)) if off.size else float("nan"),
             "max_distance": float(off.max()) if off.size else float("nan"),
         })
+    debiased: dict[str, Path] = {}
+    if "cubic_root" in frames:
+        from ..stimuli.io import read_stimulus_set
+        from .matrix import NOISE_COLUMN
+
+        if NOISE_COLUMN in read_stimulus_set(stimuli).stimuli.columns:
+            result = compute_distances(stimuli, "cubic_root", out_dir / "cubic_root_debiased.csv", debias=True, show_progress=False)
+            debiased["cubic_root"] = result.out
+            off = read_distances(result.out).to_numpy()[np.triu_indices(result.materials, k=1)]
+            summary.append({
+                "metric": "cubic_root (debiased)", "options": "debias=True", "seconds": round(result.seconds, 2),
+                "median_distance": float(np.median(off)) if off.size else float("nan"),
+                "max_distance": float(off.max()) if off.size else float("nan"),
+            })
     write_provenance(
         out_dir,
         config={"stimuli": str(stimuli), "metrics": {k: {o: str(v) for o, v in opts.items()} for k, opts in usable.items()},
                 "skipped": skipped},
         seeds={"seed": ctx.config.seed},
         variant=ctx.artifacts.get("variant"),
-        extra={"files": {k: v.name for k, v in paths.items()}},
+        extra={"files": {k: v.name for k, v in paths.items()}, "debiased_files": {k: v.name for k, v in debiased.items()}},
     )
     ctx.artifacts["distances"] = paths
+    ctx.artifacts["distances_debiased"] = debiased
 
-    tables = [("metrics_seconds", pd.DataFrame(summary), "Distance matrices: seconds to compute (mean over lightings) and size")]
+    tables = [("metrics_seconds", pd.DataFrame(summary), "Distance matrices (mean over lightings): seconds to compute, median and largest distance between materials")]
     figures = []
     if len(frames) >= 2:
         tables.append((
@@ -125,6 +142,12 @@ def run(ctx: Any) -> None:
         "(exposure 0, clipped, sRGB: MS-SSIM, LPIPS) or in absolute luminance (FovVideoVDP on pyfvvdp's "
         "`standard_hdr_linear` display, linear 1.0 = 200 cd/m^2); see docs/metrics.md.",
     ]
+    if debiased:
+        paragraphs.append(
+            "cubic_root (debiased): the same matrix with each stimulus's render-noise variance (`noise_cubic_root` of "
+            "stimuli.csv) taken out of the squared distances per lighting, `sqrt(max(d^2 - v_i - v_j, 0))` "
+            "(`--debias`); the difference of the medians is what render noise adds to a typical distance."
+        )
     if skipped:
         paragraphs.append("Not computed: " + "; ".join(f"**{k}**: {v}" for k, v in skipped.items()))
     ctx.report.add_section("Image metrics", *paragraphs, tables=tables, figures=figures, order=_ORDER)
