@@ -3,8 +3,9 @@
 The JSON is converted to the votes CSV here, independently of the package's converter; the
 package's accuracy is checked against (1) a plain loop written in this test and (2) the reference
 figures of the data set's SOURCES.md: a plain pixel MSE on the JPEGs at 0-1 scale agrees with the
-majority on 0.675 of the test ``_diff`` triplets, 0.649 weighted by votes. (Measured here: 0.6746
-and 0.6483; the latter is 0.001 under the stated 0.649, within JPEG-decoder differences.)
+majority on 0.675 of the test ``_diff`` triplets, 0.649 weighted by votes (train: 0.657, 0.633).
+(Measured here: test 0.6746 and 0.6483, train 0.6565 and 0.6321; the vote-weighted figures are
+0.001 under the stated ones, within JPEG-decoder differences.)
 """
 from __future__ import annotations
 
