@@ -48,8 +48,6 @@ def _images(n, size=48, seed=0):
 
 
 def test_shared_weights_load_offline_and_match_the_library(offline_torch_home, squeeze_weights):
-    import lpips
-
     metric = get("lpips", net="squeeze", weights=squeeze_weights)
     assert not any(offline_torch_home.rglob("*.pth"))  # nothing was downloaded into the cache
     # the backbone is the file's SqueezeNet features, not a random initialisation
