@@ -85,9 +85,7 @@ def run(ctx: Any) -> None:
     table2_note = ""
     others = [g for g in geometries if _geometry_label(str(g)) not in matrices]
     if others:
-        from ..metrics import distance_matrix
         from ..stimuli.batch import render_stimulus_set
-        from ..stimuli.materials import Material
 
         materials = [stim.material(m) for m in stim.material_ids]
         for spec in others:

@@ -4,9 +4,7 @@ from __future__ import annotations
 import os
 import warnings
 from dataclasses import dataclass
-from typing import Sequence
 
-import numpy as np
 import pandas as pd
 
 from ..analysis.mantel import mantel_test

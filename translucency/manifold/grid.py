@@ -26,7 +26,7 @@ import pandas as pd
 
 from .._io import atomic_write_json, ensure_writable_dir
 from ..errors import ManifoldError
-from ..stimuli.materials import PARAMETERS, Material
+from ..stimuli.materials import Material
 from .inverse import InverseRenderer, evaluate_error, get_recipe
 
 __all__ = [
@@ -142,10 +142,17 @@ def invert_at(
         if interp_error is None:  # the Eq. 5 start's error, rendered like the evaluation below
             interp_error = evaluate_error(targets, init, renderer.geometry, spp=spp, seed=seed)
     renderer.fit(targets, init=init, candidates=candidates, init_error=interp_error)
-    error = evaluate_error(targets, renderer.material_, renderer.geometry, spp=spp, seed=seed)
+    material, start = renderer.material_, renderer.start_
+    error = evaluate_error(targets, material, renderer.geometry, spp=spp, seed=seed)
+    if get_recipe(recipe).keep_start:
+        # Both judged by a fresh render with the same seed: a sample's own stored image is part of
+        # the blended target, so its stored error would be unfairly low.
+        start_error = evaluate_error(targets, renderer.start_material_, renderer.geometry, spp=spp, seed=seed)
+        if start_error < error:
+            material, error, start = renderer.start_material_, start_error, f"{start} (kept)"
     return {
-        "x": float(xy[0]), "y": float(xy[1]), **renderer.material_.to_dict(), "image_error": error,
-        "seconds": round(renderer.seconds_, 3), "iterations": renderer.iterations_, "start": renderer.start_,
+        "x": float(xy[0]), "y": float(xy[1]), **material.to_dict(), "image_error": error,
+        "seconds": round(renderer.seconds_, 3), "iterations": renderer.iterations_, "start": start,
         "recipe": get_recipe(recipe).name,
     }
 

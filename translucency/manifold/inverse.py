@@ -25,7 +25,8 @@ Recipes (:data:`RECIPES`):
 * ``default``: coarse to fine, 1/4 -> 1/2 -> full resolution with few samples early and larger
   steps early, from the best start among Eq. 5 and the nearest rendered samples (their images are
   in the stimulus set, so comparing them with the target costs nothing), stopping a level when its
-  smoothed loss stops improving. ``benchmarks/invert.py`` measures both on the same grid points.
+  smoothed loss stops improving, and keeping the start when a fresh render of it is closer to the
+  target than the optimum's (``keep_start``). ``benchmarks/invert.py`` measures both on the same grid points.
 """
 from __future__ import annotations
 
@@ -126,6 +127,10 @@ class InverseRecipe:
         Weight of the previous value in the exponential moving average of the loss.
     max_depth : int, default=-1
         prbvolpath depth (-1 unbounded, Russian roulette; DESIGN.md: its default 6 darkens dense media).
+    keep_start : bool, default=False
+        Return the start instead of the optimum when a fresh render of the start is closer to the
+        target (:func:`translucency.manifold.grid.invert_at` checks): near the noise floor the
+        optimiser can drift away from a start that was already as good as it gets.
     """
 
     name: str
@@ -136,6 +141,7 @@ class InverseRecipe:
     min_improvement: float = 0.002
     smoothing: float = 0.7
     max_depth: int = -1
+    keep_start: bool = False
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -159,7 +165,7 @@ RECIPES: dict[str, InverseRecipe] = {
             InverseLevel(0.5, 15, 16, 0.04, lightings_per_step=1, spp_grad=4),
             InverseLevel(1.0, 3, 32, 0.01, spp_grad=8),
         ),
-        resolution=128, start="best", patience=4,
+        resolution=128, start="best", patience=4, keep_start=True,
     ),
 }
 
