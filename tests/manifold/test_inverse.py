@@ -85,3 +85,18 @@ def test_recovers_known_parameters_of_a_rendered_sphere(artifacts_dir):
                       render_image(build_scene(m, geom, get_lighting(light), width=32, height=32, spp=64), spp=64, seed=3))
     assert ok, f"recovered {m} (start error {err_start:.3f}, final {err_end:.3f}); true {true}"
     assert fitted.material_.sigma_t == pytest.approx(1.0) and fitted.material_.g == pytest.approx(0.0, abs=1e-9)
+
+
+def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
+    import translucency.stimuli._mitsuba as mitsuba_setup
+    from translucency.errors import RenderError
+    from translucency.manifold.inverse import require_ad_variant
+
+    def no_llvm(variant=None):
+        raise RenderError("variant llvm_ad_rgb needs libLLVM >= 17: run 'apt-get install libllvm19'")
+
+    monkeypatch.setattr(mitsuba_setup, "mitsuba_module", no_llvm)
+    with pytest.raises(ManifoldError, match="needs Mitsuba's llvm_ad_rgb variant .* libllvm19"):
+        require_ad_variant()
+    with pytest.raises(ManifoldError, match="differentiable Mitsuba variant"):
+        require_ad_variant("scalar_rgb")
