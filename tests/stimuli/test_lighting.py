@@ -83,3 +83,17 @@ def test_errors_and_envmap_hash(tmp_path):
     rig = get_lighting("front", envmap=env)
     assert rig.key() != get_lighting("front").key()
     assert rig.scene_entries()["environment"]["filename"] == str(env)
+
+
+def test_unreadable_or_misshapen_envmap_fails_before_rendering(tmp_path):
+    from translucency.images import write_exr
+
+    junk = tmp_path / "junk.exr"
+    junk.write_text("not an image")
+    with pytest.raises(InputFileError, match="junk.exr is not a readable EXR"):
+        get_lighting("side", envmap=junk)
+    square = write_exr(tmp_path / "square.exr", np.ones((16, 16, 3), np.float32))
+    with pytest.raises(InputFileError, match="lat-long"):
+        get_lighting("side", envmap=square)
+    with pytest.raises(InputFileError, match="expected an .exr or .hdr"):
+        get_lighting("side", envmap=junk.with_suffix(".txt").write_text("x") or junk.with_suffix(".txt"))

@@ -179,6 +179,17 @@ class LightingRig:
                 raise InputFileError(f"environment map {p} not found (give an .exr or .hdr lat-long file)")
             if p.suffix.lower() not in (".exr", ".hdr", ".rgbe", ".pfm"):
                 raise InputFileError(f"environment map {p}: expected an .exr or .hdr file, got {p.suffix or 'no suffix'}")
+            if p.suffix.lower() == ".exr":
+                from ..images import read_image
+
+                try:  # fail here, with the file's name, rather than inside Mitsuba mid-batch
+                    env = read_image(p)
+                except InputFileError as exc:
+                    raise InputFileError(f"environment map {p} is not a readable EXR: {exc}") from None
+                if env.ndim != 3 or env.shape[1] < 2 * env.shape[0] * 0.9:
+                    raise InputFileError(
+                        f"environment map {p} is {env.shape[1]} x {env.shape[0]}: expected a lat-long map about twice as wide as high"
+                    )
             object.__setattr__(self, "envmap", p)
             object.__setattr__(self, "envmap_hash", _file_sha256(p))
         else:
