@@ -95,5 +95,7 @@ def test_unreadable_or_misshapen_envmap_fails_before_rendering(tmp_path):
     square = write_exr(tmp_path / "square.exr", np.ones((16, 16, 3), np.float32))
     with pytest.raises(InputFileError, match="lat-long"):
         get_lighting("side", envmap=square)
+    text = tmp_path / "env.txt"
+    text.write_text("x")
     with pytest.raises(InputFileError, match="expected an .exr or .hdr"):
-        get_lighting("side", envmap=junk.with_suffix(".txt").write_text("x") or junk.with_suffix(".txt"))
+        get_lighting("side", envmap=text)
