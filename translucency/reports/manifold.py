@@ -165,10 +165,10 @@ def figure_stability(model: Any, per_material: pd.DataFrame, path: str | os.Path
     import matplotlib.pyplot as plt
 
     d = per_material.set_index("material_id")["procrustes"].reindex(model.material_ids)
-    fig, axes = plt.subplots(1, 2, figsize=(9.4, 3.8))
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 3.8), gridspec_kw={"wspace": 0.45})
     sc = axes[0].scatter(model.coords[:, 0], model.coords[:, 1], c=d.to_numpy(), cmap="plasma", s=40, edgecolors="k", linewidths=0.3)
     _hull_outline(axes[0], model)
-    fig.colorbar(sc, ax=axes[0], label="Procrustes distance when left out")
+    fig.colorbar(sc, ax=axes[0], label="Procrustes distance (left out)")
     axes[0].set_xticks([])
     axes[0].set_yticks([])
     vals = d.dropna().to_numpy()
