@@ -56,6 +56,7 @@ def test_acceptance_command(accepted, capsys, cache_dir):
     assert set(summary) >= {"stimuli", "rendered", "cached", "seconds", "out"}
     _, again = stim.load_images("side")
     np.testing.assert_array_equal(again, images)
+    assert read_stimulus_set(accepted).stimuli.equals(frame)  # the same table after an identical run
 
 
 def test_materials_file(tmp_path, capsys, cache_dir):

@@ -73,7 +73,7 @@ NOISE_SCALE_DESCRIPTION = (
     "median debiased cubic root distance between different materials under the same lighting"
 )
 #: Columns of stimuli.csv beyond DESIGN.md's.
-STIMULUS_EXTRA_COLUMNS = ("mask", "noise_cubic_root", "noise_ratio", "render_seed", "cached")
+STIMULUS_EXTRA_COLUMNS = ("mask", "noise_cubic_root", "noise_ratio", "render_seed")
 
 
 def stimulus_seed(seed: int, material_id: str, lighting: str) -> int:
@@ -369,7 +369,7 @@ def render_stimulus_set(
             "image": f"{s.stimulus_id}.exr", "preview": f"{s.stimulus_id}.png",
             "render_seconds": round(s.seconds, 4), "mask": mask_rel,
             "noise_cubic_root": s.noise(), "noise_ratio": ratios[s.stimulus_id],
-            "render_seed": s.seed, "cached": s.rendered_parts == 0,
+            "render_seed": s.seed,
         })
     write_materials_csv(out_dir / "materials.csv", materials, ids)
     frame = pd.DataFrame(rows, columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS))
