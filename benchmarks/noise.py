@@ -21,14 +21,18 @@ materials under lighting ``L`` (debiased with the references' own noise estimate
   slope -1/2 beyond them) over the method's seconds, for image error and for distance error.
 
 Methods: (a) brute force at fixed spp (raw distances), (b) the toolkit's default spp (raw distances),
-(c) adaptive sampling (``noise_target``; the floor ratio ``sqrt(2 v) / D`` at which the image error
-``sqrt(v) / D`` is 5%: 0.05 * sqrt(2) = 0.0707), (d) debiased distances
+(c) adaptive sampling (``noise_target`` on the floor ratio ``sqrt(2 v) / D``), (d) debiased distances
 (:func:`translucency.metrics.debias.debias_distance_matrix`) of (a)-(c), (e) OIDN denoising with
 albedo and normal buffers (:mod:`translucency.stimuli.denoise`).
 
+Reductions against the issue's plan, for the 2 shared cores: brute force stops at 512 spp (beyond
+it the slope -1/2 extrapolates), and adaptive sampling aims at a floor ratio of 0.15 with at most
+1,024 spp. An image error of 5% (floor ratio 0.0707) needs about 4,000 spp on these rigs, which
+would cost twice the references (about 30 minutes more under the load of the day).
+
 Run (two cores shared with other users; timings are under that contention):
 
-    nice -n 10 .venv/bin/python benchmarks/noise.py                       # everything
+    nice -n 10 .venv/bin/python benchmarks/noise.py                       # everything (about 25 min)
     nice -n 10 .venv/bin/python benchmarks/noise.py --only-references     # the expensive part first
 """
 from __future__ import annotations
@@ -152,11 +156,11 @@ def main(argv=None) -> int:
     parser.add_argument("--geometry", default="statue")
     parser.add_argument("--resolution", type=int, default=128)
     parser.add_argument("--ref-spp", type=int, default=2048)
-    parser.add_argument("--levels", default="16,64,256,1024", help="brute-force spp levels")
-    parser.add_argument("--noise-target", type=float, default=0.0707)
+    parser.add_argument("--levels", default="16,64,256,512", help="brute-force spp levels")
+    parser.add_argument("--noise-target", type=float, default=0.15)
     parser.add_argument("--adaptive-start", type=int, default=64)
-    parser.add_argument("--max-spp", type=int, default=4096)
-    parser.add_argument("--denoise-levels", default="16,64,256", help="brute-force levels to denoise")
+    parser.add_argument("--max-spp", type=int, default=1024)
+    parser.add_argument("--denoise-levels", default="64,256", help="brute-force levels to denoise")
     parser.add_argument("--only-references", action="store_true")
     parser.add_argument("--work", type=Path, default=DEFAULT_WORK / "noise")
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
