@@ -100,6 +100,10 @@ def test_debias_formula_and_clamp():
     assert out[0, 2] == 0.0  # 1 - 4.5 - 1 < 0: clamped
     assert out[1, 2] == 0.0
     assert np.array_equal(debias_distance_matrix(d, np.zeros(3)), d)
+    rng = np.random.default_rng(7)
+    x = rng.uniform(0, 10, (6, 6))
+    out = debias_distance_matrix(x + x.T, rng.uniform(0, 3, 6))
+    assert np.array_equal(out, out.T)  # exactly, not just to rounding
 
 
 @pytest.mark.parametrize(

@@ -191,7 +191,8 @@ def debias_distance_matrix(distances: np.ndarray, noise_variance: np.ndarray) ->
             " re-render that stimulus with a noise estimate"
         )
     symmetric = 0.5 * (d + d.T)
-    debiased = np.sqrt(np.maximum(symmetric**2 - v[:, None] - v[None, :], 0.0))
+    # v_i + v_j as one sum (addition commutes exactly), so the result is exactly symmetric.
+    debiased = np.sqrt(np.maximum(symmetric**2 - (v[:, None] + v[None, :]), 0.0))
     np.fill_diagonal(debiased, 0.0)
     return debiased
 
