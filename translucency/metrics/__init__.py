@@ -22,8 +22,10 @@ from .matrix import *  # noqa: F401,F403
 from .matrix import __all__ as _matrix_all
 from .io import *  # noqa: F401,F403
 from .io import __all__ as _io_all
+from .debias import *  # noqa: F401,F403
+from .debias import __all__ as _debias_all
 
 __all__ = [
     *_base_all, *_cubic_root_all, *_anisoshading_all, *_ms_ssim_all, *_fovvideovdp_all, *_lpips_all,
-    *_matrix_all, *_io_all,
+    *_matrix_all, *_io_all, *_debias_all,
 ]

@@ -23,3 +23,7 @@ from .geometry import (  # noqa: E402
 )
 
 __all__ += ["BUILTIN_GEOMETRIES", "Geometry", "ThicknessStats", "load_geometry", "measure_thickness", "thickness_matched_size"]
+
+from .denoise import denoise_image, denoise_render, render_features  # noqa: E402  (pyoidn is imported on use)
+
+__all__ += ["denoise_image", "denoise_render", "render_features"]
