@@ -238,6 +238,12 @@ def main(argv=None) -> int:
         print(f"adaptive: {len(unreached)} stimuli above the target at {args.max_spp} spp: {', '.join(unreached)}")
     target_time_img = brute_seconds_for(0.05, brute, "img err")
     target_time_dist = brute_seconds_for(0.05, brute, "dist err")
+    default_rows = [r for r in rows if r["method"] == f"(d) debiased, {DEFAULT_SPP} spp"]
+    for r in default_rows + [r for r in rows if r["method"].endswith("= (b) default")]:
+        for key, label in (("img err", "image"), ("dist err", "distance")):
+            speed = r["speed-up img" if key == "img err" else "speed-up dist"]
+            print(f"target check, {r['method']}, {label} error: {r[key]:.4f} <= 0.05: {'yes' if r[key] <= 0.05 else 'no'}; "
+                  f"time / brute-force time for the same error = 1/{speed:.1f} <= 1/4: {'yes' if speed >= 4 else 'no'}")
     print(f"\nbrute force needs {target_time_img:.2f} s/img for 5% image error and {target_time_dist:.2f} s/img "
           f"for 5% distance error (interpolated)")
     print(f"# {time.perf_counter() - t_start:.0f} s wall (work folder {args.work})")

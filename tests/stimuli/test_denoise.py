@@ -128,3 +128,13 @@ def test_denoise_render_lowers_error_to_reference(artifacts_dir):
         for name, image in (("noisy", noisy), ("denoised", denoised), ("reference", reference)):
             write_exr(artifacts_dir / f"denoise-{name}.exr", image)
     assert denoised_error < 0.85 * raw_error, (raw_error, denoised_error)
+
+
+def test_render_features_errors():
+    from translucency.stimuli.denoise import render_features
+
+    with pytest.raises(RenderError, match="spp must be at least 1"):
+        render_features({}, spp=0)
+    broken = {"type": "scene", "obj": {"type": "ply", "filename": "/nonexistent/mesh.ply"}}
+    with pytest.raises(RenderError, match="cannot load the scene"):
+        render_features(broken, spp=1)
