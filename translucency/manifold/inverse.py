@@ -127,6 +127,8 @@ class InverseRecipe:
         Weight of the previous value in the exponential moving average of the loss.
     max_depth : int, default=-1
         prbvolpath depth (-1 unbounded, Russian roulette; DESIGN.md: its default 6 darkens dense media).
+    min_size : int, default=32
+        Smallest side of a coarse level in pixels (levels are never smaller, nor larger than the final size).
     keep_start : bool, default=False
         Return the start instead of the optimum when a fresh render of the start is closer to the
         target (:func:`translucency.manifold.grid.invert_at` checks): near the noise floor the
@@ -142,6 +144,7 @@ class InverseRecipe:
     smoothing: float = 0.7
     max_depth: int = -1
     keep_start: bool = False
+    min_size: int = 32
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -397,7 +400,11 @@ class InverseRenderer:
         for li, level in enumerate(recipe.levels):
             if level.iterations == 0:
                 continue
-            h, w = max(4, round(final_h * level.scale)), max(4, round(final_w * level.scale))
+            # A coarse level never goes below min_size px (or the final size): smaller images hold
+            # too few pixels of the object for its gradient to mean much.
+            floor = min(recipe.min_size, final_h, final_w)
+            scale = max(level.scale, floor / min(final_h, final_w))
+            h, w = max(4, round(final_h * scale)), max(4, round(final_w * scale))
             cbrt_targets = {
                 light: mi.TensorXf(np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET))
                 for light, img in targets.items()
