@@ -29,6 +29,8 @@ __all__ = [
     "package_versions",
     "write_provenance",
     "read_provenance",
+    "read_csv_table",
+    "json_default",
 ]
 
 _VERSIONED_PACKAGES = (
@@ -77,7 +79,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 def atomic_write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically."""
-    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=json_default) + "\n")
 
 
 def atomic_write_csv(path: str | os.PathLike, frame: "Any", **to_csv_kwargs: Any) -> Path:
@@ -86,7 +88,8 @@ def atomic_write_csv(path: str | os.PathLike, frame: "Any", **to_csv_kwargs: Any
     return atomic_write_text(path, frame.to_csv(**to_csv_kwargs))
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """``json.dumps`` fallback: numpy scalars and arrays, paths; anything else is an error."""
     try:
         import numpy as np
 
@@ -156,3 +159,40 @@ def read_provenance(folder: str | os.PathLike) -> dict[str, Any]:
         raise InputFileError(f"{p} not found: is {folder} a folder written by translucency?") from None
     except (OSError, ValueError) as exc:
         raise InputFileError(f"{p}: cannot read provenance ({exc})") from None
+
+
+def read_csv_table(
+    path: str | os.PathLike, columns: Iterable[str] = (), *, what: str, strings: bool = False
+) -> "Any":
+    """Read a CSV with a header row and check that it has ``columns`` and at least one row.
+
+    ``strings=True`` reads every cell as text (empty cells stay ``""``) for callers that validate
+    types themselves and name the row of a bad value.
+
+    Raises
+    ------
+    InputFileError
+        Missing, unreadable or empty file, or a missing column; the message names ``what`` and the file.
+    """
+    import pandas as pd
+
+    p = Path(path)
+    columns = tuple(columns)
+    options = {"dtype": str, "keep_default_na": False} if strings else {}
+    try:
+        frame = pd.read_csv(p, **options)
+    except FileNotFoundError:
+        raise InputFileError(f"{what} file {p} not found") from None
+    except IsADirectoryError:
+        raise InputFileError(f"{what} file {p} is a folder, not a CSV file") from None
+    except pd.errors.EmptyDataError:
+        raise InputFileError(f"{what} file {p} is empty; it needs a header row and at least one row") from None
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        raise InputFileError(f"{what} file {p} cannot be read as CSV: {exc}") from None
+    frame.columns = [str(c).strip() for c in frame.columns]
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise InputFileError(f"{what} file {p} lacks column(s) {', '.join(missing)}; it needs {', '.join(columns)}")
+    if frame.empty:
+        raise InputFileError(f"{what} file {p} has a header but no rows")
+    return frame

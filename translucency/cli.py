@@ -12,6 +12,7 @@ import json
 import sys
 from typing import Any, Callable, Mapping, Sequence
 
+from ._io import json_default
 from .errors import TranslucencyError
 
 __all__ = ["main", "build_parser", "add_command"]
@@ -36,17 +37,11 @@ _GROUPS = {
 }
 
 
-def _json_default(obj: Any) -> Any:
+def _json_or_str(obj: Any) -> Any:
     try:
-        import numpy as np
-
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return str(obj)
+        return json_default(obj)
+    except TypeError:
+        return str(obj)
 
 
 def add_command(
@@ -94,7 +89,7 @@ def _print_text(result: Mapping[str, Any]) -> None:
         if key.startswith("_"):
             continue
         if isinstance(value, (dict, list, tuple)):
-            value = json.dumps(value, default=_json_default)
+            value = json.dumps(value, default=_json_or_str)
         print(f"{key}: {value}")
 
 
@@ -115,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     if getattr(args, "json", False):
         public = {k: v for k, v in result.items() if not k.startswith("_")}
-        print(json.dumps(public, default=_json_default))
+        print(json.dumps(public, default=_json_or_str))
     else:
         _print_text(result)
     return 0

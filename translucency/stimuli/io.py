@@ -8,7 +8,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from .._io import atomic_write_csv
+from .._io import atomic_write_csv, read_csv_table
 from ..errors import InputFileError, StimulusError
 from .materials import PARAMETERS, Material
 
@@ -48,17 +48,7 @@ def read_materials_csv(path: str | os.PathLike) -> tuple[list[str], list[Materia
         the value.
     """
     p = Path(path)
-    try:
-        frame = pd.read_csv(p)
-    except FileNotFoundError:
-        raise InputFileError(f"materials file {p} not found") from None
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
-        raise InputFileError(f"materials file {p} cannot be read as CSV: {exc}") from None
-    missing = [c for c in PARAMETERS if c not in frame.columns]
-    if missing:
-        raise InputFileError(f"materials file {p} lacks column(s) {', '.join(missing)}")
-    if frame.empty:
-        raise InputFileError(f"materials file {p} has no rows")
+    frame = read_csv_table(p, PARAMETERS, what="materials")
     if "material_id" in frame.columns:
         ids = [str(x) for x in frame["material_id"]]
         if len(set(ids)) != len(ids):
@@ -154,17 +144,7 @@ def read_stimulus_set(folder: str | os.PathLike) -> StimulusSet:
         raise InputFileError(f"stimulus set {root} not found (run 'translucency render --out {root}' first)")
     tables = {}
     for name, columns in (("materials.csv", MATERIAL_COLUMNS[:5]), ("stimuli.csv", STIMULUS_COLUMNS)):
-        p = root / name
-        try:
-            frame = pd.read_csv(p)
-        except FileNotFoundError:
-            raise InputFileError(f"{p} not found: is {root} a stimulus set?") from None
-        except (OSError, ValueError, pd.errors.ParserError) as exc:
-            raise InputFileError(f"{p} cannot be read as CSV: {exc}") from None
-        missing = [c for c in columns if c not in frame.columns]
-        if missing:
-            raise InputFileError(f"{p} lacks column(s) {', '.join(missing)}")
-        tables[name] = frame
+        tables[name] = read_csv_table(root / name, columns, what=f"stimulus set {name}")
     unknown = set(tables["stimuli.csv"]["material_id"].astype(str)) - set(tables["materials.csv"]["material_id"].astype(str))
     if unknown:
         raise InputFileError(f"{root / 'stimuli.csv'} names material(s) not in materials.csv: {', '.join(sorted(unknown)[:5])}")

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_json
+from .._io import read_csv_table as _read_csv_table
 from ..errors import InputFileError, StudyError
 
 __all__ = [
@@ -102,29 +103,8 @@ class Study:
 
 
 def read_csv_table(path: str | os.PathLike, columns: Iterable[str], *, what: str) -> pd.DataFrame:
-    """Read a CSV as strings and check it has ``columns`` and at least one row.
-
-    Raises
-    ------
-    InputFileError
-        Missing, unreadable or empty file, or a missing column (named).
-    """
-    p = Path(path)
-    try:
-        frame = pd.read_csv(p, dtype=str, keep_default_na=False)
-    except FileNotFoundError:
-        raise InputFileError(f"{what} file {p} not found") from None
-    except pd.errors.EmptyDataError:
-        raise InputFileError(f"{what} file {p} is empty; it needs a header row and at least one row") from None
-    except (OSError, ValueError, pd.errors.ParserError) as exc:
-        raise InputFileError(f"{what} file {p} cannot be read as CSV: {exc}") from None
-    frame.columns = [str(c).strip() for c in frame.columns]
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise InputFileError(f"{what} file {p} lacks column(s) {', '.join(missing)}; it needs {', '.join(columns)}")
-    if frame.empty:
-        raise InputFileError(f"{what} file {p} has a header but no rows")
-    return frame
+    """Read a study CSV as text (types are checked per column so errors can name the row)."""
+    return _read_csv_table(path, columns, what=what, strings=True)
 
 
 def _parse_bool(series: pd.Series, p: Path, column: str) -> pd.Series:
