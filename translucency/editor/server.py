@@ -636,16 +636,30 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
     def get_state(request: Request) -> dict:
         return public_state(session(request))
 
-    # Handlers read the body asynchronously, then do their SQLite work in the thread pool so that a
-    # commit (an fsync) never blocks the event loop that serves everyone else.
-    @app.post("/api/study/demographics")
-    async def demographics(request: Request) -> dict:
-        body = await _json_body(request)
-        return await run_in_threadpool(_demographics, request, body)
+    def participant_post(path: str) -> Callable[[Callable[[str, dict], dict]], Callable[[str, dict], dict]]:
+        """Register ``work(pid, body)`` as ``POST path`` for the session's own participant.
 
-    def _demographics(request: Request, body: dict) -> dict:
-        pid = session(request)
-        check_participant(pid, body)
+        The endpoint reads the body asynchronously, then authenticates, checks the body's
+        participant_id and does the SQLite work in the thread pool, so that a commit (an fsync)
+        never blocks the event loop that serves everyone else.
+        """
+        def register(work: Callable[[str, dict], dict]) -> Callable[[str, dict], dict]:
+            def checked(request: Request, body: dict) -> dict:
+                pid = session(request)
+                check_participant(pid, body)
+                return work(pid, body)
+
+            async def endpoint(request: Request) -> dict:
+                body = await _json_body(request)
+                return await run_in_threadpool(checked, request, body)
+
+            endpoint.__name__ = work.__name__
+            app.post(path)(endpoint)
+            return work
+        return register
+
+    @participant_post("/api/study/demographics")
+    def demographics(pid: str, body: dict) -> dict:
         answers = body.get("answers")
         if not isinstance(answers, dict):
             raise StudyError("demographics need answers: an object")
@@ -662,25 +676,13 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
         if "x" in clean and "y" in clean and not model.contains(np.array([clean["x"], clean["y"]])):
             raise StudyError(f"point ({clean['x']:.4g}, {clean['y']:.4g}) is outside the manifold's hull")
 
-    @app.post("/api/study/event")
-    async def event(request: Request) -> dict:
-        body = await _json_body(request)
-        return await run_in_threadpool(_event, request, body)
-
-    def _event(request: Request, body: dict) -> dict:
-        pid = session(request)
-        check_participant(pid, body)
+    @participant_post("/api/study/event")
+    def event(pid: str, body: dict) -> dict:
         return log.log_event(pid, body.get("seq"), str(body.get("type")), body.get("payload", {}),
                              client_event_id=body.get("client_event_id"), check=hull_check)
 
-    @app.post("/api/study/submit")
-    async def submit(request: Request) -> dict:
-        body = await _json_body(request)
-        return await run_in_threadpool(_submit, request, body)
-
-    def _submit(request: Request, body: dict) -> dict:
-        pid = session(request)
-        check_participant(pid, body)
+    @participant_post("/api/study/submit")
+    def submit(pid: str, body: dict) -> dict:
         seq = body.get("seq")
         trial = current_trial(pid)
         x, y = body.get("x"), body.get("y")
@@ -692,14 +694,8 @@ def _routes_study(app: Any, s: EditorSettings) -> None:
         out = log.submit(pid, seq, body.get("params"), x=x, y=y, lighting=lighting)
         return {**out, "state": public_state(pid)}
 
-    @app.post("/api/study/rate")
-    async def rate(request: Request) -> dict:
-        body = await _json_body(request)
-        return await run_in_threadpool(_rate, request, body)
-
-    def _rate(request: Request, body: dict) -> dict:
-        pid = session(request)
-        check_participant(pid, body)
+    @participant_post("/api/study/rate")
+    def rate(pid: str, body: dict) -> dict:
         out = log.rate(pid, body.get("seq"), body.get("satisfaction"))
         return {**out, "state": public_state(pid)}
 
