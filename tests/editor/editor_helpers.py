@@ -1,5 +1,5 @@
-"""Helpers of the editor tests (imported by conftest.py and by server subprocesses): a small
-synthetic manifold folder, a cheap preview 'renderer' and study TOML files.
+"""Helpers of the editor tests (imported by conftest.py, the test files and server subprocesses): a
+small synthetic manifold folder, a cheap preview 'renderer', study TOML files and starting servers.
 
 The manifold is a real folder (stimulus set of EXRs + coords/hull/distances written by the manifold
 package's own writer) so that the server goes through ``load_manifold`` exactly as in use. Its
@@ -8,7 +8,10 @@ vertical ramp, so that moving right brightens the inset and a lighting toggle ch
 """
 from __future__ import annotations
 
+import socket
+import subprocess
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +74,53 @@ def fake_render(material: Material, lighting: str, spp: int, seed: int) -> np.nd
     base = 0.1 + 0.8 * material.albedo + {"front": 0.0, "side": 0.03, "back": 0.06}.get(lighting, 0.0)
     noise = rng.normal(0.0, 0.05 / np.sqrt(spp), (16, 16, 1))
     return np.clip(base + noise, 0, 1).astype(np.float32) * np.ones((1, 1, 3), np.float32)
+
+
+#: Two study targets (jade, milk) for tests that need a short study.
+TWO_TARGETS = textwrap.dedent("""
+    [[targets]]
+    id = "jade"
+    roughness = 0.1
+    sigma_t = 20.0
+    albedo = 0.9
+    g = 0.3
+
+    [[targets]]
+    id = "milk"
+    roughness = 0.3
+    sigma_t = 200.0
+    albedo = 0.99
+    g = 0.0
+""")
+
+
+def free_port() -> int:
+    """A loopback port that was free a moment ago (the OS picks it)."""
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    return port
+
+
+def wait_until_serving(base: str, path: str, proc: subprocess.Popen, timeout: float = 60.0):
+    """GET ``base + path`` until the server run by ``proc`` answers, and return that response.
+
+    Raises AssertionError with the tail of the server's stderr if it exits or does not answer in time.
+    """
+    import httpx
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return httpx.get(base + path, timeout=5)
+        except httpx.TransportError:
+            if time.monotonic() > deadline or proc.poll() is not None:
+                if proc.poll() is None:
+                    proc.kill()  # so that reading its stderr ends
+                err = proc.stderr.read()
+                raise AssertionError((err.decode() if isinstance(err, bytes) else err)[-2000:])
+            time.sleep(0.2)
 
 
 def write_study_config(folder: Path, manifold: Path, *, task: str = "matching", break_seconds: float = 0.0,

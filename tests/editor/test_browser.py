@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import contextlib
 import json
-import socket
-import textwrap
 import threading
 import time
 
 import httpx
 import pytest
 
+from editor_helpers import TWO_TARGETS, free_port, write_study_config
 from translucency.cli import main as cli_main
 from translucency.editor.server import create_app
 from translucency.studies.editing import export_sessions, rendered_error
@@ -32,10 +31,7 @@ PREVIEW = dict(preview_size=32, preview_spp=4, first_spp=1)
 def live_server(app):
     import uvicorn
 
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    sock.close()
+    port = free_port()
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -150,23 +146,6 @@ def test_editor_navigation_zoom_lighting_and_finetune(browser, synthetic_manifol
     assert errors == []
 
 
-STUDY_TARGETS = textwrap.dedent("""
-    [[targets]]
-    id = "jade"
-    roughness = 0.1
-    sigma_t = 20.0
-    albedo = 0.9
-    g = 0.3
-
-    [[targets]]
-    id = "milk"
-    roughness = 0.3
-    sigma_t = 200.0
-    albedo = 0.99
-    g = 0.0
-""")
-
-
 def api_participant(url, k):
     """A participant who answers through the API (so the analysis gets more than one subject)."""
     with httpx.Client(base_url=url, timeout=30) as c:
@@ -186,9 +165,7 @@ def api_participant(url, k):
 
 
 def test_study_trial_reload_and_export_feeds_the_analysis(browser, synthetic_manifold, tmp_path, artifacts_dir, capsys):
-    from editor_helpers import write_study_config
-
-    config = write_study_config(tmp_path / "study", synthetic_manifold, extra_targets=STUDY_TARGETS)
+    config = write_study_config(tmp_path / "study", synthetic_manifold, extra_targets=TWO_TARGETS)
     config.write_text(config.read_text().replace("width = 16", "width = 32").replace("height = 16", "height = 32")
                       .replace("first_spp = 2", "first_spp = 1"))
     db = tmp_path / "study.sqlite"

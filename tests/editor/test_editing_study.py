@@ -5,11 +5,9 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -19,7 +17,7 @@ import pandas as pd
 import pytest
 from fastapi.testclient import TestClient
 
-from editor_helpers import write_study_config
+from editor_helpers import TWO_TARGETS, free_port, wait_until_serving, write_study_config
 from translucency.cli import main as cli_main
 from translucency.editor.server import SESSION_COOKIE, create_app
 from translucency.errors import InputFileError, StudyError
@@ -340,26 +338,15 @@ SERVER_SCRIPT = textwrap.dedent("""
 
 @pytest.mark.slow
 def test_killed_server_loses_no_acknowledged_answer(config_path, tmp_path):
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    sock.close()
+    port = free_port()
     db = tmp_path / "kill.sqlite"
     script = SERVER_SCRIPT.format(tests=str(Path(__file__).parent), config=str(config_path), db=str(db), port=port)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     acknowledged = []
     try:
         base = f"http://127.0.0.1:{port}"
+        wait_until_serving(base, "/api/manifold", proc)
         with httpx.Client(base_url=base, timeout=10) as c:
-            deadline = time.monotonic() + 60
-            while True:
-                try:
-                    c.get("/api/manifold")
-                    break
-                except httpx.TransportError:
-                    if time.monotonic() > deadline or proc.poll() is not None:
-                        raise AssertionError(proc.stderr.read().decode()[-2000:])
-                    time.sleep(0.2)
             joined(c)
             state = c.get("/api/study/state").json()
             seq = state["trial"]["seq"]
@@ -396,20 +383,7 @@ def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, 
     """The error column renders the final parameters like the target (same scene, spp, seed), so
     submitting the target's own parameters gives 0 (up to float rounding of the reused Mitsuba scene)
     and other parameters a positive error."""
-    path = write_study_config(tmp_path / "s", synthetic_manifold, extra_targets=textwrap.dedent("""
-        [[targets]]
-        id = "jade"
-        roughness = 0.1
-        sigma_t = 20.0
-        albedo = 0.9
-        g = 0.3
-        [[targets]]
-        id = "milk"
-        roughness = 0.3
-        sigma_t = 200.0
-        albedo = 0.99
-        g = 0.0
-    """))
+    path = write_study_config(tmp_path / "s", synthetic_manifold, extra_targets=TWO_TARGETS)
     db = tmp_path / "log.sqlite"
     app = create_app(user_study_config=path, db_path=db, admin_token=TOKEN, warm_up=False)
     targets = {"jade": dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3), "milk": dict(roughness=0.3, sigma_t=200.0, albedo=0.99, g=0.0)}
@@ -459,10 +433,7 @@ def test_natural_task_has_no_error_and_serves_its_image(tmp_path, synthetic_mani
 @pytest.mark.slow
 def test_translucency_serve_command(tmp_path, synthetic_manifold):
     """The real command: prints the admin token, serves the page and the API on loopback."""
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    sock.close()
+    port = free_port()
     exe = Path(sys.executable).with_name("translucency")
     proc = subprocess.Popen([str(exe), "serve", "--manifold", str(synthetic_manifold), "--port", str(port),
                              "--geometry", "sphere", "--preview-size", "16", "--preview-spp", "2"],
@@ -471,14 +442,7 @@ def test_translucency_serve_command(tmp_path, synthetic_manifold):
         line = proc.stderr.readline()
         assert "admin token:" in line and f":{port}/" in line
         base = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                r = httpx.get(base + "/", timeout=5)
-                break
-            except httpx.TransportError:
-                assert time.monotonic() < deadline and proc.poll() is None
-                time.sleep(0.2)
+        r = wait_until_serving(base, "/", proc)
         assert r.status_code == 200 and "app.js" in r.text
         info = httpx.get(base + "/api/manifold", timeout=5).json()
         assert info["preview"] == {"size": 16, "max_spp": 2, "first_spp": 2}
