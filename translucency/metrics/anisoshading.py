@@ -64,6 +64,14 @@ MASK_THRESHOLD = 0.02
 _CHUNK = 16
 
 
+def _filter_grid(n_orientations: int, sigma: float, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's pixel offsets x and y, its (unnormalised) Gaussian, and the filter angles in radians."""
+    r = size // 2
+    y, x = np.mgrid[-r : r + 1, -r : r + 1].astype(np.float64)
+    gauss = np.exp(-(x * x + y * y) / (2.0 * sigma * sigma))
+    return x, y, gauss, np.deg2rad(np.arange(n_orientations) * 360.0 / n_orientations)
+
+
 def oriented_filter_bank(
     n_orientations: int = N_ORIENTATIONS, *, sigma: float = FILTER_SIGMA, size: int = FILTER_SIZE
 ) -> np.ndarray:
@@ -80,10 +88,7 @@ def oriented_filter_bank(
         raise MetricError(
             f"filter bank needs n_orientations >= 2, an odd size >= 3 and sigma > 0 (got {n_orientations}, {size}, {sigma})"
         )
-    r = size // 2
-    y, x = np.mgrid[-r : r + 1, -r : r + 1].astype(np.float64)
-    gauss = np.exp(-(x * x + y * y) / (2.0 * sigma * sigma))
-    angles = np.deg2rad(np.arange(n_orientations) * 360.0 / n_orientations)
+    x, y, gauss, angles = _filter_grid(n_orientations, sigma, size)
     bank = (np.cos(angles)[:, None, None] * x + np.sin(angles)[:, None, None] * y) * gauss
     return bank / np.sqrt((bank * bank).sum(axis=(1, 2), keepdims=True))
 
@@ -122,10 +127,8 @@ def anisotropy_map(
     # its L2 norm. So each pooled energy blur(r_t^2) follows from three pooled maps
     # blur(rx^2), blur(rx*ry), blur(ry^2): 2 convolutions and 3 blurs instead of 24 and 24, with the
     # same values as filtering with the whole bank (tests/metrics/test_anisoshading.py does that).
-    yy, xx = np.mgrid[-r : r + 1, -r : r + 1].astype(np.float64)
-    gauss = np.exp(-(xx * xx + yy * yy) / (2.0 * filter_sigma * filter_sigma))
+    xx, yy, gauss, angles = _filter_grid(n_orientations, filter_sigma, filter_size)
     basis = np.stack([xx * gauss, yy * gauss])
-    angles = np.deg2rad(np.arange(n_orientations) * 360.0 / n_orientations)
     cos, sin = np.cos(angles), np.sin(angles)
     norms_sq = (((cos[:, None, None] * basis[0] + sin[:, None, None] * basis[1]) ** 2).sum(axis=(1, 2)))
     out = []
