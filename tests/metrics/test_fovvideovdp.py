@@ -11,13 +11,7 @@ from translucency.metrics import get  # noqa: E402
 from translucency.metrics.fovvideovdp import display_names, fovvideovdp_distance  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # On the shared 2-core machine torch's OpenMP threads spin against other processes; see test_lpips.py.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/metrics/conftest.py
 
 
 def _images(n, size=32, seed=0):

@@ -11,14 +11,7 @@ from translucency.metrics import get  # noqa: E402
 from translucency.metrics.lpips import WEIGHTS_ENV, backbone_weights_path  # noqa: E402
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    # On the shared 2-core machine torch's OpenMP threads spin against other processes and small
-    # forward passes get ~40x slower; one thread keeps these tests fast.
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/metrics/conftest.py
 
 
 @pytest.fixture()

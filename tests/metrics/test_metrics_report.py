@@ -9,17 +9,13 @@ from translucency.metrics import _report
 from translucency.reports.pipeline import PipelineConfig, PipelineContext
 from translucency.reports.report import Report
 
-torch = pytest.importorskip("torch")
+pytest.importorskip("torch")
 
 
 @pytest.fixture(autouse=True)
-def _isolated(tmp_path, monkeypatch):
+def _isolated(tmp_path, monkeypatch, one_torch_thread):
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))
     monkeypatch.delenv("TRANSLUCENCY_LPIPS_WEIGHTS", raising=False)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # see test_lpips.py
-    yield
-    torch.set_num_threads(threads)
 
 
 def _context(tmp_path, data_dir):
