@@ -169,6 +169,10 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     def participant_row(con: sqlite3.Connection, pid: str):
         return con.execute("SELECT hit_id, completion_code FROM participants WHERE participant_id = ?", (pid,)).fetchone()
 
+    def known_participant(con: sqlite3.Connection, pid: str):
+        """The participant's row, or None for an id that is malformed or has not consented."""
+        return participant_row(con, pid) if PARTICIPANT_ID_PATTERN.match(pid) else None
+
     def answered(con: sqlite3.Connection, pid: str) -> set[str]:
         return {r[0] for r in con.execute("SELECT trial_id FROM answers WHERE participant_id = ?", (pid,))}
 
@@ -233,14 +237,14 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     @app.get("/instructions", response_class=HTMLResponse)
     def instructions(request: Request, participant: str = ""):
         with closing(_connect(db_path)) as con:
-            if not PARTICIPANT_ID_PATTERN.match(participant) or participant_row(con, participant) is None:
+            if known_participant(con, participant) is None:
                 return RedirectResponse("/", status_code=303)
         return page("runner_instructions.html", participant_id=participant)
 
     @app.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
         with closing(_connect(db_path)) as con:
-            row = participant_row(con, participant) if PARTICIPANT_ID_PATTERN.match(participant) else None
+            row = known_participant(con, participant)
             if row is None:
                 return RedirectResponse("/", status_code=303)
             trials = trials_by_hit[row[0]]
@@ -259,7 +263,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
         pid, trial_id, choice = data.get("participant_id", ""), data.get("trial_id", ""), data.get("choice", "")
         rt = pd.to_numeric(data.get("rt_ms", ""), errors="coerce")
         with closing(_connect(db_path)) as con:
-            row = participant_row(con, pid) if PARTICIPANT_ID_PATTERN.match(pid) else None
+            row = known_participant(con, pid)
             if row is None:
                 return refuse(403, "Unknown participant: start from the study link.", request)
             if trial_id not in trial_hit:
@@ -281,7 +285,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     @app.get("/done", response_class=HTMLResponse)
     def finished(request: Request, participant: str = ""):
         with closing(_connect(db_path)) as con:
-            row = participant_row(con, participant) if PARTICIPANT_ID_PATTERN.match(participant) else None
+            row = known_participant(con, participant)
             if row is None:
                 return RedirectResponse("/", status_code=303)
             trials = trials_by_hit[row[0]]
