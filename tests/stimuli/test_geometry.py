@@ -6,8 +6,8 @@ the Stanford meshes are watertight with positive signed volume (``../shared/data
 from __future__ import annotations
 
 import dataclasses
+import errno
 import os
-import sys
 import warnings
 from pathlib import Path
 
@@ -353,11 +353,21 @@ def test_folder_instead_of_file(tmp_path):
         load_geometry(folder, cache_dir=tmp_path)
 
 
-@pytest.mark.skipif(sys.platform == "win32" or os.geteuid() == 0, reason="root reads any file")
-def test_unreadable_file(tmp_path):
+def test_unreadable_file(tmp_path, monkeypatch):
     path = tmp_path / "locked.obj"
     trimesh.creation.box().export(path)
     path.chmod(0)
+    if os.access(path, os.R_OK):
+        # Root (as in CI) and Windows read a mode-0 file anyway: there, reading this one path fails as
+        # the OS makes it fail for everyone else, so that the error is checked everywhere.
+        read_bytes = Path.read_bytes
+
+        def refuse(self: Path) -> bytes:
+            if self.resolve() == path.resolve():
+                raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
+            return read_bytes(self)
+
+        monkeypatch.setattr(Path, "read_bytes", refuse)
     try:
         with pytest.raises(InputFileError, match=r"cannot read mesh file .*locked\.obj: Permission denied"):
             load_geometry(path, cache_dir=tmp_path / "cache")
