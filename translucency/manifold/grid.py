@@ -147,9 +147,15 @@ def invert_at(
     if get_recipe(recipe).keep_start:
         # Both judged by a fresh render with the same seed: a sample's own stored image is part of
         # the blended target, so its stored error would be unfairly low.
-        start_error = evaluate_error(targets, renderer.start_material_, renderer.geometry, spp=spp, seed=seed)
+        if renderer.start_material_ == init and interp_error is not None:
+            start_error = interp_error
+        else:
+            start_error = evaluate_error(targets, renderer.start_material_, renderer.geometry, spp=spp, seed=seed)
         if start_error < error:
             material, error, start = renderer.start_material_, start_error, f"{start} (kept)"
+        if interp_error is not None and interp_error < error:
+            # The Eq. 5 parameters, rendered with the same seed, are a candidate too.
+            material, error, start = init, interp_error, "eq5 (kept)"
     return {
         "x": float(xy[0]), "y": float(xy[1]), **material.to_dict(), "image_error": error,
         "seconds": round(renderer.seconds_, 3), "iterations": renderer.iterations_, "start": start,
