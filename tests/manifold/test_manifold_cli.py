@@ -57,3 +57,31 @@ def test_build_from_a_distances_file_and_errors(synthetic_stimuli, tmp_path, cap
     assert code == 0
     code, _, err = _run(capsys, "manifold", "invert", "--manifold", str(tmp_path / "m2"), "--x", "1e6", "--y", "0")
     assert code == 1 and "outside the manifold's hull" in err
+
+
+def test_build_debias_removes_the_recorded_noise_from_the_distances(synthetic_stimuli, tmp_path, capsys):
+    from translucency.manifold.io import read_manifold_distances
+
+    stimuli_csv = synthetic_stimuli / "stimuli.csv"
+    frame = pd.read_csv(stimuli_csv)
+    frame["noise_cubic_root"] = 0.01
+    frame.to_csv(stimuli_csv, index=False)
+    assert main(["manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(tmp_path / "raw")]) == 0
+    assert main(["manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(tmp_path / "deb"),
+                 "--debias"]) == 0
+    raw = read_manifold_distances(tmp_path / "raw").to_numpy()
+    deb = read_manifold_distances(tmp_path / "deb").to_numpy()
+    # Per lighting sqrt(max(d^2 - v_i - v_j, 0)) with v = 0.01 for every image, then the mean over lightings.
+    from translucency.metrics import distance_matrix
+    from translucency.stimuli.io import read_stimulus_set
+
+    stimulus_set = read_stimulus_set(synthetic_stimuli)
+    per_lighting = [distance_matrix(stimulus_set, "cubic_root", lighting=l).to_numpy() for l in stimulus_set.lightings]
+    expected = np.mean([np.sqrt(np.maximum(d ** 2 - 0.02, 0.0)) for d in per_lighting], axis=0)
+    np.fill_diagonal(expected, 0.0)
+    off = ~np.eye(len(raw), dtype=bool)
+    assert np.all(deb[off] < raw[off])
+    np.testing.assert_allclose(deb, expected, rtol=1e-6, atol=1e-9)
+    frame.drop(columns="noise_cubic_root").to_csv(stimuli_csv, index=False)
+    assert main(["manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(tmp_path / "x"), "--debias"]) == 1
+    assert "noise_cubic_root" in capsys.readouterr().err

@@ -7,7 +7,8 @@ from pathlib import Path
 def _build(args):
     from .build import build_manifold
 
-    return build_manifold(args.stimuli, args.out, metric=args.metric, n_neighbors=args.neighbors, distances=args.distances)
+    return build_manifold(args.stimuli, args.out, metric=args.metric, n_neighbors=args.neighbors, distances=args.distances,
+                          debias=args.debias)
 
 
 def _stability(args):
@@ -45,6 +46,8 @@ def register(top, groups) -> None:
     p.add_argument("--metric", default="cubic_root", help="metric of the distance matrix (default cubic_root)")
     p.add_argument("--neighbors", type=int, default=5, help="Isomap neighbours (default 5, as the paper)")
     p.add_argument("--distances", type=Path, help="use this distances.csv instead of computing one")
+    p.add_argument("--debias", action="store_true",
+                   help="remove render noise from the cubic root distances (needs noise_cubic_root; docs/noise.md)")
 
     p = add_command(sub, "stability", _stability, "leave-one-out Procrustes stability of a manifold")
     p.add_argument("--manifold", required=True, type=Path)

@@ -1,7 +1,8 @@
 """Pipeline step: the manifold of the stimulus set, Figures 2-4, stability and Table 2.
 
-Builds the manifold of ``ctx.artifacts["stimuli"]`` (reusing ``ctx.artifacts["distances"]
-["cubic_root"]`` when the metrics step left one: a DataFrame or a distances.csv path) into
+Builds the manifold of ``ctx.artifacts["stimuli"]`` (reusing the metrics step's cubic root matrix,
+debiased when the set has noise estimates: ``ctx.artifacts["distances_debiased"]``, else
+``ctx.artifacts["distances"]``; a DataFrame or a distances.csv path) into
 ``work_dir/manifold`` and records ``ctx.artifacts["manifold"]``; computes its leave-one-out
 stability; a ``config.grid_size`` grid with parameter interpolation (Eq. 5), plus inverse rendering
 (Eq. 4, default recipe) only when ``config.invert`` (the demo has it off: inverse rendering costs
@@ -20,14 +21,17 @@ __all__ = ["run"]
 _ORDER = 40
 
 
-def _reuse_distances(ctx: Any) -> Any:
-    found = (ctx.artifacts.get("distances") or {}).get("cubic_root") if isinstance(ctx.artifacts.get("distances"), dict) else None
-    if found is None:
-        return None
-    if isinstance(found, pd.DataFrame):
-        return found
-    path = Path(found)
-    return path if path.is_file() else None
+def _reuse_distances(ctx: Any) -> tuple[Any, str]:
+    """The metrics step's cubic root matrix and how it was made ("debiased" or "raw")."""
+    # Debiased distances (render noise removed, docs/noise.md) when the metrics step made them.
+    for key, label in (("distances_debiased", "debiased"), ("distances", "raw")):
+        table = ctx.artifacts.get(key)
+        found = table.get("cubic_root") if isinstance(table, dict) else None
+        if isinstance(found, pd.DataFrame):
+            return found, label
+        if found is not None and Path(found).is_file():
+            return Path(found), label
+    return None, "raw"
 
 
 def _geometry_label(spec: str) -> str:
@@ -50,7 +54,8 @@ def run(ctx: Any) -> None:
     stim_dir = Path(ctx.artifacts["stimuli"])
     work = Path(ctx.work_dir)
     mdir = work / "manifold"
-    built = build_manifold(stim_dir, mdir, metric="cubic_root", n_neighbors=5, distances=_reuse_distances(ctx))
+    distances, distances_kind = _reuse_distances(ctx)
+    built = build_manifold(stim_dir, mdir, metric="cubic_root", n_neighbors=5, distances=distances)
     ctx.artifacts["manifold"] = mdir
     model = load_manifold(mdir)
 
@@ -97,7 +102,7 @@ def run(ctx: Any) -> None:
                 cache_dir=config.cache_dir, variant=config.variant, show_progress=False,
             )
             gm = work / "generality" / f"{label}_manifold"
-            build_manifold(out, gm, metric="cubic_root", n_neighbors=5)
+            build_manifold(out, gm, metric="cubic_root", n_neighbors=5, debias=True)
             matrices[label] = read_manifold_distances(gm)
         t2 = generality_table(matrices, reference=_geometry_label(reference), permutations=999, seed=int(config.seed))
         tables.append(("manifold_table2", generality_matrix(t2), "Table 2: Mantel r (Pearson) between the reference "
@@ -118,7 +123,7 @@ def run(ctx: Any) -> None:
     tables.insert(0, ("manifold_summary", summary, "The manifold at a glance"))
     ctx.report.add_section(
         "The manifold of translucent appearance",
-        f"Isomap ({built['neighbors']} neighbours, 2-D) on the cubic root distances of {built['materials']} materials "
+        f"Isomap ({built['neighbors']} neighbours, 2-D) on the {distances_kind} cubic root distances of {built['materials']} materials "
         f"averaged over {', '.join(built['lightings'])} lighting; navigation by a triangle kernel over the 5 nearest "
         "samples (Eq. 3; width min(r6, r1 + r2), so samples are reproduced exactly and weights vary continuously); "
         "parameters by Eq. 5 (sigma_t blended in log space)"

@@ -15,12 +15,13 @@ from .embedding import IsomapManifold
 __all__ = ["build_manifold", "manifold_distances"]
 
 
-def manifold_distances(stimuli_dir: str | os.PathLike, metric: str = "cubic_root") -> pd.DataFrame:
-    """The material x material distance matrix of a stimulus set, averaged over its lightings."""
+def manifold_distances(stimuli_dir: str | os.PathLike, metric: str = "cubic_root", *, debias: bool = False) -> pd.DataFrame:
+    """The material x material distance matrix of a stimulus set, averaged over its lightings
+    (``debias=True``: render noise removed, cubic root only; see docs/noise.md)."""
     from ..metrics import distance_matrix
     from ..stimuli.io import read_stimulus_set
 
-    return distance_matrix(read_stimulus_set(stimuli_dir), metric)
+    return distance_matrix(read_stimulus_set(stimuli_dir), metric, debias=debias)
 
 
 def build_manifold(
@@ -30,6 +31,7 @@ def build_manifold(
     metric: str = "cubic_root",
     n_neighbors: int = 5,
     distances: str | os.PathLike | pd.DataFrame | None = None,
+    debias: bool = False,
 ) -> dict[str, Any]:
     """Build a manifold folder from a stimulus set (the paper's Section 4.1).
 
@@ -47,6 +49,10 @@ def build_manifold(
     distances : path or DataFrame, optional
         A precomputed ``distances.csv`` (or matrix) to use instead of computing one; its materials
         must be those of the stimulus set.
+    debias : bool, default=False
+        Remove render noise from the computed distances (``translucency distances --debias``:
+        cubic root only, needs the stimulus set's ``noise_cubic_root`` column). Ignored when
+        ``distances`` is given.
 
     Returns
     -------
@@ -67,8 +73,8 @@ def build_manifold(
     if distances is None:
         from ..metrics import distance_matrix
 
-        frame = distance_matrix(stimulus_set, metric)
-        source = f"{metric} over {', '.join(stimulus_set.lightings)}"
+        frame = distance_matrix(stimulus_set, metric, debias=debias)
+        source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
     elif isinstance(distances, pd.DataFrame):
         frame, source = distances, "given matrix"
     else:
