@@ -1,5 +1,6 @@
 """The report folder: Markdown, HTML, tables as CSV, figures referenced, sections ordered."""
 import pandas as pd
+import pytest
 
 from translucency.reports import Report, markdown_table
 
@@ -21,3 +22,24 @@ def test_report_writes_markdown_html_and_tables(tmp_path):
 def test_markdown_table_escapes_pipes_and_blanks_nan():
     text = markdown_table(pd.DataFrame({"a": ["x|y"], "b": [float("nan")]}))
     assert text.splitlines()[2] == "| x\\|y |  |"
+
+
+def test_configure_scales_overrides_and_the_papers_geometries(tmp_path):
+    from translucency.errors import TranslucencyError
+    from translucency.reports.pipeline import DEMO_CONFIG, PAPER_CONFIG, configure
+
+    assert configure("demo") == DEMO_CONFIG
+    assert configure("paper", spp=64, resolution=None).spp == 64
+    assert configure("paper").resolution == PAPER_CONFIG.resolution
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    for name in ("lucy.obj", "armadillo.obj", "bunny.obj"):
+        (meshes / name).write_text("")
+    paper = configure("paper", data_dir=tmp_path)
+    assert paper.geometry == str(meshes / "lucy.obj")
+    assert paper.generality_geometries == (str(meshes / "armadillo.obj"), str(meshes / "bunny.obj"), "sphere", "cube")
+    # The demo keeps its own small geometries; an explicit geometry wins at paper scale.
+    assert configure("demo", data_dir=tmp_path).geometry == DEMO_CONFIG.geometry
+    assert configure("paper", data_dir=tmp_path, geometry="statue").geometry == "statue"
+    with pytest.raises(TranslucencyError, match="unknown scale 'huge'"):
+        configure("huge")

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
 __all__ = ["register"]
@@ -30,16 +29,12 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
 
 def _config(args: argparse.Namespace, scale: str):
-    from .pipeline import DEMO_CONFIG, PAPER_CONFIG
+    from .pipeline import configure
 
-    config = PAPER_CONFIG if scale == "paper" else DEMO_CONFIG
-    overrides = {k: getattr(args, k, None) for k in ("materials", "resolution", "spp", "geometry", "variant")}
-    overrides = {k: v for k, v in overrides.items() if v is not None}
-    if args.cache is not None:
-        overrides["cache_dir"] = args.cache
-    if args.data is not None:
-        overrides["data_dir"] = args.data
-    return replace(config, **overrides)
+    return configure(
+        scale, data_dir=args.data, cache_dir=args.cache, variant=args.variant,
+        **{k: getattr(args, k, None) for k in ("materials", "resolution", "spp", "geometry")},
+    )
 
 
 def _report(args: argparse.Namespace) -> dict:

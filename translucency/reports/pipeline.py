@@ -18,7 +18,7 @@ from .._io import write_provenance
 from ..errors import TranslucencyError
 from .report import Report
 
-__all__ = ["PipelineConfig", "PipelineContext", "STEPS", "DEMO_CONFIG", "PAPER_CONFIG", "run_pipeline"]
+__all__ = ["PipelineConfig", "PipelineContext", "STEPS", "DEMO_CONFIG", "PAPER_CONFIG", "configure", "run_pipeline"]
 
 #: Step modules in order; each has ``run(ctx)``.
 STEPS = (
@@ -39,12 +39,12 @@ class PipelineConfig:
     the real data sets (``lagunas2019``, ``lanza2021_dynamic``, ``meshes``) whose analyses are added.
     """
 
-    materials: int = 12
+    materials: int = 16
     study_materials: int = 6
-    geometry: str = "sphere"
+    geometry: str = "statue"
     lightings: tuple[str, ...] = ("front", "side", "back")
-    resolution: int = 48
-    spp: int = 32
+    resolution: int = 64
+    spp: int = 64
     seed: int = 1
     variant: str | None = None
     cache_dir: Path | None = None
@@ -62,6 +62,32 @@ PAPER_CONFIG = PipelineConfig(
     generality_geometries=("sphere", "cube"), grid_size=12, invert=True, simulated_participants=60,
     label="paper",
 )
+
+
+#: The paper's geometries (Table 2), found under ``data_dir/meshes`` when the data sets are given.
+PAPER_MESHES = {"reference": "lucy.obj", "others": ("armadillo.obj", "bunny.obj")}
+
+
+def configure(scale: str = "demo", *, data_dir: str | os.PathLike | None = None, **overrides: Any) -> PipelineConfig:
+    """The configuration of a pipeline run: ``scale`` ``demo`` or ``paper``, then ``overrides``
+    (``None`` values are ignored).
+
+    At paper scale with ``data_dir`` holding ``meshes/lucy.obj``, the reference geometry is Lucy and
+    Table 2 compares it with the Armadillo, the Bunny, the sphere and the cube, as in the paper;
+    an explicit ``geometry`` override wins.
+    """
+    if scale not in ("demo", "paper"):
+        raise TranslucencyError(f"unknown scale {scale!r}: use demo or paper")
+    config = PAPER_CONFIG if scale == "paper" else DEMO_CONFIG
+    changes = {k: v for k, v in overrides.items() if v is not None}
+    if data_dir is not None:
+        changes["data_dir"] = Path(data_dir)
+        meshes = Path(data_dir) / "meshes"
+        if scale == "paper" and (meshes / PAPER_MESHES["reference"]).is_file():
+            changes.setdefault("geometry", str(meshes / PAPER_MESHES["reference"]))
+            others = tuple(str(meshes / m) for m in PAPER_MESHES["others"] if (meshes / m).is_file())
+            changes.setdefault("generality_geometries", others + ("sphere", "cube"))
+    return replace(config, **changes)
 
 
 @dataclass
