@@ -4,6 +4,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
 DEMO_OUT ?= demo-out
+# The real data sets (LPIPS weights, 2AFC votes, logged sessions) join the report when present.
+DATA ?= $(wildcard ../shared/data)
 
 .PHONY: setup demo test test-fast bench clean
 
@@ -19,7 +21,7 @@ $(STAMP): pyproject.toml Makefile
 	touch $(STAMP)
 
 demo: setup
-	$(BIN)/translucency demo --out $(DEMO_OUT)
+	$(BIN)/translucency demo --out $(DEMO_OUT) $(if $(DATA),--data $(DATA))
 
 test: setup
 	$(BIN)/python -m pytest -q
