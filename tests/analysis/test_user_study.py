@@ -20,7 +20,7 @@ from translucency.analysis.user_study import (
 )
 from translucency.cli import main
 from translucency.errors import AnalysisError
-from translucency.studies.lanza2021 import read_lanza2021
+from translucency.studies.lanza_sessions import read_lanza2021
 from translucency.studies.trials import simulated_editing_trials, write_trials
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from translucency.cli import main
 from translucency.errors import StudyError
-from translucency.studies.lanza2021 import CONFIDENCE_LABELS, import_sessions, read_lanza2021
+from translucency.studies.lanza_sessions import CONFIDENCE_LABELS, import_sessions, read_lanza2021
 from translucency.studies.trials import TRIAL_COLUMNS, read_trials
 
 

@@ -73,7 +73,7 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _import_sessions(args: argparse.Namespace) -> dict[str, Any]:
-    from ..studies.lanza2021 import import_sessions
+    from ..studies.lanza_sessions import import_sessions
 
     return import_sessions(args.dir, args.out, **_given(args, "format"))
 

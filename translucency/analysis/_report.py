@@ -88,7 +88,7 @@ def run(ctx: PipelineContext) -> None:
     lanza_dir = Path(data_dir) / "lanza2021_dynamic" if data_dir else None
     if lanza_dir is not None and lanza_dir.is_dir():
         from ..reports.user_study import condition_comparison_figure
-        from ..studies.lanza2021 import find_lanza2021_raw_dir, read_lanza2021
+        from ..studies.lanza_sessions import find_lanza2021_raw_dir, read_lanza2021
 
         # Read in place; the unlicensed data (and tables derived from it row by row) is not copied out.
         lanza = read_lanza2021(lanza_dir)

@@ -5,8 +5,8 @@ __all__: list[str] = []
 # The user-study trials table (DESIGN.md) and the lanza2021 session importer.
 from .trials import *  # noqa: F401,F403,E402
 from .trials import __all__ as _trials_all  # noqa: E402
-from .lanza2021 import *  # noqa: F401,F403,E402
-from .lanza2021 import __all__ as _lanza2021_all  # noqa: E402
+from .lanza_sessions import *  # noqa: F401,F403,E402
+from .lanza_sessions import __all__ as _lanza2021_all  # noqa: E402
 
 __all__ += [*_trials_all, *_lanza2021_all]
 
@@ -26,8 +26,8 @@ from .simulate import *  # noqa: F401,F403,E402
 from .simulate import __all__ as _simulate_all  # noqa: E402
 from .evaluate import *  # noqa: F401,F403,E402
 from .evaluate import __all__ as _evaluate_all  # noqa: E402
-from .lagunas2019 import *  # noqa: F401,F403,E402
-from .lagunas2019 import __all__ as _lagunas2019_all  # noqa: E402
+from .lagunas_votes import *  # noqa: F401,F403,E402
+from .lagunas_votes import __all__ as _lagunas2019_all  # noqa: E402
 
 __all__ += [*_io_all, *_design_all, *_mturk_all, *_importer_all, *_filtering_all, *_simulate_all, *_evaluate_all,
             *_lagunas2019_all]

@@ -38,7 +38,7 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
     from ..analysis.agreement import fleiss_kappa_votes
     from ..metrics import get
     from .io import load_images
-    from .lagunas2019 import lagunas2019_votes
+    from .lagunas_votes import lagunas2019_votes
 
     votes, images_dir = lagunas2019_votes(data_dir / "lagunas2019", "test")
     images = load_images(images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()))
