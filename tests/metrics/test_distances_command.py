@@ -140,3 +140,27 @@ def test_out_folder_is_clear(tmp_path, capsys):
 def test_missing_stimulus_set_is_clear(tmp_path, capsys):
     assert main(["distances", "--stimuli", str(tmp_path / "nope"), "--metric", "cubic_root", "--out", str(tmp_path / "d.csv")]) == 1
     assert "not found" in capsys.readouterr().err
+
+
+def test_anisoshading_reads_each_mask_file_once_and_uses_it(tmp_path, monkeypatch):
+    # as the renderer does: one mask file named by every stimulus of every lighting
+    root, _ = make_stimulus_set(tmp_path / "set", masks=False)
+    y, x = (np.mgrid[0:24, 0:24] + 0.5) / 24 * 2 - 1
+    upper = (x * x + y * y < 0.7) & (y < 0.2)  # not what the luminance threshold would find
+    (root / "masks").mkdir()
+    Image.fromarray((upper * 255).astype(np.uint8)).save(root / "masks" / "mask.png")
+    table = pd.read_csv(root / "stimuli.csv")
+    table["mask"] = "masks/mask.png"
+    table.to_csv(root / "stimuli.csv", index=False)
+    from translucency.metrics import matrix
+
+    reads = []
+    real = matrix._read_mask
+    monkeypatch.setattr(matrix, "_read_mask", lambda p: reads.append(p) or real(p))
+    frame = distance_matrix(root, "anisoshading")
+    assert reads == [root / "masks" / "mask.png"]
+    metric = get("anisoshading")
+    per = [metric.pairwise(np.stack([_image(i, L)[0] for i in range(4)]), [upper] * 4) for L in LIGHTINGS]
+    np.testing.assert_allclose(frame.to_numpy(), (per[0] + per[1]) / 2, rtol=1e-6)
+    unmasked = [metric.pairwise(np.stack([_image(i, L)[0] for i in range(4)])) for L in LIGHTINGS]
+    assert not np.allclose(frame.to_numpy(), (unmasked[0] + unmasked[1]) / 2, rtol=1e-3)

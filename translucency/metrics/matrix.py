@@ -134,17 +134,22 @@ def distance_matrix(
     lightings = [lighting] if lighting is not None else sset.lightings
     if not lightings:
         raise MetricError(f"{sset.root / 'stimuli.csv'} has no stimuli")
-    for name in lightings:
-        _lighting_rows(sset, name)  # fail on a bad lighting before any work
+    rows_by_lighting = {name: _lighting_rows(sset, name) for name in lightings}  # fail on a bad lighting before any work
+    mask_cache: dict[str, np.ndarray] = {}  # a renderer writes one mask file for all stimuli: decode each file once
     total = None
     for name in progress(lightings, total=len(lightings), desc=f"{metric_name} per lighting", enabled=show_progress):
-        rows = _lighting_rows(sset, name)
-        ids, images = sset.load_images(name)
+        rows = rows_by_lighting[name]
+        _, images = sset.load_images(name)
         masks = None
         if metric.uses_masks and MASK_COLUMN in rows.columns:
-            masks = [
-                None if pd.isna(p) or str(p) == "" else _read_mask(sset.root / str(p)) for p in rows[MASK_COLUMN]
-            ]
+            masks = []
+            for p in rows[MASK_COLUMN]:
+                if pd.isna(p) or str(p) == "":
+                    masks.append(None)
+                    continue
+                if str(p) not in mask_cache:
+                    mask_cache[str(p)] = _read_mask(sset.root / str(p))
+                masks.append(mask_cache[str(p)])
         matrix = metric.pairwise(images, masks, show_progress=show_progress)
         if debias:
             from .debias import debias_distance_matrix
