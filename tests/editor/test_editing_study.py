@@ -408,6 +408,32 @@ def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, 
     assert (other > 0.01).all(), other.tolist()
 
 
+def test_rendered_error_renders_each_target_reference_once(monkeypatch):
+    """Trials sharing a (target, lighting) reuse one reference render: one render per trial for
+    its final parameters plus one per reference, not two per trial."""
+    import translucency.stimuli.render as render_module
+    from translucency.studies.editing import rendered_error
+
+    calls = []
+
+    def fake_render_image(scene, *, spp, seed, variant=None):
+        albedo = scene["obj"]["interior"]["albedo"]
+        calls.append(albedo)
+        return np.full((8, 8, 3), albedo, np.float32)
+
+    monkeypatch.setattr(render_module, "render_image", fake_render_image)
+    jade = dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3)
+    config = {"geometry": "sphere", "width": 8, "height": 8, "spp": 1, "target_images": {},
+              "targets": [{"id": "jade", "material": jade, "geometry": None}]}
+    error = rendered_error()
+    rows = [{"target_id": "jade", "lighting": "side", **jade, "albedo": a} for a in (0.9, 0.5, 0.2)]
+    values = [error(row, config) for row in rows]
+    assert values[0] == pytest.approx(0.0, abs=1e-9) and 0 < values[1] < values[2]
+    assert len(calls) == len(rows) + 1, calls
+    assert error({"target_id": "jade", "lighting": "back", **jade}, config) == pytest.approx(0.0, abs=1e-9)
+    assert len(calls) == len(rows) + 3  # a new lighting is a new reference
+
+
 def test_natural_task_has_no_error_and_serves_its_image(tmp_path, synthetic_manifold, fake_renderer):
     from translucency.images import write_png
 

@@ -1022,6 +1022,8 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
     metric = get_metric("cubic_root")
     lock = render_lock or threading.Lock()
     geometries: dict[str, Any] = {}
+    # Every trial of a (target, lighting) compares with the same reference: read or render it once.
+    references: dict[tuple[Any, ...], np.ndarray] = {}
 
     def render(material: Material, geometry: str, lighting: str, config: Mapping[str, Any]) -> np.ndarray:
         from ..stimuli.geometry import load_geometry
@@ -1043,14 +1045,17 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
         lighting = str(row["lighting"])
         geometry = target.get("geometry") or config["geometry"]
         final = render(Material(*(float(row[k]) for k in PARAMETERS)), geometry, lighting, config)
-        stored = (config.get("target_images") or {}).get(target["id"], {}).get(lighting)
-        reference = None
-        if stored and Path(stored).is_file():
-            reference = read_image(stored)
-            if reference.shape != final.shape:
-                reference = None
+        key = (target["id"], geometry, lighting, config["width"], config["height"], config["spp"])
+        reference = references.get(key)
         if reference is None:
-            reference = render(Material(**target["material"]), geometry, lighting, config)
+            stored = (config.get("target_images") or {}).get(target["id"], {}).get(lighting)
+            if stored and Path(stored).is_file():
+                reference = read_image(stored)
+                if reference.shape != final.shape:
+                    reference = None
+            if reference is None:
+                reference = render(Material(**target["material"]), geometry, lighting, config)
+            references[key] = reference
         return float(metric.distance(final, reference))
 
     return error
