@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from _twoafc_helpers import make_stimulus_set
+from translucency.errors import StudyError
 from translucency.studies.design import DesignSpec, create_study
 from translucency.studies.importer import import_runner_export
 from translucency.studies.io import read_study
@@ -126,6 +127,18 @@ def test_images_only_from_the_study_folder(client, study_dir):
         assert client.get(f"/images/{bad}").status_code == 404
     assert client.get("/static/study.css").status_code == 200
     assert client.get("/static/..%2Frunner.py").status_code == 404
+
+
+def test_only_the_designs_images_are_served(study_dir, tmp_path):
+    images = study_dir / "images"
+    (images / "extra.png").write_bytes((images / next(images.glob("*.png")).name).read_bytes())
+    c = TestClient(create_app(study_dir, db_path=tmp_path / "other.sqlite", admin_token=TOKEN))
+    assert c.get("/images/extra.png").status_code == 404  # in the folder, but no trial shows it
+    sid = read_study(study_dir).design["candidate_b"].iloc[-1]
+    assert c.get(f"/images/{sid}.png").content == (images / f"{sid}.png").read_bytes()
+    (images / f"{sid}.png").unlink()
+    with pytest.raises(StudyError, match=f"lacks 1 image.*{sid}.png"):
+        create_app(study_dir, db_path=tmp_path / "third.sqlite", admin_token=TOKEN)
 
 
 def test_admin_needs_token_and_export_imports(client, study_dir, tmp_path):

@@ -14,7 +14,8 @@ always shows the first unanswered trial, so a reload resumes.
 
 Rejected without storing anything: an unknown participant (403), a trial that does not exist
 (404), a trial of another participant's HIT (403), a choice other than a/b (422).
-Images are served only from the study's ``images/`` folder by plain file name (no path traversal);
+Images are served only from the study's ``images/`` folder and only those the design shows, looked up by
+file name in a table built at start (no path traversal);
 scripts and styles are served locally from the package (nothing is loaded from elsewhere).
 
 Admin (``?token=`` or ``Authorization: Bearer``): ``/admin/export`` (the responses CSV of
@@ -41,7 +42,6 @@ from .io import RESPONSE_COLUMNS, read_study
 __all__ = ["create_app", "PARTICIPANT_ID_PATTERN", "export_responses"]
 
 PARTICIPANT_ID_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
-_IMAGE_NAME = re.compile(r"^[A-Za-z0-9_.\-]+\.png$")
 _STATIC = Path(__file__).with_name("static")
 _STATIC_FILES = {"study.css": "text/css", "trial.js": "text/javascript", "instructions.js": "text/javascript"}
 
@@ -139,12 +139,17 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
         raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
     study = read_study(study_dir)
     images_dir = study.images_dir.resolve()
-    missing = [s for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
-               if not (images_dir / f"{s}.png").is_file()]
+    # The only images served: the design's, checked once here, so a request is a dict look-up
+    # (no path from the URL ever reaches the file system).
+    image_files = {f"{s}.png": images_dir / f"{s}.png"
+                   for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())}
+    missing = [name for name, path in image_files.items() if not path.is_file()]
     if missing:
-        raise StudyError(f"{images_dir} lacks {len(missing)} image(s), e.g. {missing[0]}.png; re-run 'translucency study design'")
+        raise StudyError(f"{images_dir} lacks {len(missing)} image(s), e.g. {missing[0]}; re-run 'translucency study design'")
     design = study.design
-    trials_by_hit = {h: study.hit(h) for h in study.hit_ids}
+    hit_ids = study.hit_ids
+    trials_by_hit = {h: study.hit(h) for h in hit_ids}
+    n_trials = int(max(len(t) for t in trials_by_hit.values()))
     trial_hit = dict(zip(design["trial_id"], design["hit_id"]))
     db_path = Path(db_path)
     db_path.parent.mkdir(parents=True, exist_ok=True)
@@ -155,6 +160,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates"))),
         autoescape=jinja2.select_autoescape(["html"]),
+        auto_reload=False,  # package templates do not change while serving: no stat per page
     )
 
     def page(name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
@@ -175,6 +181,11 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
 
     def answered(con: sqlite3.Connection, pid: str) -> set[str]:
         return {r[0] for r in con.execute("SELECT trial_id FROM answers WHERE participant_id = ?", (pid,))}
+
+    def hit_progress(con: sqlite3.Connection, pid: str):
+        """(participant row, their HIT's trials, answered trial ids), or None for an unknown participant."""
+        row = known_participant(con, pid)
+        return None if row is None else (row, trials_by_hit[row[0]], answered(con, pid))
 
     def is_admin(request: Request) -> bool:
         given = request.query_params.get("token") or ""
@@ -209,7 +220,6 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
                     return RedirectResponse(f"/trial?{urlencode({'participant': pid})}", status_code=303)
         else:
             pid = "P" + secrets.token_hex(6)
-        n_trials = int(max(len(t) for t in trials_by_hit.values()))
         return page("runner_consent.html", participant_id=pid, n_trials=n_trials, minutes=max(1, round(n_trials * 4 / 60)))
 
     @app.post("/consent")
@@ -225,7 +235,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
             try:
                 if participant_row(con, pid) is None:
                     counts = dict(con.execute(_ACTIVE_PER_HIT, (_now(-abandon_after_s),)).fetchall())
-                    hit = min(study.hit_ids, key=lambda h: (counts.get(h, 0), study.hit_ids.index(h)))
+                    hit = min(hit_ids, key=lambda h: counts.get(h, 0))  # min keeps the first of equals
                     con.execute("INSERT INTO participants (participant_id, hit_id, consented_at) VALUES (?, ?, ?)",
                                 (pid, hit, _now()))
                 con.execute("COMMIT")
@@ -244,11 +254,10 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     @app.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
         with closing(_connect(db_path)) as con:
-            row = known_participant(con, participant)
-            if row is None:
-                return RedirectResponse("/", status_code=303)
-            trials = trials_by_hit[row[0]]
-            done = answered(con, participant)
+            progress = hit_progress(con, participant)
+        if progress is None:
+            return RedirectResponse("/", status_code=303)
+        _, trials, done = progress
         remaining = trials[~trials["trial_id"].isin(done)]
         if remaining.empty:
             return RedirectResponse(f"/done?{urlencode({'participant': participant})}", status_code=303)
@@ -285,11 +294,11 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     @app.get("/done", response_class=HTMLResponse)
     def finished(request: Request, participant: str = ""):
         with closing(_connect(db_path)) as con:
-            row = known_participant(con, participant)
-            if row is None:
+            progress = hit_progress(con, participant)
+            if progress is None:
                 return RedirectResponse("/", status_code=303)
-            trials = trials_by_hit[row[0]]
-            if len(answered(con, participant) & set(trials["trial_id"])) < len(trials):
+            row, trials, done = progress
+            if len(done & set(trials["trial_id"])) < len(trials):
                 return RedirectResponse(f"/trial?{urlencode({'participant': participant})}", status_code=303)
             code = row[1]
             if code is None:
@@ -302,10 +311,8 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
 
     @app.get("/images/{name}")
     def image(name: str):
-        if not _IMAGE_NAME.match(name):
-            return PlainTextResponse("not found", status_code=404)
-        path = (images_dir / name).resolve()
-        if path.parent != images_dir or not path.is_file():
+        path = image_files.get(name)
+        if path is None:
             return PlainTextResponse("not found", status_code=404)
         return FileResponse(path, media_type="image/png")
 
@@ -336,8 +343,8 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
         wanted = study.answers_per_triplet
         return JSONResponse({
             "participants": int(sum(per_hit.values())), "completed": int(completed), "answers": int(n_answers),
-            "hits": len(study.hit_ids), "hits_with_enough_participants": sum(1 for h in study.hit_ids if per_hit.get(h, 0) >= wanted),
-            "participants_per_hit": {h: int(per_hit.get(h, 0)) for h in study.hit_ids},
+            "hits": len(hit_ids), "hits_with_enough_participants": sum(1 for h in hit_ids if per_hit.get(h, 0) >= wanted),
+            "participants_per_hit": {h: int(per_hit.get(h, 0)) for h in hit_ids},
         })
 
     return app
