@@ -358,6 +358,33 @@ def test_render_errors_match_a_direct_render(tmp_path, artifacts_dir):
         pytest.fail(f"rendered error {out['error'].iloc[1]} != direct {expected} (images in {artifacts_dir})")
 
 
+def test_render_errors_renders_each_target_once(tmp_path, monkeypatch):
+    # no Mitsuba: a stand-in renderer counts the materials it is asked for (read back from the scene dict)
+    import translucency.stimuli.render as render_module
+    from translucency.analysis.user_study import read_targets, render_errors
+
+    calls = []
+
+    def fake_render(scene, *, spp, seed, variant=None):
+        calls.append((scene["obj"]["bsdf"]["alpha"], spp, seed))
+        return np.full((4, 4, 3), 0.1 * len(calls), dtype=np.float32)
+
+    monkeypatch.setattr(render_module, "render_image", fake_render)
+    (tmp_path / "targets.csv").write_text(TARGETS_CSV)
+    result = {"roughness": 0.3, "sigma_t": 100.0, "albedo": 0.5, "g": 0.0}
+    trials = pd.DataFrame([
+        {"participant_id": s, "task": "matching", "condition": c, "target_id": "m1", "lighting": light,
+         "error": np.nan, **result}
+        for s in ("s1", "s2") for c in ("a", "b") for light in ("side", "back")
+    ])
+    out = render_errors(trials, read_targets(tmp_path / "targets.csv"), resolution=8, spp=2, seed=5)
+    assert (out["error_source"] == "rendered").all() and (out["error"] > 0).all()
+    # 8 trials, one result material, one target, two lightings: 2 x 2 renders, not 2 x 8
+    assert len(calls) == 4
+    # GGX alpha tells the result (roughness 0.3) from the target (0.1): each rendered under both lightings
+    assert sorted(c[0] for c in calls) == [0.1, 0.1, 0.3, 0.3] and all(c[1:] == (2, 5) for c in calls)
+
+
 @pytest.mark.slow
 def test_cli_renders_fills_the_error(tmp_path, capsys):
     (tmp_path / "targets.csv").write_text(TARGETS_CSV)
