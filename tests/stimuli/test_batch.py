@@ -10,7 +10,7 @@ import pytest
 
 from translucency.cli import main
 from translucency.stimuli import Material, read_stimulus_set
-from translucency.stimuli.batch import PARTS, render_stimulus_set
+from translucency.stimuli.batch import PARTS, noise_ratios, render_stimulus_set
 
 pytestmark = pytest.mark.slow
 
@@ -115,6 +115,13 @@ def test_noise_target_stops_at_target_within_max(tmp_path, cache_dir):
     assert (frame["noise_ratio"] <= 0.15).all()
     assert (frame["spp"] <= 1024).all() and (frame["spp"] % PARTS == 0).all() and (frame["spp"] > 8).any()
     assert summary["noise_scale"]["values"]["side"] > 0 and "median" in summary["noise_scale"]["description"]
+    # The written images and noise (after the extra batches) are the ones the final ratios came from.
+    stim = read_stimulus_set(tmp_path / "N")
+    _ids, images = stim.load_images("side")
+    rows = stim.rows("side")
+    ratios, scale = noise_ratios(images, rows["noise_cubic_root"].to_numpy())
+    np.testing.assert_allclose(rows["noise_ratio"].to_numpy(), ratios, rtol=1e-5)
+    assert scale == pytest.approx(summary["noise_scale"]["values"]["side"], rel=1e-5)
 
 
 def test_unreachable_noise_target_is_reported(tmp_path, cache_dir):

@@ -112,6 +112,9 @@ class _Stimulus:
     rendered_parts: int = 0
     cached_parts: int = 0
 
+    # (number of batches, mean image, noise) of the latest estimate: recomputed only after a batch.
+    _estimate: tuple[int, np.ndarray, float] | None = field(default=None, repr=False)
+
     @property
     def spp(self) -> int:
         return PARTS * sum(self.batches)
@@ -127,13 +130,22 @@ class _Stimulus:
             out.append((acc / weights.sum()).astype(np.float32))
         return out
 
+    def _current(self) -> tuple[int, np.ndarray, float]:
+        if self._estimate is None or self._estimate[0] != len(self.batches):
+            from ..metrics.debias import noise_variance_from_halves
+
+            means = self.part_means()
+            image = np.mean(np.stack(means).astype(np.float64), axis=0).astype(np.float32)
+            self._estimate = (len(self.batches), image, float(noise_variance_from_halves(means)))
+        return self._estimate
+
     def image(self) -> np.ndarray:
-        return np.mean(np.stack(self.part_means()).astype(np.float64), axis=0).astype(np.float32)
+        """The stimulus: the mean of its parts."""
+        return self._current()[1]
 
     def noise(self) -> float:
-        from ..metrics.debias import noise_variance_from_halves
-
-        return float(noise_variance_from_halves(self.part_means()))
+        """``noise_cubic_root`` of :meth:`image` (from the parts)."""
+        return self._current()[2]
 
 
 def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, float]:
@@ -155,16 +167,15 @@ def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, flo
         The median over pairs of the debiased cubic root distance
         ``sqrt(max(||cbrt(a) - cbrt(b)||**2 - v_a - v_b, 0))``; NaN for fewer than 2 images.
     """
+    from ..metrics.cubic_root import cubic_root_pairwise
+    from ..metrics.debias import debias_distance_matrix
+
     n = len(images)
     noise = np.asarray(noise, dtype=np.float64)
     if n < 2:
         return np.full(n, np.nan), float("nan")
-    x = np.cbrt(np.maximum(np.asarray(images, dtype=np.float64).reshape(n, -1), 0.0))
-    sq = np.einsum("ij,ij->i", x, x)
-    d2 = sq[:, None] + sq[None, :] - 2.0 * (x @ x.T)
-    iu = np.triu_indices(n, 1)
-    debiased = np.maximum(d2[iu] - noise[iu[0]] - noise[iu[1]], 0.0)
-    scale = float(np.median(np.sqrt(debiased)))
+    debiased = debias_distance_matrix(cubic_root_pairwise(np.asarray(images)), np.maximum(noise, 0.0))
+    scale = float(np.median(debiased[np.triu_indices(n, 1)]))
     ratios = np.sqrt(2.0 * np.maximum(noise, 0.0)) / scale if scale > 0 else np.full(n, np.inf)
     return ratios, scale
 
