@@ -12,3 +12,4 @@ import pytest
 def test_doctests(module):
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+    assert result.attempted > 0  # a module whose examples went missing would pass silently

@@ -71,6 +71,15 @@ def _finite_arg(name: str, value: Any) -> float:
 
 
 def _int_arg(name: str, value: Any, lo: int, hi: int) -> int:
+    """A query argument as an integer in ``lo..hi`` (else an :class:`EditorError`, a 422).
+
+    >>> _int_arg("cols", "8", 1, 24)
+    8
+    >>> _int_arg("cols", "1000", 1, 24)
+    Traceback (most recent call last):
+    ...
+    translucency.errors.EditorError: cols=1000 must be in 1..24
+    """
     try:
         v = int(value)
     except (TypeError, ValueError):
