@@ -50,3 +50,20 @@ def test_lpips_without_weights_is_named_not_silently_skipped(tmp_path):
     assert "lpips" not in ctx.artifacts["distances"] and "cubic_root" in ctx.artifacts["distances"]
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     assert any("Not computed" in p and "lpips" in p and "--lpips-weights" in p for p in section.paragraphs)
+
+
+def test_seconds_table_summarises_the_written_matrices(tmp_path):
+    import numpy as np
+
+    ctx, _ = _context(tmp_path, None)
+    _report.run(ctx)
+    (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
+    table = section.tables[0][1].set_index("metric")
+    files = {**ctx.artifacts["distances"], "cubic_root (debiased)": ctx.artifacts["distances_debiased"]["cubic_root"]}
+    assert list(table.index) == list(files)
+    for name, path in files.items():
+        off = read_distances(path).to_numpy()[np.triu_indices(4, k=1)]
+        assert table.loc[name, "median_distance"] == pytest.approx(float(np.median(off)), rel=1e-12)
+        assert table.loc[name, "max_distance"] == pytest.approx(float(off.max()), rel=1e-12)
+    assert table.loc["cubic_root (debiased)", "options"] == "debias=True"
+    assert table.loc["cubic_root (debiased)", "median_distance"] < table.loc["cubic_root", "median_distance"]

@@ -69,11 +69,19 @@ def _matrices_figure(frames: dict[str, pd.DataFrame], path: Path) -> Path:
     return path
 
 
+def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:
+    off = result.frame.to_numpy()[np.triu_indices(result.materials, k=1)]
+    return {
+        "metric": metric, "options": options, "seconds": round(result.seconds, 2),
+        "median_distance": float(np.median(off)) if off.size else float("nan"),
+        "max_distance": float(off.max()) if off.size else float("nan"),
+    }
+
+
 def run(ctx: Any) -> None:
     """Compute and write every available metric's matrix; add the report section."""
     from .._io import write_provenance
     from ..errors import MetricError
-    from .io import read_distances
     from .matrix import available_metrics, compute_distances
 
     stimuli = Path(ctx.artifacts["stimuli"])
@@ -89,16 +97,9 @@ def run(ctx: Any) -> None:
             skipped[name] = str(exc)
             continue
         paths[name] = result.out
-        frames[name] = read_distances(result.out)
-        iu = np.triu_indices(result.materials, k=1)
-        off = frames[name].to_numpy()[iu]
-        summary.append({
-            "metric": name,
-            "options": ", ".join(f"{k}={Path(v).name if isinstance(v, Path) else v}" for k, v in options.items()) or "defaults",
-            "seconds": round(result.seconds, 2),
-            "median_distance": float(np.median(off)) if off.size else float("nan"),
-            "max_distance": float(off.max()) if off.size else float("nan"),
-        })
+        frames[name] = result.frame  # the matrix just written: no need to read the CSV back
+        shown = ", ".join(f"{k}={Path(v).name if isinstance(v, Path) else v}" for k, v in options.items())
+        summary.append(_summary_row(name, shown or "defaults", result))
     debiased: dict[str, Path] = {}
     if "cubic_root" in frames:
         from ..stimuli.io import read_stimulus_set
@@ -107,12 +108,7 @@ def run(ctx: Any) -> None:
         if NOISE_COLUMN in read_stimulus_set(stimuli).stimuli.columns:
             result = compute_distances(stimuli, "cubic_root", out_dir / "cubic_root_debiased.csv", debias=True, show_progress=False)
             debiased["cubic_root"] = result.out
-            off = read_distances(result.out).to_numpy()[np.triu_indices(result.materials, k=1)]
-            summary.append({
-                "metric": "cubic_root (debiased)", "options": "debias=True", "seconds": round(result.seconds, 2),
-                "median_distance": float(np.median(off)) if off.size else float("nan"),
-                "max_distance": float(off.max()) if off.size else float("nan"),
-            })
+            summary.append(_summary_row("cubic_root (debiased)", "debias=True", result))
     write_provenance(
         out_dir,
         config={"stimuli": str(stimuli), "metrics": {k: {o: str(v) for o, v in opts.items()} for k, opts in usable.items()},
