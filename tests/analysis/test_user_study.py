@@ -358,6 +358,27 @@ def test_render_errors_match_a_direct_render(tmp_path, artifacts_dir):
         pytest.fail(f"rendered error {out['error'].iloc[1]} != direct {expected} (images in {artifacts_dir})")
 
 
+def test_read_targets_types_and_errors(tmp_path):
+    from translucency.analysis.user_study import read_targets
+    from translucency.errors import InputFileError
+
+    path = tmp_path / "targets.csv"
+    path.write_text("target_id,roughness,sigma_t,albedo,g\n007, 0.1,10,0.9,0.3\n")
+    targets = read_targets(path)
+    assert targets.index.tolist() == ["007"] and targets.loc["007"].tolist() == [0.1, 10.0, 0.9, 0.3]
+    with pytest.raises(InputFileError, match=r"targets file .*absent\.csv not found"):
+        read_targets(tmp_path / "absent.csv")
+    path.write_text("target_id,roughness,sigma_t,albedo\nm1,0.1,10,0.9\n")
+    with pytest.raises(InputFileError, match=r"lacks column\(s\) g"):
+        read_targets(path)
+    path.write_text("target_id,roughness,sigma_t,albedo,g\nm1,0.1,10,0.9,0.3\nm2,0.1,,0.9,0.3\n")
+    with pytest.raises(AnalysisError, match=r"targets\.csv: row 2, column sigma_t: '' is not a number"):
+        read_targets(path)
+    path.write_text("target_id,roughness,sigma_t,albedo,g\nm1,0.1,10,0.9,0.3\nm1,0.2,10,0.9,0.3\n")
+    with pytest.raises(AnalysisError, match=r"target_id 'm1' appears twice"):
+        read_targets(path)
+
+
 def test_render_errors_renders_each_target_once(tmp_path, monkeypatch):
     # no Mitsuba: a stand-in renderer counts the materials it is asked for (read back from the scene dict)
     import translucency.stimuli.render as render_module

@@ -785,21 +785,18 @@ def read_targets(path: str | os.PathLike) -> pd.DataFrame:
 
     Raises
     ------
+    InputFileError
+        Missing, unreadable or empty file, or a missing column (:func:`translucency._io.read_csv_table`).
     AnalysisError
-        Missing file or column, a non-numeric value (names the row), a repeated target_id.
+        A non-numeric value (names the row), a repeated target_id.
     """
+    from .._io import read_csv_table
+
     p = Path(path)
-    if not p.is_file():
-        raise AnalysisError(f"{p}: no such targets file; give a CSV of target_id, roughness, sigma_t, albedo, g")
-    try:
-        frame = pd.read_csv(p, dtype={"target_id": str})
-    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise AnalysisError(f"{p}: not a readable targets CSV ({str(exc).strip().splitlines()[0] if str(exc).strip() else 'empty'})") from None
-    missing = [c for c in ("target_id", *_PARAMETERS) if c not in frame.columns]
-    if missing:
-        raise AnalysisError(f"{p}: missing column {', '.join(missing)}; a targets CSV needs target_id, {', '.join(_PARAMETERS)}")
+    frame = read_csv_table(p, ("target_id", *_PARAMETERS), what="targets", strings=True)
+    frame["target_id"] = frame["target_id"].str.strip()
     for column in _PARAMETERS:
-        number = pd.to_numeric(frame[column], errors="coerce")
+        number = pd.to_numeric(frame[column].str.strip(), errors="coerce")
         if number.isna().any():
             row = int(np.flatnonzero(number.isna().to_numpy())[0])
             raise AnalysisError(f"{p}: row {row + 1}, column {column}: {frame[column].iloc[row]!r} is not a number")
