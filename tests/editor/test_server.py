@@ -52,6 +52,24 @@ def test_field_tiles_follow_the_view_and_hull(client):
     assert not np.array_equal(a, zoomed)
 
 
+def test_field_thumbnails_are_made_once_per_lighting_and_size(client, monkeypatch):
+    # Panning and zooming reuse the samples' thumbnails; only a new lighting or cell size makes new ones.
+    made = []
+    original = server_module.sample_thumbnails
+
+    def counting(model, lighting, px):
+        made.append((lighting, px))
+        return original(model, lighting, px)
+
+    monkeypatch.setattr(server_module, "sample_thumbnails", counting)
+    view = dict(lighting="side", x0=-1.0, y0=-1.0, x1=1.0, y1=1.0, cols=4, rows=4, px=6)
+    for shift in (0.0, 0.1, 0.2):
+        png(client.get("/api/field.png", params={**view, "x0": -1.0 + shift, "x1": 1.0 + shift}))
+    png(client.get("/api/field.png", params={**view, "px": 10}))
+    png(client.get("/api/field.png", params={**view, "lighting": "back"}))
+    assert made == [("side", 6), ("side", 10), ("back", 6)]
+
+
 def test_field_cell_is_the_thumbnail_of_eq3(synthetic_manifold):
     # Blending the samples' thumbnails with the model's weights must equal the thumbnail of the
     # full-size Eq. 3 image (both operations are linear).
