@@ -45,3 +45,8 @@ def test_grid_is_written_cached_and_feeds_parameters_at(mdir):
     assert model.has_inverse_grid
     m = model.parameters_at(frame[["x", "y"]].iloc[0].to_numpy(), method="auto")
     assert 0.0 <= m.albedo <= 1.0
+    # auto means the grid's inverse-rendered points, and the triangle kernel reproduces each of them
+    inv_row = frame[frame["method"] == "invert"].iloc[0]
+    at_inv = model.parameters_at(inv_row[["x", "y"]].to_numpy(np.float64), method="auto")
+    assert at_inv.as_array() == pytest.approx(inv_row[["roughness", "sigma_t", "albedo", "g"]].to_numpy(np.float64), rel=1e-6)
+    assert model.parameters_at(inv_row[["x", "y"]].to_numpy(np.float64), method="grid") == at_inv

@@ -170,6 +170,17 @@ def _cached_model(mdir: str) -> Any:
     return load_manifold(mdir)
 
 
+@lru_cache(maxsize=2)
+def _cached_settings(mdir: str) -> dict[str, Any]:
+    # Read stimuli.csv once per manifold and process, not once per grid point.
+    return render_settings(_cached_model(mdir))
+
+
+def _clear_caches() -> None:
+    _cached_model.cache_clear()
+    _cached_settings.cache_clear()
+
+
 _RENDERERS: dict[tuple[str, str], InverseRenderer] = {}
 
 
@@ -177,7 +188,7 @@ def compute_point(mdir: str, xy: tuple[float, float], method: str, recipe: str, 
                   interp_error: float | None = None) -> dict[str, Any]:
     """One grid point by one method (runs in-process or on a dask worker); returns its grid row."""
     model = _cached_model(str(mdir))
-    settings = render_settings(model)
+    settings = _cached_settings(str(mdir))
     key = (str(settings["stimuli"]), str(geometry_spec))
     if key not in _RENDERERS:
         _RENDERERS[key] = InverseRenderer(stimulus_geometry(settings["stimuli"], geometry_spec), recipe=recipe, seed=seed)
@@ -241,14 +252,15 @@ def compute_grid(
     """
     from .._progress import progress
     from .io import read_hull, write_grid
-    from .model import load_manifold
 
     t0 = time.perf_counter()
     if method not in GRID_METHODS:
         raise ManifoldError(f"unknown grid method {method!r}: choose from {', '.join(GRID_METHODS)}")
     get_recipe(recipe)
     mdir = Path(mdir)
-    model = load_manifold(mdir)
+    mdir_s = str(mdir.resolve())
+    _clear_caches()  # a rebuilt manifold folder is read afresh; the in-process points reuse this model
+    model = _cached_model(mdir_s)
     pts = grid_points(model, size)
     if max_points is not None:
         pts = pts[: int(max_points)]
@@ -268,7 +280,8 @@ def compute_grid(
         from .inverse import require_ad_variant
 
         require_ad_variant()
-    mdir_s = str(mdir.resolve())
+    # Eq. 5 errors already on disk: an inversion reuses its point's instead of rendering it again.
+    interp_errors = {i: json.loads(p.read_text())["image_error"] for i, _, m, p in jobs if m == "interp" and p.is_file()}
     if scheduler:
         try:
             from distributed import Client
@@ -279,7 +292,8 @@ def compute_grid(
         except Exception as exc:  # dask raises OSError/TimeoutError subclasses
             raise ManifoldError(f"cannot reach dask scheduler {scheduler}: {exc}") from None
         try:
-            futures = {client.submit(compute_point, mdir_s, tuple(map(float, xy)), m, recipe, seed + i, geometry, pure=False): path
+            futures = {client.submit(compute_point, mdir_s, tuple(map(float, xy)), m, recipe, seed + i, geometry,
+                                     interp_errors.get(i), pure=False): path
                        for i, xy, m, path in todo}
             from distributed import as_completed
 
@@ -288,8 +302,6 @@ def compute_grid(
         finally:
             client.close()
     else:
-        _cached_model.cache_clear()
-        interp_errors = {i: json.loads(p.read_text())["image_error"] for i, _, m, p in jobs if m == "interp" and p.is_file()}
         for i, xy, m, path in progress(todo, total=len(todo), desc="grid", enabled=show_progress):
             row = compute_point(mdir_s, (float(xy[0]), float(xy[1])), m, recipe, seed + i, geometry,
                                 interp_error=interp_errors.get(i))
