@@ -90,8 +90,26 @@ def test_create_study_folder(tmp_path):
     assert set(study.stimuli["material_id"]) == {"m000", "m001", "m002", "m003"}
     for sid in study.stimuli["stimulus_id"]:
         assert study.image_file(sid).is_file()
+        assert study.image_file(sid).read_bytes() == (stimuli / f"{sid}.png").read_bytes()  # the preview, as is
     prov = json.loads((tmp_path / "study" / "provenance.json").read_text())
     assert prov["seeds"]["design"] == 1 and prov["inputs_hash"]
+
+
+def test_study_pngs_encode_the_exr_without_a_preview(tmp_path):
+    from PIL import Image
+
+    from translucency.images import preview_8bit, read_image
+
+    stimuli = make_stimulus_set(tmp_path / "set", n_materials=3, lightings=("front",))
+    table = pd.read_csv(stimuli / "stimuli.csv")
+    table.assign(preview="").to_csv(stimuli / "stimuli.csv", index=False)
+    for png in stimuli.glob("*.png"):
+        png.unlink()
+    assert main(["study", "design", "--stimuli", str(stimuli), "--out", str(tmp_path / "study"), "--hit-size", "3"]) == 0
+    for sid in table["stimulus_id"]:
+        with Image.open(tmp_path / "study" / "images" / f"{sid}.png") as im:
+            shown = np.asarray(im)
+        np.testing.assert_array_equal(shown, preview_8bit(read_image(stimuli / f"{sid}.exr")))
 
 
 def test_materials_by_id_and_errors(tmp_path):

@@ -204,23 +204,16 @@ def select_stimuli(stimulus_table: pd.DataFrame, material_ids: Sequence[str], ma
     return pd.DataFrame(rows).reset_index(drop=True)
 
 
-def _png_bytes(stimulus_set: Any, row: pd.Series) -> bytes:
-    """The participant-facing PNG of a stimulus: its preview, or its EXR display-encoded."""
+def _write_study_png(stimulus_set: Any, row: pd.Series, path: Path) -> None:
+    """Write the participant-facing PNG of a stimulus: its PNG preview as is, else its image display-encoded."""
+    from ..images import read_image, write_png
+
     preview = str(row.get("preview", "") or "")
-    if preview and preview != "nan" and (stimulus_set.root / preview).is_file():
-        p = stimulus_set.root / preview
-        if p.suffix.lower() == ".png":
-            return p.read_bytes()
-    import io as _bytes_io
-
-    from PIL import Image
-
-    from ..images import preview_8bit, read_image
-
-    image = read_image(stimulus_set.image_path(row))
-    buf = _bytes_io.BytesIO()
-    Image.fromarray(preview_8bit(image)).save(buf, format="PNG")
-    return buf.getvalue()
+    source = stimulus_set.root / preview
+    if preview and preview != "nan" and source.suffix.lower() == ".png" and source.is_file():
+        atomic_write_bytes(path, source.read_bytes())
+    else:
+        write_png(path, read_image(stimulus_set.image_path(row)))
 
 
 def create_study(
@@ -248,7 +241,7 @@ def create_study(
     images = out / "images"
     images.mkdir(exist_ok=True)
     for _, row in stimuli.iterrows():
-        atomic_write_bytes(images / f"{row['stimulus_id']}.png", _png_bytes(stimulus_set, row))
+        _write_study_png(stimulus_set, row, images / f"{row['stimulus_id']}.png")
     study_stimuli = pd.DataFrame({
         "stimulus_id": stimuli["stimulus_id"], "material_id": stimuli["material_id"], "lighting": stimuli["lighting"],
         "image": [f"images/{s}.png" for s in stimuli["stimulus_id"]],
