@@ -23,3 +23,5 @@ def test_step_adds_section_figures_and_artifact(synthetic_stimuli, tmp_path):
     for name in names:
         assert (tmp_path / "report" / "figures" / name).stat().st_size > 1000
     assert "Table 2 is skipped" in section.paragraphs[0]
+    # no metrics step and no noise estimates in the set: the note must say the distances are raw
+    assert "on the raw cubic root distances" in section.paragraphs[0]

@@ -2,7 +2,8 @@
 
 Builds the manifold of ``ctx.artifacts["stimuli"]`` (reusing the metrics step's cubic root matrix,
 debiased when the set has noise estimates: ``ctx.artifacts["distances_debiased"]``, else
-``ctx.artifacts["distances"]``; a DataFrame or a distances.csv path) into
+``ctx.artifacts["distances"]``; a DataFrame or a distances.csv path; without either it computes
+the matrix, debiased when the set has noise estimates) into
 ``work_dir/manifold`` and records ``ctx.artifacts["manifold"]``; computes its leave-one-out
 stability; a ``config.grid_size`` grid with parameter interpolation (Eq. 5), plus inverse rendering
 (Eq. 4, default recipe) only when ``config.invert`` (the demo has it off: inverse rendering costs
@@ -43,6 +44,7 @@ def run(ctx: Any) -> None:
     from ..reports.manifold import (
         figure_grid_error, figure_manifold_images, figure_reduced_parameters, figure_stability, generality_matrix,
     )
+    from ..metrics.matrix import NOISE_COLUMN
     from ..stimuli.io import read_stimulus_set
     from .build import build_manifold
     from .checks import generality_table, leave_one_out_stability
@@ -55,7 +57,12 @@ def run(ctx: Any) -> None:
     work = Path(ctx.work_dir)
     mdir = work / "manifold"
     distances, distances_kind = _reuse_distances(ctx)
-    built = build_manifold(stim_dir, mdir, metric="cubic_root", n_neighbors=5, distances=distances)
+    stim = read_stimulus_set(stim_dir)
+    # Without the metrics step's matrices, compute them here: debiased too when the set has noise estimates.
+    debias = distances is None and NOISE_COLUMN in stim.stimuli.columns
+    if debias:
+        distances_kind = "debiased"
+    built = build_manifold(stim_dir, mdir, metric="cubic_root", n_neighbors=5, distances=distances, debias=debias)
     ctx.artifacts["manifold"] = mdir
     model = load_manifold(mdir)
 
@@ -83,7 +90,6 @@ def run(ctx: Any) -> None:
                     "to the full one (paper: mean 0.017 for 100 materials on Lucy)."))
 
     tables = []
-    stim = read_stimulus_set(stim_dir)
     geometries = [g for g in config.generality_geometries]
     reference = config.geometry
     matrices = {_geometry_label(reference): read_manifold_distances(mdir)}
