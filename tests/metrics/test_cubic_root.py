@@ -85,3 +85,15 @@ def test_shape_mismatch_and_nonfinite_are_clear_errors():
         cubic_root_distance(np.zeros((4, 4)), bad)
     with pytest.raises(MetricError, match="image 1 has shape"):
         cubic_root_pairwise([np.zeros((4, 4)), np.zeros((5, 4))])
+
+
+def test_negative_residue_counts_as_zero_like_the_noise_estimates():
+    from translucency.metrics.cubic_root import cube_root_features
+    from translucency.metrics.debias import cube_root_transform
+
+    a = np.array([[-1e-4, 8.0], [27.0, -0.5]])  # renderer residue below 0 -> treated as 0
+    b = np.array([[0.0, 8.0], [1.0, 1.0]])
+    assert cubic_root_distance(a, b) == pytest.approx(np.sqrt(4.0 + 1.0), rel=1e-12)
+    np.testing.assert_allclose(cubic_root_pairwise([a, b])[0, 1], np.sqrt(5.0), rtol=1e-12)
+    batch = np.stack([a, b])[..., None]
+    np.testing.assert_array_equal(cube_root_features(batch), cube_root_transform(batch).reshape(2, -1))

@@ -18,6 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .base import ImageLike, Metric, as_image_batch, check_image_pair, symmetrize
+from .debias import cube_root_transform
 
 __all__ = ["cubic_root_distance", "cubic_root_pairwise", "cube_root_features", "CubicRootMetric"]
 
@@ -26,15 +27,11 @@ def cube_root_features(images: np.ndarray) -> np.ndarray:
     """Per-pixel cube roots of an N x H x W x C batch, flattened to N x (H*W*C), float64.
 
     Negative values (floating-point residue of a renderer or denoiser; radiance is never negative)
-    count as 0, as in :func:`translucency.metrics.debias.cube_root_transform`, so the noise
+    count as 0: it is :func:`translucency.metrics.debias.cube_root_transform`, so the noise
     estimates of the stimulus set and the distances share one transform.
     """
     batch = np.asarray(images)
-    return _cbrt(batch.reshape(len(batch), -1))
-
-
-def _cbrt(values: np.ndarray) -> np.ndarray:
-    return np.cbrt(np.maximum(values.astype(np.float64), 0.0))
+    return cube_root_transform(batch.reshape(len(batch), -1))
 
 
 def cubic_root_distance(image_a: ImageLike, image_b: ImageLike, *, rms: bool = False) -> float:
@@ -66,7 +63,7 @@ def cubic_root_distance(image_a: ImageLike, image_b: ImageLike, *, rms: bool = F
     1.4142135623730951
     """
     a, b = check_image_pair(image_a, image_b)
-    diff = _cbrt(a) - _cbrt(b)
+    diff = cube_root_transform(a) - cube_root_transform(b)
     total = float(np.sum(diff * diff))
     return float(np.sqrt(total / diff.size if rms else total))
 
