@@ -218,6 +218,10 @@ def test_small_sample_wilcoxon_matches_scipy_exact():
     d = [6, 5, 4, 1, -2, 3]
     assert row["W"] == 2.0 and row["rbc"] == pytest.approx(17 / 21) and row["p_method"] == "exact"
     assert row["p"] == pytest.approx(stats.wilcoxon(d, method="exact").pvalue)
+    # method="asymptotic": the same W and z, p from the normal approximation 2 * Phi(-|z|)
+    normal = wilcoxon_signed_rank(trials, method="asymptotic").iloc[0]
+    assert normal["W"] == 2.0 and normal["p_method"] == "asymptotic" and normal["z"] == pytest.approx(row["z"])
+    assert normal["z"] > 0 and normal["p"] == pytest.approx(2 * stats.norm.sf(abs(row["z"])), rel=1e-9)
 
 
 # ---------------------------------------------------------------- bad input

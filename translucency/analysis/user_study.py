@@ -408,8 +408,8 @@ def _wilcoxon_one(pairs: pd.DataFrame, dv: str, a: str, b: str, method: str) -> 
     b_values = pairs["b"].to_numpy(dtype=float)
     test = stats.wilcoxon(a_values, b_values, zero_method="wilcox", correction=False,
                           alternative="two-sided", method=method)
-    approx = stats.wilcoxon(a_values, b_values, zero_method="wilcox", correction=False,
-                            alternative="two-sided", method="asymptotic")
+    approx = test if method == "asymptotic" else stats.wilcoxon(
+        a_values, b_values, zero_method="wilcox", correction=False, alternative="two-sided", method="asymptotic")
     z = abs(float(approx.zstatistic)) * (1.0 if r_plus >= r_minus else -1.0)
     n = nonzero.size
     ties = len(np.unique(np.abs(nonzero))) < n
