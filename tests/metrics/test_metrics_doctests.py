@@ -12,3 +12,5 @@ def test_docstring_examples(module):
     mod = importlib.import_module(f"translucency.metrics.{module}")
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
+    if module in ("base", "cubic_root", "anisoshading"):  # the modules with examples: they must have run
+        assert result.attempted > 0
