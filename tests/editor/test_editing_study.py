@@ -85,6 +85,7 @@ def test_config_reads(config_path):
     (lambda s: s.replace("spp = 4", "spp = 1"), StudyError, "first_spp=2"),
     (lambda s: s.replace("name = ", "name = = "), InputFileError, "not valid TOML"),
     (lambda s: s.replace('manifold = "', 'manifold = "/nonexistent'), InputFileError, "manifold folder"),
+    (lambda s: s + "\n[sliders.start]\nalbedo = 1.5\n", StudyError, "toml: sliders.start: material albedo=1.5"),
 ])
 def test_config_errors(config_path, edit, error, message):
     config_path.write_text(edit(config_path.read_text()))

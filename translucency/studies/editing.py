@@ -73,7 +73,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
-from ..errors import InputFileError, StudyError
+from ..errors import InputFileError, StimulusError, StudyError
 from ..stimuli.materials import PARAMETERS, Material
 from .trials import TRIAL_COLUMNS, write_trials
 
@@ -105,8 +105,6 @@ EVENT_TYPES = ("start", "navigate", "zoom", "pan", "lighting", "slider", "mode",
 _MANIFOLD_ONLY_EVENTS = ("navigate", "zoom", "pan")
 LIKERT = (1, 7)
 
-#: The user-study trials table of DESIGN.md, in order (owned by :mod:`translucency.studies.trials`).
-TRIALS_COLUMNS = TRIAL_COLUMNS
 #: The event log for replay.
 EVENTS_COLUMNS = (
     "event_id", "participant_id", "seq", "phase", "block", "trial", "condition", "target_id", "type",
@@ -242,7 +240,10 @@ class EditingStudyConfig:
             raise StudyError(f"{where}: render first_spp={self.first_spp} must be in 1..spp ({self.spp})")
         if self.break_seconds < 0:
             raise StudyError(f"{where}: break_seconds={self.break_seconds} must be >= 0")
-        Material(**self.slider_start)
+        try:
+            Material(**self.slider_start)
+        except StimulusError as exc:
+            raise StudyError(f"{where}: sliders.start: {exc}") from None
         if self.synchronous not in ("full", "normal"):
             raise StudyError(f"{where}: synchronous={self.synchronous!r}; use \"full\" (fsync every answer) or \"normal\"")
 
@@ -286,8 +287,6 @@ def _material_from(table: Mapping[str, Any], where: str, *, required: bool) -> M
         raise StudyError(f"{where}: missing {', '.join(missing)} (give all of {', '.join(PARAMETERS)})")
     try:
         return Material(**{k: table[k] for k in PARAMETERS})
-    except StudyError:
-        raise
     except Exception as exc:
         raise StudyError(f"{where}: {exc}") from None
 
@@ -921,10 +920,10 @@ def trials_frame(log: SessionLog, *, error: ErrorFunction | None = None) -> pd.D
     known = {t["id"]: t for t in config.get("targets", [])}
     frame = log.all_trials()
     if frame.empty:
-        return pd.DataFrame(columns=list(TRIALS_COLUMNS))
+        return pd.DataFrame(columns=list(TRIAL_COLUMNS))
     frame = frame[(frame["phase"] == "main") & frame["satisfaction"].notna()].copy()
     if frame.empty:
-        return pd.DataFrame(columns=list(TRIALS_COLUMNS))
+        return pd.DataFrame(columns=list(TRIAL_COLUMNS))
     frame["task"] = task
     frame["time_s"] = frame["submitted_at"] - frame["started_at"]
     errors = []
@@ -937,7 +936,7 @@ def trials_frame(log: SessionLog, *, error: ErrorFunction | None = None) -> pd.D
     frame["error"] = errors
     for c in ("block", "trial", "satisfaction", "lighting_toggles"):
         frame[c] = frame[c].astype(int)
-    return frame[list(TRIALS_COLUMNS)].reset_index(drop=True)
+    return frame[list(TRIAL_COLUMNS)].reset_index(drop=True)
 
 
 def events_frame(log: SessionLog) -> pd.DataFrame:
