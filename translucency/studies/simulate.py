@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import norm
 
 from .._io import atomic_write_csv
 from ..errors import StudyError
@@ -47,6 +46,8 @@ def choice_probability(d_a: np.ndarray, d_b: np.ndarray, *, slope: float, scale:
     >>> float(choice_probability(np.array([1.0]), np.array([1.0]), slope=2.0, scale=1.0, lapse=0.0)[0])
     0.5
     """
+    from scipy.stats import norm  # here, not at import: scipy.stats costs most of a second on every CLI start
+
     if scale <= 0:
         raise StudyError(f"psychometric scale is {scale}; it must be positive")
     if not 0 <= lapse <= 1:
