@@ -67,9 +67,17 @@ def test_matches_the_processed_table(lanza, lanza_dir):
     assert np.allclose(merged["estimated_log2_density"], merged["est_dens"].astype(float))
 
 
-def test_confidence_labels_cover_the_data(lanza):
+def test_confidence_labels_cover_the_data(lanza, lanza_dir):
     assert lanza["satisfaction"].between(1, 7).all()
     assert lanza["satisfaction"].value_counts().sum() == 864
+    # every rating traces back to a label of the raw logs: the counts per label agree
+    raw_counts = {}
+    for file in (lanza_dir / "user_data_experiment" / "raw_data").glob("*.json"):
+        for block in json.loads(file.read_text())[0]["answers"]:
+            for trial in block:
+                raw_counts[trial["confidence"]] = raw_counts.get(trial["confidence"], 0) + 1
+    imported = {CONFIDENCE_LABELS[r - 1]: int(n) for r, n in lanza["satisfaction"].value_counts().items()}
+    assert imported == raw_counts
 
 
 def test_cli_import_writes_a_readable_trials_table(lanza_dir, tmp_path, capsys):
