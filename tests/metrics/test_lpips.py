@@ -132,3 +132,13 @@ def test_command_with_shared_weights(offline_torch_home, squeeze_weights, tmp_pa
     assert list(read_distances(out).index) == ids
     assert main(["distances", "--stimuli", str(root), "--metric", "lpips", "--out", str(out)]) == 1
     assert "--lpips-weights" in capsys.readouterr().err
+
+
+def test_lpips_distance_function_is_the_metric_with_its_options(offline_torch_home, squeeze_weights):
+    from translucency.metrics.lpips import lpips_distance
+
+    a, b = _images(2, seed=7)
+    metric = get("lpips", net="squeeze", weights=squeeze_weights)
+    assert lpips_distance(a, b, net="squeeze", weights=squeeze_weights) == pytest.approx(metric.distance(a, b), rel=1e-9)
+    darker = lpips_distance(a, b, net="squeeze", weights=squeeze_weights, exposure=-3.0)
+    assert darker != pytest.approx(metric.distance(a, b), rel=1e-3)  # the exposure option reaches the encoding
