@@ -4,11 +4,13 @@ Every stimulus is rendered as :data:`PARTS` = 4 independent parts (seeds
 :func:`~.render.part_seed`, ``spp/4`` samples each) and stored as their mean; the parts give the
 stimulus's noise estimate ``noise_cubic_root``: the variance of the mean image in cube-root space,
 summed over pixels and channels (its expected contribution to a squared cubic root distance;
-:func:`translucency.metrics.debias.noise_variance_from_halves`, the delete-one jackknife; for two
-halves a, b it is ``sum((cbrt(a) - cbrt(b))**2) / 4``). Four parts rather than two because the
-two-halves estimate came out 3-18% below the measured seed-to-seed squared distance on our scenes
-(fireflies: the cube root compresses a bright sample in a half more than in the mean), the 4-part
-jackknife within 6% (docs/stimuli.md). Each part is one entry of the
+:func:`translucency.metrics.debias.noise_variance_from_halves` with its default compression
+correction: the delete-one jackknife, extrapolated from the parts merged in pairs; for two
+halves a, b, uncorrected, it is ``sum((cbrt(a) - cbrt(b))**2) / 4``). Four parts rather than two
+because on the first rigs (``SCENE_VERSION`` 1) the two-halves estimate came out 3-18% below the
+measured seed-to-seed squared distance (fireflies: the cube root compresses a bright sample in a
+half more than in the mean) and the plain 4-part jackknife within 6%; the corrected estimate at
+``SCENE_VERSION`` 4 within 2-4% on the statue (docs/stimuli.md, docs/noise.md). Each part is one entry of the
 :class:`~.cache.RenderCache`, stored as soon as it is rendered, so a batch killed at any moment
 loses at most the renders in flight and the next run renders only what is missing.
 
