@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -46,7 +46,6 @@ __all__ = [
     "RECIPES",
     "get_recipe",
     "InverseRenderer",
-    "InversionResult",
     "latent_from_material",
     "material_from_latent",
     "resize_image",
@@ -254,41 +253,6 @@ def require_ad_variant(variant: str | None = None) -> Any:
         ) from None
 
 
-@dataclass(frozen=True)
-class InversionResult:
-    """Outcome of one inversion.
-
-    Attributes
-    ----------
-    material : Material
-        Recovered parameters.
-    image_error : float
-        Cubic root distance (mean over lightings) between the target and a fresh forward render of
-        ``material`` at the target's resolution (NaN when not evaluated).
-    seconds : float
-        Wall time of the optimisation (start selection included, final evaluation excluded).
-    iterations : int
-        Adam steps taken.
-    start : str
-        ``eq5`` or ``sample:<material_id>``.
-    loss_history : tuple of float
-        Surrogate loss per step (its scale changes with the level's resolution).
-    """
-
-    material: Material
-    image_error: float
-    seconds: float
-    iterations: int
-    start: str
-    loss_history: tuple[float, ...] = field(default=(), repr=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            **self.material.to_dict(), "image_error": self.image_error, "seconds": self.seconds,
-            "iterations": self.iterations, "start": self.start,
-        }
-
-
 #: Loaded prbvolpath scenes of this process and their traversal maps, by (geometry key, lighting,
 #: width, height, max_depth, variant), shared by every InverseRenderer: loading and compiling a
 #: scene costs more than a step, and the material is set through the traversal map.
@@ -431,15 +395,16 @@ class InverseRenderer:
                     seed = (self.seed * 1_000_003 + li * 10_007 + it * 31 + names.index(light)) & 0x7FFFFFFF
                     img = mi.render(scene, params, spp=level.spp, spp_grad=level.spp_grad or level.spp, seed=seed,
                                     seed_grad=seed + 7919)
+                    # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
+                    # is numpy (no gradient, and no offset to keep d cbrt/dx finite at black pixels).
                     diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
                     term = dr.sqrt(dr.sum(dr.square(diff), axis=None))
                     loss = term if loss is None else loss + term
                 loss = loss / len(chosen)
                 dr.backward(loss)
                 opt.step()
-                total_loss = float(loss.array[0]) * len(chosen)
                 steps += 1
-                value = total_loss / len(chosen)
+                value = float(loss.array[0])
                 history.append(value)
                 cycle_losses.append(value)
                 if len(cycle_losses) < cycle:
