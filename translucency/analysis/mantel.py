@@ -115,7 +115,8 @@ def mantel_test(
         raise AnalysisError(f"permutations={permutations} must be >= 0")
     a = _check_matrix(a, "first distance matrix")
     b = _check_matrix(b, "second distance matrix")
-    shared = [i for i in a.index if i in set(b.index)]
+    in_b = set(b.index)
+    shared = [i for i in a.index if i in in_b]
     if len(shared) < 3:
         raise AnalysisError(f"the matrices share {len(shared)} items ({', '.join(shared) or 'none'}): the Mantel test needs at least 3")
     matrices = []

@@ -90,7 +90,8 @@ def procrustes_distance(
     a = _as_frame(reference, "reference")
     b = _as_frame(other, "other")
     if isinstance(reference, pd.DataFrame) and isinstance(other, pd.DataFrame):
-        shared = [i for i in a.index if i in set(b.index)]
+        in_b = set(b.index)
+        shared = [i for i in a.index if i in in_b]
         a, b = a.loc[shared], b.loc[shared]
     elif a.shape != b.shape:
         raise AnalysisError(f"embeddings have shapes {a.shape} and {b.shape}: give DataFrames indexed by item to match them")
