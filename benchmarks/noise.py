@@ -51,6 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _noise_common import DEFAULT_WORK, cubic_root_sq, fmt_table  # noqa: E402
 
 from translucency.images import read_image  # noqa: E402
+from translucency.metrics.cubic_root import cubic_root_pairwise  # noqa: E402
 from translucency.metrics.debias import debias_distance_matrix  # noqa: E402
 from translucency.stimuli.batch import DEFAULT_SPP, render_stimulus_set  # noqa: E402
 from translucency.stimuli.lighting import LIGHTINGS  # noqa: E402
@@ -86,12 +87,7 @@ def render_set(name, materials, args, *, spp, seed, **options):
 
 
 def distance_matrix(images: list[np.ndarray]) -> np.ndarray:
-    n = len(images)
-    d = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1, n):
-            d[i, j] = d[j, i] = math.sqrt(cubic_root_sq(images[i], images[j]))
-    return d
+    return cubic_root_pairwise(np.stack(images))
 
 
 class Reference:

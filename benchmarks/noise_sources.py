@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _noise_common import DEFAULT_WORK, RenderStore, cubic_root_sq, describe, fmt_table, luminance_bins  # noqa: E402
 
 from translucency.images import luminance  # noqa: E402
-from translucency.metrics.debias import debias_distance_matrix  # noqa: E402
+from translucency.metrics.debias import cube_root_transform, debias_distance_matrix  # noqa: E402
 from translucency.stimuli.geometry import load_geometry  # noqa: E402
 from translucency.stimuli.lighting import LIGHTINGS, LightingRig, get_lighting, procedural_envmap  # noqa: E402
 from translucency.stimuli.materials import sample_materials  # noqa: E402
@@ -128,7 +128,7 @@ def pixel_breakdown(rows, lightings):
     per_lighting = {}
     for row in rows:
         a, b, scene = row["a"], row["b"], row["scene"]
-        per_pixel = ((np.cbrt(np.maximum(a, 0.0)) - np.cbrt(np.maximum(b, 0.0))) ** 2).sum(axis=-1) / 2.0
+        per_pixel = ((cube_root_transform(a) - cube_root_transform(b)) ** 2).sum(axis=-1) / 2.0
         obj = object_mask(scene)
         ground = object_mask(scene, shape_id="ground") & ~obj
         rest = ~obj & ~ground

@@ -25,10 +25,6 @@ from pathlib import Path
 import numpy as np
 
 
-def _cbrt(x: np.ndarray) -> np.ndarray:
-    return np.cbrt(np.maximum(x, 0.0).astype(np.float64))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--materials", type=int, default=8)
@@ -39,6 +35,7 @@ def main() -> None:
     parser.add_argument("--skip-batch", action="store_true", help="skip the batch-overhead part")
     args = parser.parse_args()
 
+    from translucency.metrics.cubic_root import cubic_root_distance
     from translucency.stimuli import build_scene, get_lighting, sample_materials, set_variant
     from translucency.stimuli.batch import PARTS, noise_ratios, render_stimulus_set
     from translucency.stimuli.geometry import load_geometry
@@ -101,7 +98,7 @@ def main() -> None:
     for spp in spps:
         floors, measured, estimated = [], 0.0, 0.0
         for (i, l), (a, b) in results[spp].items():
-            d2 = float(np.sum((_cbrt(a.image) - _cbrt(b.image)) ** 2))
+            d2 = cubic_root_distance(a.image, b.image) ** 2
             floors.append(np.sqrt(d2) / scale[l])
             measured += d2
             estimated += a.noise_cubic_root + b.noise_cubic_root
