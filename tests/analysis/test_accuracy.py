@@ -142,6 +142,18 @@ def test_only_needed_distances_are_computed():
     assert np.allclose(dense_out["d_a"], [abs(int(r[1:]) - int(a[1:])) / 50 for r, a in zip(dense.reference, dense.candidate_a)])
     with pytest.raises(AnalysisError, match="no image"):
         triplet_distances(few.assign(reference=["i0", "zz"]), images, metric)
+    # a pair shared by triplets (either way round, and across lightings) is computed once
+    shared = pd.DataFrame({"reference": ["i0", "i1", "i0"], "candidate_a": ["i1", "i0", "i9"], "candidate_b": ["i9", "i8", "i1"],
+                           "lighting": ["x", "x", "y"]})
+    metric = _CountingMetric()
+    out = triplet_distances(shared, images, metric)
+    # lighting x needs 3 of the 6 pairs of {i0, i1, i8, i9}: one pairwise call; y's two pairs are already known
+    assert metric.pairs == 0 and metric.pairwise_sizes == [4]
+    sparse = pd.DataFrame({"reference": ["i0", "i1", "i10"], "candidate_a": ["i1", "i0", "i11"], "candidate_b": ["i2", "i3", "i12"]})
+    metric = _CountingMetric()
+    triplet_distances(sparse, images, metric)
+    assert metric.pairs == 5 and metric.pairwise_sizes == []  # 6 distances asked, (i0, i1) twice: 5 computed
+    assert out["d_a"].tolist() == pytest.approx([0.02, 0.02, 0.18]) and out["d_b"].tolist() == pytest.approx([0.18, 0.14, 0.02])
 
 
 def test_accuracy_table_shape():
