@@ -65,6 +65,11 @@ def test_figure_11_has_time_and_satisfaction(results):
     _, natural = results
     fig = figure_11(natural.descriptives, natural.subject_means, significance_table(natural.anova, natural.wilcoxon))
     assert [ax.get_ylabel() for ax in fig.axes] == ["time per trial (s)", "satisfaction (1-7)"]
+    # a variable the analysis has no values for (error, natural task) gets no panel, even when asked for
+    fig = figure_7(natural.descriptives, natural.subject_means)
+    assert [ax.get_ylabel() for ax in fig.axes] == ["time per trial (s)", "satisfaction (1-7)"]
+    # no significance table: no bar, no stars
+    assert all(not ax.texts and not ax.get_title() for ax in fig.axes)
 
 
 def test_pipeline_step_labels_simulated_and_adds_lanza(tmp_path, shared_data):
