@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from translucency.errors import ManifoldError
+from translucency.errors import InputFileError, ManifoldError
 from translucency.manifold import load_manifold
 from translucency.manifold.build import build_manifold
 from translucency.metrics import cubic_root_pairwise
@@ -76,4 +76,6 @@ def test_errors(built, tmp_path):
     with pytest.raises(ManifoldError, match="no inverse-rendered points"):
         model.parameters_at(model.coords[0], method="grid")
     with pytest.raises(Exception, match="not found"):
+        load_manifold(tmp_path / "nowhere")
+    with pytest.raises(InputFileError, match=r"coords\.csv not found: is .*nowhere a manifold folder"):
         load_manifold(tmp_path / "nowhere")
