@@ -23,6 +23,12 @@ def test_report_step(tmp_path):
     stem, table, caption = section.tables[0]
     assert "SIMULATED" in caption and "cubic_root" in list(table["metric"])
     assert {"majority_side", "majority_back", "majority_front", "raw_side", "raw_back", "raw_front"} <= set(table.columns)
+    # the simulated observers answer by cubic root distance: it must score best (measured 0.94), and
+    # no metric's raw accuracy can pass the majority oracle's ceiling
+    by_metric = table.set_index("metric")
+    assert by_metric.loc["cubic_root", "majority_all"] > 0.8
+    assert by_metric.loc["cubic_root", "majority_all"] == by_metric["majority_all"].max()
+    assert (by_metric["raw_all"] <= by_metric["ceiling_all"] + 1e-12).all()
     assert ctx.artifacts["study"]["simulated"] is True
     kept = pd.read_csv(ctx.artifacts["study"]["responses"])
     assert len(kept) > 0 and kept["participant_id"].str.startswith("SIMW").all()
