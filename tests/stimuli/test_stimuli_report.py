@@ -30,3 +30,8 @@ def test_step_renders_and_adds_contact_sheet(tmp_path):
     sheet = Image.open(ctx.report.figure_path(name))
     assert sheet.height > sheet.width  # 3 rows of materials over 2 columns of lightings
     assert section.tables[0][1]["lighting"].tolist() == ["side", "back"]
+    table = section.tables[0][1]
+    assert table["stimuli"].tolist() == [3, 3] and (table["spp"] == 4).all()
+    assert (table["median_distance"] > 0).all() and (table["noise_ratio_median"] > 0).all()
+    assert "4 spp in 4 independent parts" in section.paragraphs[0]
+    assert not [p.name for p in ctx.report.figure_path(name).parent.iterdir() if p.name.endswith(".tmp")]

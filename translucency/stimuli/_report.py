@@ -7,9 +7,10 @@ in ``config.cache_dir``), and records ``ctx.artifacts["stimuli"]`` (that folder,
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
-import pandas as pd
+from .._io import atomic_write_bytes
 
 __all__ = ["run", "contact_sheet"]
 
@@ -51,17 +52,16 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
                               fontsize=5, rotation=0, ha="right", va="center")
     fig.subplots_adjust(left=0.9 / (cell * len(lightings) + 0.9), right=0.99, top=0.97, bottom=0.01,
                         wspace=0.04, hspace=0.04)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=150)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=150)
     plt.close(fig)
-    tmp.replace(path)
-    return path
+    return atomic_write_bytes(path, buffer.getvalue())
 
 
 def run(ctx) -> None:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
-    from .batch import PREVIEW_EXPOSURE, render_set
+    from .batch import PARTS, PREVIEW_EXPOSURE, render_set
+    from .io import read_stimulus_set
 
     config = ctx.config
     out = Path(ctx.work_dir) / "stimuli"
@@ -74,7 +74,7 @@ def run(ctx) -> None:
     ctx.artifacts["variant"] = summary["variant"]
     contact_sheet(out, ctx.report.figure_path(_FIGURE))
 
-    stimuli = pd.read_csv(out / "stimuli.csv")
+    stimuli = read_stimulus_set(out).stimuli
     table = (
         stimuli.groupby("lighting", sort=False)
         .agg(stimuli=("stimulus_id", "size"), spp=("spp", "median"),
@@ -88,7 +88,7 @@ def run(ctx) -> None:
         "Stimuli",
         f"{len(stimuli['material_id'].unique())} Halton materials (paper's warps, seed {config.seed}) on "
         f"`{config.geometry}` under {', '.join(config.lightings)} lighting, {config.resolution} x "
-        f"{config.resolution} px, {config.spp} spp in 4 independent parts, Mitsuba `{summary['variant']}`, "
+        f"{config.resolution} px, {config.spp} spp in {PARTS} independent parts, Mitsuba `{summary['variant']}`, "
         f"volpath with unbounded depth. {summary['rendered']} stimuli rendered and {summary['cached']} "
         f"taken from the cache in {summary['seconds']:.1f} s. Previews are sRGB at exposure "
         f"{PREVIEW_EXPOSURE:+.0f} EV (linear radiance 1 is white).",
