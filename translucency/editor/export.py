@@ -85,25 +85,22 @@ def mitsuba_fragment_dict(material: Material) -> dict[str, Any]:
     >>> mitsuba_fragment_dict(Material(0.1, 10.0, 0.9, 0.5))["interior"]["phase"]["g"]
     0.5
     """
-    return {
-        "bsdf": {
-            "type": "roughdielectric",
-            "distribution": "ggx",
-            "alpha": material.roughness,
-            "int_ior": IOR,
-            "ext_ior": 1.0,
-        },
-        # Achromatic: plain floats, as the stimuli's scene builder writes them (an RGB sigma_t
-        # above 1 would be read as an out-of-range reflectance).
-        "interior": {
-            "type": "homogeneous",
-            "sigma_t": float(material.sigma_t),
-            "albedo": float(material.albedo),
-            "phase": {"type": "hg", "g": float(material.g)},
-            # Shadow rays from inside a dielectric are always blocked (DESIGN.md).
-            "sample_emitters": False,
-        },
-    }
+    from ..stimuli.lighting import get_lighting
+    from ..stimuli.scene import build_scene
+
+    # The stimuli's own scene builder writes the object's entries, so the fragment cannot drift
+    # from what the stimuli render; the lighting and the 1-pixel sensor it adds are dropped.
+    obj = build_scene(material, _NoShape(), get_lighting("front"), width=1, height=1, spp=1)["obj"]
+    return {"bsdf": obj["bsdf"], "interior": obj["interior"]}
+
+
+class _NoShape:
+    """A geometry stand-in for :func:`build_scene` when only the material entries are wanted."""
+
+    name = key = "fragment"
+
+    def shape_dict(self) -> dict:
+        return {}
 
 
 def _num(value: float) -> str:
