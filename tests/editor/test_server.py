@@ -12,7 +12,7 @@ from PIL import Image
 
 from translucency.editor import server as server_module
 from translucency.editor.server import create_app
-from translucency.errors import EditorError
+from translucency.errors import EditorError, InputFileError
 from translucency.images import preview_8bit
 from translucency.manifold import load_manifold
 
@@ -206,5 +206,5 @@ def test_create_app_errors(synthetic_manifold, tmp_path):
         create_app(admin_token=TOKEN)
     with pytest.raises(EditorError, match="at least 8"):
         create_app(manifold_dir=synthetic_manifold, admin_token="short")
-    with pytest.raises(Exception, match="not found"):
+    with pytest.raises(InputFileError, match="manifold folder .*missing not found"):
         create_app(manifold_dir=tmp_path / "missing", admin_token=TOKEN)
