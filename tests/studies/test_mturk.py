@@ -70,6 +70,9 @@ def test_html_question_xml(exported):
     assert int(height) >= 0
     assert "<![CDATA[" in files[0].read_text()
     assert "${" not in content and URL in content and "<crowd-form" in content
+    assert int(height) == 0  # the whole window, as AWS's example
+    for t in study.hit(files[0].stem).itertuples():  # this HIT's own trials and images are filled in
+        assert f'"{t.trial_id}"' in content and f"{URL}{t.reference}.png" in content and f"{URL}{t.candidate_b}.png" in content
     with pytest.raises(StudyError, match="CDATA"):
         html_question("a ]]> b")
 
@@ -79,6 +82,8 @@ def test_images_and_properties(exported):
     study = read_study(study_dir)
     used = set(study.design["reference"]) | set(study.design["candidate_a"]) | set(study.design["candidate_b"])
     assert {p.stem for p in (out / "images").glob("*.png")} == used
+    for sid in used:  # the study's own PNGs, byte for byte
+        assert (out / "images" / f"{sid}.png").read_bytes() == study.image_file(sid).read_bytes()
     props = json.loads((out / "hit_properties.json").read_text())
     assert props["MaxAssignments"] == 3
     assert (out / "provenance.json").is_file()
