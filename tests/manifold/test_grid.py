@@ -50,3 +50,24 @@ def test_grid_is_written_cached_and_feeds_parameters_at(mdir):
     at_inv = model.parameters_at(inv_row[["x", "y"]].to_numpy(np.float64), method="auto")
     assert at_inv.as_array() == pytest.approx(inv_row[["roughness", "sigma_t", "albedo", "g"]].to_numpy(np.float64), rel=1e-6)
     assert model.parameters_at(inv_row[["x", "y"]].to_numpy(np.float64), method="grid") == at_inv
+
+
+@pytest.mark.slow
+def test_grid_on_a_dask_cluster_matches_the_in_process_grid(mdir, synthetic_stimuli, tmp_path):
+    import shutil
+    import warnings
+
+    distributed = pytest.importorskip("distributed")
+    local = compute_grid(mdir, size=2, method="interp", show_progress=False)
+    other = tmp_path / "m_dask"
+    build_manifold(synthetic_stimuli, other)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+            remote = compute_grid(other, size=2, method="interp", scheduler=cluster.scheduler_address, show_progress=False)
+    assert remote["computed"] == local["computed"] == local["points"] > 0
+    a, b = pd.read_csv(mdir / "grid.csv"), pd.read_csv(other / "grid.csv")
+    pd.testing.assert_frame_equal(a[list(GRID_COLUMNS)], b[list(GRID_COLUMNS)], rtol=1e-5)
+    shutil.rmtree(other / "grid_points")
+    with pytest.raises(ManifoldError, match="cannot reach dask scheduler"):
+        compute_grid(other, size=2, method="interp", scheduler="tcp://127.0.0.1:9", show_progress=False)

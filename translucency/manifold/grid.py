@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_json, ensure_writable_dir
-from ..errors import ManifoldError
+from ..errors import ManifoldError, TranslucencyError
 from ..stimuli.materials import Material
 from .inverse import InverseRenderer, evaluate_error, get_recipe
 
@@ -298,7 +298,13 @@ def compute_grid(
             from distributed import as_completed
 
             for fut in progress(as_completed(futures), total=len(futures), desc="grid", enabled=show_progress):
-                atomic_write_json(futures[fut], {**fut.result(), "point": None})
+                try:
+                    row = fut.result()
+                except TranslucencyError:
+                    raise
+                except Exception as exc:  # a worker's own failure: one line, as in stimuli.batch
+                    raise ManifoldError(f"grid point {futures[fut].stem} failed on a dask worker: {exc}") from None
+                atomic_write_json(futures[fut], row)
         finally:
             client.close()
     else:
