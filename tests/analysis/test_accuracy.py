@@ -266,3 +266,13 @@ def test_masks_reach_metrics_that_use_them():
     metric = MaskedMetric()
     out = triplet_distances(five, more, metric, masks=masks)  # 4 of 15 pairs: the per-pair path
     assert out["d_a"].iloc[0] == pytest.approx(1.0) and not hasattr(metric, "pairwise_masks")
+
+
+def test_cli_unreadable_image_table(tmp_path, image_dir, capsys):
+    pd.DataFrame({"reference": ["x0"], "candidate_a": ["x1"], "candidate_b": ["x2"], "votes_a": [1], "votes_b": [0]}).to_csv(
+        tmp_path / "v.csv", index=False)
+    (image_dir / "stimuli.csv").write_text('stimulus_id,image\n"x0,x0.png\n')  # an unclosed quote
+    rc, out, err = _cli(["study", "accuracy", "--votes", str(tmp_path / "v.csv"), "--images", str(image_dir),
+                         "--metric", "cubic_root"], capsys)
+    assert rc == 1 and out == "" and len(err.splitlines()) == 1
+    assert err.startswith("translucency: stimuli file") and "cannot be read as CSV" in err

@@ -267,7 +267,7 @@ def image_paths(folder: str | os.PathLike) -> dict[str, Path]:
         raise InputFileError(f"image folder {root} not found")
     table = root / "stimuli.csv"
     if table.is_file():
-        frame = pd.read_csv(table, dtype=str, keep_default_na=False)
+        frame = read_csv_table(table, (), what="stimuli")
         if {"stimulus_id", "image"} <= set(frame.columns):
             return {sid: root / img for sid, img in zip(frame["stimulus_id"], frame["image"])}
     rank = {".exr": 0, ".png": 1, ".jpg": 2, ".jpeg": 2}
@@ -314,7 +314,7 @@ def load_masks(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.nd
     table = root / "stimuli.csv"
     if not table.is_file():
         return {}
-    frame = pd.read_csv(table, dtype=str, keep_default_na=False)
+    frame = read_csv_table(table, (), what="stimuli")
     if not {"stimulus_id", "mask"} <= set(frame.columns):
         return {}
     paths = dict(zip(frame["stimulus_id"], frame["mask"]))
