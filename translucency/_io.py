@@ -134,8 +134,14 @@ def write_provenance(
     inputs_hash: str | None = None,
     variant: str | None = None,
     extra: Mapping[str, Any] | None = None,
+    filename: str = "provenance.json",
 ) -> Path:
-    """Write ``out_dir/provenance.json``: command line, config, seeds, versions, variant, inputs hash."""
+    """Write ``out_dir/<filename>`` (default ``provenance.json``): command line, config, seeds,
+    versions, variant, inputs hash, and ``extra`` keys.
+
+    ``filename`` lets one folder hold the records of several single-file outputs
+    (``distances.csv.provenance.json`` next to ``distances.csv``).
+    """
     record = {
         "command": sys.argv,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -147,7 +153,7 @@ def write_provenance(
     }
     if extra:
         record.update(extra)
-    return atomic_write_json(Path(out_dir) / "provenance.json", record)
+    return atomic_write_json(Path(out_dir) / filename, record)
 
 
 def read_provenance(folder: str | os.PathLike) -> dict[str, Any]:

@@ -8,7 +8,6 @@ figures the command prints.
 from __future__ import annotations
 
 import os
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_json, hash_files, package_versions
+from .._io import hash_files, write_provenance
 from .._progress import progress
 from ..errors import MetricError
 from .base import get, symmetrize
@@ -318,19 +317,15 @@ def compute_distances(
     write_distances(out_path, frame)
     rows = sset.stimuli[sset.stimuli["lighting"].astype(str).isin(lightings)]
     inputs = [sset.root / "materials.csv", sset.root / "stimuli.csv", *(sset.root / str(p) for p in rows["image"])]
-    record = {
-        "command": sys.argv,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "config": {
+    prov_file = provenance_path(out_path)
+    prov = write_provenance(
+        prov_file.parent,
+        filename=prov_file.name,
+        config={
             "stimuli": str(sset.root), "metric": metric_name, "lighting": lighting, "lightings": lightings,
             "debias": debias, "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in options.items()},
         },
-        "seeds": {},
-        "versions": package_versions(),
-        "mitsuba_variant": None,
-        "inputs_hash": hash_files(inputs),
-        "output": out_path.name,
-        "seconds": round(seconds, 3),
-    }
-    prov = atomic_write_json(provenance_path(out_path), record)
+        inputs_hash=hash_files(inputs),
+        extra={"output": out_path.name, "seconds": round(seconds, 3)},
+    )
     return DistancesRun(metric_name, len(frame), lightings, seconds, out_path, prov, frame)
