@@ -120,6 +120,10 @@ def test_runner_export_import(study_and_batch, tmp_path):
     assert len(result.responses) == len(hit) and (result.responses["choice"] == "a").all()
     assert len(result.duplicates) == 1
     assert list(result.responses["reference"]) == list(hit["reference"])
+    assert result.duplicates == [{"participant_id": "P1", "hit_id": study.hit_ids[0], "trial_id": hit["trial_id"].iloc[0]}]
+    for column in ("candidate_a", "candidate_b", "is_control", "expected", "lighting"):  # taken from the design
+        assert list(result.responses[column]) == list(hit[column]), column
+    assert (result.responses["rt_ms"] == 900.0).all() and result.assignments == 1
     export.loc[0, "trial_id"] = "t_nope"
     export.to_csv(tmp_path / "export2.csv", index=False)
     with pytest.raises(StudyError, match="row 1: trial_id 't_nope' is not in the design"):

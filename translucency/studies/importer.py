@@ -173,7 +173,7 @@ def import_runner_export(path: str | os.PathLike, study: Study) -> ImportResult:
     """
     p = Path(path)
     frame = read_csv_table(p, ("participant_id", "trial_id", "choice"), what="runner export")
-    design = study.design.set_index("trial_id", drop=False)
+    trials = {t["trial_id"]: t for t in study.design.to_dict("records")}  # a dict: no pandas look-up per row
     rows = []
     seen: set[tuple[str, str]] = set()
     duplicates = []
@@ -181,16 +181,16 @@ def import_runner_export(path: str | os.PathLike, study: Study) -> ImportResult:
         i = int(index) + 1
         trial_id = row["trial_id"].strip()
         participant = row["participant_id"].strip()
-        if trial_id not in design.index:
+        if trial_id not in trials:
             raise StudyError(f"{p} row {i}: trial_id {trial_id!r} is not in the design of {study.root}")
         choice = row["choice"].strip().lower()
         if choice not in ("a", "b"):
             raise StudyError(f"{p} row {i}: choice is {row['choice']!r}; expected a or b")
         if (participant, trial_id) in seen:
-            duplicates.append({"participant_id": participant, "hit_id": design.loc[trial_id, "hit_id"], "trial_id": trial_id})
+            duplicates.append({"participant_id": participant, "hit_id": trials[trial_id]["hit_id"], "trial_id": trial_id})
             continue
         seen.add((participant, trial_id))
-        trial = design.loc[trial_id]
+        trial = trials[trial_id]
         rt = pd.to_numeric(row.get("rt_ms", ""), errors="coerce")
         rows.append({
             "participant_id": participant, "trial_id": trial_id, "reference": trial["reference"],
