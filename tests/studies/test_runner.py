@@ -153,6 +153,11 @@ def test_admin_needs_token_and_export_imports(client, study_dir, tmp_path):
     assert len(result.responses) == 3 and set(result.responses["participant_id"]) == {"frank"}
     status = client.get("/admin/status", params={"token": TOKEN}).json()
     assert status["participants"] == 1 and status["answers"] == 3
+    hit_ids = read_study(study_dir).hit_ids
+    assert status["hits"] == len(hit_ids) and list(status["participants_per_hit"]) == hit_ids
+    # every HIT empty: the first one in design order goes out first
+    assert status["participants_per_hit"] == {h: int(h == hit_ids[0]) for h in hit_ids}
+    assert status["completed"] == 0 and status["hits_with_enough_participants"] == 0  # 2 wanted per HIT
 
 
 def _free_port() -> int:
