@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_json, ensure_writable_dir
-from ..errors import ManifoldError, TranslucencyError
+from ..errors import InputFileError, ManifoldError, TranslucencyError
 from ..stimuli.materials import Material
 from .inverse import InverseRenderer, evaluate_error, get_recipe
 
@@ -70,14 +70,14 @@ def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathL
     if override is not None:
         return load_geometry(override)
     root = Path(stimulus_root)
-    spec = None
     try:
         spec = read_provenance(root).get("config", {}).get("geometry", {}).get("spec")
-    except Exception:  # a hand-made stimulus set without provenance: fall back to the table
+    except (InputFileError, AttributeError):  # a hand-made set without (this) provenance: use the table
         spec = None
     if spec is None:
-        frame = pd.read_csv(root / "stimuli.csv", usecols=["geometry"])
-        spec = str(frame["geometry"].iloc[0])
+        from ..stimuli.io import read_stimulus_set
+
+        spec = str(read_stimulus_set(root).stimuli["geometry"].iloc[0])
     return load_geometry(spec)
 
 
