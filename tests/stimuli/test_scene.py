@@ -99,3 +99,19 @@ def test_traversal_keys_on_a_loaded_scene():
         value = float(value[0]) if hasattr(value, "__len__") else float(value)
         assert value == pytest.approx(getattr(MAT, field), rel=1e-6)
     assert material_parameters(MAT)[TRAVERSAL_KEYS["g"]] == 0.4
+
+
+def test_render_command_offers_exactly_the_samplers_build_scene_accepts():
+    import argparse
+
+    from translucency.cli import build_parser
+    from translucency.stimuli.scene import SAMPLERS
+
+    top = build_parser()
+    commands = next(a for a in top._actions if isinstance(a, argparse._SubParsersAction))
+    render = commands.choices["render"]
+    (sampler,) = [a for a in render._actions if "--sampler" in a.option_strings]
+    assert tuple(sampler.choices) == SAMPLERS
+    for name in SAMPLERS:  # every choice builds
+        build_scene(Material(0.1, 1.0, 0.9, 0.0), Ball(), get_lighting("front"), width=4, height=4, spp=4,
+                    sampler=name)

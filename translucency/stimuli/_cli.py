@@ -15,6 +15,8 @@ def _lightings(text: str) -> list[str]:
 def register(top, groups) -> None:
     from translucency.cli import add_command
 
+    from .scene import SAMPLERS  # pure (no Mitsuba); the choices stay the ones build_scene accepts
+
     p = add_command(top, "render", _render, "render a stimulus set (materials x lightings on one geometry), cached")
     p.add_argument("--count", type=int, metavar="N", help="sample N materials (Halton, paper's warps; default 16)")
     p.add_argument("--materials", type=Path, metavar="FILE",
@@ -29,7 +31,7 @@ def register(top, groups) -> None:
     p.add_argument("--variant", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
     p.add_argument("--envmap", type=Path, metavar="PATH", help="HDR/EXR lat-long fill environment instead of the procedural sky")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address, e.g. tcp://host:8786")
-    p.add_argument("--sampler", choices=("independent", "stratified", "multijitter", "ldsampler", "orthogonal"),
+    p.add_argument("--sampler", choices=SAMPLERS,
                    help="Mitsuba sampler (default independent)")
     p.add_argument("--noise-target", type=float, metavar="R",
                    help="add samples until each stimulus's noise is below R x the median inter-material distance")
