@@ -86,7 +86,9 @@ def main(argv=None) -> int:
               f"error default / paper: {d['error_mean'] / p['error_mean']:.3f}")
     print("timings taken on a shared machine (2 cores, other jobs running): compare ratios, not absolutes")
     if args.json_out:
-        args.json_out.write_text(json.dumps({"rows": rows, "summary": summary}, indent=1, default=str))
+        from translucency._io import atomic_write_text
+
+        atomic_write_text(args.json_out, json.dumps({"rows": rows, "summary": summary}, indent=1, default=str))
     return 0
 
 
