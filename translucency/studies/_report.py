@@ -10,27 +10,12 @@ test split.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
 __all__ = ["run"]
 
 _ORDER = 30
-
-
-def _stimuli_dir(artifact: Any) -> Path | None:
-    if artifact is None:
-        return None
-    if isinstance(artifact, (str, Path)):
-        return Path(artifact)
-    if isinstance(artifact, dict):
-        for key in ("dir", "path", "root", "out"):
-            if artifact.get(key):
-                return Path(artifact[key])
-        return None
-    root = getattr(artifact, "root", None)
-    return Path(root) if root is not None else None
 
 
 def _lagunas_section(ctx, data_dir: Path) -> list[str]:
@@ -67,7 +52,8 @@ def run(ctx) -> None:
     from .simulate import simulate_study
 
     config = ctx.config
-    stimuli_dir = _stimuli_dir(ctx.artifacts.get("stimuli"))
+    stimuli = ctx.artifacts.get("stimuli")  # the stimuli step records its folder (a Path)
+    stimuli_dir = Path(stimuli) if stimuli is not None else None
     if stimuli_dir is None or not (stimuli_dir / "stimuli.csv").is_file():
         ctx.report.add_section("2AFC metric study (simulated)", "Skipped: the stimuli step left no stimulus set.", order=_ORDER)
         return
