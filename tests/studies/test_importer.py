@@ -157,3 +157,17 @@ def test_filter_threshold():
     assert filter_participants(responses, threshold=0.8).discarded == ["slip", "bad", "nocontrols"]
     with pytest.raises(StudyError, match="between 0 and 1"):
         filter_participants(responses, threshold=75)
+
+
+def test_votes_round_trip_and_repeated_triplets(tmp_path):
+    from translucency.studies.io import read_votes, write_votes
+
+    votes = pd.DataFrame({"reference": ["r", "r"], "candidate_a": ["x", "y"], "candidate_b": ["y", "x"],
+                          "votes_a": [3, 1], "votes_b": [2, 4], "lighting": ["side", "back"], "extra": [0, 0]})
+    write_votes(tmp_path / "v.csv", votes)
+    back = read_votes(tmp_path / "v.csv")
+    assert list(back.columns) == ["reference", "candidate_a", "candidate_b", "votes_a", "votes_b", "lighting"]
+    assert back["votes_a"].tolist() == [3, 1] and back["votes_b"].dtype.kind == "i"
+    write_votes(tmp_path / "same.csv", votes.assign(lighting="side"))  # (r, {x, y}, side) twice, either way round
+    with pytest.warns(UserWarning, match="1 triplet"):
+        read_votes(tmp_path / "same.csv")

@@ -9,7 +9,6 @@ import sqlite3
 import threading
 import time
 import warnings
-from pathlib import Path
 
 import pandas as pd
 import pytest
