@@ -1,7 +1,6 @@
 """load_manifold / ManifoldModel: the API the editor codes against."""
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pandas as pd
@@ -58,15 +57,27 @@ def test_model_reproduces_samples_and_blends(built, synthetic_stimuli):
     assert model.contains(model.clamp(far))
 
 
-def test_image_at_is_fast(built):
+def test_image_at_loads_each_lighting_once_and_blends_in_memory(built, monkeypatch):
+    # Speed is measured by benchmarks/editor.py (p95 of image_at); here: the images are read from
+    # disk once per lighting, so no later call touches a file.
+    import translucency.stimuli.io as stimuli_io
+
+    reads = []
+    real_read = stimuli_io.StimulusSet.load_images
+
+    def counting(self, lighting):
+        reads.append(lighting)
+        return real_read(self, lighting)
+
+    monkeypatch.setattr(stimuli_io.StimulusSet, "load_images", counting)
     model = load_manifold(built)
-    model.image_at(model.coords[0], "front")  # loads the images once
     rng = np.random.default_rng(0)
     lo, hi = model.coords.min(0), model.coords.max(0)
-    t0 = time.perf_counter()
-    for p in rng.uniform(lo, hi, size=(200, 2)):
-        model.image_at(p, "front")
-    assert (time.perf_counter() - t0) / 200 < 0.05
+    images = [model.image_at(p, "front") for p in rng.uniform(lo, hi, size=(50, 2))]
+    assert reads == ["front"]
+    assert all(img.shape == images[0].shape and img.dtype == np.float32 for img in images)
+    model.image_at(model.coords[0], "back")
+    assert reads == ["front", "back"]
 
 
 def test_errors(built, tmp_path):
