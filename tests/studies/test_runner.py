@@ -9,6 +9,7 @@ import sqlite3
 import threading
 import time
 import warnings
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -126,6 +127,11 @@ def test_images_only_from_the_study_folder(client, study_dir):
         assert client.get(f"/images/{bad}").status_code == 404
     assert client.get("/static/study.css").status_code == 200
     assert client.get("/static/..%2Frunner.py").status_code == 404
+    import translucency.studies.runner as runner_module
+
+    r = client.get("/static/trial.js")
+    assert r.content == (Path(runner_module.__file__).with_name("static") / "trial.js").read_bytes()
+    assert r.headers["content-type"].startswith("text/javascript")
 
 
 def test_only_the_designs_images_are_served(study_dir, tmp_path):

@@ -150,6 +150,7 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
     hit_ids = study.hit_ids
     trials_by_hit = {h: study.hit(h) for h in hit_ids}
     n_trials = int(max(len(t) for t in trials_by_hit.values()))
+    static_files = {name: (_STATIC / name).read_bytes() for name in _STATIC_FILES}  # a few kB, read once
     trial_hit = dict(zip(design["trial_id"], design["hit_id"]))
     db_path = Path(db_path)
     db_path.parent.mkdir(parents=True, exist_ok=True)
@@ -318,9 +319,9 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
 
     @app.get("/static/{name}")
     def static(name: str):
-        if name not in _STATIC_FILES:
+        if name not in static_files:
             return PlainTextResponse("not found", status_code=404)
-        return FileResponse(_STATIC / name, media_type=_STATIC_FILES[name])
+        return Response(static_files[name], media_type=_STATIC_FILES[name])
 
     @app.get("/admin/export")
     def admin_export(request: Request):
