@@ -43,3 +43,27 @@ def test_configure_scales_overrides_and_the_papers_geometries(tmp_path):
     assert configure("paper", data_dir=tmp_path, geometry="statue").geometry == "statue"
     with pytest.raises(TranslucencyError, match="unknown scale 'huge'"):
         configure("huge")
+
+
+def test_save_figure_writes_a_png_atomically_and_closes_the_figure(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from translucency.reports import save_figure
+
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0, 1], [0, 1])
+    number = fig.number
+    plain = save_figure(fig, tmp_path / "a.png", dpi=50)
+    assert plain.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert number not in plt.get_fignums()
+    assert [p.name for p in tmp_path.iterdir()] == ["a.png"]
+    from PIL import Image
+
+    assert Image.open(plain).size == (100, 50)
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0, 1], [0, 1])
+    tight = save_figure(fig, tmp_path / "b.png", dpi=50, tight=True)
+    assert Image.open(tight).size != (100, 50)

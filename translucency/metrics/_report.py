@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..reports.report import save_figure
+
 __all__ = ["run", "metric_correlations"]
 
 _ORDER = 20
@@ -62,11 +64,7 @@ def _matrices_figure(frames: dict[str, pd.DataFrame], path: Path) -> Path:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=130)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path, dpi=130)
 
 
 def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:

@@ -6,7 +6,6 @@ beyond what the figure shows.
 """
 from __future__ import annotations
 
-import io
 import os
 from pathlib import Path
 from typing import Any
@@ -14,8 +13,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_bytes
 from ..errors import ManifoldError
+from .report import save_figure
 
 __all__ = [
     "figure_manifold_images",
@@ -24,15 +23,6 @@ __all__ = [
     "figure_stability",
     "generality_matrix",
 ]
-
-
-def _save(fig: Any, path: str | os.PathLike) -> Path:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return atomic_write_bytes(path, buf.getvalue())
 
 
 def _hull_outline(ax: Any, model: Any, **kwargs: Any) -> None:
@@ -85,7 +75,7 @@ def figure_manifold_images(model: Any, path: str | os.PathLike, *, grid_size: in
         ax.set_title(f"{light} lighting")
         ax.set_xticks([])
         ax.set_yticks([])
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=110, tight=True)
 
 
 def _grid_rows(grid: pd.DataFrame, method: str) -> pd.DataFrame:
@@ -116,7 +106,7 @@ def figure_grid_error(model: Any, grid: pd.DataFrame, path: str | os.PathLike) -
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(sc, ax=list(axes[0]), label="cubic root error (mean over lightings)")
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=110, tight=True)
 
 
 def figure_reduced_parameters(model: Any, grid: pd.DataFrame, path: str | os.PathLike, *, method: str | None = None) -> Path:
@@ -153,7 +143,7 @@ def figure_reduced_parameters(model: Any, grid: pd.DataFrame, path: str | os.Pat
         ax.set_title(f"{title} ({source})")
         ax.set_xticks([])
         ax.set_yticks([])
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=110, tight=True)
 
 
 def figure_stability(model: Any, per_material: pd.DataFrame, path: str | os.PathLike) -> Path:
@@ -178,7 +168,7 @@ def figure_stability(model: Any, per_material: pd.DataFrame, path: str | os.Path
     axes[1].set_xlabel("normalised Procrustes distance")
     axes[1].set_ylabel("leave-one-out manifolds")
     axes[1].legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path, dpi=110, tight=True)
 
 
 def generality_matrix(table: pd.DataFrame) -> pd.DataFrame:

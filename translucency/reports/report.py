@@ -14,9 +14,9 @@ from typing import Sequence
 
 import pandas as pd
 
-from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir
+from .._io import atomic_write_bytes, atomic_write_csv, atomic_write_text, ensure_writable_dir
 
-__all__ = ["Report", "Section", "markdown_table"]
+__all__ = ["Report", "Section", "markdown_table", "save_figure"]
 
 
 @dataclass
@@ -41,6 +41,19 @@ def markdown_table(frame: pd.DataFrame, float_format: str = "{:.3g}") -> str:
     rule = "| " + " | ".join("---" for _ in frame.columns) + " |"
     rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
     return "\n".join([header, rule, *rows])
+
+
+def save_figure(figure, path: str | os.PathLike, *, dpi: int = 120, tight: bool = False) -> Path:
+    """Write a matplotlib figure as PNG atomically (rendered in memory, then renamed into place)
+    and close it, so that long pipelines do not accumulate open figures."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi, **({"bbox_inches": "tight"} if tight else {}))
+    plt.close(figure)
+    return atomic_write_bytes(path, buffer.getvalue())
 
 
 class Report:

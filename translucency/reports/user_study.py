@@ -14,16 +14,13 @@ The functions take the DataFrames of :class:`translucency.analysis.user_study.Us
 """
 from __future__ import annotations
 
-import io
 import math
-import os
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_bytes
+from .report import save_figure
 
 __all__ = [
     "DV_LABELS",
@@ -255,8 +252,3 @@ def figure_11(
                                        conditions=conditions, title=title, note=note, **options)
 
 
-def save_figure(figure, path: str | os.PathLike, *, dpi: int = 120) -> Path:
-    """Write ``figure`` as PNG atomically (rendered in memory, then renamed into place)."""
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi)
-    return atomic_write_bytes(path, buffer.getvalue())

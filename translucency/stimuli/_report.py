@@ -7,10 +7,9 @@ in ``config.cache_dir``), and records ``ctx.artifacts["stimuli"]`` (that folder,
 """
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
-from .._io import atomic_write_bytes
+from ..reports.report import save_figure
 
 __all__ = ["run", "contact_sheet"]
 
@@ -52,10 +51,7 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
                               fontsize=5, rotation=0, ha="right", va="center")
     fig.subplots_adjust(left=0.9 / (cell * len(lightings) + 0.9), right=0.99, top=0.97, bottom=0.01,
                         wspace=0.04, hspace=0.04)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=150)
-    plt.close(fig)
-    return atomic_write_bytes(path, buffer.getvalue())
+    return save_figure(fig, path, dpi=150)
 
 
 def run(ctx) -> None:
