@@ -24,6 +24,7 @@ __all__ = [
     "write_png",
     "preview_8bit",
     "luminance",
+    "read_mask",
 ]
 
 IMAGE_SUFFIXES = (".exr", ".png", ".jpg", ".jpeg")
@@ -95,6 +96,28 @@ def _read_exr(p: Path) -> np.ndarray:
         else:
             raise InputFileError(f"{p}: EXR has no RGB or Y channels (has {', '.join(channels)})")
     return np.ascontiguousarray(arr)
+
+
+def read_mask(path: str | os.PathLike) -> np.ndarray:
+    """Read an object mask PNG as an H x W bool array (grey level above half: object).
+
+    The mask is thresholded on its stored 8-bit grey level, not sRGB-decoded like an image.
+
+    Raises
+    ------
+    InputFileError
+        Missing or undecodable file.
+    """
+    from PIL import Image
+
+    p = Path(path)
+    try:
+        with Image.open(p) as im:
+            return np.asarray(im.convert("L")) > 127
+    except FileNotFoundError:
+        raise InputFileError(f"object mask {p} not found") from None
+    except Exception as exc:  # decoder errors come in many types
+        raise InputFileError(f"object mask {p} cannot be read ({exc})") from None
 
 
 def write_exr(path: str | os.PathLike, image: np.ndarray) -> Path:

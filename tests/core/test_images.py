@@ -49,3 +49,16 @@ def test_bad_image_files_are_named(tmp_path):
     (tmp_path / "broken.png").write_bytes(b"not a png")
     with pytest.raises(InputFileError, match="broken.png: cannot decode"):
         read_image(tmp_path / "broken.png")
+
+
+def test_masks_are_thresholded_on_the_stored_grey_level(tmp_path):
+    from translucency.images import read_mask
+
+    grey = np.array([[0, 127], [128, 255]], dtype=np.uint8)
+    Image.fromarray(grey).save(tmp_path / "m.png")
+    np.testing.assert_array_equal(read_mask(tmp_path / "m.png"), [[False, False], [True, True]])
+    with pytest.raises(InputFileError, match="object mask .*missing.png not found"):
+        read_mask(tmp_path / "missing.png")
+    (tmp_path / "bad.png").write_bytes(b"nope")
+    with pytest.raises(InputFileError, match="object mask .*bad.png cannot be read"):
+        read_mask(tmp_path / "bad.png")

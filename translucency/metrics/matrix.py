@@ -45,17 +45,12 @@ def _as_stimulus_set(stimulus_set: Any):
 
 
 def _read_mask(path: Path) -> np.ndarray:
-    from PIL import Image
-
     from ..errors import InputFileError
+    from ..images import read_mask
 
-    try:
-        with Image.open(path) as im:
-            return np.asarray(im.convert("L")) > 127
-    except FileNotFoundError:
-        raise InputFileError(f"object mask {path} not found (named in stimuli.csv column '{MASK_COLUMN}')") from None
-    except Exception as exc:  # decoder errors come in many types
-        raise InputFileError(f"object mask {path} cannot be read ({exc})") from None
+    if not Path(path).is_file():
+        raise InputFileError(f"object mask {path} not found (named in stimuli.csv column '{MASK_COLUMN}')")
+    return read_mask(path)
 
 
 def _lighting_rows(sset, lighting: str) -> pd.DataFrame:

@@ -308,7 +308,7 @@ def load_masks(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.nd
     Returns an empty dict for folders without ``stimuli.csv`` or without a ``mask`` column; ids
     with an empty mask entry are left out (metrics then fall back to their own mask rule).
     """
-    from PIL import Image
+    from ..images import read_mask
 
     root = Path(folder)
     table = root / "stimuli.csv"
@@ -326,9 +326,8 @@ def load_masks(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.nd
             continue
         if rel not in cache:
             try:
-                with Image.open(root / rel) as im:
-                    cache[rel] = np.asarray(im.convert("L")) > 127
-            except OSError as exc:
-                raise InputFileError(f"{root / rel}: cannot read the mask of {i} ({exc})") from None
+                cache[rel] = read_mask(root / rel)
+            except InputFileError as exc:
+                raise InputFileError(f"{exc} (the mask of {i})") from None
         masks[i] = cache[rel]
     return masks
