@@ -3,8 +3,8 @@
 A subpackage's ``__init__`` lists its public modules (``lazy_package``); the first attribute asked
 of it (``translucency.stimuli.Material``, ``from translucency.metrics import *``) imports them all,
 in the listed order, and binds their public names, exactly as the eager ``from .x import *`` chain
-did. Until then importing the package (and its ``_cli`` module, which ``translucency --help``
-needs) costs nothing: no NumPy, pandas, FastAPI, torch or Mitsuba.
+did. Until then importing the package (which ``translucency --help`` and ``translucency.cli.<area>``
+need) costs nothing: no NumPy, pandas, FastAPI, torch or Mitsuba.
 
 Hand-written rather than ``lazy_loader.attach``: that needs every public name listed in the
 ``__init__`` by hand (a second copy of each module's ``__all__`` that can go stale); this reads them

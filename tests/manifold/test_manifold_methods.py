@@ -10,7 +10,7 @@ from translucency.reports.report import Report
 
 def test_manifold_step_passes_linear_blend_raw_distances_and_the_paper_recipe(synthetic_stimuli, tmp_path, monkeypatch):
     """Under ``paper`` the manifold folder carries the linear Eq. 5 and the grid runs the paper recipe."""
-    import translucency.manifold._report as step
+    import translucency.reports.steps.manifold as step
     import translucency.manifold.grid as grid
     from translucency.manifold.model import load_manifold
 

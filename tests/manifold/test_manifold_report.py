@@ -8,7 +8,7 @@ import pytest
 
 @pytest.mark.slow
 def test_step_adds_section_figures_and_artifact(synthetic_stimuli, tmp_path):
-    import translucency.manifold._report as step
+    import translucency.reports.steps.manifold as step
     from translucency.reports.pipeline import PipelineConfig, PipelineContext
     from translucency.reports.report import Report
 

@@ -5,7 +5,7 @@ import pytest
 
 from test_distances_command import make_stimulus_set
 from translucency.metrics import read_distances
-from translucency.metrics import _report
+from translucency.reports.steps import metrics as _report
 from translucency.reports.pipeline import PipelineConfig, PipelineContext
 from translucency.reports.report import Report
 

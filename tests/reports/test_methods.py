@@ -70,7 +70,7 @@ def test_method_section_lists_the_departures_with_reasons_and_what_the_paper_lea
 
 
 def test_stimuli_step_renders_with_the_methods_distribution_and_scheduler(tmp_path, monkeypatch):
-    import translucency.stimuli._report as step
+    import translucency.reports.steps.stimuli as step
     import translucency.stimuli.batch as batch
 
     seen = {}
@@ -88,7 +88,7 @@ def test_stimuli_step_renders_with_the_methods_distribution_and_scheduler(tmp_pa
 
 
 def test_both_runs_every_departure_alone(monkeypatch):
-    from translucency.manifold._report import ablation_variants
+    from translucency.reports.steps.manifold import ablation_variants
 
     labels = [label for label, _ in ablation_variants(methods_of("both"))]
     assert labels[0] == "paper" and labels[-1] == "toolkit"

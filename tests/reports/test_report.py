@@ -109,7 +109,7 @@ def test_too_few_materials_fail_before_anything_is_written(tmp_path, capsys):
     assert "--count 7 or more" in err[0] and "--neighbors 4 or fewer" in err[0]
     assert not out.exists()
     # --neighbors is the report's too, and moves the limit
-    from translucency.reports._cli import _config
+    from translucency.cli.reports import _config
     from translucency.cli import build_parser
 
     args = build_parser().parse_args(["report", "--count", "6", "--neighbors", "4", "--out", str(out)])

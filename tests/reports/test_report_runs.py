@@ -10,7 +10,7 @@ import pytest
 
 from translucency.reports.pipeline import configure, run_pipeline
 
-_STEPS = ("translucency.stimuli._report", "translucency.manifold._report")
+_STEPS = ("translucency.reports.steps.stimuli", "translucency.reports.steps.manifold")
 
 
 @pytest.mark.slow

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow
 def test_step_renders_and_adds_contact_sheet(tmp_path):
     from PIL import Image
 
-    import translucency.stimuli._report as step
+    import translucency.reports.steps.stimuli as step
     from translucency.stimuli import read_stimulus_set
 
     config = replace(DEMO_CONFIG, materials=3, lightings=("side", "back"), resolution=16, spp=4,

@@ -8,7 +8,7 @@ from translucency.reports.report import Report
 
 
 def test_paper_ranks_follow_table_1():
-    from translucency.studies._matching_report import _paper_ranks
+    from translucency.reports.steps.matching import _paper_ranks
 
     # Table 1, majority accuracy averaged over side, back, front: cubic root 0.807, LPIPS 0.763,
     # anisoshading 0.650, MS-SSIM and FovVideoVDP both 0.270
@@ -16,7 +16,7 @@ def test_paper_ranks_follow_table_1():
 
 
 def test_step_without_the_data_adds_nothing(tmp_path):
-    from translucency.studies._matching_report import run
+    from translucency.reports.steps.matching import run
 
     ctx = PipelineContext(config=PipelineConfig(data_dir=tmp_path), work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
     run(ctx)
@@ -25,7 +25,7 @@ def test_step_without_the_data_adds_nothing(tmp_path):
 
 def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
     import translucency.metrics.matrix as matrix
-    from translucency.studies._matching_report import run
+    from translucency.reports.steps.matching import run
 
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")
@@ -62,7 +62,7 @@ def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
 
 def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_path, monkeypatch):
     import translucency.metrics.matrix as matrix
-    from translucency.studies._matching_report import run
+    from translucency.reports.steps.matching import run
 
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")

@@ -249,7 +249,7 @@ def test_browser_keyboard_and_resume(study_dir, tmp_path, artifacts_dir):
 
 
 def test_serve_dispatches_to_the_runner(study_dir, tmp_path):
-    from translucency._serve_cli import build_app
+    from translucency.cli.serve import build_app
     from translucency.cli import build_parser
 
     args = build_parser().parse_args(["serve", "--study", str(study_dir), "--db", str(tmp_path / "s.sqlite")])
@@ -356,7 +356,7 @@ def test_prolific_completion_code_is_the_studys_and_redirects(study_dir, tmp_pat
 
 
 def test_serve_passes_the_completion_code(study_dir, tmp_path):
-    from translucency._serve_cli import build_app
+    from translucency.cli.serve import build_app
     from translucency.cli import build_parser
 
     args = build_parser().parse_args(["serve", "--study", str(study_dir), "--db", str(tmp_path / "s.sqlite"),
@@ -368,7 +368,7 @@ def test_serve_passes_the_completion_code(study_dir, tmp_path):
 
 
 def test_image_display_is_the_studys_setting_and_serve_overrides_it(tmp_path):
-    from translucency._serve_cli import build_app
+    from translucency.cli.serve import build_app
     from translucency.cli import main, build_parser
 
     stimuli = make_stimulus_set(tmp_path / "set", n_materials=4, lightings=("front",))

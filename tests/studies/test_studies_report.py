@@ -11,7 +11,7 @@ from translucency.reports.report import Report
 
 @pytest.mark.slow
 def test_report_step(tmp_path):
-    from translucency.studies._report import run
+    from translucency.reports.steps.studies import run
 
     stimuli = make_stimulus_set(tmp_path / "set", n_materials=5, size=16)
     ctx = PipelineContext(config=PipelineConfig(study_materials=4, simulated_participants=8), work_dir=tmp_path / "work",
@@ -35,7 +35,7 @@ def test_report_step(tmp_path):
 
 
 def test_report_step_without_stimuli(tmp_path):
-    from translucency.studies._report import run
+    from translucency.reports.steps.studies import run
 
     ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
     run(ctx)

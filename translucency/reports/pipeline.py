@@ -29,17 +29,17 @@ STEP_LABELS = {
     "stimuli": "rendering the stimulus set", "metrics": "distance matrices of every metric",
     "studies": "2AFC study with simulated observers", "manifold": "manifold, grid, stability and Table 2",
     "analysis": "editing-study statistics and Figures 7 and 11",
-    "studies._matching_report": "metrics ranked on real matching judgements (with --data)",
+    "matching": "metrics ranked on real matching judgements (with --data)",
 }
 
 #: Step modules in order; each has ``run(ctx)``.
 STEPS = (
-    "translucency.stimuli._report",    # render the stimulus set, contact sheet, noise figures
-    "translucency.metrics._report",    # distance matrices of every metric
-    "translucency.studies._report",    # 2AFC study with simulated observers, Table 1
-    "translucency.studies._matching_report",  # metrics ranked on the lanza2021 matching data (with --data)
-    "translucency.manifold._report",   # manifold, Figures 2-4, stability, Table 2
-    "translucency.analysis._report",   # editing-study statistics, Figures 7 and 11
+    "translucency.reports.steps.stimuli",   # render the stimulus set, contact sheet, noise figures
+    "translucency.reports.steps.metrics",   # distance matrices of every metric
+    "translucency.reports.steps.studies",   # 2AFC study with simulated observers, Table 1
+    "translucency.reports.steps.matching",  # metrics ranked on the lanza2021 matching data (with --data)
+    "translucency.reports.steps.manifold",  # manifold, Figures 2-4, stability, Table 2
+    "translucency.reports.steps.analysis",  # editing-study statistics, Figures 7 and 11
 )
 
 
@@ -346,8 +346,7 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, steps: t
     report.add_section(title, *paragraphs, tables=tables, order=5)
     started = time.perf_counter()
     for n, step in enumerate(steps, start=1):
-        # translucency.<area>._report -> <area>; an area's second step keeps its module name
-        name = step.removeprefix("translucency.").removesuffix("._report")
+        name = step.rpartition(".")[2]  # translucency.reports.steps.<name>
         print(f"translucency: step {n}/{len(steps)} {name}: {STEP_LABELS.get(name, step)} ...", file=log, flush=True)
         module = importlib.import_module(step)
         t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """A report folder: sections of prose, tables and figures written as Markdown, HTML and PNG.
 
-Each area of the pipeline adds its sections (``<area>/_report.py``); :meth:`Report.write` writes
+Each area of the pipeline adds its sections (``reports/steps/<area>.py``); :meth:`Report.write` writes
 ``index.md``, ``index.html``, ``tables/*.csv`` and ``figures/*.png`` (figures are saved by the area
 into :meth:`Report.figure_path`).
 """

@@ -53,7 +53,7 @@ def _format_analysis(result: dict[str, Any]) -> str:
 
 
 def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
-    from .user_study import analyze_trials_file
+    from translucency.analysis.user_study import analyze_trials_file
 
     options = _given(args, "condition", "subject", "task", "wilcoxon_method", "targets", "geometry",
                      "resolution", "spp", "seed", "variant", "figure")
@@ -73,14 +73,14 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _import_sessions(args: argparse.Namespace) -> dict[str, Any]:
-    from ..studies.lanza_sessions import import_sessions
+    from translucency.studies.lanza_sessions import import_sessions
 
     return import_sessions(args.dir, args.out, **_given(args, "format"))
 
 
 def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubParsersAction]) -> None:
     """Add ``analyze user-study`` and ``study import-sessions``."""
-    from ..cli import add_command
+    from translucency.cli import add_command
 
     p = add_command(
         groups["analyze"], "user-study", _analyze_user_study,

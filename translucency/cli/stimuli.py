@@ -49,7 +49,7 @@ def register(top, groups) -> None:
 
 
 def _render(args: argparse.Namespace) -> dict[str, Any]:
-    from .batch import render_set
+    from translucency.stimuli.batch import render_set
 
     return render_set(
         out=args.out, count=args.count, materials_file=args.materials, seed=args.seed,

@@ -1,6 +1,6 @@
 """The ``translucency`` command: parse, call one library function, print its result.
 
-Each area registers its own subcommands (``<area>/_cli.py``: ``register(top, groups)``); this module
+Each area's subcommands are registered by one module here (``cli/<area>.py``: ``register(top, groups)``); this module
 only builds the parser, prints results (a ``key: value`` summary, or one JSON object with
 ``--json``) and turns a :class:`TranslucencyError` into one line on stderr and exit status 1.
 A bad argument (``--count abc``, an unknown choice, a missing option) gets the same one line and
@@ -19,21 +19,21 @@ import os
 import sys
 from typing import Any, Callable, Mapping, Sequence
 
-from ._io import check_outputs_apart, json_default
-from .errors import TranslucencyError
+from translucency._io import check_outputs_apart, json_default
+from translucency.errors import TranslucencyError
 
 __all__ = ["main", "build_parser", "add_command", "add_deprecated_alias", "deferred", "DeprecatedAlias"]
 
 # Modules whose ``register(top, groups)`` adds subcommands, in the order they appear in --help.
 _COMMAND_MODULES = (
-    "translucency.stimuli._cli",      # render
-    "translucency.metrics._cli",      # distances
-    "translucency.studies._cli",      # study design|export|import|filter|accuracy|simulate|table|agreement
-    "translucency.analysis._cli",     # analyze user-study, study import-sessions
-    "translucency.manifold._cli",     # manifold build|stability|compare|grid|invert
-    "translucency.editor._cli",       # study export-sessions
-    "translucency.reports._cli",      # report, demo
-    "translucency._serve_cli",        # serve
+    "translucency.cli.stimuli",      # render
+    "translucency.cli.metrics",      # distances
+    "translucency.cli.studies",      # study design|export|import|filter|accuracy|simulate|table|agreement
+    "translucency.cli.analysis",     # analyze user-study, study import-sessions
+    "translucency.cli.manifold",     # manifold build|stability|compare|grid|invert
+    "translucency.cli.editor",       # study export-sessions
+    "translucency.cli.reports",      # report, demo
+    "translucency.cli.serve",         # serve
 )
 
 # Subcommand groups that several modules add to.
@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="translucency",
         description="Perception and editing of translucent materials.",
     )
-    from . import __version__
+    from translucency import __version__
 
     parser.add_argument("--version", action="version", version=f"translucency {__version__}")
     top = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -13,14 +13,14 @@ import socket
 import sys
 from pathlib import Path
 
-from ._web import admin_token_problem
-from .errors import TranslucencyError
+from translucency._web import admin_token_problem
+from translucency.errors import TranslucencyError
 
 __all__ = ["register", "build_app", "listen_socket"]
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from .cli import add_command
+    from translucency.cli import add_command
 
     p = add_command(top, "serve", _serve, "serve the editor, the editing study or the 2AFC study runner")
     mode = p.add_argument_group("what to serve (one of)")
@@ -54,13 +54,13 @@ def build_app(args: argparse.Namespace, token: str):
     """The FastAPI app for the chosen mode (used by the command and by tests)."""
     _check_mode(args)
     if args.study is not None:
-        from .studies.runner import create_app
+        from translucency.studies.runner import create_app
 
         db = args.db or Path(args.study) / "responses.sqlite"
         return create_app(Path(args.study), db_path=db, admin_token=token, completion_url=getattr(args, "completion_url", None),
                           completion_code=getattr(args, "completion_code", None),
                           image_display=getattr(args, "image_display", None))
-    from .editor.server import create_app
+    from translucency.editor.server import create_app
 
     return create_app(
         manifold_dir=args.manifold,

@@ -5,26 +5,26 @@ from pathlib import Path
 
 
 def _build(args):
-    from .build import build_manifold
+    from translucency.manifold.build import build_manifold
 
     return build_manifold(args.stimuli, args.out, metric=args.metric, n_neighbors=args.neighbors, distances=args.distances,
                           debias=args.debias, blend=args.blend)
 
 
 def _stability(args):
-    from .checks import manifold_stability
+    from translucency.manifold.checks import manifold_stability
 
     return manifold_stability(args.manifold).to_dict()
 
 
 def _compare(args):
-    from .checks import compare_manifolds
+    from translucency.manifold.checks import compare_manifolds
 
     return compare_manifolds(args.manifold_a, args.manifold_b, permutations=args.permutations, seed=args.seed)
 
 
 def _grid(args):
-    from .grid import compute_grid
+    from translucency.manifold.grid import compute_grid
 
     return compute_grid(args.manifold, size=args.size, method=args.method, recipe=args.recipe,
                         scheduler=args.scheduler, seed=args.seed, geometry=args.geometry, max_points=args.max_points,
@@ -32,7 +32,7 @@ def _grid(args):
 
 
 def _invert(args):
-    from .grid import invert_manifold_point
+    from translucency.manifold.grid import invert_manifold_point
 
     row = invert_manifold_point(args.manifold, args.x, args.y, recipe=args.recipe, seed=args.seed,
                                 geometry=args.geometry, keep_start=args.keep_start or None)
@@ -42,7 +42,7 @@ def _invert(args):
 
 
 def register(top, groups) -> None:
-    from ..cli import add_command, deferred
+    from translucency.cli import add_command, deferred
 
     STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
     MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")

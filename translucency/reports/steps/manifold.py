@@ -50,7 +50,7 @@ def _geometry_label(spec: str) -> str:
 def ablation_variants(methods: tuple) -> list[tuple[str, Any]]:
     """(label, Method) of every variant a run computes: each method, and under paper + toolkit the
     paper's method with each toolkit departure alone (``paper + debias`` ...), in the table's order."""
-    from ..reports.pipeline import DEPARTURES
+    from translucency.reports.pipeline import DEPARTURES
 
     if len(methods) == 1:
         return [(methods[0].name, methods[0])]
@@ -80,14 +80,14 @@ class _Shared:
     def stim(self) -> Any:
         """The stimulus set, read once for every variant."""
         if self._stim is None:
-            from ..stimuli.io import read_stimulus_set
+            from translucency.stimuli.io import read_stimulus_set
 
             self._stim = read_stimulus_set(self.stim_dir)
         return self._stim
 
     def manifold(self, method: Any) -> dict:
-        from ..metrics.matrix import NOISE_COLUMN
-        from .build import build_manifold
+        from translucency.metrics.matrix import NOISE_COLUMN
+        from translucency.manifold.build import build_manifold
 
         key = (method.debias, method.blend, method.n_neighbors)
         if key in self.folders:
@@ -107,8 +107,8 @@ class _Shared:
         return self.folders[key]
 
     def stability_of(self, method: Any) -> Any:
-        from .checks import leave_one_out_stability
-        from .io import read_manifold_distances
+        from translucency.manifold.checks import leave_one_out_stability
+        from translucency.manifold.io import read_manifold_distances
 
         folder = self.manifold(method)
         key = (folder["kind"], method.n_neighbors)  # the blend does not move the samples
@@ -117,8 +117,8 @@ class _Shared:
         return self.stability[key]
 
     def grid(self, method: Any) -> tuple[dict, pd.DataFrame]:
-        from .grid import compute_grid
-        from .io import read_grid
+        from translucency.manifold.grid import compute_grid
+        from translucency.manifold.io import read_grid
 
         config = self.ctx.config
         folder = self.manifold(method)
@@ -139,10 +139,10 @@ class _Shared:
 
     def generality(self, method: Any) -> pd.DataFrame | None:
         """Table 2 (long form) for ``method``, or None when no other geometry is configured."""
-        from ..stimuli.batch import render_stimulus_set
-        from .build import build_manifold
-        from .checks import generality_table
-        from .io import read_manifold_distances
+        from translucency.stimuli.batch import render_stimulus_set
+        from translucency.manifold.build import build_manifold
+        from translucency.manifold.checks import generality_table
+        from translucency.manifold.io import read_manifold_distances
 
         config = self.ctx.config
         folder = self.manifold(method)
@@ -216,12 +216,12 @@ def _variant_row(label: str, method: Any, shared: _Shared) -> dict[str, Any]:
 
 def run(ctx: Any) -> None:
     """Build, check and draw the manifold of each method; add the report section (and the ablation)."""
-    from ..reports.manifold import (
+    from translucency.reports.manifold import (
         figure_grid_error, figure_manifold_images, figure_reduced_parameters, figure_stability, generality_matrix,
     )
-    from ..reports.pipeline import methods_of
-    from .io import write_grid
-    from .model import load_manifold
+    from translucency.reports.pipeline import methods_of
+    from translucency.manifold.io import write_grid
+    from translucency.manifold.model import load_manifold
 
     config = ctx.config
     # --neighbors sets both methods' Isomap neighbours (and N of Eq. 3 stays 5); the paper's is 5.

@@ -59,7 +59,7 @@ def _num(value) -> float:
 def ranking_table(results: dict[str, dict]) -> pd.DataFrame:
     """The metrics ranked by ``r_human`` (NaN last), with intervals, the paired difference to the
     first metric (``r_below_first`` and its interval) and the paper's Table 1 rank."""
-    from ..analysis.matching import paired_difference
+    from translucency.analysis.matching import paired_difference
 
     paper = _paper_ranks()
     rows = []
@@ -94,7 +94,7 @@ def _figure(results: dict[str, dict], path: Path, note: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..reports.report import save_figure
+    from translucency.reports.report import save_figure
 
     metrics = list(results)
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.3), squeeze=False, sharex=True, sharey=True)
@@ -120,9 +120,9 @@ def _figure(results: dict[str, dict], path: Path, note: str) -> None:
 
 def run(ctx) -> None:
     """Evaluate every usable metric on the lanza2021 matching data; add the section and figure."""
-    from .._io import atomic_write_csv
-    from ..metrics.matrix import available_metrics
-    from .matching import evaluate_matching_study, read_lanza2021_matching
+    from translucency._io import atomic_write_csv
+    from translucency.metrics.matrix import available_metrics
+    from translucency.studies.matching import evaluate_matching_study, read_lanza2021_matching
 
     config = ctx.config
     data_dir = Path(config.data_dir) if config.data_dir else None

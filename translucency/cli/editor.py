@@ -8,7 +8,7 @@ __all__ = ["register"]
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from ..cli import add_command
+    from translucency.cli import add_command
 
     p = add_command(groups["study"], "export-sessions", _export_sessions,
                     "write the editing study's trials table (DESIGN.md) and event log from its session log",
@@ -23,7 +23,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
 
 def _export_sessions(args: argparse.Namespace) -> dict:
-    from ..studies.editing import export_sessions, export_sessions_from_server, rendered_error
+    from translucency.studies.editing import export_sessions, export_sessions_from_server, rendered_error
 
     if args.url is not None:
         return export_sessions_from_server(args.url, args.out, token=args.token, error=not args.no_error)

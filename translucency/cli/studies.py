@@ -11,7 +11,7 @@ __all__ = ["register"]
 
 
 def _design(args: argparse.Namespace) -> dict:
-    from .design import DesignSpec, create_study
+    from translucency.studies.design import DesignSpec, create_study
 
     spec = DesignSpec(answers_per_triplet=args.answers_per_triplet, hit_size=args.hit_size,
                       controls_per_hit=args.controls_per_hit, seed=args.seed, image_display=args.image_display)
@@ -21,26 +21,26 @@ def _design(args: argparse.Namespace) -> dict:
 
 
 def _export(args: argparse.Namespace) -> dict:
-    from .mturk import export_mturk
+    from translucency.studies.mturk import export_mturk
 
     return export_mturk(args.study, args.image_url, args.out)
 
 
 def _export_data(args: argparse.Namespace) -> dict:
-    from .psychds import export_psychds
+    from translucency.studies.psychds import export_psychds
 
     return export_psychds(args.out, db=args.db, responses=args.responses, trials=args.trials, study=args.study,
                           name=args.name)
 
 
 def _import(args: argparse.Namespace) -> dict:
-    from .importer import import_answers
+    from translucency.studies.importer import import_answers
 
     return import_answers(args.study, args.out, batch_results=args.batch_results, runner_export=args.runner_export)
 
 
 def _filter(args: argparse.Namespace) -> dict:
-    from .filtering import filter_responses_file
+    from translucency.studies.filtering import filter_responses_file
 
     result = filter_responses_file(args.responses, args.out, threshold=args.threshold, keep_unchecked=args.keep_unchecked)
     ids = ", ".join(result["discarded_ids"]) or "none"
@@ -67,7 +67,7 @@ def _format_accuracy(result: dict) -> str:
 
 
 def _accuracy(args: argparse.Namespace) -> dict:
-    from .evaluate import study_accuracy
+    from translucency.studies.evaluate import study_accuracy
 
     result = study_accuracy(images=args.images, metric=args.metric, votes=args.votes, responses=args.responses,
                             n_boot=args.bootstrap, confidence=args.confidence, seed=args.seed)
@@ -76,7 +76,7 @@ def _accuracy(args: argparse.Namespace) -> dict:
 
 
 def _simulate(args: argparse.Namespace) -> dict:
-    from .simulate import simulate_study
+    from translucency.studies.simulate import simulate_study
 
     return simulate_study(args.study, args.out, metric=args.metric, images_dir=args.images, participants=args.participants,
                           random_fraction=args.random_fraction, slope=args.slope, lapse=args.lapse, seed=args.seed,
@@ -84,7 +84,7 @@ def _simulate(args: argparse.Namespace) -> dict:
 
 
 def _table(args: argparse.Namespace) -> dict:
-    from .evaluate import study_table
+    from translucency.studies.evaluate import study_table
 
     metrics = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
     result = study_table(images=args.images, metrics=metrics, out_dir=args.out, votes=args.votes, responses=args.responses,
@@ -95,7 +95,7 @@ def _table(args: argparse.Namespace) -> dict:
 
 
 def _agreement(args: argparse.Namespace) -> dict:
-    from .evaluate import study_agreement
+    from translucency.studies.evaluate import study_agreement
 
     return study_agreement(votes=args.votes, responses=args.responses, raters=args.raters, seed=args.seed, out=args.out)
 
@@ -107,7 +107,7 @@ def _answers_source(p: argparse.ArgumentParser) -> None:
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from ..cli import add_command, add_deprecated_alias, deferred
+    from translucency.cli import add_command, add_deprecated_alias, deferred
 
     STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
@@ -237,7 +237,7 @@ def _format_matching(result: dict) -> str:
 
 
 def _evaluate_matching(args: argparse.Namespace) -> dict:
-    from .matching import evaluate_matching_study
+    from translucency.studies.matching import evaluate_matching_study
 
     result = evaluate_matching_study(args.dir, metric=args.metric, format=args.format, lpips_net=args.lpips_net,
                                      lpips_weights=args.lpips_weights, device=args.device, downsample=args.downsample,
@@ -249,7 +249,7 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
 
 
 def _register_evaluate_matching(study: argparse._SubParsersAction) -> None:
-    from ..cli import add_command, deferred
+    from translucency.cli import add_command, deferred
 
     p = add_command(study, "evaluate-matching", _evaluate_matching,
                     "a metric's predicted matches against people's in an asymmetric matching study (r, MAE, bootstrap)",
@@ -270,7 +270,7 @@ def _register_evaluate_matching(study: argparse._SubParsersAction) -> None:
 
 
 def _matching_from_sessions(args: argparse.Namespace) -> dict:
-    from .matching_sessions import matching_from_sessions
+    from translucency.studies.matching_sessions import matching_from_sessions
 
     result = matching_from_sessions(args.trials, args.out, target_lighting=args.target_lighting, targets=args.targets,
                                     axis=args.axis, steps=args.steps, geometry=args.geometry,
@@ -283,7 +283,7 @@ def _matching_from_sessions(args: argparse.Namespace) -> dict:
 
 
 def _register_matching_from_sessions(study: argparse._SubParsersAction) -> None:
-    from ..cli import add_command, deferred
+    from translucency.cli import add_command, deferred
 
     p = add_command(study, "matching-from-sessions", _matching_from_sessions,
                     "the editing study's matching trials as a tidy matching study (for evaluate-matching --format tidy)",

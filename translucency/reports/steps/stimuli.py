@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..reports.report import save_figure
+from translucency.reports.report import save_figure
 
 __all__ = ["run", "contact_sheet"]
 
@@ -25,7 +25,7 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    from .io import read_stimulus_set
+    from translucency.stimuli.io import read_stimulus_set
 
     stim = read_stimulus_set(stimulus_dir)
     ids, lightings = stim.material_ids, stim.lightings
@@ -56,8 +56,8 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
 
 def run(ctx) -> None:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
-    from .batch import PARTS, PREVIEW_EXPOSURE, render_set
-    from .io import read_stimulus_set
+    from translucency.stimuli.batch import PARTS, PREVIEW_EXPOSURE, render_set
+    from translucency.stimuli.io import read_stimulus_set
 
     config = ctx.config
     out = Path(ctx.work_dir) / "stimuli"

@@ -10,7 +10,7 @@ _STEP_NAMES = ("stimuli", "metrics", "studies", "manifold", "analysis")
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from ..cli import add_command, add_deprecated_alias
+    from translucency.cli import add_command, add_deprecated_alias
 
     for name, func, help_text in (
         ("report", _report, "run the pipeline and write the paper's tables and figures to a report folder"),
@@ -49,7 +49,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
 
 def _config(args: argparse.Namespace, scale: str):
-    from .pipeline import configure
+    from translucency.reports.pipeline import configure
 
     generality = getattr(args, "generality", None)
     return configure(
@@ -61,8 +61,8 @@ def _config(args: argparse.Namespace, scale: str):
 
 
 def _report(args: argparse.Namespace) -> dict:
-    from ..errors import TranslucencyError
-    from .pipeline import STEPS, run_pipeline
+    from translucency.errors import TranslucencyError
+    from translucency.reports.pipeline import STEPS, run_pipeline
 
     steps = STEPS
     if args.steps:
@@ -75,6 +75,6 @@ def _report(args: argparse.Namespace) -> dict:
 
 
 def _demo(args: argparse.Namespace) -> dict:
-    from .pipeline import run_pipeline
+    from translucency.reports.pipeline import run_pipeline
 
     return run_pipeline(_config(args, "demo"), args.out)

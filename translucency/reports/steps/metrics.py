@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..reports.report import save_figure
+from translucency.reports.report import save_figure
 
 __all__ = ["run", "metric_correlations"]
 
@@ -78,9 +78,9 @@ def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:
 
 def run(ctx: Any) -> None:
     """Compute and write every available metric's matrix; add the report section."""
-    from .._io import write_provenance
-    from ..errors import MetricError
-    from .matrix import available_metrics, compute_distances
+    from translucency._io import write_provenance
+    from translucency.errors import MetricError
+    from translucency.metrics.matrix import available_metrics, compute_distances
 
     stimuli = Path(ctx.artifacts["stimuli"])
     out_dir = Path(ctx.work_dir) / "distances"
@@ -100,7 +100,7 @@ def run(ctx: Any) -> None:
         summary.append(_summary_row(name, shown or "defaults", result))
     debiased: dict[str, Path] = {}
     if "cubic_root" in frames:
-        from .matrix import NOISE_COLUMN
+        from translucency.metrics.matrix import NOISE_COLUMN
 
         # The header is enough: reading the whole set would hash every EXR once more (image_sha256),
         # and compute_distances below reads and checks it anyway.

@@ -19,11 +19,11 @@ _ORDER = 30
 
 
 def _lagunas_section(ctx, data_dir: Path) -> list[str]:
-    from ..analysis.accuracy import triplet_distances, votes_accuracy
-    from ..analysis.agreement import fleiss_kappa_votes
-    from ..metrics import get
-    from .io import load_images
-    from .lagunas_votes import lagunas2019_votes
+    from translucency.analysis.accuracy import triplet_distances, votes_accuracy
+    from translucency.analysis.agreement import fleiss_kappa_votes
+    from translucency.metrics import get
+    from translucency.studies.io import load_images
+    from translucency.studies.lagunas_votes import lagunas2019_votes
 
     votes, images_dir = lagunas2019_votes(data_dir / "lagunas2019", "test")
     images = load_images(images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()))
@@ -43,13 +43,13 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
 
 def run(ctx) -> None:
     """Design, export, simulate, import, filter and tabulate; add the report section."""
-    from ..metrics import names
-    from .design import DesignSpec, create_study
-    from .evaluate import study_agreement, study_table
-    from .filtering import filter_responses_file
-    from .importer import import_answers
-    from .mturk import export_mturk
-    from .simulate import simulate_study
+    from translucency.metrics import names
+    from translucency.studies.design import DesignSpec, create_study
+    from translucency.studies.evaluate import study_agreement, study_table
+    from translucency.studies.filtering import filter_responses_file
+    from translucency.studies.importer import import_answers
+    from translucency.studies.mturk import export_mturk
+    from translucency.studies.simulate import simulate_study
 
     config = ctx.config
     stimuli = ctx.artifacts.get("stimuli")  # the stimuli step records its folder (a Path)
