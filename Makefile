@@ -24,9 +24,11 @@ demo: setup
 	$(BIN)/translucency demo --out $(DEMO_OUT) $(if $(DATA),--data $(DATA))
 
 test: setup
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q
 
 test-fast: setup
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: setup

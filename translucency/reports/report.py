@@ -15,7 +15,8 @@ from typing import Sequence
 
 import pandas as pd
 
-from .._io import atomic_write_bytes, atomic_write_csv, atomic_write_text, ensure_writable_dir
+from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir
+from .._output import markdown_table, save_figure
 
 __all__ = ["Report", "Section", "markdown_table", "save_figure"]
 
@@ -31,36 +32,10 @@ class Section:
     order: int = 100
 
 
-def markdown_table(frame: pd.DataFrame, float_format: str = "{:.3g}") -> str:
-    """A GitHub pipe table of ``frame`` (its index is not shown; reset it first to keep it)."""
-    def cell(v: object) -> str:
-        if isinstance(v, float):
-            return "" if pd.isna(v) else float_format.format(v)
-        return str(v).replace("|", "\\|")
-
-    header = "| " + " | ".join(str(c) for c in frame.columns) + " |"
-    rule = "| " + " | ".join("---" for _ in frame.columns) + " |"
-    rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in frame.itertuples(index=False)]
-    return "\n".join([header, rule, *rows])
-
-
 def _literal_stars(caption: str) -> str:
     """A caption's own asterisks (sigma_t*, alpha*) escaped: inside the caption's emphasis they
     would close it early."""
     return caption.replace("*", r"\*")
-
-
-def save_figure(figure, path: str | os.PathLike, *, dpi: int = 120, tight: bool = False) -> Path:
-    """Write a matplotlib figure as PNG atomically (rendered in memory, then renamed into place)
-    and close it, so that long pipelines do not accumulate open figures."""
-    import io
-
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi, **({"bbox_inches": "tight"} if tight else {}))
-    plt.close(figure)
-    return atomic_write_bytes(path, buffer.getvalue())
 
 
 class Report:

@@ -93,7 +93,7 @@ def study_accuracy(
 
 
 def _markdown(table: pd.DataFrame, lightings: Sequence[str], title: str) -> str:
-    from ..reports.report import markdown_table
+    from .._output import markdown_table
 
     show = pd.DataFrame({"Metric": table["metric"]})
     for kind in ("majority", "raw"):
