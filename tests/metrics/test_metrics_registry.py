@@ -49,3 +49,34 @@ def test_package_imports_and_numpy_metrics_run_without_torch():
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines()[0] == "(3, 3) False"
     assert "pip install 'translucency[perceptual]'" in out.stdout
+
+
+def test_registry_capabilities_match_the_metric_classes():
+    # cpu_only is read instead of a list of names: it must say what the factory's signature says.
+    import importlib
+    import inspect
+
+    from translucency.metrics.base import debiasable_names, entry
+    from translucency.metrics.matrix import metric_options
+
+    for name in names():
+        module_name, attr = entry(name).factory.split(":")
+        factory = getattr(importlib.import_module(module_name), attr)
+        takes_device = "device" in inspect.signature(factory).parameters
+        assert takes_device == (not entry(name).cpu_only), name
+        assert ("device" in metric_options(name, device="cpu")) == takes_device
+    assert debiasable_names() == ["cubic_root"]
+    assert entry("nope") is None
+
+
+def test_registered_metric_capabilities_are_read(monkeypatch):
+    from translucency.metrics import base
+    from translucency.metrics.matrix import metric_options
+
+    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
+    base.register("plain", lambda device="cpu": get("cubic_root"), debiasable=True)
+    base.register("numpy_only", lambda: get("cubic_root"), cpu_only=True)
+    assert base.debiasable_names() == ["cubic_root", "plain"]
+    assert metric_options("plain", device="cuda") == {"device": "cuda"}
+    assert metric_options("numpy_only", device="cuda") == {}
+    assert get("numpy_only").name == "cubic_root"

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence, Union
 
@@ -27,6 +28,9 @@ __all__ = [
     "check_image_pair",
     "get",
     "names",
+    "MetricEntry",
+    "entry",
+    "debiasable_names",
     "register",
     "symmetrize",
     "as_mask_batch",
@@ -198,13 +202,34 @@ class Metric:
         return f"{type(self).__name__}({opts})"
 
 
-# name -> "module:factory"; modules are imported only when asked for, so torch stays optional.
-_REGISTRY: dict[str, str | Callable[..., Metric]] = {
-    "cubic_root": "translucency.metrics.cubic_root:CubicRootMetric",
-    "anisoshading": "translucency.metrics.anisoshading:AnisoshadingMetric",
-    "ms_ssim": "translucency.metrics.ms_ssim:MsSsimMetric",
-    "fovvideovdp": "translucency.metrics.fovvideovdp:FovVideoVdpMetric",
-    "lpips": "translucency.metrics.lpips:LpipsMetric",
+@dataclass(frozen=True)
+class MetricEntry:
+    """A registered metric: how to build it and what it can do (readable without building it).
+
+    Attributes
+    ----------
+    factory : str or callable
+        ``"module:attribute"`` (imported only when the metric is built, so torch stays optional)
+        or a callable ``factory(**options) -> Metric``.
+    debiasable : bool
+        Its squared distances add the independent noise variances of both images, so render noise
+        can be subtracted (:func:`translucency.metrics.debias.debias_distance_matrix`).
+    cpu_only : bool
+        It runs on NumPy and takes no ``device`` option (the command line's ``--device`` is dropped).
+    """
+
+    factory: str | Callable[..., Metric]
+    debiasable: bool = False
+    cpu_only: bool = False
+
+
+# In the order of the paper's Table 1.
+_REGISTRY: dict[str, MetricEntry] = {
+    "cubic_root": MetricEntry("translucency.metrics.cubic_root:CubicRootMetric", debiasable=True, cpu_only=True),
+    "anisoshading": MetricEntry("translucency.metrics.anisoshading:AnisoshadingMetric", cpu_only=True),
+    "ms_ssim": MetricEntry("translucency.metrics.ms_ssim:MsSsimMetric"),
+    "fovvideovdp": MetricEntry("translucency.metrics.fovvideovdp:FovVideoVdpMetric"),
+    "lpips": MetricEntry("translucency.metrics.lpips:LpipsMetric"),
 }
 
 
@@ -213,11 +238,21 @@ def names() -> list[str]:
     return list(_REGISTRY)
 
 
-def register(name: str, factory: Callable[..., Metric]) -> None:
-    """Register a metric factory under ``name`` (``factory(**options) -> Metric``)."""
+def entry(name: str) -> MetricEntry | None:
+    """The registry entry of ``name`` (None when no metric has that name)."""
+    return _REGISTRY.get(name)
+
+
+def debiasable_names() -> list[str]:
+    """The registered metrics whose distances can be debiased for render noise."""
+    return [name for name, e in _REGISTRY.items() if e.debiasable]
+
+
+def register(name: str, factory: Callable[..., Metric], *, debiasable: bool = False, cpu_only: bool = False) -> None:
+    """Register a metric factory under ``name`` (``factory(**options) -> Metric``; see :class:`MetricEntry`)."""
     if not name or not name.isidentifier():
         raise MetricError(f"metric name {name!r} must be a Python identifier")
-    _REGISTRY[name] = factory
+    _REGISTRY[name] = MetricEntry(factory, debiasable=debiasable, cpu_only=cpu_only)
 
 
 def get(name: str, **options: Any) -> Metric:
@@ -236,9 +271,10 @@ def get(name: str, **options: Any) -> Metric:
     >>> get("cubic_root").distance(np.zeros((2, 2)), np.ones((2, 2)))
     2.0
     """
-    factory = _REGISTRY.get(name)
-    if factory is None:
+    registered = _REGISTRY.get(name)
+    if registered is None:
         raise MetricError(f"unknown metric {name!r}; choose one of {', '.join(names())}")
+    factory = registered.factory
     if isinstance(factory, str):
         module_name, attr = factory.split(":")
         factory = getattr(importlib.import_module(module_name), attr)

@@ -19,7 +19,7 @@ import pandas as pd
 from .._io import hash_files, write_provenance
 from .._progress import progress
 from ..errors import MetricError
-from .base import get, symmetrize
+from .base import debiasable_names, entry, get, symmetrize
 from .io import write_distances
 
 __all__ = [
@@ -32,8 +32,6 @@ __all__ = [
 NOISE_COLUMN = "noise_cubic_root"
 #: ``stimuli.csv`` column with the relative path of each stimulus's object-mask PNG.
 MASK_COLUMN = "mask"
-#: Metrics whose squared distances add independent noise variances, so that debiasing holds.
-_DEBIASABLE = ("cubic_root",)
 
 
 def _as_stimulus_set(stimulus_set: Any):
@@ -114,10 +112,10 @@ def distance_matrix(
         The folder, a table, an image or a mask is missing or unreadable.
     """
     sset = _as_stimulus_set(stimulus_set)
-    if debias and metric_name not in _DEBIASABLE:
+    if debias and metric_name not in debiasable_names():
         raise MetricError(
             f"--debias holds only for metrics whose squared distances add the noise variances of both images"
-            f" ({', '.join(_DEBIASABLE)}), not for {metric_name!r}; drop --debias"
+            f" ({', '.join(debiasable_names())}), not for {metric_name!r}; drop --debias"
         )
     if debias and NOISE_COLUMN not in sset.stimuli.columns:
         raise MetricError(
@@ -170,8 +168,8 @@ def metric_options(
 ) -> dict[str, Any]:
     """The metric options of the command line's ``--lpips-net``, ``--lpips-weights`` and ``--device``.
 
-    ``--device`` is dropped for the NumPy metrics (``cubic_root``, ``anisoshading`` always run on the
-    CPU); the LPIPS options with another metric are an error rather than silently ignored.
+    ``--device`` is dropped for the NumPy metrics (registry entries with ``cpu_only``: ``cubic_root``,
+    ``anisoshading``); the LPIPS options with another metric are an error rather than silently ignored.
 
     Raises
     ------
@@ -187,7 +185,8 @@ def metric_options(
             options["net"] = lpips_net
         if lpips_weights is not None:
             options["weights"] = lpips_weights
-    if device is not None and metric_name not in ("cubic_root", "anisoshading"):
+    registered = entry(metric_name)
+    if device is not None and not (registered is not None and registered.cpu_only):
         options["device"] = device
     return options
 
