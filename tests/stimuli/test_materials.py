@@ -95,3 +95,16 @@ def test_materials_csv_round_trip_and_errors(tmp_path):
 
     with pytest.raises(InputFileError, match="not found"):
         read_materials_csv(tmp_path / "missing.csv")
+
+
+def test_from_mapping_reads_the_four_parameters_and_names_where_it_failed():
+    row = pd.Series({"material_id": "m001", "roughness": 0.1, "sigma_t": np.float64(10.0), "albedo": 0.9, "g": 0.5})
+    assert Material.from_mapping(row) == Material(0.1, 10.0, 0.9, 0.5)
+    assert Material.from_mapping({"roughness": 0.1, "sigma_t": 10, "albedo": 0.9, "g": 0.5}, where="x") == Material(0.1, 10.0, 0.9, 0.5)
+    with pytest.raises(StimulusError, match=r"^targets\.json target t1: material sigma_t=0\.0 is out of range") as info:
+        Material.from_mapping({"roughness": 0.1, "sigma_t": 0.0, "albedo": 0.9, "g": 0.5}, where="targets.json target t1")
+    assert "\n" not in str(info.value)
+    with pytest.raises(StimulusError, match=r"^grid\.csv row 2: material has no albedo, g \(it needs roughness"):
+        Material.from_mapping({"roughness": 0.1, "sigma_t": 1.0}, where="grid.csv row 2")
+    with pytest.raises(StimulusError, match=r"^material g=1\.0 is out of range"):
+        Material.from_mapping({"roughness": 0.1, "sigma_t": 1.0, "albedo": 0.5, "g": 1.0})

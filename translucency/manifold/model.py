@@ -228,8 +228,7 @@ class ManifoldModel:
 
     def sample_material(self, material_id: str) -> Material:
         """The parameters of one sample."""
-        row = self.materials.loc[str(material_id)]
-        return Material(*(float(row[p]) for p in PARAMETERS))
+        return Material.from_mapping(self.materials.loc[str(material_id)], where=f"{self.root} material {material_id!r}")
 
     def __repr__(self) -> str:
         return f"ManifoldModel({len(self.material_ids)} materials, lightings={self.lightings}, root={self.root})"

@@ -156,7 +156,7 @@ def figure_reduced_parameters(model: Any, grid: pd.DataFrame, path: str | os.Pat
     rows = _grid_rows(grid, method)
     if rows.empty:
         raise ManifoldError(f"grid.csv has no {method} rows")
-    mats = [Material(r.roughness, r.sigma_t, r.albedo, r.g) for r in rows.itertuples()]
+    mats = [Material.from_mapping(r, where=f"grid.csv row {i}") for i, r in enumerate(rows.to_dict("records"), start=1)]
     st = np.array([m.sigma_t_reduced for m in mats])
     ab = np.array([m.albedo_reduced for m in mats])
     fig, axes = plt.subplots(1, 2, figsize=(9.4, 4.2))

@@ -64,13 +64,8 @@ def read_materials_csv(path: str | os.PathLike) -> tuple[list[str], list[Materia
             raise InputFileError(f"materials file {p} repeats material_id {dup!r}")
     else:
         ids = [f"m{i:03d}" for i in range(len(frame))]
-    materials = []
-    for i, row in enumerate(frame[list(PARAMETERS)].itertuples(index=False), start=1):
-        try:
-            materials.append(Material(*row))
-        except StimulusError as exc:
-            raise StimulusError(f"{p} row {i}: {exc}") from None
-    return ids, materials
+    rows = frame[list(PARAMETERS)].to_dict("records")
+    return ids, [Material.from_mapping(row, where=f"{p} row {i}") for i, row in enumerate(rows, start=1)]
 
 
 STIMULUS_COLUMNS = (
@@ -110,8 +105,7 @@ class StimulusSet:
         row = self.materials.loc[self.materials["material_id"].astype(str) == str(material_id)]
         if row.empty:
             raise StimulusError(f"{self.root}: unknown material_id {material_id!r}")
-        r = row.iloc[0]
-        return Material(r["roughness"], r["sigma_t"], r["albedo"], r["g"])
+        return Material.from_mapping(row.iloc[0], where=f"{self.root / 'materials.csv'} material {material_id!r}")
 
     def rows(self, lighting: str | None = None) -> pd.DataFrame:
         """Stimuli rows for ``lighting`` (all when None), in ``materials.csv`` order."""

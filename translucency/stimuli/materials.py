@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -117,6 +117,28 @@ class Material:
         """Reduced albedo alpha* = sigma_s' / sigma_t*."""
         denom = self.sigma_t_reduced
         return self.sigma_s_reduced / denom if denom > 0 else 0.0
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any], *, where: str | None = None) -> "Material":
+        """The material of a mapping with the four :data:`PARAMETERS` (a table row, a JSON object).
+
+        Other keys are ignored. ``where`` (e.g. ``"materials.csv row 3"``) starts the one-line
+        error, so that it names the file or record the values came from.
+
+        Raises
+        ------
+        StimulusError
+            A parameter is missing, not a number or out of range: ``"{where}: material ..."``.
+        """
+        missing = [name for name in PARAMETERS if name not in mapping]
+        try:
+            if missing:
+                raise StimulusError(f"material has no {', '.join(missing)} (it needs {', '.join(PARAMETERS)})")
+            return cls(**{name: mapping[name] for name in PARAMETERS})
+        except StimulusError as exc:
+            if where is None:
+                raise
+            raise StimulusError(f"{where}: {exc}") from None
 
     def to_dict(self) -> dict[str, float]:
         """The four parameters as a plain dict."""
