@@ -17,6 +17,7 @@ from typing import Any
 
 from .._io import write_provenance
 from ..errors import TranslucencyError
+from ..stimuli.lighting import LIGHTINGS
 from .report import Report
 
 __all__ = [
@@ -169,7 +170,7 @@ class PipelineConfig:
     materials: int = 16
     study_materials: int = 6
     geometry: str = "statue"
-    lightings: tuple[str, ...] = ("front", "side", "back")
+    lightings: tuple[str, ...] = tuple(LIGHTINGS)  # every rig of the registry
     resolution: int = 64
     spp: int = 64
     seed: int = 1

@@ -205,7 +205,7 @@ def render_stimulus_set(
     out: str | os.PathLike,
     material_ids: Sequence[str] | None = None,
     geometry: str | os.PathLike = "statue",
-    lightings: Sequence[str] = ("front", "side", "back"),
+    lightings: Sequence[str] = tuple(LIGHTINGS),
     resolution: int = DEFAULT_RESOLUTION,
     spp: int = DEFAULT_SPP,
     seed: int = 0,
@@ -235,7 +235,7 @@ def render_stimulus_set(
     geometry : str or path, default="statue"
         A built-in name or a PLY/OBJ path (:func:`~.geometry.load_geometry`).
     lightings : sequence of str
-        Rig names (:data:`~.lighting.LIGHTINGS`).
+        Rig names (default: every rig of :data:`~.lighting.LIGHTINGS`).
     resolution : int
         Square image size in pixels.
     spp : int
