@@ -33,8 +33,9 @@ def main() -> None:
     from translucency.analysis.procrustes import procrustes_distance
     from translucency.manifold.build import build_manifold
     from translucency.manifold.io import read_coords, read_manifold_distances
-    from translucency.metrics import distance_matrix, get
+    from translucency.metrics import get
     from translucency.stimuli.batch import render_stimulus_set
+    from translucency.stimuli.distances import stimulus_set_distances
     from translucency.stimuli.io import read_stimulus_set
     from translucency.stimuli.materials import MaterialSampler
 
@@ -58,7 +59,7 @@ def main() -> None:
         vb = sets["ggx"].stimuli.set_index("stimulus_id").loc[[f"{m}_{light}" for m in ids], "noise_cubic_root"].to_numpy()
         raw = np.array([metric.distance(x, y) for x, y in zip(a, b)])
         cross = np.sqrt(np.maximum(raw ** 2 - va - vb, 0.0))  # render noise removed, as in docs/noise.md
-        inter = distance_matrix(sets["beckmann"], "cubic_root", lighting=light, debias=True).to_numpy()
+        inter = stimulus_set_distances(sets["beckmann"], "cubic_root", lighting=light, debias=True).to_numpy()
         median = float(np.median(inter[np.triu_indices(len(inter), k=1)]))
         frac = cross / median
         result["per_lighting"][light] = {

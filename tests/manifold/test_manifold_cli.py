@@ -72,11 +72,11 @@ def test_build_debias_removes_the_recorded_noise_from_the_distances(synthetic_st
     raw = read_manifold_distances(tmp_path / "raw").to_numpy()
     deb = read_manifold_distances(tmp_path / "deb").to_numpy()
     # Per lighting sqrt(max(d^2 - v_i - v_j, 0)) with v = 0.01 for every image, then the mean over lightings.
-    from translucency.metrics import distance_matrix
+    from translucency.stimuli.distances import stimulus_set_distances
     from translucency.stimuli.io import read_stimulus_set
 
     stimulus_set = read_stimulus_set(synthetic_stimuli)
-    per_lighting = [distance_matrix(stimulus_set, "cubic_root", lighting=l).to_numpy() for l in stimulus_set.lightings]
+    per_lighting = [stimulus_set_distances(stimulus_set, "cubic_root", lighting=l).to_numpy() for l in stimulus_set.lightings]
     expected = np.mean([np.sqrt(np.maximum(d ** 2 - 0.02, 0.0)) for d in per_lighting], axis=0)
     np.fill_diagonal(expected, 0.0)
     off = ~np.eye(len(raw), dtype=bool)

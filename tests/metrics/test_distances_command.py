@@ -1,4 +1,4 @@
-"""distance_matrix and ``translucency distances`` on a tiny synthetic stimulus set (no rendering)."""
+"""stimulus_set_distances and ``translucency distances`` (the metrics command) on a tiny synthetic stimulus set (no rendering)."""
 import json
 
 import numpy as np
@@ -9,8 +9,9 @@ from PIL import Image
 from translucency.cli import main
 from translucency.errors import MetricError, StimulusError
 from translucency.images import write_exr, write_png
-from translucency.metrics import cubic_root_distance, distance_matrix, get, read_distances
+from translucency.metrics import cubic_root_distance, get, read_distances
 from translucency.metrics.debias import debias_distance_matrix
+from translucency.stimuli.distances import stimulus_set_distances
 
 LIGHTINGS = ("front", "back")
 
@@ -51,40 +52,40 @@ def make_stimulus_set(root, n=4, *, noise=True, masks=True):
     return root, ids
 
 
-def test_distance_matrix_is_the_mean_over_lightings(tmp_path):
+def test_set_distances_are_the_mean_over_lightings(tmp_path):
     root, ids = make_stimulus_set(tmp_path / "set")
-    frame = distance_matrix(root, "cubic_root")
+    frame = stimulus_set_distances(root, "cubic_root")
     assert list(frame.index) == list(frame.columns) == ids
     per = [np.array([[cubic_root_distance(_image(i, L)[0], _image(j, L)[0]) for j in range(4)] for i in range(4)]) for L in LIGHTINGS]
     np.testing.assert_allclose(frame.to_numpy(), (per[0] + per[1]) / 2, rtol=1e-6)
-    back = distance_matrix(root, "cubic_root", lighting="back")
+    back = stimulus_set_distances(root, "cubic_root", lighting="back")
     np.testing.assert_allclose(back.to_numpy(), per[1], rtol=1e-6)
     with pytest.raises(StimulusError, match="no stimuli under lighting 'side'"):
-        distance_matrix(root, "cubic_root", lighting="side")
+        stimulus_set_distances(root, "cubic_root", lighting="side")
 
 
 def test_debias_per_lighting_before_averaging(tmp_path):
     root, _ = make_stimulus_set(tmp_path / "set")
     v = 0.01 * np.arange(1, 5)
     expected = np.mean(
-        [debias_distance_matrix(distance_matrix(root, "cubic_root", lighting=L).to_numpy(), v) for L in LIGHTINGS], axis=0
+        [debias_distance_matrix(stimulus_set_distances(root, "cubic_root", lighting=L).to_numpy(), v) for L in LIGHTINGS], axis=0
     )
-    debiased = distance_matrix(root, "cubic_root", debias=True).to_numpy()
+    debiased = stimulus_set_distances(root, "cubic_root", debias=True).to_numpy()
     np.testing.assert_allclose(debiased, expected, rtol=1e-12)
     assert np.array_equal(debiased, debiased.T)
     # per-value (rms) distances are debiased with per-value variances: the same matrix up to the scale
-    rms = distance_matrix(root, "cubic_root", debias=True, rms=True).to_numpy()
+    rms = stimulus_set_distances(root, "cubic_root", debias=True, rms=True).to_numpy()
     np.testing.assert_allclose(rms, expected / np.sqrt(24 * 24 * 3), rtol=1e-9)
     with pytest.raises(MetricError, match="holds only for metrics whose squared distances.*not for 'anisoshading'"):
-        distance_matrix(root, "anisoshading", debias=True)
+        stimulus_set_distances(root, "anisoshading", debias=True)
     bare, _ = make_stimulus_set(tmp_path / "bare", noise=False)
     with pytest.raises(MetricError, match="no 'noise_cubic_root' column.*re-render"):
-        distance_matrix(bare, "cubic_root", debias=True)
+        stimulus_set_distances(bare, "cubic_root", debias=True)
 
 
 def test_anisoshading_uses_the_mask_column(tmp_path):
     with_masks, _ = make_stimulus_set(tmp_path / "a")
-    frame = distance_matrix(with_masks, "anisoshading", lighting="front")
+    frame = stimulus_set_distances(with_masks, "anisoshading", lighting="front")
     images = [_image(i, "front") for i in range(4)]
     expected = get("anisoshading").pairwise(np.stack([im for im, _ in images]), [m for _, m in images])
     np.testing.assert_allclose(frame.to_numpy(), expected, rtol=1e-6)
@@ -99,7 +100,7 @@ def test_command_writes_matrix_and_provenance(tmp_path, capsys):
     assert result["metric"] == "cubic_root" and result["materials"] == 4
     assert result["lightings"] == ["front", "back"] and result["out"] == str(out) and result["seconds"] >= 0
     frame = read_distances(out)
-    np.testing.assert_allclose(frame.to_numpy(), distance_matrix(root, "cubic_root").to_numpy())
+    np.testing.assert_allclose(frame.to_numpy(), stimulus_set_distances(root, "cubic_root").to_numpy())
     prov = json.loads((tmp_path / "out" / "distances.csv.provenance.json").read_text())
     assert prov["config"]["metric"] == "cubic_root" and len(prov["inputs_hash"]) == 64
     rc = main(["distances", "--stimuli", str(root), "--metric", "cubic_root", "--lighting", "back", "--debias",
@@ -152,12 +153,12 @@ def test_anisoshading_reads_each_mask_file_once_and_uses_it(tmp_path, monkeypatc
     table = pd.read_csv(root / "stimuli.csv")
     table["mask"] = "masks/mask.png"
     table.to_csv(root / "stimuli.csv", index=False)
-    from translucency.metrics import matrix
+    from translucency.stimuli import distances
 
     reads = []
-    real = matrix._read_mask
-    monkeypatch.setattr(matrix, "_read_mask", lambda p: reads.append(p) or real(p))
-    frame = distance_matrix(root, "anisoshading")
+    real = distances._read_mask
+    monkeypatch.setattr(distances, "_read_mask", lambda p: reads.append(p) or real(p))
+    frame = stimulus_set_distances(root, "anisoshading")
     assert reads == [root / "masks" / "mask.png"]
     metric = get("anisoshading")
     per = [metric.pairwise(np.stack([_image(i, L)[0] for i in range(4)]), [upper] * 4) for L in LIGHTINGS]

@@ -25,7 +25,7 @@ def register(top, groups) -> None:
 
 
 def _distances(args: argparse.Namespace) -> dict[str, Any]:
-    from translucency.metrics.matrix import compute_distances
+    from translucency.stimuli.distances import compute_distances
 
     run = compute_distances(
         args.stimuli, args.metric, args.out, lighting=args.lighting, debias=args.debias,

@@ -18,10 +18,10 @@ __all__ = ["build_manifold", "manifold_distances"]
 def manifold_distances(stimuli_dir: str | os.PathLike, metric: str = "cubic_root", *, debias: bool = False) -> pd.DataFrame:
     """The material x material distance matrix of a stimulus set, averaged over its lightings
     (``debias=True``: render noise removed, cubic root only; see docs/noise.md)."""
-    from ..metrics import distance_matrix
+    from ..stimuli.distances import stimulus_set_distances
     from ..stimuli.io import read_stimulus_set
 
-    return distance_matrix(read_stimulus_set(stimuli_dir), metric, debias=debias)
+    return stimulus_set_distances(read_stimulus_set(stimuli_dir), metric, debias=debias)
 
 
 def build_manifold(
@@ -78,9 +78,9 @@ def build_manifold(
     t0 = time.perf_counter()
     stimulus_set = read_stimulus_set(stimuli_dir)
     if distances is None:
-        from ..metrics import distance_matrix
+        from ..stimuli.distances import stimulus_set_distances
 
-        frame = distance_matrix(stimulus_set, metric, debias=debias)
+        frame = stimulus_set_distances(stimulus_set, metric, debias=debias)
         source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
     elif isinstance(distances, pd.DataFrame):
         frame, source = distances, "given matrix"

@@ -1,8 +1,8 @@
 """Image distances: cubic_root, anisoshading, ms_ssim, fovvideovdp, lpips; one registry, pairwise matrices.
 
 ``get(name, **options)`` returns a :class:`Metric` with ``distance(a, b)`` and ``pairwise(images)``;
-``names()`` lists the registry; ``distance_matrix`` and ``compute_distances`` work on a stimulus
-set; ``read_distances`` / ``write_distances`` handle ``distances.csv``. The torch-based metrics
+``names()`` lists the registry; ``distance_matrix`` is the matrix of N images with their ids
+(``translucency.stimuli.distances`` applies it to a stimulus set); ``read_distances`` / ``write_distances`` handle ``distances.csv``. The torch-based metrics
 (``ms_ssim``, ``fovvideovdp``, ``lpips``) import torch only when one is built, so this package
 imports, and the NumPy metrics run, without torch. See ``docs/metrics.md``.
 

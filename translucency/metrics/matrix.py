@@ -1,165 +1,132 @@
-"""Material x material distance matrices of a stimulus set, and the ``translucency distances`` run.
+"""Material x material distance matrices of images, and the command line's metric options.
 
-:func:`distance_matrix` computes one metric's pairwise distances under each lighting of a stimulus
-set (optionally debiased for render noise) and averages them over lightings;
-:func:`compute_distances` does that, writes ``distances.csv`` and its provenance, and returns the
-figures the command prints.
+:func:`distance_matrix` computes one metric's pairwise distances of N images with their ids
+(optionally debiased for render noise); :func:`mean_distance_matrix` averages that over views (the
+lightings of a stimulus set). Reading a stimulus set and writing ``distances.csv`` is one layer up,
+in :mod:`translucency.stimuli.distances`.
 """
 from __future__ import annotations
 
 import os
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
 
-from .._io import hash_files, write_provenance
 from .._progress import progress
 from ..errors import MetricError
-from .base import debiasable_names, entry, get, symmetrize
-from .io import write_distances
+from .base import ImageLike, Metric, debiasable_names, entry, get, symmetrize
+from .debias import debias_distance_matrix
 
-__all__ = [
-    "NOISE_COLUMN", "MASK_COLUMN", "DistancesRun", "distance_matrix", "compute_distances", "provenance_path",
-    "metric_options", "available_metrics",
-]
+__all__ = ["View", "distance_matrix", "mean_distance_matrix", "metric_options", "available_metrics"]
 
-#: ``stimuli.csv`` column with each stimulus's noise variance in cube-root space (summed over pixels
-#: and channels), written by ``translucency render`` (see :mod:`translucency.metrics.debias`).
-NOISE_COLUMN = "noise_cubic_root"
-#: ``stimuli.csv`` column with the relative path of each stimulus's object-mask PNG.
-MASK_COLUMN = "mask"
+#: One view of N images: the images (N x H x W x C or a sequence), their object masks (one H x W
+#: mask or None per image, or None) and their render-noise variances (N, or None: not debiased).
+View = tuple[Sequence[ImageLike] | np.ndarray, Sequence[Any] | None, np.ndarray | None]
 
 
-def _as_stimulus_set(stimulus_set: Any):
-    from ..stimuli.io import StimulusSet, read_stimulus_set
-
-    if isinstance(stimulus_set, StimulusSet):
-        return stimulus_set
-    return read_stimulus_set(stimulus_set)
-
-
-def _read_mask(path: Path) -> np.ndarray:
-    from ..errors import InputFileError
-    from ..images import read_mask
-
-    if not Path(path).is_file():
-        raise InputFileError(f"object mask {path} not found (named in stimuli.csv column '{MASK_COLUMN}')")
-    return read_mask(path)
-
-
-def _lighting_rows(sset, lighting: str) -> pd.DataFrame:
-    rows = sset.rows(lighting)
-    ids = rows["material_id"].astype(str)
-    dup = ids[ids.duplicated()]
-    if not dup.empty:
+def _debiasable(metric: Metric) -> None:
+    registered = entry(metric.name)
+    if registered is None or not registered.debiasable:
         raise MetricError(
-            f"{sset.root / 'stimuli.csv'}: {int((ids == dup.iloc[0]).sum())} stimuli for material {dup.iloc[0]!r} under"
-            f" lighting {lighting!r}; a distance matrix needs exactly one per material and lighting"
+            f"--debias holds only for metrics whose squared distances add the noise variances of both images"
+            f" ({', '.join(debiasable_names())}), not for {metric.name!r}; drop --debias"
         )
-    missing = [m for m in sset.material_ids if m not in set(ids)]
-    if missing:
-        raise MetricError(
-            f"{sset.root / 'stimuli.csv'}: no stimulus for material(s) {', '.join(missing[:5])} under lighting"
-            f" {lighting!r}; render them or name another --lighting"
-        )
-    return rows
 
 
-def distance_matrix(
-    stimulus_set: Any,
-    metric_name: str,
-    lighting: str | None = None,
-    debias: bool = False,
+def _view_matrix(metric: Metric, view: View, show_progress: bool | None) -> np.ndarray:
+    images, masks, noise = view
+    matrix = metric.pairwise(images, masks if metric.uses_masks else None, show_progress=show_progress)
+    if noise is None:
+        return matrix
+    _debiasable(metric)
+    noise = np.asarray(noise, dtype=np.float64)
+    if getattr(metric, "rms", False):  # per-value distances: the variances per value too
+        noise = noise / np.asarray(images[0]).size
+    return debias_distance_matrix(matrix, noise)
+
+
+def mean_distance_matrix(
+    views: Iterable[View],
+    ids: Sequence[str],
+    metric: str | Metric,
     *,
+    count: int | None = None,
+    desc: str | None = None,
     show_progress: bool | None = False,
     **options: Any,
 ) -> pd.DataFrame:
-    """The material x material matrix of ``metric_name`` on a stimulus set, the mean over lightings.
+    """The mean over ``views`` of the material x material matrix of ``metric``.
 
     Parameters
     ----------
-    stimulus_set : StimulusSet or path
-        A stimulus set (:func:`translucency.stimuli.io.read_stimulus_set`) or its folder.
-    metric_name : str
-        A registry name (:func:`translucency.metrics.names`).
-    lighting : str, optional
-        Only this lighting; by default every lighting of the set, and the matrices are averaged.
-    debias : bool, default=False
-        Subtract each stimulus's render-noise variance (``stimuli.csv`` column ``noise_cubic_root``)
-        from the squared distances, per lighting before averaging
-        (:func:`translucency.metrics.debias.debias_distance_matrix`). Only for ``cubic_root``.
+    views : iterable of (images, masks, noise)
+        One :data:`View` per lighting, each of the N images of ``ids`` in that order; an iterator
+        may load each view's images only when it is asked for the next.
+    ids : sequence of str
+        The N ids (index and columns of the result).
+    metric : str or Metric
+        A registry name (built with ``options``) or a built metric.
+    count, desc : optional
+        The number of views and the label of the progress bar.
     show_progress : bool or None, default=False
-        A progress bar on stderr (None: when stderr is a terminal).
-    **options
-        Options of the metric (:func:`translucency.metrics.get`).
+        Progress bars on stderr (None: when stderr is a terminal).
 
     Returns
     -------
     DataFrame
-        N x N float64, index (named ``material_id``) and columns the material ids in ``materials.csv``
-        order; symmetric with a zero diagonal.
+        N x N float64, index (named ``material_id``) and columns ``ids``; symmetric with a zero
+        diagonal. Views with noise variances are debiased before averaging
+        (:func:`translucency.metrics.debias.debias_distance_matrix`; only for metrics whose registry
+        entry is ``debiasable``).
 
     Raises
     ------
     MetricError
-        Unknown metric, a lighting with missing or repeated stimuli, ``debias`` for a metric other
-        than ``cubic_root``, or a set without noise estimates.
-    InputFileError
-        The folder, a table, an image or a mask is missing or unreadable.
+        Unknown metric or option, no views, images that are not N of one shape, noise for a metric
+        that cannot be debiased.
     """
-    sset = _as_stimulus_set(stimulus_set)
-    if debias and metric_name not in debiasable_names():
-        raise MetricError(
-            f"--debias holds only for metrics whose squared distances add the noise variances of both images"
-            f" ({', '.join(debiasable_names())}), not for {metric_name!r}; drop --debias"
-        )
-    if debias and NOISE_COLUMN not in sset.stimuli.columns:
-        raise MetricError(
-            f"{sset.root / 'stimuli.csv'} has no '{NOISE_COLUMN}' column, so it cannot be debiased; re-render the set"
-            " with 'translucency render' (which records a noise estimate per stimulus) or drop --debias"
-        )
-    metric = get(metric_name, **options)
-    lightings = [lighting] if lighting is not None else sset.lightings
-    if not lightings:
-        raise MetricError(f"{sset.root / 'stimuli.csv'} has no stimuli")
-    rows_by_lighting = {name: _lighting_rows(sset, name) for name in lightings}  # fail on a bad lighting before any work
-    mask_cache: dict[str, np.ndarray] = {}  # a renderer writes one mask file for all stimuli: decode each file once
-    total = None
-    for name in progress(lightings, total=len(lightings), desc=f"{metric_name} per lighting", enabled=show_progress):
-        rows = rows_by_lighting[name]
-        _, images = sset.load_images(name)
-        masks = None
-        if metric.uses_masks and MASK_COLUMN in rows.columns:
-            masks = []
-            for p in rows[MASK_COLUMN]:
-                if pd.isna(p) or str(p) == "":
-                    masks.append(None)
-                    continue
-                if str(p) not in mask_cache:
-                    mask_cache[str(p)] = _read_mask(sset.root / str(p))
-                masks.append(mask_cache[str(p)])
-        matrix = metric.pairwise(images, masks, show_progress=show_progress)
-        if debias:
-            from .debias import debias_distance_matrix
-
-            noise = pd.to_numeric(rows[NOISE_COLUMN], errors="coerce").to_numpy(dtype=np.float64)
-            if np.isnan(noise).any():
-                bad = rows["stimulus_id"].iloc[int(np.flatnonzero(np.isnan(noise))[0])]
-                raise MetricError(
-                    f"{sset.root / 'stimuli.csv'}: stimulus {bad!r} has no '{NOISE_COLUMN}' value; re-render it or drop --debias"
-                )
-            if getattr(metric, "rms", False):  # per-value distances: the variances per value too
-                noise = noise / images[0].size
-            matrix = debias_distance_matrix(matrix, noise)
+    if isinstance(metric, str):
+        metric = get(metric, **options)
+    ids = [str(x) for x in ids]
+    total, n_views = None, 0
+    for view in progress(views, total=count, desc=desc or f"{metric.name} per view", enabled=show_progress):
+        matrix = _view_matrix(metric, view, show_progress)
+        if matrix.shape != (len(ids), len(ids)):
+            raise MetricError(f"{matrix.shape[0]} images given for {len(ids)} ids; give one image per id")
         total = matrix if total is None else total + matrix
+        n_views += 1
+    if total is None:
+        raise MetricError("no images given")
     # exactly symmetric: debiasing subtracts v_i and v_j in different orders for (i, j) and (j, i)
-    mean = symmetrize(total / len(lightings))
-    ids = sset.material_ids
+    mean = symmetrize(total / n_views)
     return pd.DataFrame(mean, index=pd.Index(ids, name="material_id"), columns=ids)
+
+
+def distance_matrix(
+    images: Sequence[ImageLike] | np.ndarray,
+    ids: Sequence[str],
+    metric: str | Metric,
+    *,
+    masks: Sequence[Any] | None = None,
+    noise: np.ndarray | None = None,
+    show_progress: bool | None = False,
+    **options: Any,
+) -> pd.DataFrame:
+    """The ids x ids matrix of ``metric`` on ``images`` (debiased when ``noise`` is given).
+
+    One view of :func:`mean_distance_matrix`: ``masks`` matter only for metrics that use them
+    (anisoshading); ``noise`` holds each image's render-noise variance in cube-root space.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> frame = distance_matrix(np.stack([np.zeros((2, 2)), np.ones((2, 2))]), ["a", "b"], "cubic_root")
+    >>> float(frame.loc["a", "b"])
+    2.0
+    """
+    return mean_distance_matrix([(images, masks, noise)], ids, metric, count=1, show_progress=show_progress, **options)
 
 
 def metric_options(
@@ -222,104 +189,3 @@ def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[s
             continue
         usable[name] = options
     return usable, reasons
-
-
-def provenance_path(out: str | os.PathLike) -> Path:
-    """Where the provenance of a distance matrix file goes: ``<out>.provenance.json`` next to it.
-
-    A folder may hold the matrices of several metrics (``distances/cubic_root.csv``,
-    ``distances/lpips.csv``, ...), so each file gets its own record instead of one shared
-    ``provenance.json`` that the next one would overwrite.
-    """
-    p = Path(out)
-    return p.with_name(p.name + ".provenance.json")
-
-
-@dataclass(frozen=True)
-class DistancesRun:
-    """What :func:`compute_distances` did.
-
-    Attributes
-    ----------
-    metric : str
-    materials : int
-        Rows (and columns) of the matrix.
-    lightings : list of str
-        The lightings averaged.
-    seconds : float
-        Wall time of the distance computation (image loading included).
-    out : Path
-        The CSV written.
-    provenance : Path
-        Its provenance record.
-    frame : DataFrame
-        The matrix.
-    """
-
-    metric: str
-    materials: int
-    lightings: list[str]
-    seconds: float
-    out: Path
-    provenance: Path
-    frame: pd.DataFrame = field(repr=False)
-
-
-def compute_distances(
-    stimuli: str | os.PathLike,
-    metric_name: str,
-    out: str | os.PathLike,
-    *,
-    lighting: str | None = None,
-    debias: bool = False,
-    lpips_net: str | None = None,
-    lpips_weights: str | os.PathLike | None = None,
-    device: str | None = None,
-    show_progress: bool | None = None,
-    **options: Any,
-) -> DistancesRun:
-    """Compute a stimulus set's distance matrix, write ``out`` (``distances.csv``) and ``<out>.provenance.json``.
-
-    Nothing is written unless the whole matrix was computed; both files are written atomically.
-    ``lpips_net``, ``lpips_weights`` and ``device`` are the command line's options (see
-    :func:`metric_options`); ``options`` go to the metric as they are.
-
-    Returns
-    -------
-    DistancesRun
-
-    Raises
-    ------
-    MetricError, InputFileError
-        As :func:`distance_matrix`; an unwritable output path.
-    """
-    from .._io import ensure_writable_dir
-    from ..stimuli.io import read_stimulus_set
-
-    options = {**metric_options(metric_name, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device), **options}
-    from ..errors import InputFileError
-
-    out_path = Path(out)
-    if out_path.is_dir():
-        raise InputFileError(f"--out {out_path} is a folder; give a file name such as {out_path / 'distances.csv'}")
-    ensure_writable_dir(out_path.parent)
-    sset = read_stimulus_set(stimuli)
-    t0 = time.perf_counter()
-    frame = distance_matrix(sset, metric_name, lighting, debias, show_progress=show_progress, **options)
-    seconds = time.perf_counter() - t0
-    lightings = [lighting] if lighting is not None else sset.lightings
-    write_distances(out_path, frame)
-    rows = sset.stimuli[sset.stimuli["lighting"].astype(str).isin(lightings)]
-    inputs = [sset.root / "materials.csv", sset.root / "stimuli.csv", *(sset.root / str(p) for p in rows["image"])]
-    prov_file = provenance_path(out_path)
-    prov = write_provenance(
-        prov_file.parent,
-        filename=prov_file.name,
-        config={
-            "stimuli": str(sset.root), "metric": metric_name, "lighting": lighting, "lightings": lightings,
-            "debias": debias, "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in options.items()},
-        },
-        inputs_hash=hash_files(inputs),
-        extra={"output": out_path.name, "seconds": round(seconds, 3)},
-    )
-    return DistancesRun(metric_name, len(frame), lightings, seconds, out_path, prov, frame)

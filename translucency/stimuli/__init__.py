@@ -17,4 +17,5 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "batch": ('PARTS', 'render_set', 'render_stimulus_set'),
     "geometry": ('BUILTIN_GEOMETRIES', 'Geometry', 'ThicknessStats', 'load_geometry', 'measure_thickness', 'thickness_matched_size'),
     "denoise": ('denoise_image', 'denoise_render', 'render_features'),
+    "distances": ('compute_distances', 'stimulus_set_distances'),
 })

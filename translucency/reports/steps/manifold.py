@@ -86,7 +86,7 @@ class _Shared:
         return self._stim
 
     def manifold(self, method: Any) -> dict:
-        from translucency.metrics.matrix import NOISE_COLUMN
+        from translucency.stimuli.distances import NOISE_COLUMN
         from translucency.manifold.build import build_manifold
 
         key = (method.debias, method.blend, method.n_neighbors)

@@ -80,7 +80,8 @@ def run(ctx: Any) -> None:
     """Compute and write every available metric's matrix; add the report section."""
     from translucency._io import write_provenance
     from translucency.errors import MetricError
-    from translucency.metrics.matrix import available_metrics, compute_distances
+    from translucency.metrics.matrix import available_metrics
+    from translucency.stimuli.distances import compute_distances
 
     stimuli = Path(ctx.artifacts["stimuli"])
     out_dir = Path(ctx.work_dir) / "distances"
@@ -100,7 +101,7 @@ def run(ctx: Any) -> None:
         summary.append(_summary_row(name, shown or "defaults", result))
     debiased: dict[str, Path] = {}
     if "cubic_root" in frames:
-        from translucency.metrics.matrix import NOISE_COLUMN
+        from translucency.stimuli.distances import NOISE_COLUMN
 
         # The header is enough: reading the whole set would hash every EXR once more (image_sha256),
         # and compute_distances below reads and checks it anyway.
