@@ -41,22 +41,18 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
-import pandas as pd
-
-from .._io import (
-    atomic_write_csv, atomic_write_json, check_safe_id, ensure_writable_dir, remove_stale_temporary, write_provenance,
-)
+from .._io import check_safe_id, ensure_writable_dir, remove_stale_temporary
 from .._progress import progress
 from ..errors import StimulusError, TranslucencyError
 from .cache import RenderCache, default_cache_dir, description_key, software_versions
-from .io import RENDERING_MARKER, STIMULUS_COLUMNS, write_materials_csv
+from .io import PREVIEW_EXPOSURE, STIMULUS_COLUMNS, write_stimulus_set
 from .lighting import LIGHTINGS, get_lighting
 from .materials import Material
 from .render import part_seed
-from .scene import SCENE_VERSION, build_scene
+from .scene import DEFAULT_DISTRIBUTION, SCENE_VERSION, build_scene
 
 __all__ = [
     "DEFAULT_SPP",
@@ -66,8 +62,14 @@ __all__ = [
     "PREVIEW_EXPOSURE",
     "NOISE_SCALE_DESCRIPTION",
     "STIMULUS_EXTRA_COLUMNS",
+    "REFINEMENT_ROUNDS",
+    "REFINEMENT_MARGIN",
+    "StimulusSetRequest",
     "stimulus_seed",
+    "render_description",
     "render_stimulus_set",
+    "next_part_spp",
+    "refine_to_noise_target",
     "noise_ratios",
     "render_set",
 ]
@@ -78,8 +80,6 @@ PARTS = 4
 DEFAULT_SPP = 256
 DEFAULT_RESOLUTION = 128
 DEFAULT_MAX_SPP = 4096
-#: Preview exposure in stops: 0 maps linear radiance 1.0 to white before the sRGB curve.
-PREVIEW_EXPOSURE = 0.0
 NOISE_SCALE_DESCRIPTION = (
     "median debiased cubic root distance between different materials under the same lighting"
 )
@@ -199,6 +199,359 @@ def _validate_spp(name: str, value: int) -> int:
     return int(value)
 
 
+@dataclass(frozen=True)
+class StimulusSetRequest:
+    """What :func:`render_stimulus_set` is asked to render, checked when it is made (nothing is read).
+
+    Attributes
+    ----------
+    materials : tuple of Material
+    out : path
+        The stimulus-set folder (created; files in it are replaced atomically).
+    material_ids : tuple of str, optional
+        Default ``m000``, ``m001``, ...; after construction always set.
+    geometry : str or path, default="statue"
+        A built-in name or a PLY/OBJ path (:func:`~.geometry.load_geometry`).
+    lightings : tuple of str
+        Rig names (default: every rig of :data:`~.lighting.LIGHTINGS`).
+    resolution : int
+        Square image size in pixels.
+    spp : int
+        Samples per pixel (:data:`PARTS` parts of ``spp/4``); with ``noise_target``, the first batch.
+    seed : int
+        Set seed; each stimulus derives its own (:func:`stimulus_seed`).
+    cache_dir : path, optional
+        Render cache (default :func:`~.cache.default_cache_dir`); geometry is cached in
+        ``cache_dir/geometry``.
+    variant : str, optional
+        Mitsuba variant (default ``llvm_ad_rgb``).
+    envmap : path, optional
+        HDR/EXR environment instead of the procedural sky.
+    scheduler : str or distributed.Client, optional
+        Address of a running dask.distributed scheduler (or a client): renders run on its
+        workers, which must see the same files (geometry cache, envmap). Default: in-process.
+    sampler, integrator : str
+        Passed to :func:`~.scene.build_scene`.
+    noise_target : float, optional
+        Add samples until every stimulus's noise ratio is at most this (see module docstring).
+    max_spp : int, default=4096
+        Most samples per pixel a stimulus gets with ``noise_target``.
+    noise_scale : float, optional
+        Absolute cubic root distance to use as the noise scale instead of the median
+        inter-material distance (needed for a single material).
+    show_progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+    config : dict, optional
+        Extra record for ``provenance.json`` (e.g. the command-line options).
+    distribution : {"beckmann", "ggx"}, optional
+        Microfacet distribution of the rough dielectric (default
+        :data:`~.scene.DEFAULT_DISTRIBUTION`; the paper's is Beckmann); after construction always set.
+    match_thickness : str or path, optional
+        A reference geometry spec (e.g. a path to lucy.obj): ``geometry`` is scaled to be as thick
+        as it (:func:`~.geometry.thickness_matched_size` on the p95 thickness, the paper's Sec.
+        4.4.3): the medium's density is scaled by ``size / geometry.size``, which gives the image of
+        the re-scaled object with camera and lights scaled alike (it stays framed). The factor and
+        both thicknesses go into provenance and the summary (``thickness_match``).
+
+    Raises
+    ------
+    StimulusError
+        No materials, repeated or unsafe ids, no or repeated lightings, a bad spp, resolution,
+        seed, noise target, max spp or noise scale.
+    """
+
+    materials: tuple[Material, ...]
+    out: str | os.PathLike
+    material_ids: tuple[str, ...] | None = None
+    geometry: str | os.PathLike = "statue"
+    lightings: tuple[str, ...] = tuple(LIGHTINGS)
+    resolution: int = DEFAULT_RESOLUTION
+    spp: int = DEFAULT_SPP
+    seed: int = 0
+    cache_dir: str | os.PathLike | None = None
+    variant: str | None = None
+    envmap: str | os.PathLike | None = None
+    scheduler: str | Any | None = None
+    sampler: str = "independent"
+    integrator: str = "volpath"
+    noise_target: float | None = None
+    max_spp: int = DEFAULT_MAX_SPP
+    noise_scale: float | None = None
+    show_progress: bool | None = None
+    config: dict | None = None
+    distribution: str | None = None
+    match_thickness: str | os.PathLike | None = None
+
+    def __post_init__(self) -> None:
+        def normalise(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        materials = tuple(self.materials)
+        normalise("materials", materials)
+        if not materials:
+            raise StimulusError("no materials to render: give --count N >= 1 or a --materials file with rows")
+        for m in materials:
+            if not isinstance(m, Material):
+                raise StimulusError(f"materials must be Material objects, got {type(m).__name__}")
+        ids = (tuple(f"m{i:03d}" for i in range(len(materials))) if self.material_ids is None
+               else tuple(check_safe_id(x, what="material_id") for x in self.material_ids))
+        if len(ids) != len(materials) or len(set(ids)) != len(ids):
+            raise StimulusError("material_ids must be unique and one per material")
+        normalise("material_ids", ids)
+        lightings = tuple(str(x).strip() for x in self.lightings if str(x).strip())
+        if not lightings:
+            raise StimulusError(f"no lightings given: choose from {', '.join(LIGHTINGS)}")
+        if len(set(lightings)) != len(lightings):
+            raise StimulusError(f"lightings {','.join(lightings)} repeat a name")
+        normalise("lightings", lightings)
+        normalise("spp", _validate_spp("spp", self.spp))
+        if not isinstance(self.resolution, (int, np.integer)) or not 8 <= self.resolution <= 4096:
+            raise StimulusError(f"resolution={self.resolution!r} must be an integer in 8..4096")
+        if not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise StimulusError(f"seed={self.seed!r} must be a non-negative integer")
+        target = self.noise_target
+        if target is not None:
+            if not (isinstance(target, (int, float)) and math.isfinite(target) and target > 0):
+                raise StimulusError(f"noise target {target!r} must be a positive number (e.g. 0.05)")
+            normalise("max_spp", _validate_spp("max_spp", self.max_spp))
+            if self.max_spp < self.spp:
+                raise StimulusError(f"max_spp={self.max_spp} is below spp={self.spp}: raise --max-spp or lower --spp")
+            if self.noise_scale is None and len(materials) < 2:
+                raise StimulusError("a noise target needs at least 2 materials to measure the set's spread, or --noise-scale")
+        if self.noise_scale is not None and not (math.isfinite(self.noise_scale) and self.noise_scale > 0):
+            raise StimulusError(f"noise scale {self.noise_scale!r} must be a positive cubic root distance")
+        if self.distribution is None:
+            normalise("distribution", DEFAULT_DISTRIBUTION)
+
+
+def render_description(
+    scene: dict, material: Material, *, geometry_key: str, lighting_key: Any, variant: str, versions: dict[str, str]
+) -> dict[str, Any]:
+    """What a render of ``scene`` depends on: the render cache's key, less each part's spp, seed and part.
+
+    The integrator (its type and every setting, such as ``max_depth`` and ``rr_depth``), the image
+    size, the sampler, the microfacet distribution and the medium's scale are read from the scene
+    dict that :func:`~.scene.build_scene` made, so a changed scene default changes the key. What
+    the scene dict holds in other forms (the material's values, the mesh, the rig) enters through
+    its key, and everything else through :data:`~.scene.SCENE_VERSION`.
+    """
+    integrator = dict(scene["integrator"])
+    film = scene["sensor"]["film"]
+    description = {
+        "scene_version": SCENE_VERSION, "material": material.to_dict(), "geometry": geometry_key,
+        "lighting": lighting_key, "width": film["width"], "height": film["height"],
+        "integrator": integrator.pop("type"), **integrator, "sampler": scene["sensor"]["sampler"]["type"],
+        "variant": variant, "versions": versions, "distribution": scene["obj"]["bsdf"]["distribution"],
+    }
+    if "scale" in scene["obj"]["interior"]:
+        description["medium_scale"] = scene["obj"]["interior"]["scale"]
+    return description
+
+
+@dataclass(frozen=True)
+class _Setting:
+    """Where a request renders: the folders, the geometry and rigs, the variant, and its stimuli."""
+
+    out_dir: Path
+    cache: RenderCache
+    geometry: Any  # .geometry.Geometry
+    thickness: dict[str, Any] | None
+    rigs: dict[str, Any]
+    variant: str
+    stimuli: list[_Stimulus]
+
+
+def _set_up(request: StimulusSetRequest) -> _Setting:
+    """Check the rigs and folders, load the geometry and build every stimulus's scene (no render yet)."""
+    from ._mitsuba import set_variant
+    from .geometry import load_geometry, thickness_matched_size
+
+    rigs = {name: get_lighting(name, envmap=request.envmap) for name in request.lightings}
+    out_dir = ensure_writable_dir(request.out)  # also removes the temporary files of a killed run
+    remove_stale_temporary(out_dir / "masks")
+    cache_dir = request.cache_dir
+    cache = RenderCache(Path(cache_dir) if cache_dir is not None else default_cache_dir()).check_writable()
+    cache.remove_temporary()
+    remove_stale_temporary(cache.root / "geometry")
+    geom = load_geometry(request.geometry, cache_dir=cache.root / "geometry")
+    thickness = None
+    if request.match_thickness is not None:
+        reference = load_geometry(request.match_thickness, cache_dir=cache.root / "geometry")
+        size = thickness_matched_size(geom, reference)
+        # Shrinking the object by size/geom.size with the camera and lights scaled alike is the same
+        # image as keeping the framing and scaling sigma_t by that factor: the object stays framed.
+        thickness = {"reference": str(request.match_thickness), "statistic": "p95", "size": size,
+                     "scale": size / geom.size, "reference_thickness": reference.thickness.p95,
+                     "geometry_thickness": geom.thickness.p95}
+    medium_scale = 1.0 if thickness is None else float(thickness["scale"])
+    variant = set_variant(request.variant)
+    versions = software_versions()
+    stimuli: list[_Stimulus] = []
+    for mid, material in zip(request.material_ids, request.materials):
+        for lighting in request.lightings:
+            rig = rigs[lighting]
+            scene = build_scene(material, geom, rig, width=request.resolution, height=request.resolution,
+                                spp=request.spp, integrator=request.integrator, sampler=request.sampler,
+                                distribution=request.distribution, medium_scale=medium_scale)
+            base = render_description(scene, material, geometry_key=geom.key, lighting_key=rig.key(),
+                                      variant=variant, versions=versions)
+            s_seed = stimulus_seed(request.seed, mid, lighting)
+            stimuli.append(_Stimulus(f"{mid}_{lighting}", mid, material, lighting, s_seed, scene, base))
+    return _Setting(out_dir, cache, geom, thickness, rigs, variant, stimuli)
+
+
+#: Most rounds of noise-target refinement. Not a tuned value but a bound on the work: each round
+#: sizes the next batch from the 1/spp law (10% past the target, :func:`next_part_spp`), so a
+#: stimulus whose estimate behaves reaches the target in a round or two, and the bound stops a
+#: ratio that keeps landing just above it (the noise estimate and the scale D are re-estimated
+#: from noisy images every round) from adding batches of a few samples for ever.
+REFINEMENT_ROUNDS = 12
+#: Batches aim this factor past the 1/spp estimate of the samples needed, to avoid creeping up.
+REFINEMENT_MARGIN = 1.1
+
+
+def next_part_spp(spp: int, ratio: float, noise_target: float, max_spp: int) -> int | None:
+    """Samples per part of the next batch for a stimulus at ``spp`` with noise ratio ``ratio``.
+
+    None when it is at the target or at ``max_spp``; otherwise enough for the 1/spp law to bring
+    the ratio :data:`REFINEMENT_MARGIN` past the target (all of ``max_spp`` for an infinite ratio),
+    at least one sample per part and never past ``max_spp``.
+    """
+    if not ratio > noise_target or spp >= max_spp:
+        return None
+    # Noise variance falls as 1/spp: aim 10% past the target to avoid creeping.
+    need = spp * (ratio / noise_target) ** 2 * REFINEMENT_MARGIN if math.isfinite(ratio) else max_spp
+    total = int(min(max_spp, max(need, spp + PARTS)))
+    return max(1, (total - spp) // PARTS)
+
+
+def refine_to_noise_target(
+    stimuli: list[_Stimulus],
+    add_batches: Callable[[list[tuple[_Stimulus, int]]], None],
+    lightings: Sequence[str],
+    *,
+    noise_target: float | None,
+    max_spp: int,
+    noise_scale: float | None,
+) -> tuple[dict[str, float], dict[str, float], list[str]]:
+    """Add batches of samples (``add_batches``) until every stimulus is at ``noise_target``.
+
+    Without a target nothing is added. Returns every stimulus's noise ratio, the noise scale of
+    each lighting, and the stimuli still above the target after at most :data:`REFINEMENT_ROUNDS`
+    rounds (at ``max_spp``; empty without a target).
+    """
+    if noise_target is not None:
+        for _round in range(REFINEMENT_ROUNDS):
+            ratios, _ = _ratios(stimuli, lightings, noise_scale)
+            wanted = []
+            for s in stimuli:
+                extra = next_part_spp(s.spp, ratios[s.stimulus_id], noise_target, max_spp)
+                if extra is not None:
+                    wanted.append((s, extra))
+            if not wanted:
+                break
+            add_batches(wanted)
+    ratios, scales = _ratios(stimuli, lightings, noise_scale)
+    unreached = [] if noise_target is None else [s.stimulus_id for s in stimuli if ratios[s.stimulus_id] > noise_target]
+    return ratios, scales, unreached
+
+
+def _write(request: StimulusSetRequest, setting: _Setting, ratios: dict[str, float], provenance: dict[str, Any]) -> None:
+    """The set's files (:func:`~.io.write_stimulus_set`): object mask, images, previews, tables, provenance."""
+    from .render import object_mask
+
+    stimuli = setting.stimuli
+    mask_rel = "masks/mask.png"
+    rows = [{
+        "stimulus_id": s.stimulus_id, "material_id": s.material_id, "geometry": setting.geometry.name,
+        "lighting": s.lighting, "width": request.resolution, "height": request.resolution, "spp": s.spp,
+        "seed": int(request.seed), "image": f"{s.stimulus_id}.exr", "preview": f"{s.stimulus_id}.png",
+        "render_seconds": round(s.seconds, 4), "mask": mask_rel,
+        "noise_cubic_root": s.noise(), "noise_ratio": ratios[s.stimulus_id], "render_seed": s.seed,
+    } for s in stimuli]
+    write_stimulus_set(
+        setting.out_dir, request.materials, rows, {s.stimulus_id: s.image() for s in stimuli},
+        material_ids=request.material_ids, masks={mask_rel: object_mask(stimuli[0].scene, variant=setting.variant)},
+        columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS), hash_images=True, provenance=provenance,
+    )
+
+
+def _provenance(request: StimulusSetRequest, setting: _Setting, counts: dict[str, int]) -> dict[str, Any]:
+    """The keyword arguments of ``provenance.json`` (:func:`translucency._io.write_provenance`)."""
+    geom = setting.geometry
+    record = {
+        "geometry": {"spec": str(request.geometry), "name": geom.name, "key": geom.key, "size": geom.size,
+                     "thickness_match": setting.thickness},
+        "distribution": request.distribution,
+        "lightings": {name: rig.key() for name, rig in setting.rigs.items()},
+        "resolution": request.resolution, "spp": request.spp, "sampler": request.sampler,
+        "integrator": request.integrator, "noise_target": request.noise_target,
+        "max_spp": request.max_spp if request.noise_target is not None else None,
+        "noise_scale": request.noise_scale, "cache": str(setting.cache.root), "preview_exposure": PREVIEW_EXPOSURE,
+        "scheduler": str(request.scheduler) if request.scheduler is not None else None,
+    }
+    record.update(request.config or {})
+    inputs = {"materials": [m.to_dict() for m in request.materials], "ids": list(request.material_ids), "geometry": geom.key}
+    return {
+        "config": record, "seeds": {"seed": int(request.seed)}, "variant": setting.variant,
+        "inputs_hash": description_key(inputs),
+        "extra": {"summary": counts},
+    }
+
+
+def _render(request: StimulusSetRequest) -> dict[str, Any]:
+    """Render a :class:`StimulusSetRequest` into its folder; the summary of :func:`render_stimulus_set`."""
+    t_start = time.perf_counter()
+    setting = _set_up(request)
+    stimuli = setting.stimuli
+    runner = _Runner(setting.cache, setting.variant, request.scheduler, request.show_progress)
+    try:
+        # First batch: PARTS parts of spp/PARTS for every stimulus.
+        runner.run([(s, request.spp // PARTS) for s in stimuli])
+        ratios, scale_values, unreached = refine_to_noise_target(
+            stimuli, runner.run, request.lightings, noise_target=request.noise_target, max_spp=request.max_spp,
+            noise_scale=request.noise_scale,
+        )
+        if unreached:
+            warnings.warn(
+                f"{len(unreached)} of {len(stimuli)} stimuli stay above noise target {request.noise_target} at "
+                f"max spp {request.max_spp} (e.g. {unreached[0]}): raise --max-spp or the target",
+                stacklevel=3,  # the caller of render_stimulus_set
+            )
+    finally:
+        runner.close()
+
+    counts = {
+        "stimuli": len(stimuli),
+        "rendered": sum(1 for s in stimuli if s.rendered_parts > 0),
+        "cached": sum(1 for s in stimuli if s.rendered_parts == 0),
+        "parts_rendered": runner.parts_rendered,
+    }
+    t_write = time.perf_counter()
+    _write(request, setting, ratios, _provenance(request, setting, counts))
+    write_seconds = time.perf_counter() - t_write
+    spps = np.array([s.spp for s in stimuli])
+    summary: dict[str, Any] = {
+        **counts,
+        "seconds": round(time.perf_counter() - t_start, 3),
+        "render_seconds": round(runner.render_seconds, 3),
+        "write_seconds": round(write_seconds, 3),
+        "out": str(setting.out_dir),
+        "variant": setting.variant,
+        "spp": {"min": int(spps.min()), "max": int(spps.max()), "mean": float(spps.mean())},
+        "noise_scale": {
+            "description": NOISE_SCALE_DESCRIPTION if request.noise_scale is None else "absolute cubic root distance (--noise-scale)",
+            "values": scale_values,
+        },
+        "distribution": request.distribution,
+    }
+    if setting.thickness is not None:
+        summary["thickness_match"] = setting.thickness
+    if request.noise_target is not None:
+        summary.update({"noise_target": float(request.noise_target), "max_spp": int(request.max_spp), "unreached": unreached})
+    return summary
+
+
 def render_stimulus_set(
     materials: Sequence[Material],
     *,
@@ -225,64 +578,19 @@ def render_stimulus_set(
 ) -> dict[str, Any]:
     """Render ``materials`` under ``lightings`` on ``geometry`` into the stimulus-set folder ``out``.
 
-    Parameters
-    ----------
-    materials : sequence of Material
-    out : path
-        The stimulus-set folder (created; files in it are replaced atomically).
-    material_ids : sequence of str, optional
-        Default ``m000``, ``m001``, ...
-    geometry : str or path, default="statue"
-        A built-in name or a PLY/OBJ path (:func:`~.geometry.load_geometry`).
-    lightings : sequence of str
-        Rig names (default: every rig of :data:`~.lighting.LIGHTINGS`).
-    resolution : int
-        Square image size in pixels.
-    spp : int
-        Samples per pixel (:data:`PARTS` parts of ``spp/4``); with ``noise_target``, the first batch.
-    seed : int
-        Set seed; each stimulus derives its own (:func:`stimulus_seed`).
-    cache_dir : path, optional
-        Render cache (default :func:`~.cache.default_cache_dir`); geometry is cached in
-        ``cache_dir/geometry``.
-    distribution : {"beckmann", "ggx"}, optional
-        Microfacet distribution of the rough dielectric (default
-        :data:`~.scene.DEFAULT_DISTRIBUTION`; the paper's is Beckmann).
-    match_thickness : str or path, optional
-        A reference geometry spec (e.g. a path to lucy.obj): ``geometry`` is scaled to be as thick
-        as it (:func:`~.geometry.thickness_matched_size` on the p95 thickness, the paper's Sec.
-        4.4.3): the medium's density is scaled by ``size / geometry.size``, which gives the image of
-        the re-scaled object with camera and lights scaled alike (it stays framed). The factor and
-        both thicknesses go into provenance and the summary (``thickness_match``).
-    variant : str, optional
-        Mitsuba variant (default ``llvm_ad_rgb``).
-    envmap : path, optional
-        HDR/EXR environment instead of the procedural sky.
-    scheduler : str or distributed.Client, optional
-        Address of a running dask.distributed scheduler (or a client): renders run on its
-        workers, which must see the same files (geometry cache, envmap). Default: in-process.
-    sampler, integrator : str
-        Passed to :func:`~.scene.build_scene`.
-    noise_target : float, optional
-        Add samples until every stimulus's noise ratio is at most this (see module docstring).
-    max_spp : int, default=4096
-        Most samples per pixel a stimulus gets with ``noise_target``.
-    noise_scale : float, optional
-        Absolute cubic root distance to use as the noise scale instead of the median
-        inter-material distance (needed for a single material).
-    show_progress : bool, optional
-        Progress bar on stderr (default: when stderr is a terminal).
-    config : dict, optional
-        Extra record for ``provenance.json`` (e.g. the command-line options).
+    The parameters are those of :class:`StimulusSetRequest`, which checks them; then
+    it renders the first batch, then :func:`refine_to_noise_target` adds samples, and it
+    writes the set (:func:`~.io.write_stimulus_set`).
 
     Returns
     -------
     dict
         ``stimuli`` (count), ``rendered`` (stimuli with at least one new render), ``cached``
         (stimuli entirely from the cache), ``parts_rendered``, ``seconds`` (wall time),
-        ``render_seconds`` (inside Mitsuba's render calls), ``out``, ``variant``, ``spp``
-        (total samples per pixel per stimulus: min, max, mean), ``noise_scale`` (description and
-        value per lighting), and with ``noise_target``: ``noise_target``, ``max_spp``,
+        ``render_seconds`` (inside Mitsuba's render calls), ``write_seconds``, ``out``, ``variant``,
+        ``spp`` (total samples per pixel per stimulus: min, max, mean), ``noise_scale``
+        (description and value per lighting), ``distribution``, ``thickness_match`` (with
+        ``match_thickness``), and with ``noise_target``: ``noise_target``, ``max_spp``,
         ``unreached`` (stimulus ids above the target at ``max_spp``).
 
     Raises
@@ -291,190 +599,13 @@ def render_stimulus_set(
         Bad input (unknown geometry or lighting, unreadable mesh, bad spp, unwritable folder);
         raised before anything is rendered.
     """
-    t_start = time.perf_counter()
-    materials = list(materials)
-    if not materials:
-        raise StimulusError("no materials to render: give --count N >= 1 or a --materials file with rows")
-    for m in materials:
-        if not isinstance(m, Material):
-            raise StimulusError(f"materials must be Material objects, got {type(m).__name__}")
-    ids = ([f"m{i:03d}" for i in range(len(materials))] if material_ids is None
-           else [check_safe_id(x, what="material_id") for x in material_ids])
-    if len(ids) != len(materials) or len(set(ids)) != len(ids):
-        raise StimulusError("material_ids must be unique and one per material")
-    lightings = [str(x).strip() for x in lightings if str(x).strip()]
-    if not lightings:
-        raise StimulusError(f"no lightings given: choose from {', '.join(LIGHTINGS)}")
-    if len(set(lightings)) != len(lightings):
-        raise StimulusError(f"lightings {','.join(lightings)} repeat a name")
-    spp = _validate_spp("spp", spp)
-    if not isinstance(resolution, (int, np.integer)) or not 8 <= resolution <= 4096:
-        raise StimulusError(f"resolution={resolution!r} must be an integer in 8..4096")
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise StimulusError(f"seed={seed!r} must be a non-negative integer")
-    if noise_target is not None:
-        if not (isinstance(noise_target, (int, float)) and math.isfinite(noise_target) and noise_target > 0):
-            raise StimulusError(f"noise target {noise_target!r} must be a positive number (e.g. 0.05)")
-        max_spp = _validate_spp("max_spp", max_spp)
-        if max_spp < spp:
-            raise StimulusError(f"max_spp={max_spp} is below spp={spp}: raise --max-spp or lower --spp")
-        if noise_scale is None and len(materials) < 2:
-            raise StimulusError("a noise target needs at least 2 materials to measure the set's spread, or --noise-scale")
-    if noise_scale is not None and not (math.isfinite(noise_scale) and noise_scale > 0):
-        raise StimulusError(f"noise scale {noise_scale!r} must be a positive cubic root distance")
-
-    rigs = {name: get_lighting(name, envmap=envmap) for name in lightings}
-    out_dir = ensure_writable_dir(out)  # also removes the temporary files of a killed run
-    remove_stale_temporary(out_dir / "masks")
-    cache = RenderCache(Path(cache_dir) if cache_dir is not None else default_cache_dir()).check_writable()
-    cache.remove_temporary()
-    remove_stale_temporary(cache.root / "geometry")
-    from .geometry import load_geometry
-
-    geom = load_geometry(geometry, cache_dir=cache.root / "geometry")
-    thickness = None
-    if match_thickness is not None:
-        from .geometry import thickness_matched_size
-
-        reference = load_geometry(match_thickness, cache_dir=cache.root / "geometry")
-        size = thickness_matched_size(geom, reference)
-        # Shrinking the object by size/geom.size with the camera and lights scaled alike is the same
-        # image as keeping the framing and scaling sigma_t by that factor: the object stays framed.
-        thickness = {"reference": str(match_thickness), "statistic": "p95", "size": size,
-                     "scale": size / geom.size, "reference_thickness": reference.thickness.p95,
-                     "geometry_thickness": geom.thickness.p95}
-    medium_scale = 1.0 if thickness is None else float(thickness["scale"])
-    from .scene import DEFAULT_DISTRIBUTION
-
-    distribution = DEFAULT_DISTRIBUTION if distribution is None else distribution
-
-    from ._mitsuba import set_variant
-
-    used_variant = set_variant(variant)
-    versions = software_versions()
-
-    stimuli: list[_Stimulus] = []
-    for mid, material in zip(ids, materials):
-        for lighting in lightings:
-            rig = rigs[lighting]
-            scene = build_scene(material, geom, rig, width=resolution, height=resolution, spp=spp,
-                                integrator=integrator, sampler=sampler, distribution=distribution,
-                                medium_scale=medium_scale)
-            s_seed = stimulus_seed(seed, mid, lighting)
-            base = {
-                "scene_version": SCENE_VERSION, "material": material.to_dict(), "geometry": geom.key,
-                "lighting": rig.key(), "width": resolution, "height": resolution, "integrator": integrator,
-                "max_depth": -1, "rr_depth": 5, "sampler": sampler, "variant": used_variant,
-                "versions": versions,
-            }
-            base["distribution"] = distribution
-            if medium_scale != 1.0:
-                base["medium_scale"] = medium_scale
-            stimuli.append(_Stimulus(f"{mid}_{lighting}", mid, material, lighting, s_seed, scene, base))
-
-    runner = _Runner(cache, used_variant, scheduler, show_progress)
-    try:
-        # First batch: PARTS parts of spp/PARTS for every stimulus.
-        runner.run([(s, spp // PARTS) for s in stimuli])
-        scale_values: dict[str, float] = {}
-        unreached: list[str] = []
-        if noise_target is not None:
-            for _round in range(12):
-                ratios, scale_values = _ratios(stimuli, lightings, noise_scale)
-                wanted = []
-                for s in stimuli:
-                    ratio = ratios[s.stimulus_id]
-                    if not ratio > noise_target or s.spp >= max_spp:
-                        continue
-                    # Noise variance falls as 1/spp: aim 10% past the target to avoid creeping.
-                    need = s.spp * (ratio / noise_target) ** 2 * 1.1 if math.isfinite(ratio) else max_spp
-                    total = int(min(max_spp, max(need, s.spp + PARTS)))
-                    extra = max(1, (total - s.spp) // PARTS)
-                    wanted.append((s, extra))
-                if not wanted:
-                    break
-                runner.run(wanted)
-        ratios, scale_values = _ratios(stimuli, lightings, noise_scale)
-        if noise_target is not None:
-            unreached = [s.stimulus_id for s in stimuli if ratios[s.stimulus_id] > noise_target]
-            if unreached:
-                warnings.warn(
-                    f"{len(unreached)} of {len(stimuli)} stimuli stay above noise target {noise_target} at "
-                    f"max spp {max_spp} (e.g. {unreached[0]}): raise --max-spp or the target",
-                    stacklevel=2,
-                )
-    finally:
-        runner.close()
-
-    # Outputs (every write atomic): marker, mask, images, previews, tables, provenance, no marker.
-    t_write = time.perf_counter()
-    from ..images import write_exr, write_png
-    from .render import object_mask
-
-    mask = object_mask(stimuli[0].scene, variant=used_variant)
-    marker = out_dir / RENDERING_MARKER
-    atomic_write_json(marker, {"pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                               "note": "translucency render is writing this set; readers refuse it until it is gone"})
-    mask_rel = "masks/mask.png"
-    write_png(out_dir / mask_rel, (mask.astype(np.uint8) * 255), linear=False)
-    rows = []
-    for s in stimuli:
-        image = s.image()
-        exr = write_exr(out_dir / f"{s.stimulus_id}.exr", image)
-        write_png(out_dir / f"{s.stimulus_id}.png", image, exposure=PREVIEW_EXPOSURE)
-        rows.append({
-            "stimulus_id": s.stimulus_id, "material_id": s.material_id, "geometry": geom.name,
-            "lighting": s.lighting, "width": resolution, "height": resolution, "spp": s.spp, "seed": int(seed),
-            "image": f"{s.stimulus_id}.exr", "preview": f"{s.stimulus_id}.png",
-            "render_seconds": round(s.seconds, 4), "mask": mask_rel,
-            "noise_cubic_root": s.noise(), "noise_ratio": ratios[s.stimulus_id],
-            "render_seed": s.seed, "image_sha256": hashlib.sha256(exr.read_bytes()).hexdigest(),
-        })
-    write_materials_csv(out_dir / "materials.csv", materials, ids)
-    frame = pd.DataFrame(rows, columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS))
-    atomic_write_csv(out_dir / "stimuli.csv", frame)
-    write_seconds = time.perf_counter() - t_write
-
-    spps = np.array([s.spp for s in stimuli])
-    summary: dict[str, Any] = {
-        "stimuli": len(stimuli),
-        "rendered": sum(1 for s in stimuli if s.rendered_parts > 0),
-        "cached": sum(1 for s in stimuli if s.rendered_parts == 0),
-        "parts_rendered": runner.parts_rendered,
-        "seconds": round(time.perf_counter() - t_start, 3),
-        "render_seconds": round(runner.render_seconds, 3),
-        "write_seconds": round(write_seconds, 3),
-        "out": str(out_dir),
-        "variant": used_variant,
-        "spp": {"min": int(spps.min()), "max": int(spps.max()), "mean": float(spps.mean())},
-        "noise_scale": {
-            "description": NOISE_SCALE_DESCRIPTION if noise_scale is None else "absolute cubic root distance (--noise-scale)",
-            "values": scale_values,
-        },
-    }
-    summary["distribution"] = distribution
-    if thickness is not None:
-        summary["thickness_match"] = thickness
-    if noise_target is not None:
-        summary.update({"noise_target": float(noise_target), "max_spp": int(max_spp), "unreached": unreached})
-    record = {
-        "geometry": {"spec": str(geometry), "name": geom.name, "key": geom.key, "size": geom.size,
-                     "thickness_match": thickness},
-        "distribution": distribution,
-        "lightings": {name: rig.key() for name, rig in rigs.items()},
-        "resolution": resolution, "spp": spp, "sampler": sampler, "integrator": integrator,
-        "noise_target": noise_target, "max_spp": max_spp if noise_target is not None else None,
-        "noise_scale": noise_scale, "cache": str(cache.root), "preview_exposure": PREVIEW_EXPOSURE,
-        "scheduler": str(scheduler) if scheduler is not None else None,
-    }
-    record.update(config or {})
-    write_provenance(
-        out_dir, config=record, seeds={"seed": int(seed)}, variant=used_variant,
-        inputs_hash=description_key({"materials": [m.to_dict() for m in materials], "ids": ids, "geometry": geom.key}),
-        extra={"summary": {k: summary[k] for k in ("stimuli", "rendered", "cached", "parts_rendered")}},
-    )
-    marker.unlink()  # last: the set is whole
-    return summary
+    return _render(StimulusSetRequest(
+        materials=materials, out=out, material_ids=material_ids, geometry=geometry, lightings=lightings,
+        resolution=resolution, spp=spp, seed=seed, cache_dir=cache_dir, variant=variant, envmap=envmap,
+        scheduler=scheduler, sampler=sampler, integrator=integrator, noise_target=noise_target, max_spp=max_spp,
+        noise_scale=noise_scale, show_progress=show_progress, config=config, distribution=distribution,
+        match_thickness=match_thickness,
+    ))
 
 
 def _ratios(stimuli: list[_Stimulus], lightings: Sequence[str], noise_scale: float | None):

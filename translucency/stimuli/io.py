@@ -1,20 +1,25 @@
-"""Reading and writing the stimulus-set tables (``materials.csv``; see DESIGN.md)."""
+"""Reading and writing stimulus sets: ``materials.csv``, ``stimuli.csv`` and the images (see DESIGN.md)."""
 from __future__ import annotations
 
+import hashlib
 import os
+import time
 from pathlib import Path
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_csv, check_inside, check_safe_id, read_csv_table
+from .._io import atomic_write_csv, atomic_write_json, check_inside, check_safe_id, read_csv_table, write_provenance
 from ..errors import InputFileError, StimulusError
+from ..images import read_image, write_exr, write_png
 from .materials import PARAMETERS, Material
 
 __all__ = [
     "MATERIAL_COLUMNS", "STIMULUS_COLUMNS", "StimulusSet", "materials_frame", "write_materials_csv",
-    "read_materials_csv", "read_stimulus_set", "STIMULUS_SET_FILES", "RENDERING_MARKER",
+    "read_materials_csv", "read_stimulus_set", "write_stimulus_set", "STIMULUS_SET_FILES", "RENDERING_MARKER",
+    "PREVIEW_EXPOSURE",
 ]
 
 #: Written by ``translucency render`` before it replaces any file of a set and removed when the set
@@ -23,6 +28,9 @@ RENDERING_MARKER = ".rendering.json"
 
 #: The files a stimulus set is read through (fnmatch patterns): no output may replace them.
 STIMULUS_SET_FILES = ("materials.csv", "stimuli.csv", "provenance.json", "*.exr", "*.png", "masks", RENDERING_MARKER)
+
+#: Preview exposure in stops: 0 maps linear radiance 1.0 to white before the sRGB curve.
+PREVIEW_EXPOSURE = 0.0
 
 MATERIAL_COLUMNS = ("material_id", "roughness", "sigma_t", "albedo", "g", "sigma_t_reduced", "albedo_reduced")
 
@@ -122,12 +130,8 @@ class StimulusSet:
     def image_path(self, row: pd.Series | dict, column: str = "image") -> Path:
         return self.root / str(row[column])
 
-    def load_images(self, lighting: str) -> tuple[list[str], "np.ndarray"]:
+    def load_images(self, lighting: str) -> tuple[list[str], np.ndarray]:
         """Material ids and the stacked linear images (N x H x W x C) under ``lighting``."""
-        import numpy as np
-
-        from ..images import read_image
-
         rows = self.rows(lighting)
         images, first = [], None
         for _, r in rows.iterrows():
@@ -147,10 +151,78 @@ class StimulusSet:
         return [str(m) for m in rows["material_id"]], np.stack(images)
 
 
+def write_stimulus_set(
+    root: str | os.PathLike,
+    materials: Sequence[Material],
+    rows: Sequence[Mapping[str, Any]],
+    images: Mapping[str, np.ndarray],
+    *,
+    material_ids: Sequence[str] | None = None,
+    masks: Mapping[str, np.ndarray] | None = None,
+    columns: Sequence[str] | None = None,
+    hash_images: bool = False,
+    provenance: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a stimulus-set folder that :func:`read_stimulus_set` reads: images, previews, masks, tables.
+
+    The set is never half old, half new without the readers noticing: :data:`RENDERING_MARKER` is
+    written first and removed last, after the masks, each stimulus's EXR and preview,
+    ``materials.csv``, ``stimuli.csv`` and ``provenance.json``; every file is written atomically.
+
+    Parameters
+    ----------
+    root : path
+        The folder (created).
+    materials : sequence of Material
+        ``materials.csv``, with ``material_ids`` (default ``m000``, ``m001``, ...).
+    rows : sequence of mapping
+        One ``stimuli.csv`` row per stimulus (at least :data:`STIMULUS_COLUMNS`). Its ``image`` (a
+        path relative to ``root``) is where its EXR goes, its ``preview`` (empty: none) its sRGB
+        PNG at :data:`PREVIEW_EXPOSURE`.
+    images : mapping of str to ndarray
+        Each stimulus's linear image, by ``stimulus_id``.
+    masks : mapping of str to ndarray, optional
+        Object masks by relative path (what the rows' ``mask`` column names), written as 8-bit PNGs
+        (white: the object).
+    columns : sequence of str, optional
+        The columns of ``stimuli.csv`` in order (default :data:`STIMULUS_COLUMNS`, then the rows'
+        other keys as they first appear).
+    hash_images : bool, default=False
+        Fill column ``image_sha256`` with the SHA-256 of each EXR written, which the reader checks.
+    provenance : mapping, optional
+        Keyword arguments of :func:`translucency._io.write_provenance` for ``provenance.json``.
+
+    Returns
+    -------
+    Path
+        ``root``.
+    """
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    marker = root / RENDERING_MARKER
+    atomic_write_json(marker, {"pid": os.getpid(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                               "note": "translucency render is writing this set; readers refuse it until it is gone"})
+    for rel, mask in (masks or {}).items():
+        write_png(root / rel, (np.asarray(mask).astype(np.uint8) * 255), linear=False)
+    table = []
+    for row in rows:
+        image = images[row["stimulus_id"]]
+        exr = write_exr(root / str(row["image"]), image)
+        if row.get("preview"):
+            write_png(root / str(row["preview"]), image, exposure=PREVIEW_EXPOSURE)
+        table.append({**row, "image_sha256": hashlib.sha256(exr.read_bytes()).hexdigest()} if hash_images else dict(row))
+    if columns is None:
+        columns = list(dict.fromkeys([*STIMULUS_COLUMNS, *(k for row in table for k in row)]))
+    write_materials_csv(root / "materials.csv", materials, material_ids)
+    atomic_write_csv(root / "stimuli.csv", pd.DataFrame(table, columns=list(columns)))
+    if provenance is not None:
+        write_provenance(root, **provenance)
+    marker.unlink()  # last: the set is whole
+    return root
+
+
 def _check_image_hashes(root: Path, stimuli: pd.DataFrame) -> None:
     """Every EXR has the bytes ``stimuli.csv`` recorded (a set mixed from two renders fails)."""
-    import hashlib
-
     for i, (image, digest) in enumerate(zip(stimuli["image"], stimuli["image_sha256"]), start=1):
         if not isinstance(digest, str) or not digest:
             continue
