@@ -21,8 +21,8 @@ import pandas as pd
 import pytest
 
 from translucency import cli
-from translucency.images import write_exr, write_png
-from translucency.stimuli.io import materials_frame
+from translucency.images import write_exr
+from translucency.stimuli.io import write_stimulus_set
 from translucency.stimuli.materials import Material
 
 N_MATERIALS = 6
@@ -31,24 +31,19 @@ LIGHTINGS = ("front", "side")
 
 def _write_set(root: Path, size: int = 8) -> Path:
     """A stimulus set of N_MATERIALS flat greys under two lightings, with noise column and mask."""
-    root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(0)
     materials = [Material(0.05 + 0.05 * i, 0.5 + i, 0.3 + 0.1 * i, 0.1 * i - 0.2) for i in range(N_MATERIALS)]
-    materials_frame(materials).to_csv(root / "materials.csv", index=False)
-    (root / "masks").mkdir(exist_ok=True)
-    write_png(root / "masks" / "mask.png", np.full((size, size), 255, np.uint8), linear=False)
-    rows = []
+    rows, images = [], {}
     for k, lighting in enumerate(LIGHTINGS):
         for i in range(N_MATERIALS):
             sid = f"m{i:03d}_{lighting}"
             image = np.full((size, size, 3), 0.05 + 0.8 * i / N_MATERIALS, np.float32) * (1 + 0.1 * k)
             image += rng.normal(0, 0.01, image.shape).astype(np.float32)
-            write_exr(root / f"{sid}.exr", image)
-            write_png(root / f"{sid}.png", image)
+            images[sid] = image
             rows.append(dict(stimulus_id=sid, material_id=f"m{i:03d}", geometry="sphere", lighting=lighting,
                              width=size, height=size, spp=4, seed=0, image=f"{sid}.exr", preview=f"{sid}.png",
                              render_seconds=0.01, mask="masks/mask.png", noise_cubic_root=1e-4))
-    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
+    write_stimulus_set(root, materials, rows, images, masks={"masks/mask.png": np.ones((size, size), bool)})
     (root / "provenance.json").write_text(json.dumps({"command": ["test"]}))
     return root
 

@@ -11,31 +11,25 @@ import pytest
 
 def write_synthetic_stimuli(root: Path, n: int = 16, size: int = 8, lightings=("front", "back"), seed: int = 0) -> Path:
     """A stimulus-set folder whose material i has image brightness and gradient set by its parameters."""
-    from translucency.images import write_exr
-    from translucency.stimuli.io import write_materials_csv
+    from translucency.stimuli.io import write_stimulus_set
     from translucency.stimuli.materials import sample_materials
 
-    root.mkdir(parents=True, exist_ok=True)
     materials = sample_materials(n, seed=seed)
     ids = [f"m{i:03d}" for i in range(n)]
-    write_materials_csv(root / "materials.csv", materials, ids)
     yy, xx = np.mgrid[0:size, 0:size] / max(size - 1, 1)
-    rows = []
+    rows, images = [], {}
     for mid, m in zip(ids, materials):
         for k, light in enumerate(lightings):
             level = 0.05 + 0.9 * m.albedo
             tilt = (np.log10(m.sigma_t) + 2.0) / 6.0
             img = level * (1.0 - 0.5 * tilt * xx) * (1.0 + 0.2 * k * yy)
-            image = np.repeat(img[..., None], 3, axis=2).astype(np.float32)
-            name = f"{mid}_{light}.exr"
-            write_exr(root / name, image)
+            images[f"{mid}_{light}"] = np.repeat(img[..., None], 3, axis=2).astype(np.float32)
             rows.append({
                 "stimulus_id": f"{mid}_{light}", "material_id": mid, "geometry": "sphere", "lighting": light,
-                "width": size, "height": size, "spp": 1, "seed": 0, "image": name, "preview": "",
+                "width": size, "height": size, "spp": 1, "seed": 0, "image": f"{mid}_{light}.exr", "preview": "",
                 "render_seconds": 0.0,
             })
-    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
-    return root
+    return write_stimulus_set(root, materials, rows, images, material_ids=ids)
 
 
 @pytest.fixture()

@@ -8,10 +8,11 @@ from PIL import Image
 
 from translucency.cli import main
 from translucency.errors import MetricError, StimulusError
-from translucency.images import write_exr, write_png
 from translucency.metrics import cubic_root_distance, get, read_distances
 from translucency.metrics.debias import debias_distance_matrix
+from translucency.stimuli import Material
 from translucency.stimuli.distances import stimulus_set_distances
+from translucency.stimuli.io import write_stimulus_set
 
 LIGHTINGS = ("front", "back")
 
@@ -26,29 +27,23 @@ def _image(material, lighting, size=24):
 
 
 def make_stimulus_set(root, n=4, *, noise=True, masks=True):
-    root.mkdir(parents=True, exist_ok=True)
     ids = [f"m{i:03d}" for i in range(n)]
-    pd.DataFrame(
-        {"material_id": ids, "roughness": 0.2, "sigma_t": np.linspace(1, 10, n), "albedo": 0.9, "g": 0.0,
-         "sigma_t_reduced": np.linspace(1, 10, n), "albedo_reduced": 0.9}
-    ).to_csv(root / "materials.csv", index=False)
-    rows = []
+    materials = [Material(0.2, float(sigma_t), 0.9, 0.0) for sigma_t in np.linspace(1, 10, n)]
+    rows, images, mask_images = [], {}, {}
     for lighting in LIGHTINGS:
         for i, mid in enumerate(ids):
-            img, mask = _image(i, lighting)
             stem = f"{mid}_{lighting}"
-            write_exr(root / "images" / f"{stem}.exr", img)
-            write_png(root / "previews" / f"{stem}.png", img)
+            images[stem], mask = _image(i, lighting)
             row = {"stimulus_id": stem, "material_id": mid, "geometry": "sphere", "lighting": lighting,
                    "width": 24, "height": 24, "spp": 16, "seed": 1, "image": f"images/{stem}.exr",
                    "preview": f"previews/{stem}.png", "render_seconds": 0.1}
             if masks:
-                Image.fromarray((mask * 255).astype(np.uint8)).save(root / "images" / f"{stem}_mask.png")
+                mask_images[f"images/{stem}_mask.png"] = mask
                 row["mask"] = f"images/{stem}_mask.png"
             if noise:
                 row["noise_cubic_root"] = 0.01 * (i + 1)
             rows.append(row)
-    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
+    write_stimulus_set(root, materials, rows, images, material_ids=ids, masks=mask_images)
     return root, ids
 
 

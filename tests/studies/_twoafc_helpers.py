@@ -4,10 +4,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from translucency.images import write_exr, write_png
-from translucency.stimuli.io import materials_frame
+from translucency.stimuli.io import write_stimulus_set
 from translucency.stimuli.materials import Material
 
 LIGHTINGS = ("front", "side", "back")
@@ -18,20 +16,16 @@ def make_stimulus_set(root: Path, n_materials: int = 5, lightings=LIGHTINGS, siz
 
     Distances between materials then grow with |i - j|, so a metric's choices are predictable.
     """
-    root.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     materials = [Material(0.1 + 0.02 * i, 1.0 + i, 0.5, 0.0) for i in range(n_materials)]
-    materials_frame(materials).to_csv(root / "materials.csv", index=False)
-    rows = []
+    rows, images = [], {}
     for k, lighting in enumerate(lightings):
         for i in range(n_materials):
             sid = f"m{i:03d}_{lighting}"
             image = np.full((size, size, 3), 0.05 + 0.9 * i / n_materials, np.float32) * (1 + 0.05 * k)
             image += rng.normal(0, 0.005, image.shape).astype(np.float32)
-            write_exr(root / f"{sid}.exr", image)
-            write_png(root / f"{sid}.png", image)
+            images[sid] = image
             rows.append(dict(stimulus_id=sid, material_id=f"m{i:03d}", geometry="sphere", lighting=lighting,
                              width=size, height=size, spp=4, seed=0, image=f"{sid}.exr", preview=f"{sid}.png",
                              render_seconds=0.01))
-    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
-    return root
+    return write_stimulus_set(root, materials, rows, images)
