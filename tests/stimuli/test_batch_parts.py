@@ -10,10 +10,9 @@ import pytest
 
 from translucency.errors import StimulusError
 from translucency.stimuli import Material, read_stimulus_set
-from translucency.stimuli.batch import (
-    DEFAULT_MAX_SPP, PARTS, REFINEMENT_ROUNDS, StimulusSetRequest, _Stimulus, next_part_spp, refine_to_noise_target,
-    render_description,
-)
+from translucency.stimuli.batch import DEFAULT_MAX_SPP, StimulusSetRequest, render_description
+from translucency.stimuli.noise_target import REFINEMENT_ROUNDS, next_part_spp, refine_to_noise_target
+from translucency.stimuli.parts import PARTS, StimulusParts
 from translucency.stimuli.cache import description_key
 from translucency.stimuli.io import RENDERING_MARKER, STIMULUS_COLUMNS, write_stimulus_set
 from translucency.stimuli.lighting import LIGHTINGS, get_lighting
@@ -108,7 +107,7 @@ def test_next_part_spp_follows_the_one_over_spp_law_within_max():
 
 def _fake_stimuli(n=3, size=6, seed=0):
     rng = np.random.default_rng(seed)
-    return [_Stimulus(f"m{i:03d}_side", f"m{i:03d}", MATS[0], "side", i, {}, {}) for i in range(n)], rng
+    return [StimulusParts(f"m{i:03d}_side", f"m{i:03d}", MATS[0], "side", i, {}, {}) for i in range(n)], rng
 
 
 def _add(rng, level=lambda i: 0.2 + 0.3 * i):

@@ -39,11 +39,12 @@ import math
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
+
 from .._io import check_safe_id, ensure_writable_dir, remove_stale_temporary
 from .._progress import progress
 from ..errors import StimulusError, TranslucencyError
@@ -51,6 +52,8 @@ from .cache import RenderCache, default_cache_dir, description_key, software_ver
 from .io import PREVIEW_EXPOSURE, STIMULUS_COLUMNS, write_stimulus_set
 from .lighting import LIGHTINGS, get_lighting
 from .materials import Material
+from .noise_target import noise_ratios, refine_to_noise_target
+from .parts import PARTS, StimulusParts
 from .render import part_seed
 from .scene import DEFAULT_DISTRIBUTION, SCENE_VERSION, build_scene
 
@@ -62,20 +65,14 @@ __all__ = [
     "PREVIEW_EXPOSURE",
     "NOISE_SCALE_DESCRIPTION",
     "STIMULUS_EXTRA_COLUMNS",
-    "REFINEMENT_ROUNDS",
-    "REFINEMENT_MARGIN",
     "StimulusSetRequest",
     "stimulus_seed",
     "render_description",
     "render_stimulus_set",
-    "next_part_spp",
-    "refine_to_noise_target",
     "noise_ratios",
     "render_set",
 ]
 
-#: Independent parts per stimulus (the noise estimate's jackknife).
-PARTS = 4
 #: Default samples per pixel (all parts together); see docs/stimuli.md for the measurement.
 DEFAULT_SPP = 256
 DEFAULT_RESOLUTION = 128
@@ -106,89 +103,6 @@ def _render_part_task(scene: dict, spp: int, seed: int, variant: str | None) -> 
     t0 = time.perf_counter()
     image = render_image(scene, spp=spp, seed=seed, variant=used)
     return image, time.perf_counter() - t0, used
-
-
-@dataclass
-class _Stimulus:
-    stimulus_id: str
-    material_id: str
-    material: Material
-    lighting: str
-    seed: int
-    scene: dict
-    base: dict
-    batches: list[int] = field(default_factory=list)  # spp per part of each batch
-    parts: list[list[np.ndarray]] = field(default_factory=lambda: [[] for _ in range(PARTS)])
-    seconds: float = 0.0
-    rendered_parts: int = 0
-    cached_parts: int = 0
-
-    # (number of batches, mean image, noise) of the latest estimate: recomputed only after a batch.
-    _estimate: tuple[int, np.ndarray, float] | None = field(default=None, repr=False)
-
-    @property
-    def spp(self) -> int:
-        return PARTS * sum(self.batches)
-
-    def part_means(self) -> list[np.ndarray]:
-        """Each part's image: the spp-weighted mean of its batches."""
-        weights = np.asarray(self.batches, dtype=np.float64)
-        out = []
-        for images in self.parts:
-            acc = np.zeros_like(images[0], dtype=np.float64)
-            for w, img in zip(weights, images):
-                acc += w * img
-            out.append((acc / weights.sum()).astype(np.float32))
-        return out
-
-    def _current(self) -> tuple[int, np.ndarray, float]:
-        if self._estimate is None or self._estimate[0] != len(self.batches):
-            from ..metrics.debias import noise_variance_from_halves
-
-            means = self.part_means()
-            image = np.mean(np.stack(means).astype(np.float64), axis=0).astype(np.float32)
-            self._estimate = (len(self.batches), image, float(noise_variance_from_halves(means)))
-        return self._estimate
-
-    def image(self) -> np.ndarray:
-        """The stimulus: the mean of its parts."""
-        return self._current()[1]
-
-    def noise(self) -> float:
-        """``noise_cubic_root`` of :meth:`image` (from the parts)."""
-        return self._current()[2]
-
-
-def noise_ratios(images: np.ndarray, noise: np.ndarray) -> tuple[np.ndarray, float]:
-    """Noise ratio of each image against the set's spread, and that spread.
-
-    Parameters
-    ----------
-    images : ndarray, N x H x W x C
-        Mean images of N materials under one lighting (linear).
-    noise : ndarray, N
-        Their ``noise_cubic_root`` estimates.
-
-    Returns
-    -------
-    ratios : ndarray, N
-        ``sqrt(2 * noise) / D``: the expected cubic root distance between two independent renders
-        of a stimulus, as a fraction of ``D``.
-    D : float
-        The median over pairs of the debiased cubic root distance
-        ``sqrt(max(||cbrt(a) - cbrt(b)||**2 - v_a - v_b, 0))``; NaN for fewer than 2 images.
-    """
-    from ..metrics.cubic_root import cubic_root_pairwise
-    from ..metrics.debias import debias_distance_matrix
-
-    n = len(images)
-    noise = np.asarray(noise, dtype=np.float64)
-    if n < 2:
-        return np.full(n, np.nan), float("nan")
-    debiased = debias_distance_matrix(cubic_root_pairwise(np.asarray(images)), np.maximum(noise, 0.0))
-    scale = float(np.median(debiased[np.triu_indices(n, 1)]))
-    ratios = np.sqrt(2.0 * np.maximum(noise, 0.0)) / scale if scale > 0 else np.full(n, np.inf)
-    return ratios, scale
 
 
 def _validate_spp(name: str, value: int) -> int:
@@ -358,7 +272,7 @@ class _Setting:
     thickness: dict[str, Any] | None
     rigs: dict[str, Any]
     variant: str
-    stimuli: list[_Stimulus]
+    stimuli: list[StimulusParts]
 
 
 def _set_up(request: StimulusSetRequest) -> _Setting:
@@ -386,7 +300,7 @@ def _set_up(request: StimulusSetRequest) -> _Setting:
     medium_scale = 1.0 if thickness is None else float(thickness["scale"])
     variant = set_variant(request.variant)
     versions = software_versions()
-    stimuli: list[_Stimulus] = []
+    stimuli: list[StimulusParts] = []
     for mid, material in zip(request.material_ids, request.materials):
         for lighting in request.lightings:
             rig = rigs[lighting]
@@ -396,64 +310,8 @@ def _set_up(request: StimulusSetRequest) -> _Setting:
             base = render_description(scene, material, geometry_key=geom.key, lighting_key=rig.key(),
                                       variant=variant, versions=versions)
             s_seed = stimulus_seed(request.seed, mid, lighting)
-            stimuli.append(_Stimulus(f"{mid}_{lighting}", mid, material, lighting, s_seed, scene, base))
+            stimuli.append(StimulusParts(f"{mid}_{lighting}", mid, material, lighting, s_seed, scene, base))
     return _Setting(out_dir, cache, geom, thickness, rigs, variant, stimuli)
-
-
-#: Most rounds of noise-target refinement. Not a tuned value but a bound on the work: each round
-#: sizes the next batch from the 1/spp law (10% past the target, :func:`next_part_spp`), so a
-#: stimulus whose estimate behaves reaches the target in a round or two, and the bound stops a
-#: ratio that keeps landing just above it (the noise estimate and the scale D are re-estimated
-#: from noisy images every round) from adding batches of a few samples for ever.
-REFINEMENT_ROUNDS = 12
-#: Batches aim this factor past the 1/spp estimate of the samples needed, to avoid creeping up.
-REFINEMENT_MARGIN = 1.1
-
-
-def next_part_spp(spp: int, ratio: float, noise_target: float, max_spp: int) -> int | None:
-    """Samples per part of the next batch for a stimulus at ``spp`` with noise ratio ``ratio``.
-
-    None when it is at the target or at ``max_spp``; otherwise enough for the 1/spp law to bring
-    the ratio :data:`REFINEMENT_MARGIN` past the target (all of ``max_spp`` for an infinite ratio),
-    at least one sample per part and never past ``max_spp``.
-    """
-    if not ratio > noise_target or spp >= max_spp:
-        return None
-    # Noise variance falls as 1/spp: aim 10% past the target to avoid creeping.
-    need = spp * (ratio / noise_target) ** 2 * REFINEMENT_MARGIN if math.isfinite(ratio) else max_spp
-    total = int(min(max_spp, max(need, spp + PARTS)))
-    return max(1, (total - spp) // PARTS)
-
-
-def refine_to_noise_target(
-    stimuli: list[_Stimulus],
-    add_batches: Callable[[list[tuple[_Stimulus, int]]], None],
-    lightings: Sequence[str],
-    *,
-    noise_target: float | None,
-    max_spp: int,
-    noise_scale: float | None,
-) -> tuple[dict[str, float], dict[str, float], list[str]]:
-    """Add batches of samples (``add_batches``) until every stimulus is at ``noise_target``.
-
-    Without a target nothing is added. Returns every stimulus's noise ratio, the noise scale of
-    each lighting, and the stimuli still above the target after at most :data:`REFINEMENT_ROUNDS`
-    rounds (at ``max_spp``; empty without a target).
-    """
-    if noise_target is not None:
-        for _round in range(REFINEMENT_ROUNDS):
-            ratios, _ = _ratios(stimuli, lightings, noise_scale)
-            wanted = []
-            for s in stimuli:
-                extra = next_part_spp(s.spp, ratios[s.stimulus_id], noise_target, max_spp)
-                if extra is not None:
-                    wanted.append((s, extra))
-            if not wanted:
-                break
-            add_batches(wanted)
-    ratios, scales = _ratios(stimuli, lightings, noise_scale)
-    unreached = [] if noise_target is None else [s.stimulus_id for s in stimuli if ratios[s.stimulus_id] > noise_target]
-    return ratios, scales, unreached
 
 
 def _write(request: StimulusSetRequest, setting: _Setting, ratios: dict[str, float], provenance: dict[str, Any]) -> None:
@@ -579,7 +437,7 @@ def render_stimulus_set(
     """Render ``materials`` under ``lightings`` on ``geometry`` into the stimulus-set folder ``out``.
 
     The parameters are those of :class:`StimulusSetRequest`, which checks them; then
-    it renders the first batch, then :func:`refine_to_noise_target` adds samples, and it
+    it renders the first batch, then :func:`~.noise_target.refine_to_noise_target` adds samples, and it
     writes the set (:func:`~.io.write_stimulus_set`).
 
     Returns
@@ -606,22 +464,6 @@ def render_stimulus_set(
         noise_scale=noise_scale, show_progress=show_progress, config=config, distribution=distribution,
         match_thickness=match_thickness,
     ))
-
-
-def _ratios(stimuli: list[_Stimulus], lightings: Sequence[str], noise_scale: float | None):
-    ratios: dict[str, float] = {}
-    scales: dict[str, float] = {}
-    for lighting in lightings:
-        group = [s for s in stimuli if s.lighting == lighting]
-        noise = np.array([s.noise() for s in group])
-        if noise_scale is None:
-            r, scale = noise_ratios(np.stack([s.image() for s in group]), noise)
-        else:
-            scale = float(noise_scale)
-            r = np.sqrt(2.0 * np.maximum(noise, 0.0)) / scale
-        scales[lighting] = scale
-        ratios.update({s.stimulus_id: float(x) for s, x in zip(group, r)})
-    return ratios, scales
 
 
 class _Runner:
@@ -653,7 +495,7 @@ class _Runner:
         if self._own_client and self.client is not None:
             self.client.close()
 
-    def run(self, work: list[tuple[_Stimulus, int]]) -> None:
+    def run(self, work: list[tuple[StimulusParts, int]]) -> None:
         """Add one batch of ``part_spp`` samples to every part of each listed stimulus."""
         jobs = []  # (stimulus, part index, key, spp, seed)
         for s, part_spp in work:

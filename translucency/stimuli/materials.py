@@ -19,8 +19,8 @@ delta phase function, so the default g range stops at +-0.99. Every exponent and
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Mapping
 
 import numpy as np
 
