@@ -15,22 +15,21 @@ half more than in the mean) and the plain 4-part jackknife within 6%; the correc
 loses at most the renders in flight and the next run renders only what is missing.
 
 With a noise target (``noise_target=R``) batches of samples are added to each part of every
-stimulus whose noise ratio ``sqrt(2 * noise_cubic_root) / D`` is above ``R``, where ``D`` is the
-median debiased cubic root distance between the set's materials under the same lighting,
-estimated on the way (or a fixed ``noise_scale``). ``sqrt(2 v)`` is the expected cubic root
-distance between two independent renders of the same stimulus, so the ratio is the benchmark's
-"noise floor". Stimuli that cannot reach ``R`` within ``max_spp`` are reported, never ignored.
+stimulus whose noise ratio is above ``R`` (:mod:`~.noise_target`). Stimuli that cannot reach ``R``
+within ``max_spp`` are reported, never ignored.
 
 Outputs (``out``): ``materials.csv``, ``stimuli.csv``, ``<stimulus_id>.exr`` (linear float32),
 ``<stimulus_id>.png`` (sRGB preview at :data:`PREVIEW_EXPOSURE`), ``masks/mask.png`` (the pixels
-that see the object) and ``provenance.json``.
+that see the object) and ``provenance.json``, written by :func:`~.io.write_stimulus_set`, which
+marks the set as being written until it is whole (``stimuli.csv``'s ``image_sha256`` names the
+bytes of every EXR). A run killed in between leaves the marker; the next run, with the cache,
+completes the set in seconds. Temporary files a killed run left (in the set, its ``masks/``, the
+render and geometry caches) are removed at the start.
 
-A set is never half old, half new without the readers noticing: the write phase starts by writing
-:data:`~.io.RENDERING_MARKER` (which :func:`~.io.read_stimulus_set` refuses) and removes it last,
-after the images, ``materials.csv``, ``stimuli.csv`` (whose ``image_sha256`` column names the bytes
-of every EXR, checked by the reader too) and ``provenance.json``. A run killed in between leaves
-the marker; the next run, with the cache, completes the set in seconds. Temporary files a killed
-run left (in the set, its ``masks/``, the render and geometry caches) are removed at the start.
+The steps: :class:`StimulusSetRequest` checks the options; ``_set_up`` checks the rigs and
+folders, loads the geometry and builds each stimulus's scene and cache description
+(:func:`render_description`); ``_Runner`` renders the first batch, and
+:func:`~.noise_target.refine_to_noise_target` the further ones; ``_write`` writes the set.
 """
 from __future__ import annotations
 
