@@ -16,8 +16,15 @@ and the summary prints the mean absolute error of the four parameters in normali
 (:func:`normalised`), of the two reduced parameters, and the image error, next to the paper's
 MAE 0.14 and cubic root error 0.048 (Section 4.3; the paper does not say how it normalises).
 
+``--eval-spp-high N`` (default 256) also renders the optimiser's result and the Eq. 5 parameters
+at N spp under the same evaluation seeds: a single 32-spp paired evaluation cannot resolve
+differences below about 0.13 (docs/inverse-rendering.md), so "below Eq. 5" at points where both
+are close is decided by render noise; the N-spp pair says which of those ties are real. Both are
+reported, and each row carries the process CPU seconds (``cpu``), which contention on a shared
+machine inflates less than wall seconds.
+
     nice -n 10 .venv/bin/python benchmarks/invert.py [--points 12] [--resolution 128] [--count 16]
-        [--known 4] [--paper-every 1] [--json-out FILE]
+        [--known 4] [--known-recipes default] [--paper-every 1] [--eval-spp-high 256] [--json-out FILE]
 """
 from __future__ import annotations
 
@@ -60,21 +67,34 @@ def _summary(rows, recipes, label):
         if not sel:
             continue
         walls = np.array([x["wall"] for x in sel])
+        cpus = np.array([x.get("cpu", np.nan) for x in sel])
         opt = np.array([x["optimizer_error"] for x in sel])
         eq5 = np.array([x["eq5_error"] for x in sel])
         out[r] = {"points": len(sel), "seconds_mean": float(walls.mean()), "seconds_median": float(np.median(walls)),
+                  "cpu_seconds_mean": float(cpus.mean()),
                   "beat_eq5": int((opt < eq5).sum()), "beat_share": float((opt < eq5).mean()),
                   "optimizer_error_mean": float(opt.mean()), "eq5_error_mean": float(eq5.mean())}
         print(f"{r:8s}  {len(sel):6d}  {walls.mean():13.1f}  {np.median(walls):15.1f}  {out[r]['beat_eq5']:4d}/{len(sel):<4d}"
-              f"  {opt.mean():14.4f}  {eq5.mean():14.4f}")
+              f"  {opt.mean():14.4f}  {eq5.mean():14.4f}   (CPU s/point {cpus.mean():.1f})")
+        if all("optimizer_error_high" in x for x in sel):
+            opt_h = np.array([x["optimizer_error_high"] for x in sel])
+            eq5_h = np.array([x["eq5_error_high"] for x in sel])
+            out[r].update(beat_eq5_high=int((opt_h < eq5_h).sum()), beat_share_high=float((opt_h < eq5_h).mean()),
+                          optimizer_error_high_mean=float(opt_h.mean()), eq5_error_high_mean=float(eq5_h.mean()),
+                          eval_spp_high=sel[0]["eval_spp_high"])
+            print(f"{'':8s}  at {sel[0]['eval_spp_high']} spp: below eq5 {out[r]['beat_eq5_high']}/{len(sel)}, "
+                  f"mean optimiser error {opt_h.mean():.4f}, mean eq5 error {eq5_h.mean():.4f}")
     if "paper" in out and "default" in out:
         common = {x["point"] for x in rows if x["recipe"] == "paper"}
         pick = lambda r, key: np.array([x[key] for x in rows if x["recipe"] == r and x["point"] in common])
         tp, td = pick("paper", "wall").mean(), pick("default", "wall").mean()
+        cp, cd = pick("paper", "cpu").mean(), pick("default", "cpu").mean()
         ep, ed = pick("paper", "optimizer_error").mean(), pick("default", "optimizer_error").mean()
         out["paired"] = {"points": len(common), "seconds_paper": float(tp), "seconds_default": float(td),
-                         "time_ratio_default_over_paper": float(td / tp), "error_paper": float(ep), "error_default": float(ed)}
+                         "time_ratio_default_over_paper": float(td / tp), "cpu_ratio_default_over_paper": float(cd / cp),
+                         "error_paper": float(ep), "error_default": float(ed)}
         print(f"on the {len(common)} points both ran: default takes {td / tp:.3f} of the paper's time "
+              f"({cd / cp:.3f} of its CPU time) "
               f"({td:.1f} vs {tp:.1f} s/point); mean optimiser error default {ed:.4f}, paper {ep:.4f}")
     return out
 
@@ -91,6 +111,9 @@ def main(argv=None) -> int:
     parser.add_argument("--paper-every", type=int, default=1, help="run the paper recipe only at every K-th point")
     parser.add_argument("--only", help="comma-separated indices of the points to run (in this order), e.g. 6,3,9")
     parser.add_argument("--known", type=int, default=4, help="known materials (not in the manifold) to recover")
+    parser.add_argument("--known-recipes", help="recipes for the known materials (default: --recipes)")
+    parser.add_argument("--eval-spp-high", type=int, default=256,
+                        help="also evaluate the optimum and Eq. 5 at this spp, same seeds (0: do not)")
     parser.add_argument("--json-out", type=Path, help="also write the per-point results here")
     args = parser.parse_args(argv)
 
@@ -101,7 +124,7 @@ def main(argv=None) -> int:
     from translucency.metrics import get
     from translucency.stimuli.batch import render_set
     from translucency.stimuli.lighting import get_lighting
-    from translucency.stimuli.materials import sample_materials
+    from translucency.stimuli.materials import Material, sample_materials
     from translucency.stimuli.render import render_image
     from translucency.stimuli.scene import build_scene
 
@@ -120,9 +143,10 @@ def main(argv=None) -> int:
     pick = np.linspace(0, len(candidates) - 1, min(args.points, len(candidates))).round().astype(int)
     points = candidates[pick]
     recipes = args.recipes.split(",")
-    for r in recipes:
+    known_recipes = args.known_recipes.split(",") if args.known_recipes else recipes
+    for r in recipes + known_recipes:
         get_recipe(r)
-    renderers = {r: InverseRenderer(geometry, recipe=r, seed=0, **scene_kw) for r in recipes}
+    renderers = {r: InverseRenderer(geometry, recipe=r, seed=0, **scene_kw) for r in dict.fromkeys(recipes + known_recipes)}
     every = max(1, args.paper_every)
     runs = lambda r, i: r != "paper" or i % every == 0
     rows, known_rows = [], []
@@ -136,13 +160,25 @@ def main(argv=None) -> int:
         for r in recipes:
             if not runs(r, i):
                 continue
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             row = invert_at(model, xy, recipe=r, renderer=renderers[r], seed=i, eval_spp=settings["spp"],
                             interp_error=eq5_error)
-            row.update(wall=time.perf_counter() - t, point=i)
+            row.update(wall=time.perf_counter() - t, cpu=time.process_time() - c, point=i)
+            high = ""
+            if args.eval_spp_high:
+                seed_e = evaluation_seed(i)
+                opt_material = Material(**{k: row["optimizer"][k] for k in ("roughness", "sigma_t", "albedo", "g")})
+                row.update(eval_spp_high=args.eval_spp_high,
+                           optimizer_error_high=evaluate_error(targets, opt_material, geometry, spp=args.eval_spp_high,
+                                                               seed=seed_e, **scene_kw),
+                           eq5_error_high=evaluate_error(targets, eq5, geometry, spp=args.eval_spp_high,
+                                                         seed=seed_e, **scene_kw))
+                high = (f"; at {args.eval_spp_high} spp {row['optimizer_error_high']:.4f} vs {row['eq5_error_high']:.4f} "
+                        f"{'below' if row['optimizer_error_high'] < row['eq5_error_high'] else 'NOT below'}")
             rows.append(row)
             print(f"point {i} {r:8s} optimiser {row['optimizer_error']:.4f} eq5 {eq5_error:.4f} "
-                  f"{'below' if row['optimizer_error'] < eq5_error else 'NOT below'}; {row['wall']:.1f} s, "
+                  f"{'below' if row['optimizer_error'] < eq5_error else 'NOT below'}{high}; {row['wall']:.1f} s "
+                  f"({row['cpu']:.0f} CPU s), "
                   f"{row['iterations']} steps, loss {row['loss_first']:.2f} -> {row['loss_last']:.2f}", flush=True)
 
     # Known materials outside the manifold: another Halton sequence seed than the stimulus set's (1).
@@ -161,17 +197,17 @@ def main(argv=None) -> int:
         eq5 = model.parameters_at(xy, method="samples")
         seed = 1000 + j
         eq5_error = evaluate_error(targets, eq5, geometry, spp=settings["spp"], seed=evaluation_seed(seed), **scene_kw)
-        for r in recipes:
+        for r in known_recipes:
             if not runs(r, j):
                 continue
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             fit = renderers[r]
             fit.recipe, fit.seed = r, seed
             fit.fit(targets, init=eq5)
             err = evaluate_error(targets, fit.material_, geometry, spp=settings["spp"], seed=evaluation_seed(seed), **scene_kw)
             row = {"known": j, "point": 1000 + j, "recipe": r, "truth": truth.to_dict(), "eq5": eq5.to_dict(),
                    "optimizer": fit.material_.to_dict(), "optimizer_error": err, "eq5_error": eq5_error,
-                   "wall": time.perf_counter() - t,
+                   "wall": time.perf_counter() - t, "cpu": time.process_time() - c,
                    "mae": float(np.abs(normalised(fit.material_) - normalised(truth)).mean()),
                    "mae_eq5": float(np.abs(normalised(eq5) - normalised(truth)).mean()),
                    "mae_reduced": float(np.abs(normalised_reduced(fit.material_) - normalised_reduced(truth)).mean()),
@@ -184,9 +220,9 @@ def main(argv=None) -> int:
 
     summary = {"grid": _summary(rows, recipes, "grid points (Eq. 3 targets)")}
     if known_rows:
-        summary["known"] = _summary(known_rows, recipes, "known materials (their own renders as targets)")
+        summary["known"] = _summary(known_rows, known_recipes, "known materials (their own renders as targets)")
         print("recipe    MAE(4, normalised)  MAE eq5  MAE reduced  MAE reduced eq5  rms image error  (paper: MAE 0.14, error 0.048)")
-        for r in recipes:
+        for r in known_recipes:
             sel = [x for x in known_rows if x["recipe"] == r]
             if sel:
                 m = {k: float(np.mean([x[k] for x in sel])) for k in ("mae", "mae_eq5", "mae_reduced", "mae_reduced_eq5", "rms_error")}
