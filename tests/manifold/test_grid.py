@@ -99,3 +99,16 @@ def test_scheduler_without_distributed_names_the_extra(mdir, monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(ManifoldError, match=r"pip install 'translucency\[distributed\]'"):
         compute_grid(mdir, size=2, method="interp", scheduler="tcp://127.0.0.1:9", show_progress=False)
+
+
+def test_a_capped_grid_spreads_its_points_over_the_whole_grid():
+    from translucency.errors import TranslucencyError
+    from translucency.manifold.grid import spread_indices
+
+    assert spread_indices(10, None) == list(range(10)) and spread_indices(3, 5) == [0, 1, 2]
+    assert spread_indices(10, 3) == [0, 4, 9]  # first, middle, last: not the first row of the grid
+    assert spread_indices(10, 1) == [0]
+    picked = spread_indices(144, 12)
+    assert len(picked) == 12 and picked[0] == 0 and picked[-1] == 143
+    with pytest.raises(TranslucencyError, match="max_points=0"):
+        spread_indices(10, 0)

@@ -162,3 +162,18 @@ def test_the_fit_and_its_start_selection_render_with_the_renderers_options(monke
         renderer.fit({"side": np.zeros((8, 8, 3), np.float32)}, init=m, candidates=[("sample:m000", m, 1.0)])
     assert seen == [("select", {"distribution": "ggx", "medium_scale": 0.25}),
                     ("fit", {"distribution": "ggx", "medium_scale": 0.25})]
+
+
+def test_invert_at_refuses_scene_options_that_its_renderer_would_ignore(synthetic_stimuli, tmp_path):
+    """A renderer renders its own scene: asking invert_at for another one is an error, not ignored."""
+    from translucency.manifold import inverse
+    from translucency.manifold.grid import invert_at
+    from translucency.stimuli.geometry import load_geometry
+
+    build_manifold(synthetic_stimuli, tmp_path / "m")
+    model = load_manifold(tmp_path / "m")
+    renderer = inverse.InverseRenderer(load_geometry("sphere"), distribution="ggx", medium_scale=0.25)
+    with pytest.raises(ManifoldError, match="distribution='beckmann' differs from the renderer's 'ggx'"):
+        invert_at(model, (0.0, 0.0), renderer=renderer, distribution="beckmann")
+    with pytest.raises(ManifoldError, match="medium_scale=1.0 differs"):
+        invert_at(model, (0.0, 0.0), renderer=renderer, medium_scale=1.0)

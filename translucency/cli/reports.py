@@ -34,7 +34,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
             p.add_argument("--grid-size", type=int, metavar="N", help="N of the N x N Figure 3 grid")
             p.add_argument("--invert", action=argparse.BooleanOptionalAction, default=None,
                            help="inverse rendering on the grid (default: on at paper scale)")
-            p.add_argument("--invert-points", type=int, metavar="N", help="inverse-render only the first N grid points per method")
+            p.add_argument("--invert-points", type=int, metavar="N", help="inverse-render only N grid points per method, spread evenly over the grid")
             p.add_argument("--steps", metavar="STEP,STEP", help="comma-separated steps to run (default all: " + ", ".join(_STEP_NAMES) + ")")
             p.add_argument("--generality", metavar="G,G", help="comma-separated Table 2 geometries (names or mesh paths)")
             count = p.add_argument("--count", dest="materials", type=int, metavar="N",

@@ -187,7 +187,8 @@ def invert_at(
     keep_start : bool, optional
         Override the recipe's ``keep_start``.
     distribution, medium_scale : optional
-        The scene of the targets, when no ``renderer`` (which has its own) is given; default: the
+        The scene of the targets, when no ``renderer`` (which has its own; a different value here
+        is an error) is given; default: the
         model's stimulus set's (:func:`render_settings`), or build_scene's defaults for a model
         without a folder.
 
@@ -203,6 +204,12 @@ def invert_at(
     if keep_start is not None:
         rec = get_recipe(rec, keep_start=bool(keep_start))
     settings: dict[str, Any] = {}
+    if renderer is not None:
+        # The renderer renders its own scene: a different one asked for here would be ignored.
+        for name, asked in (("distribution", distribution), ("medium_scale", medium_scale)):
+            if asked is not None and asked != getattr(renderer, name):
+                raise ManifoldError(f"invert_at: {name}={asked!r} differs from the renderer's "
+                                    f"{getattr(renderer, name)!r}; pass one or the other")
     if renderer is None:
         # The set's distribution and medium scale: the optimiser must render the targets' scene.
         settings = render_settings(model) if geometry is None or getattr(model, "root", None) is not None else {}
@@ -349,7 +356,9 @@ def compute_grid(
     geometry : str, optional
         Geometry spec, when the stimulus set's is not loadable where this runs.
     max_points : int, optional
-        Only the first points (row-major), e.g. for a quick look.
+        Only this many points, spread evenly over the grid's row-major order (the first, the last
+        and every k-th between), e.g. for a quick look. A point keeps its index, and so its seed,
+        in the full grid, so its Eq. 5 row and its inversion stay paired with a full run's.
     keep_start : bool, optional
         Override the recipe's ``keep_start`` (see :func:`invert_at`).
 
@@ -381,10 +390,9 @@ def compute_grid(
     _clear_caches()  # a rebuilt manifold folder is read afresh; the in-process points reuse this model
     model = _cached_model(mdir_s)
     pts = grid_points(model, size)
-    if max_points is not None:
-        pts = pts[: int(max_points)]
     if len(pts) == 0:
         raise ManifoldError(f"no point of a {size} x {size} grid lies inside the hull: use a larger --size")
+    index = spread_indices(len(pts), max_points)
     points_dir = ensure_writable_dir(mdir / POINTS_DIR)
     from .._io import read_provenance
 
@@ -394,7 +402,8 @@ def compute_grid(
     scene = _cached_settings(mdir_s)
     scene = {"distribution": scene["distribution"], "medium_scale": scene["medium_scale"]}
     jobs = []
-    for i, xy in enumerate(pts):
+    for i in index:
+        xy = pts[i]
         for m in GRID_METHODS[method]:
             path = points_dir / f"{m}-{_point_key(xy, m, recipe, seed + i, stamp, **scene)}.json"
             jobs.append((i, xy, m, path))
@@ -449,7 +458,7 @@ def compute_grid(
     out = write_grid(mdir, frame)
     means = frame.groupby("method")["image_error"].mean().to_dict()
     result = {
-        "out": str(out), "points": int(len(pts)), "computed": len(todo), "cached": len(jobs) - len(todo),
+        "out": str(out), "points": int(len(index)), "computed": len(todo), "cached": len(jobs) - len(todo),
         "methods": list(GRID_METHODS[method]), "mean_error": {k: float(v) for k, v in means.items()},
         "seconds": round(time.perf_counter() - t0, 3),
     }
@@ -457,6 +466,17 @@ def compute_grid(
     if not inv.empty:
         result.update(inverse_summary(inv))
     return result
+
+
+def spread_indices(n: int, count: int | None) -> list[int]:
+    """``count`` indices of ``range(n)`` spread evenly from the first to the last (all when
+    ``count`` is None or at least ``n``): a capped grid still covers the whole manifold, where
+    its first rows would cover one edge of it."""
+    if count is None or count >= n:
+        return list(range(n))
+    if count < 1:
+        raise ManifoldError(f"max_points={count} must be at least 1")
+    return sorted({int(round(k)) for k in np.linspace(0, n - 1, count)})
 
 
 def inverse_summary(rows: pd.DataFrame) -> dict[str, Any]:

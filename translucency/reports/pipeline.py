@@ -162,8 +162,9 @@ class PipelineConfig:
     one set of renders feeds both and an ablation table is written); ``neighbors`` is the Isomap
     neighbours of both (the paper's 5 by default). ``scheduler`` is a dask.distributed address for
     every render and inversion (the workers must see ``cache_dir`` and the work folder).
-    ``invert_points`` caps the grid points that are inverse-rendered per method (the first ones,
-    row-major; None: all); Eq. 5 is evaluated at every point.
+    ``invert_points`` caps the grid points that are inverse-rendered per method (spread evenly
+    over the grid, :func:`translucency.manifold.grid.spread_indices`; None: all); Eq. 5 is
+    evaluated at every point.
     """
 
     materials: int = 16
@@ -316,7 +317,7 @@ def method_section(config: PipelineConfig) -> tuple[str, list[str], list[tuple[s
         "2 geometries thickness-matched to the reference, Beckmann roughness (Mitsuba 0.6's default), stimuli at 512 px "
         f"at paper scale. This run: {config.materials} materials, {config.resolution} px, {config.spp} spp, grid "
         f"{config.grid_size} x {config.grid_size}, inverse rendering "
-        + (("on" + (f" at the first {config.invert_points} points per method" if config.invert_points else ""))
+        + (("on" + (f" at {config.invert_points} points per method, spread over the grid" if config.invert_points else ""))
            if config.invert else "off") + ".",
         "The toolkit departs from the paper in these choices, one line each (docs/reproduction.md measures each alone):",
         *(["- " + d for d in departures] or ["- (none)"]),

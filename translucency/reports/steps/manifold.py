@@ -129,7 +129,7 @@ class _Shared:
             summary = compute_grid(folder["dir"], method="interp", **options)
             frame = read_grid(folder["dir"])
             if config.invert:
-                # Inversions at the first invert_points points (all by default); Eq. 5 at every point.
+                # Inversions at invert_points points spread over the grid (all by default); Eq. 5 at every point.
                 inv = compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
                 inv_frame = read_grid(folder["dir"])
                 frame = pd.concat([frame, inv_frame[inv_frame["method"].astype(str) == "invert"]], ignore_index=True)
