@@ -13,7 +13,7 @@ points where the optimiser's error is below Eq. 5's, and the mean errors.
 ``--known K`` also inverts K known materials that are not in the manifold (another Halton seed):
 the start is Eq. 5 at the grid point whose Eq. 3 image is closest to the known material's render,
 and the summary prints the mean absolute error of the four parameters in normalised units
-(:func:`normalised`), of the two reduced parameters, and the image error, next to the paper's
+(:func:`translucency.manifold.recovery.normalised`), of the two reduced parameters, and the image error, next to the paper's
 MAE 0.14 and cubic root error 0.048 (Section 4.3; the paper does not say how it normalises).
 
 ``--eval-spp-high N`` (default 256) also renders the optimiser's result and the Eq. 5 parameters
@@ -30,32 +30,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-
-
-def normalised(material) -> np.ndarray:
-    """roughness, sigma_t, albedo, g mapped to [0, 1] over their bounds (sigma_t in log10)."""
-    from translucency.stimuli.materials import BOUNDS
-
-    r0, r1 = BOUNDS["roughness"]
-    s0, s1 = (math.log10(b) for b in BOUNDS["sigma_t"])
-    return np.array([(material.roughness - r0) / (r1 - r0), (math.log10(material.sigma_t) - s0) / (s1 - s0),
-                     material.albedo, (material.g + 1.0) / 2.0])
-
-
-def normalised_reduced(material) -> np.ndarray:
-    """sigma_t* (log10, over sigma_t's bounds, clipped at the lower one) and albedo*."""
-    from translucency.stimuli.materials import BOUNDS
-
-    s0, s1 = (math.log10(b) for b in BOUNDS["sigma_t"])
-    st = max(material.sigma_t_reduced, BOUNDS["sigma_t"][0])
-    return np.array([(math.log10(st) - s0) / (s1 - s0), material.albedo_reduced])
 
 
 def _summary(rows, recipes, label):
@@ -121,12 +101,9 @@ def main(argv=None) -> int:
     from translucency.manifold.grid import grid_points, invert_at, render_settings, stimulus_geometry
     from translucency.manifold.inverse import InverseRenderer, evaluate_error, evaluation_seed, get_recipe
     from translucency.manifold.model import load_manifold
-    from translucency.metrics import get
+    from translucency.manifold.recovery import recover_known
     from translucency.stimuli.batch import render_set
-    from translucency.stimuli.lighting import get_lighting
     from translucency.stimuli.materials import Material, sample_materials
-    from translucency.stimuli.render import render_image
-    from translucency.stimuli.scene import build_scene
 
     stim = args.work / "stimuli"
     t0 = time.perf_counter()
@@ -182,41 +159,15 @@ def main(argv=None) -> int:
                   f"{row['iterations']} steps, loss {row['loss_first']:.2f} -> {row['loss_last']:.2f}", flush=True)
 
     # Known materials outside the manifold: another Halton sequence seed than the stimulus set's (1).
-    metric = get("cubic_root")
-    search = grid_points(model, 12)
     truths = sample_materials(args.known, seed=97) if args.known else []
-    for j, truth in enumerate(truths):
-        targets = {}
-        for k, light in enumerate(model.lightings):
-            scene = build_scene(truth, geometry, get_lighting(light), width=settings["width"], height=settings["height"],
-                                spp=settings["spp"], integrator="volpath", max_depth=-1, **scene_kw)
-            targets[light] = render_image(scene, spp=settings["spp"], seed=50_000 + 10 * j + k)
-        dist = [np.mean([metric.distance(targets[light], model.image_at(xy, light)) for light in model.lightings])
-                for xy in search]
-        xy = search[int(np.argmin(dist))]
-        eq5 = model.parameters_at(xy, method="samples")
-        seed = 1000 + j
-        eq5_error = evaluate_error(targets, eq5, geometry, spp=settings["spp"], seed=evaluation_seed(seed), **scene_kw)
-        for r in known_recipes:
-            if not runs(r, j):
-                continue
-            t, c = time.perf_counter(), time.process_time()
-            fit = renderers[r]
-            fit.recipe, fit.seed = r, seed
-            fit.fit(targets, init=eq5)
-            err = evaluate_error(targets, fit.material_, geometry, spp=settings["spp"], seed=evaluation_seed(seed), **scene_kw)
-            row = {"known": j, "point": 1000 + j, "recipe": r, "truth": truth.to_dict(), "eq5": eq5.to_dict(),
-                   "optimizer": fit.material_.to_dict(), "optimizer_error": err, "eq5_error": eq5_error,
-                   "wall": time.perf_counter() - t, "cpu": time.process_time() - c,
-                   "mae": float(np.abs(normalised(fit.material_) - normalised(truth)).mean()),
-                   "mae_eq5": float(np.abs(normalised(eq5) - normalised(truth)).mean()),
-                   "mae_reduced": float(np.abs(normalised_reduced(fit.material_) - normalised_reduced(truth)).mean()),
-                   "mae_reduced_eq5": float(np.abs(normalised_reduced(eq5) - normalised_reduced(truth)).mean()),
-                   "rms_error": err / math.sqrt(targets[model.lightings[0]].size)}
+    for r in known_recipes if truths else ():
+        frame = recover_known(model, truths, recipe=r, seed=1000, search_size=12)
+        for row in frame.to_dict(orient="records"):
+            row.update(point=1000 + row["known"], wall=row["seconds"], optimizer_error=row["image_error"])
             known_rows.append(row)
-            print(f"known {j} {r:8s} MAE {row['mae']:.3f} (eq5 {row['mae_eq5']:.3f}) reduced {row['mae_reduced']:.3f} "
-                  f"(eq5 {row['mae_reduced_eq5']:.3f}) image error {err:.4f} (eq5 {eq5_error:.4f}, "
-                  f"per value {row['rms_error']:.4f}); {row['wall']:.1f} s", flush=True)
+            print(f"known {row['known']} {r:8s} MAE {row['mae']:.3f} (eq5 {row['mae_eq5']:.3f}) reduced "
+                  f"{row['mae_reduced']:.3f} (eq5 {row['mae_reduced_eq5']:.3f}) image error {row['image_error']:.4f} "
+                  f"(eq5 {row['eq5_error']:.4f}, per value {row['rms_error']:.4f}); {row['seconds']:.1f} s", flush=True)
 
     summary = {"grid": _summary(rows, recipes, "grid points (Eq. 3 targets)")}
     if known_rows:

@@ -17,4 +17,5 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "inverse": None,
     "io": None,
     "model": None,
+    "recovery": None,
 })

@@ -1,0 +1,48 @@
+"""Parameter recovery of known materials (the paper's MAE 0.14 / error 0.048 measurement)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from translucency.errors import ManifoldError
+from translucency.manifold import load_manifold
+from translucency.manifold.build import build_manifold
+from translucency.manifold.recovery import RECOVERY_COLUMNS, normalised, normalised_reduced, recover_known
+from translucency.stimuli.materials import BOUNDS, Material
+
+
+def test_normalised_units_span_the_sampling_bounds():
+    low = Material(BOUNDS["roughness"][0], BOUNDS["sigma_t"][0], 0.0, -0.999)  # g is open at +-1
+    high = Material(BOUNDS["roughness"][1], BOUNDS["sigma_t"][1], 1.0, 0.999)
+    assert normalised(low) == pytest.approx([0, 0, 0, 0.0005]) and normalised(high) == pytest.approx([1, 1, 1, 0.9995])
+    # sigma_t is scored in decades: one decade up from the lower bound is 1/6 of the range
+    tenfold = Material(BOUNDS["roughness"][0], 10 * BOUNDS["sigma_t"][0], 0.0, 0.0)
+    assert normalised(tenfold)[1] == pytest.approx(1 / math.log10(BOUNDS["sigma_t"][1] / BOUNDS["sigma_t"][0]))
+    # the reduced parameters fold g into sigma_t* and albedo*: forward scattering looks thinner
+    m = Material(0.1, 100.0, 0.9, 0.8)
+    assert normalised_reduced(m)[0] < normalised(m)[1] and normalised_reduced(m)[1] == pytest.approx(m.albedo_reduced)
+
+
+@pytest.mark.slow
+def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, tmp_path):
+    from translucency.manifold.inverse import InverseLevel, InverseRecipe
+
+    build_manifold(synthetic_stimuli, tmp_path / "m")
+    model = load_manifold(tmp_path / "m")
+    truths = [Material(0.3, 2.0, 0.7, 0.2), Material(0.1, 50.0, 0.95, -0.3)]
+    tiny = InverseRecipe("tiny", (InverseLevel(1.0, 2, 4, 0.05, spp_grad=2),), resolution=8)
+    frame = recover_known(model, truths, recipe=tiny, seed=7, search_size=3)
+    assert list(frame["known"]) == [0, 1] and set(RECOVERY_COLUMNS) <= set(frame.columns)
+    for row, truth in zip(frame.itertuples(), truths):
+        found = Material(row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g)
+        eq5 = Material(row.eq5_roughness, row.eq5_sigma_t, row.eq5_albedo, row.eq5_g)
+        assert (row.truth_roughness, row.truth_sigma_t) == (truth.roughness, truth.sigma_t)
+        assert row.mae == pytest.approx(np.abs(normalised(found) - normalised(truth)).mean())
+        assert row.mae_eq5 == pytest.approx(np.abs(normalised(eq5) - normalised(truth)).mean())
+        assert row.mae_reduced == pytest.approx(np.abs(normalised_reduced(found) - normalised_reduced(truth)).mean())
+        assert row.rms_error == pytest.approx(row.image_error / math.sqrt(3 * 8 * 8))
+        assert np.isfinite(row.image_error) and np.isfinite(row.eq5_error) and row.recipe == "tiny"
+    with pytest.raises(ManifoldError, match="at least one known material"):
+        recover_known(model, [], recipe=tiny)

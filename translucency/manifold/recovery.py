@@ -1,0 +1,145 @@
+"""Parameter recovery: inverse rendering of known materials that are not in the manifold.
+
+The paper (Section 4.3) reports that inverting renders of known materials at 128 px recovers the
+parameters with a mean absolute error of 0.14 and a cubic root error of 0.048, without saying how
+it normalises the parameters. Here a known material's renders (one per lighting of the manifold,
+with the stimulus set's size, samples and scene) are the targets; the start is Eq. 5 at the grid
+point whose Eq. 3 images are closest to them; the optimiser's result and the Eq. 5 start are
+scored in the units of :func:`normalised`.
+
+Normalisation: roughness to [0, 1] over its sampling bounds, sigma_t as log10 over its bounds
+(six decades -> [0, 1]), albedo as is, g as (g + 1) / 2. Where the images cannot tell the
+parameters apart (sigma_t against albedo and g, by the similarity relations of DESIGN.md), the
+reduced parameters sigma_t* = sigma_t (1 - albedo g) and albedo* are scored as well
+(:func:`normalised_reduced`).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from ..errors import ManifoldError
+from ..stimuli.materials import BOUNDS, Material
+from .grid import grid_points, render_settings, stimulus_geometry
+from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
+
+__all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
+
+#: Columns of :func:`recover_known`'s frame, beyond the three parameter sets
+#: (``truth_*``, ``eq5_*``, ``opt_*`` for roughness, sigma_t, albedo, g).
+RECOVERY_COLUMNS = ("known", "recipe", "mae", "mae_eq5", "mae_reduced", "mae_reduced_eq5", "image_error",
+                    "eq5_error", "rms_error", "seconds")
+
+_PARAMS = ("roughness", "sigma_t", "albedo", "g")
+
+
+def normalised(material: Material) -> np.ndarray:
+    """roughness, sigma_t, albedo, g mapped to [0, 1] over their bounds (sigma_t in log10)."""
+    r0, r1 = BOUNDS["roughness"]
+    s0, s1 = (math.log10(b) for b in BOUNDS["sigma_t"])
+    return np.array([(material.roughness - r0) / (r1 - r0), (math.log10(material.sigma_t) - s0) / (s1 - s0),
+                     material.albedo, (material.g + 1.0) / 2.0])
+
+
+def normalised_reduced(material: Material) -> np.ndarray:
+    """sigma_t* (log10 over sigma_t's bounds, clipped at the lower one) and albedo*."""
+    s0, s1 = (math.log10(b) for b in BOUNDS["sigma_t"])
+    st = max(material.sigma_t_reduced, BOUNDS["sigma_t"][0])
+    return np.array([(math.log10(st) - s0) / (s1 - s0), material.albedo_reduced])
+
+
+def known_targets(model: Any, truth: Material, *, seed: int) -> dict[str, np.ndarray]:
+    """Renders of ``truth`` under each of the manifold's lightings, with its stimulus set's size,
+    samples, geometry and scene options; lighting k renders with seed ``seed + k``."""
+    from ..stimuli.lighting import get_lighting
+    from ..stimuli.render import render_image
+    from ..stimuli.scene import build_scene
+
+    settings = render_settings(model)
+    geometry = stimulus_geometry(settings["stimuli"])
+    targets = {}
+    for k, light in enumerate(model.lightings):
+        scene = build_scene(truth, geometry, get_lighting(light), width=settings["width"], height=settings["height"],
+                            spp=settings["spp"], integrator="volpath", max_depth=-1,
+                            distribution=settings["distribution"], medium_scale=settings["medium_scale"])
+        targets[light] = render_image(scene, spp=settings["spp"], seed=seed + k)
+    return targets
+
+
+def recover_known(
+    model: Any,
+    truths: Sequence[Material],
+    *,
+    recipe: str | InverseRecipe = "default",
+    seed: int = 1000,
+    search_size: int = 12,
+) -> pd.DataFrame:
+    """Invert renders of known materials and score the recovered parameters.
+
+    Parameters
+    ----------
+    model : ManifoldModel
+        A manifold loaded from its folder (its stimulus set gives the renders' settings).
+    truths : sequence of Material
+        Materials not in the manifold (e.g. another Halton seed than the set's).
+    recipe : str or InverseRecipe
+        Inverse-rendering recipe (a name of :data:`~translucency.manifold.inverse.RECIPES`).
+    seed : int
+        Known material j uses seed ``seed + j`` for its fit and its evaluation seed; its target
+        renders use ``50_000 + 10 * (seed + j)`` onwards, which neither uses.
+    search_size : int
+        The start is Eq. 5 at the point of this ``search_size`` x ``search_size`` grid whose Eq. 3
+        images are closest to the targets.
+
+    Returns
+    -------
+    DataFrame
+        One row per known material: :data:`RECOVERY_COLUMNS` and ``truth_*``, ``eq5_*``, ``opt_*``.
+        ``image_error`` and ``eq5_error`` are cubic root errors (mean over the lightings) under one
+        fresh evaluation seed; ``rms_error`` is ``image_error`` per RGB value, i.e. divided by
+        sqrt(3 H W) (the paper's 0.048 is per value).
+    """
+    from ..metrics import get
+
+    if not truths:
+        raise ManifoldError("recover_known needs at least one known material")
+    rec = get_recipe(recipe)
+    settings = render_settings(model)
+    geometry = stimulus_geometry(settings["stimuli"])
+    scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
+    metric = get("cubic_root")
+    search = grid_points(model, search_size)
+    images = [{light: model.image_at(xy, light) for light in model.lightings} for xy in search]
+    renderer = InverseRenderer(geometry, recipe=rec, **scene)
+    rows = []
+    for j, truth in enumerate(truths):
+        point_seed = seed + j
+        targets = known_targets(model, truth, seed=50_000 + 10 * point_seed)
+        distance = [np.mean([metric.distance(targets[light], image[light]) for light in model.lightings])
+                    for image in images]
+        eq5 = model.parameters_at(search[int(np.argmin(distance))], method="samples")
+        eval_seed = evaluation_seed(point_seed)
+        eq5_error = evaluate_error(targets, eq5, geometry, spp=settings["spp"], seed=eval_seed, **scene)
+        t0 = time.perf_counter()
+        renderer.recipe, renderer.seed = rec, point_seed
+        renderer.fit(targets, init=eq5)
+        found = renderer.material_
+        error = evaluate_error(targets, found, geometry, spp=settings["spp"], seed=eval_seed, **scene)
+        row: dict[str, Any] = {
+            "known": j, "recipe": rec.name,
+            "mae": float(np.abs(normalised(found) - normalised(truth)).mean()),
+            "mae_eq5": float(np.abs(normalised(eq5) - normalised(truth)).mean()),
+            "mae_reduced": float(np.abs(normalised_reduced(found) - normalised_reduced(truth)).mean()),
+            "mae_reduced_eq5": float(np.abs(normalised_reduced(eq5) - normalised_reduced(truth)).mean()),
+            "image_error": float(error), "eq5_error": float(eq5_error),
+            "rms_error": float(error) / math.sqrt(3 * np.prod(next(iter(targets.values())).shape[:2])),
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
+        for prefix, material in (("truth", truth), ("eq5", eq5), ("opt", found)):
+            row.update({f"{prefix}_{name}": float(getattr(material, name)) for name in _PARAMS})
+        rows.append(row)
+    return pd.DataFrame(rows)
