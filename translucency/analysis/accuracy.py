@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import AnalysisError
+from ._tables import check_columns
 
 __all__ = [
     "AccuracyResult",
@@ -108,14 +109,6 @@ class AccuracyResult:
         return out
 
 
-def _check_columns(frame: pd.DataFrame, columns: Sequence[str], what: str) -> None:
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise AnalysisError(f"{what} lacks column(s) {', '.join(missing)}")
-    if frame.empty:
-        raise AnalysisError(f"{what} has no rows")
-
-
 def votes_from_responses(responses: pd.DataFrame, *, include_controls: bool = False) -> pd.DataFrame:
     """Aggregate per-answer responses into votes per triplet.
 
@@ -136,7 +129,7 @@ def votes_from_responses(responses: pd.DataFrame, *, include_controls: bool = Fa
         ``reference, candidate_a, candidate_b, votes_a, votes_b`` (+ ``lighting`` when given), one
         row per triplet in first-appearance order.
     """
-    _check_columns(responses, ("reference", "candidate_a", "candidate_b", "choice"), "responses")
+    check_columns(responses, ("reference", "candidate_a", "candidate_b", "choice"), "responses", allow_empty=False)
     frame = responses
     if not include_controls and "is_control" in frame.columns:
         frame = frame[~frame["is_control"].astype(bool)]
@@ -193,7 +186,7 @@ def triplet_distances(triplets: pd.DataFrame, images: Mapping[str, np.ndarray], 
     AnalysisError
         An id has no image.
     """
-    _check_columns(triplets, ("reference", "candidate_a", "candidate_b"), "triplets")
+    check_columns(triplets, ("reference", "candidate_a", "candidate_b"), "triplets", allow_empty=False)
     ids = pd.unique(triplets[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
     unknown = [i for i in ids if i not in images]
     if unknown:
@@ -325,7 +318,7 @@ def votes_accuracy(votes: pd.DataFrame, *, metric: str = "", n_boot: int = 1000,
     >>> (r.raw, r.majority, r.ceiling, r.ties)  # raw (3 + 1) / 6; the tied triplet is left out of majority
     (0.6666666666666666, 1.0, 0.6666666666666666, 1)
     """
-    _check_columns(votes, ("votes_a", "votes_b", "d_a", "d_b"), "votes")
+    check_columns(votes, ("votes_a", "votes_b", "d_a", "d_b"), "votes", allow_empty=False)
     _check_boot(n_boot, confidence)
     va = votes["votes_a"].to_numpy(dtype=float)
     vb = votes["votes_b"].to_numpy(dtype=float)
@@ -374,7 +367,7 @@ def responses_accuracy(responses: pd.DataFrame, *, metric: str = "", n_boot: int
         The point estimates equal :func:`votes_accuracy` on :func:`votes_from_responses`; the raw
         interval resamples participants, majority and ceiling resample triplets (module docstring).
     """
-    _check_columns(responses, ("participant_id", "reference", "candidate_a", "candidate_b", "choice", "d_a", "d_b"), "responses")
+    check_columns(responses, ("participant_id", "reference", "candidate_a", "candidate_b", "choice", "d_a", "d_b"), "responses", allow_empty=False)
     _check_boot(n_boot, confidence)
     frame = responses
     if "is_control" in frame.columns:

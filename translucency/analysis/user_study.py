@@ -5,7 +5,8 @@ the time to completion) a repeated-measures ANOVA on the interface, Bonferroni-c
 variables, alpha = 0.05; for the 1..7 satisfaction rating the Wilcoxon signed-rank test. These
 functions take a tidy trials table (DESIGN.md; read it with
 :func:`translucency.studies.trials.read_trials`) and column names, and return DataFrames or a
-frozen dataclass. They never print, round or write.
+frozen dataclass. They never print, round, render or write; ``translucency analyze user-study``
+(reading the file, rendering missing errors, drawing) is :mod:`translucency.reports.user_study_analysis`.
 
 Choices (all stated in the docstrings and in ``docs/user-study.md``):
 
@@ -40,16 +41,15 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
 
 from ..errors import AnalysisError
+from ._tables import check_columns, numeric_column, row_label
 
 __all__ = [
     "UserStudyAnalysis",
@@ -62,9 +62,6 @@ __all__ = [
     "describe_conditions",
     "select_complete_subjects",
     "partial_eta_squared",
-    "read_targets",
-    "render_errors",
-    "analyze_trials_file",
 ]
 
 DEFAULT_DVS = ("error", "time_s")
@@ -83,42 +80,13 @@ def partial_eta_squared(F: float, df1: float, df2: float) -> float:
     return float(F * df1 / (F * df1 + df2))
 
 
-def _check_columns(trials: pd.DataFrame, columns: Sequence[str], what: str) -> None:
-    missing = [c for c in columns if c not in trials.columns]
-    if missing:
-        raise AnalysisError(
-            f"{what}: no column {', '.join(repr(c) for c in missing)} in the trials table "
-            f"(columns: {', '.join(map(str, trials.columns))}); name an existing column"
-        )
-
-
-def _row_label(label: object) -> str:
-    # Index labels of a table read with read_trials are 0-based data rows; others are shown as they are.
-    return f"row {label + 1}" if isinstance(label, (int, np.integer)) else f"row {label!r}"
-
-
-def _numeric(trials: pd.DataFrame, column: str) -> pd.Series:
-    values = trials[column]
-    if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
-        return values.astype(float)
-    number = pd.to_numeric(values, errors="coerce")
-    bad = number.isna() & values.notna() & (values.astype("string").str.strip() != "")
-    if bad.any():
-        position = int(np.flatnonzero(bad.to_numpy())[0])
-        raise AnalysisError(
-            f"column {column}, {_row_label(values.index[position])}: {values.iloc[position]!r} is not a number; "
-            f"{column} must be numeric (read the file with translucency.studies.read_trials)"
-        )
-    return number.astype(float)
-
-
 def _check_likert(values: pd.Series, column: str, low: int = 1, high: int = 7) -> None:
     finite = values.dropna()
     bad = (finite != np.round(finite)) | (finite < low) | (finite > high)
     if bad.any():
         position = int(np.flatnonzero(bad.to_numpy())[0])
         raise AnalysisError(
-            f"column {column}, {_row_label(finite.index[position])}: rating {float(finite.iloc[position]):g} "
+            f"column {column}, {row_label(finite.index[position])}: rating {float(finite.iloc[position]):g} "
             f"is not an integer {low}..{high}; "
             "fix the rating or name the right Likert column"
         )
@@ -181,7 +149,7 @@ def select_complete_subjects(
         Fewer than two conditions; a condition with a single subject; a subject missing a
         condition (names them) without ``drop_incomplete``; fewer than two complete subjects.
     """
-    _check_columns(trials, [condition, subject], "select_complete_subjects")
+    check_columns(trials, [condition, subject], "select_complete_subjects")
     order = _condition_order(trials, condition, conditions)
     frame = trials[trials[condition].astype(str).isin(order)]
     per_condition = frame.groupby(frame[condition].astype(str))[subject].agg(lambda s: sorted(set(map(str, s))))
@@ -229,11 +197,11 @@ def subject_condition_means(
         Columns ``subject`` (str), ``condition`` (str), ``dv`` (the variable name), ``mean``
         (float), ``n`` (trials averaged, int); sorted by subject and condition.
     """
-    _check_columns(trials, [dv, condition, subject], "subject_condition_means")
+    check_columns(trials, [dv, condition, subject], "subject_condition_means")
     frame = pd.DataFrame({
         "subject": trials[subject].astype(str).to_numpy(),
         "condition": trials[condition].astype(str).to_numpy(),
-        "value": _numeric(trials, dv).to_numpy(),
+        "value": numeric_column(trials, dv).to_numpy(),
     }).dropna(subset=["value"])
     means = frame.groupby(["subject", "condition"], sort=True)["value"].agg(["mean", "size"]).reset_index()
     means = means.rename(columns={"size": "n"})
@@ -330,11 +298,11 @@ def repeated_measures_anova(
     """
     if not dvs:
         raise AnalysisError("no dependent variable given; name at least one (e.g. --dv error,time_s)")
-    _check_columns(trials, [*dvs, condition, subject], "repeated_measures_anova")
+    check_columns(trials, [*dvs, condition, subject], "repeated_measures_anova")
     order = _condition_order(trials, condition, conditions)
     rows = []
     for dv in dvs:
-        values = _numeric(trials, dv)
+        values = numeric_column(trials, dv)
         missing = int(values.isna().sum())
         if missing == len(values):
             raise AnalysisError(f"column {dv} is empty in every trial; drop it from --dv or fill it (e.g. --renders for error)")
@@ -381,12 +349,12 @@ def paired_trials(
         pairing would be ambiguous: add a key).
     """
     keys = list(pair_keys)
-    _check_columns(trials, [dv, condition, subject, *keys], "paired_trials")
+    check_columns(trials, [dv, condition, subject, *keys], "paired_trials")
     frame = pd.DataFrame({"subject": trials[subject].astype(str).to_numpy()})
     for key in keys:
         frame[key] = trials[key].astype(str).to_numpy()
     frame["condition"] = trials[condition].astype(str).to_numpy()
-    frame["value"] = _numeric(trials, dv).to_numpy()
+    frame["value"] = numeric_column(trials, dv).to_numpy()
     index_cols = ["subject", *keys]
     sides = []
     for name in (condition_a, condition_b):
@@ -507,8 +475,8 @@ def wilcoxon_signed_rank(
     """
     if method not in ("auto", "exact", "asymptotic"):
         raise AnalysisError(f"Wilcoxon method {method!r}; choose auto, exact or asymptotic")
-    _check_columns(trials, [dv, condition, subject, *pair_keys], "wilcoxon_signed_rank")
-    values = _numeric(trials, dv)
+    check_columns(trials, [dv, condition, subject, *pair_keys], "wilcoxon_signed_rank")
+    values = numeric_column(trials, dv)
     if likert_range is not None:
         _check_likert(values, dv, *likert_range)
     order = _condition_order(trials, condition, conditions)
@@ -552,11 +520,11 @@ def describe_conditions(
 
     if not 0 < confidence < 1:
         raise AnalysisError(f"confidence {confidence}; give a level between 0 and 1, e.g. 0.95")
-    _check_columns(trials, [*dvs, condition, subject], "describe_conditions")
+    check_columns(trials, [*dvs, condition, subject], "describe_conditions")
     order = _condition_order(trials, condition, conditions)
     rows = []
     for dv in dvs:
-        values = _numeric(trials, dv)
+        values = numeric_column(trials, dv)
         means = subject_condition_means(trials.assign(**{dv: values}), dv, condition=condition, subject=subject)
         for name in order:
             v = values[trials[condition].astype(str).to_numpy() == name].dropna().to_numpy()
@@ -742,13 +710,13 @@ def analyze_user_study(
         frame = frame[frame[task_column].astype(str) == task]
     elif task is not None:
         raise AnalysisError(f"task {task!r} given but the table has no {task_column!r} column; drop --task")
-    _check_columns(frame, [condition, subject], "analyze_user_study")
+    check_columns(frame, [condition, subject], "analyze_user_study")
     order = _condition_order(frame, condition, conditions)
     skipped: list[str] = []
     if dvs is None:
         chosen = []
         for dv in DEFAULT_DVS:
-            if dv in frame.columns and _numeric(frame, dv).notna().any():
+            if dv in frame.columns and numeric_column(frame, dv).notna().any():
                 chosen.append(dv)
             else:
                 skipped.append(dv)
@@ -791,196 +759,3 @@ def analyze_user_study(
         wilcoxon=wilcoxon, descriptives=descriptives, subject_means=subject_means,
         n_trials=int(len(frame)), notes=tuple(notes),
     )
-
-
-_PARAMETERS = ("roughness", "sigma_t", "albedo", "g")
-
-
-def read_targets(path: str | os.PathLike) -> pd.DataFrame:
-    """Read the targets CSV of ``--renders``: ``target_id, roughness, sigma_t, albedo, g``.
-
-    Returns
-    -------
-    DataFrame
-        Indexed by ``target_id`` (str), float columns ``roughness, sigma_t, albedo, g``.
-
-    Raises
-    ------
-    InputFileError
-        Missing, unreadable or empty file, or a missing column (:func:`translucency._io.read_csv_table`).
-    AnalysisError
-        A non-numeric value (names the row), a repeated target_id.
-    """
-    from .._io import read_csv_table
-
-    p = Path(path)
-    frame = read_csv_table(p, ("target_id", *_PARAMETERS), what="targets", strings=True)
-    frame["target_id"] = frame["target_id"].str.strip()
-    for column in _PARAMETERS:
-        number = pd.to_numeric(frame[column].str.strip(), errors="coerce")
-        if number.isna().any():
-            row = int(np.flatnonzero(number.isna().to_numpy())[0])
-            raise AnalysisError(f"{p}: row {row + 1}, column {column}: {frame[column].iloc[row]!r} is not a number")
-        frame[column] = number.astype(float)
-    dup = frame["target_id"].duplicated()
-    if dup.any():
-        raise AnalysisError(f"{p}: target_id {frame['target_id'][dup].iloc[0]!r} appears twice; list each target once")
-    return frame.set_index("target_id")[list(_PARAMETERS)]
-
-
-def render_errors(
-    trials: pd.DataFrame,
-    targets: pd.DataFrame,
-    *,
-    geometry: str = "sphere",
-    resolution: int = 64,
-    spp: int = 64,
-    seed: int = 0,
-    variant: str | None = None,
-    metric: str = "cubic_root",
-) -> pd.DataFrame:
-    """Fill missing ``error`` values by rendering each result and its target.
-
-    For every trial whose ``error`` is missing and whose final ``roughness, sigma_t, albedo, g``
-    are all present (matching-task trials only, when there is a ``task`` column: in the natural
-    task target and result differ in geometry and lighting), the result material and the target material (``targets.loc[target_id]``)
-    are rendered with :func:`translucency.stimuli.scene.build_scene` and
-    :func:`translucency.stimuli.render.render_image` on ``geometry`` under the trial's
-    ``lighting`` rig (``front|side|back``), at ``resolution`` x ``resolution`` with ``spp`` and the
-    same ``seed``, and ``error`` is their distance under ``metric``
-    (:func:`translucency.metrics.get`). Each distinct image is rendered once.
-
-    Returns
-    -------
-    DataFrame
-        A copy of ``trials`` with ``error`` filled where it could be, and a column
-        ``error_source`` (``"logged"`` | ``"rendered"`` | ``"missing"``).
-
-    Raises
-    ------
-    AnalysisError
-        A trial's target is not in ``targets``; a parameter or lighting the renderer rejects
-        (names the row).
-    """
-    from .. import metrics
-    from ..errors import TranslucencyError
-    from ..stimuli.geometry import load_geometry
-    from ..stimuli.lighting import get_lighting
-    from ..stimuli.materials import Material
-    from ..stimuli.render import render_image
-    from ..stimuli.scene import build_scene
-    from .._progress import progress
-
-    _check_columns(trials, ["target_id", "lighting", *_PARAMETERS], "render_errors")
-    out = trials.copy()
-    if "error" not in out.columns:
-        out["error"] = np.nan
-    error = _numeric(out, "error")
-    parameters = pd.DataFrame({c: _numeric(out, c) for c in _PARAMETERS})
-    todo = error.isna() & parameters.notna().all(axis=1)
-    if "task" in out.columns:
-        # the natural task's target has another geometry and lighting: no image error exists there
-        todo &= out["task"].astype(str) == "matching"
-    source = np.where(error.notna(), "logged", "missing").astype(object)
-    if not todo.any():
-        out["error"] = error
-        out["error_source"] = source
-        return out
-    distance = metrics.get(metric)
-    shape = load_geometry(geometry)
-    images: dict[tuple, np.ndarray] = {}
-
-    def image(values: tuple[float, ...], lighting: str, where: str) -> np.ndarray:
-        key = (values, lighting)
-        if key not in images:
-            try:
-                material = Material(**dict(zip(_PARAMETERS, values)))
-                scene = build_scene(material, shape, get_lighting(lighting), width=resolution,
-                                    height=resolution, spp=spp)
-                images[key] = render_image(scene, spp=spp, seed=seed, variant=variant)
-            except TranslucencyError as exc:
-                raise AnalysisError(f"{where}: cannot render ({exc})") from None
-        return images[key]
-
-    filled = error.to_numpy(dtype=float).copy()
-    positions = np.flatnonzero(todo.to_numpy())
-    for position in progress(positions, total=len(positions), desc="rendering results and targets"):
-        label = out.index[position]
-        where = f"trials {_row_label(label)}"
-        target_id = str(out["target_id"].iloc[position])
-        if target_id not in targets.index:
-            raise AnalysisError(f"{where}: target_id {target_id!r} is not in the targets file; add its parameters")
-        lighting = str(out["lighting"].iloc[position])
-        result = tuple(float(v) for v in parameters.iloc[position])
-        target = tuple(float(targets.at[target_id, c]) for c in _PARAMETERS)
-        filled[position] = distance.distance(image(result, lighting, where), image(target, lighting, f"target {target_id}"))
-        source[position] = "rendered"
-    out["error"] = filled
-    out["error_source"] = source
-    return out
-
-
-def analyze_trials_file(
-    path: str | os.PathLike,
-    *,
-    renders: bool = False,
-    targets: str | os.PathLike | None = None,
-    geometry: str = "sphere",
-    resolution: int = 64,
-    spp: int = 64,
-    seed: int = 0,
-    variant: str | None = None,
-    figure: str | os.PathLike | None = None,
-    **options: Any,
-) -> dict[str, Any]:
-    """``translucency analyze user-study``: read, optionally render errors, analyse, optionally draw.
-
-    Parameters
-    ----------
-    path : path
-        Trials CSV, read with :func:`translucency.studies.trials.read_trials`.
-    renders : bool, default=False
-        Fill missing errors with :func:`render_errors` (needs ``targets``).
-    targets : path, optional
-        Targets CSV for ``renders`` (:func:`read_targets`).
-    geometry, resolution, spp, seed, variant
-        Render settings for ``renders``.
-    figure : path, optional
-        Also draw the per-condition figure (the layout of Figures 7 and 11: time, the other ANOVA
-        variables, the rating) to this PNG, written atomically.
-    **options
-        Passed to :func:`analyze_user_study`.
-
-    Returns
-    -------
-    dict
-        :meth:`UserStudyAnalysis.to_dict`, plus ``trials_file``, ``rendered_errors`` (count,
-        with ``renders``) and ``figure`` (path, with ``figure``).
-    """
-    from ..studies.trials import read_trials
-
-    trials = read_trials(path)
-    rendered = None
-    if renders:
-        if targets is None:
-            raise AnalysisError("--renders needs --targets FILE (target_id, roughness, sigma_t, albedo, g)")
-        trials = render_errors(trials, read_targets(targets), geometry=geometry, resolution=resolution,
-                               spp=spp, seed=seed, variant=variant)
-        rendered = int((trials["error_source"] == "rendered").sum())
-    elif targets is not None:
-        raise AnalysisError("--targets is only used with --renders; add --renders or drop --targets")
-    result = analyze_user_study(trials, **options)
-    record = result.to_dict()
-    record["trials_file"] = str(path)
-    if rendered is not None:
-        record["rendered_errors"] = rendered
-    if figure is not None:
-        from ..reports.user_study import condition_comparison_figure, save_figure, significance_table
-
-        title = f"{result.task or 'study'}: {' vs '.join(result.conditions)} ({Path(path).name})"
-        dvs = ["time_s", *[d for d in result.dvs if d != "time_s"], *([result.likert] if result.likert else [])]
-        fig = condition_comparison_figure(result.descriptives, result.subject_means,
-                                          significance_table(result.anova, result.wilcoxon),
-                                          conditions=result.conditions, title=title, dvs=dvs)
-        record["figure"] = str(save_figure(fig, figure))
-    return record

@@ -53,10 +53,12 @@ def _format_analysis(result: dict[str, Any]) -> str:
 
 
 def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
-    from translucency.analysis.user_study import analyze_trials_file
+    from translucency.reports.user_study_analysis import analyze_trials_file
 
-    options = _given(args, "condition", "subject", "task", "wilcoxon_method", "targets", "geometry",
+    options = _given(args, "condition", "subject", "task", "wilcoxon_method", "targets", "stimuli", "geometry",
                      "resolution", "spp", "seed", "variant", "figure")
+    if args.cache is not None:
+        options["cache_dir"] = args.cache
     if args.dv is not None:
         options["dvs"] = _names(args.dv)
     if args.no_likert:
@@ -85,7 +87,7 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
     p = add_command(
         groups["analyze"], "user-study", _analyze_user_study,
         "repeated-measures ANOVA, Wilcoxon signed-rank and descriptives of an editing study's trials table",
-        inputs=[("trials", None), ("targets", None)], outputs=[("figure", None)],
+        inputs=[("trials", None), ("targets", None), ("stimuli", ("*",))], outputs=[("figure", None)],
     )
     p.add_argument("--trials", required=True, metavar="CSV", help="trials CSV (DESIGN.md user-study trials table)")
     p.add_argument("--dv", metavar="A,B", help="variables for the repeated-measures ANOVA (default: error,time_s, "
@@ -107,11 +109,14 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
     r.add_argument("--renders", action="store_true", help="fill a missing error by rendering each result and its target "
                    "and taking their cubic root distance")
     r.add_argument("--targets", metavar="CSV", help="CSV of target_id, roughness, sigma_t, albedo, g")
-    r.add_argument("--geometry", metavar="NAME|PATH", help="object rendered (default: sphere)")
-    r.add_argument("--resolution", type=int, metavar="PX", help="image size (default: 64)")
-    r.add_argument("--spp", type=int, metavar="N", help="samples per pixel (default: 64)")
+    r.add_argument("--stimuli", metavar="DIR", help="stimulus set the targets come from: render with its geometry, "
+                   "size, spp, microfacet distribution and medium scale")
+    r.add_argument("--geometry", metavar="NAME|PATH", help="object rendered (default: the set's, else sphere)")
+    r.add_argument("--resolution", type=int, metavar="PX", help="image size (default: the set's, else 64)")
+    r.add_argument("--spp", type=int, metavar="N", help="samples per pixel (default: the set's, else 64)")
     r.add_argument("--seed", type=int, metavar="K", help="render seed (default: 0)")
     r.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: the toolkit's)")
+    r.add_argument("--cache", metavar="DIR", help="render cache folder (default: none)")
 
     p = add_command(
         groups["study"], "import-sessions", _import_sessions,

@@ -144,7 +144,6 @@ def matching_from_sessions(
         No ``target_lighting``, or every usable trial is under it (the metric would equal the truth
         by construction); no usable trial; a bad axis or steps; a target without a material.
     """
-    from ..analysis.user_study import read_targets
     from .._progress import progress
     from ..images import write_exr
     from ..stimuli.cache import RenderCache, default_cache_dir, description_key, software_versions
@@ -152,7 +151,7 @@ def matching_from_sessions(
     from ..stimuli.lighting import get_lighting
     from ..stimuli.render import render_image
     from ..stimuli.scene import build_scene
-    from .trials import read_trials
+    from .trials import read_targets, read_trials
 
     trials_path = Path(trials)
     _check_family(axis, steps)

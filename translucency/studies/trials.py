@@ -38,8 +38,8 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_csv
-from ..errors import StudyError
+from .._io import atomic_write_csv, read_csv_table
+from ..errors import AnalysisError, StudyError
 
 __all__ = [
     "TRIAL_COLUMNS",
@@ -54,6 +54,8 @@ __all__ = [
     "write_trials",
     "trials_table",
     "simulated_editing_trials",
+    "TARGET_PARAMETERS",
+    "read_targets",
 ]
 
 #: Column order of the trials table (DESIGN.md).
@@ -438,3 +440,38 @@ def simulated_editing_trials(
                         "lighting_toggles": int(rng.poisson(2.0 if task == "natural" else 0.5)),
                     })
     return validate_trials(pd.DataFrame(rows, columns=list(TRIAL_COLUMNS)), source="simulated study")
+
+
+#: The columns of a targets CSV besides ``target_id``: a target's material.
+TARGET_PARAMETERS = ("roughness", "sigma_t", "albedo", "g")
+
+
+def read_targets(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a targets CSV (``analyze user-study --targets``, ``study matching-from-sessions``):
+    ``target_id, roughness, sigma_t, albedo, g``.
+
+    Returns
+    -------
+    DataFrame
+        Indexed by ``target_id`` (str), float columns ``roughness, sigma_t, albedo, g``.
+
+    Raises
+    ------
+    InputFileError
+        Missing, unreadable or empty file, or a missing column (:func:`translucency._io.read_csv_table`).
+    AnalysisError
+        A non-numeric value (names the row), a repeated target_id.
+    """
+    p = Path(path)
+    frame = read_csv_table(p, ("target_id", *TARGET_PARAMETERS), what="targets", strings=True)
+    frame["target_id"] = frame["target_id"].str.strip()
+    for column in TARGET_PARAMETERS:
+        number = pd.to_numeric(frame[column].str.strip(), errors="coerce")
+        if number.isna().any():
+            row = int(np.flatnonzero(number.isna().to_numpy())[0])
+            raise AnalysisError(f"{p}: row {row + 1}, column {column}: {frame[column].iloc[row]!r} is not a number")
+        frame[column] = number.astype(float)
+    dup = frame["target_id"].duplicated()
+    if dup.any():
+        raise AnalysisError(f"{p}: target_id {frame['target_id'][dup].iloc[0]!r} appears twice; list each target once")
+    return frame.set_index("target_id")[list(TARGET_PARAMETERS)]

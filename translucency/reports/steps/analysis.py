@@ -87,7 +87,7 @@ def run(ctx: PipelineContext) -> None:
     data_dir = getattr(ctx.config, "data_dir", None)
     lanza_dir = Path(data_dir) / "lanza2021_dynamic" if data_dir else None
     if lanza_dir is not None and lanza_dir.is_dir():
-        from translucency.reports.user_study import condition_comparison_figure
+        from translucency.reports.user_study_analysis import analysis_figure
         from translucency.studies.lanza_sessions import find_lanza2021_raw_dir, read_lanza2021
 
         # Read in place; the unlicensed data (and tables derived from it row by row) is not copied out.
@@ -95,9 +95,8 @@ def run(ctx: PipelineContext) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             real = analyze_user_study(lanza, conditions=("static", "dynamic"))
-        fig = condition_comparison_figure(
-            real.descriptives, real.subject_means, significance_table(real.anova, real.wilcoxon),
-            dvs=["time_s", "error", "satisfaction"], conditions=real.conditions,
+        fig = analysis_figure(
+            real, dvs=["time_s", "error", "satisfaction"],
             labels={"error": "|estimate - target| (log2 density)", "satisfaction": "confidence (1-7)"},
             title="Lanza et al. 2022 (real data): static vs dynamic targets",
             note=f"{len(real.subjects)} participants, {real.n_trials} trials",

@@ -1,0 +1,314 @@
+"""Render one material on one geometry under one lighting, and its cube-root error to a target image.
+
+Every "render this material and compare it with a target" of the toolkit goes through here: the
+user-study analysis (``analyze user-study --renders``), the manifold's evaluation renders
+(:func:`translucency.manifold.inverse.evaluate_error`), the editor's preview and the editing study's
+errors. A :class:`MaterialRenderer` holds what decides the pixels besides the material and the
+lighting: geometry, size, spp, seed, Mitsuba variant and the scene options a stimulus set was
+rendered with (microfacet distribution, medium scale). :meth:`MaterialRenderer.for_stimulus_set`
+reads them from a set's provenance and tables, so a render compares with the set's images.
+
+Renders are kept in the render cache (:class:`translucency.stimuli.cache.RenderCache`, keyed by the
+full description, like ``translucency render``'s parts) when the renderer has a ``cache_dir``, and
+in memory for the renderer's life (the last :data:`MEMORY_ENTRIES` images) either way, so asking
+twice for the same image renders it once.
+"""
+from __future__ import annotations
+
+import os
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from .._io import read_provenance
+from ..errors import InputFileError, StimulusError
+from ..metrics.cubic_root import cubic_root_distance
+from . import render as _render
+from .cache import RenderCache, description_key, software_versions
+from .materials import Material
+from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene
+
+__all__ = [
+    "MaterialRenderer",
+    "error_to_target",
+    "stimulus_set_scene_options",
+    "stimulus_set_geometry_spec",
+    "check_scene_options",
+    "MEMORY_ENTRIES",
+]
+
+#: Images a renderer keeps in memory (least recently used beyond this are dropped).
+MEMORY_ENTRIES = 64
+
+
+def check_scene_options(distribution: Any, medium_scale: Any) -> tuple[str, float]:
+    """``(distribution, medium_scale)`` checked, or one StimulusError line naming the bad value."""
+    if distribution not in DISTRIBUTIONS:
+        raise StimulusError(f"unknown microfacet distribution {distribution!r}: choose from {', '.join(DISTRIBUTIONS)}")
+    if isinstance(medium_scale, bool) or not (isinstance(medium_scale, (int, float, np.floating))
+                                              and np.isfinite(medium_scale) and medium_scale > 0):
+        raise StimulusError(f"medium scale {medium_scale!r} must be a positive number (the factor on sigma_t)")
+    return str(distribution), float(medium_scale)
+
+
+def _provenance_config(root: Path) -> dict[str, Any]:
+    try:
+        config = read_provenance(root).get("config", {})
+    except (InputFileError, AttributeError):  # a hand-made set without (this) provenance
+        return {}
+    return config if isinstance(config, dict) else {}
+
+
+def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
+    """``distribution`` and ``medium_scale`` a stimulus set was rendered with: its provenance's
+    ``distribution`` and ``geometry.thickness_match.scale``; a set without them (hand-made, no
+    provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults.
+
+    Raises
+    ------
+    StimulusError
+        A recorded distribution or scale that is not valid (the message names provenance.json).
+    """
+    root = Path(stimulus_root)
+    config = _provenance_config(root)
+    distribution = config.get("distribution")
+    geometry = config.get("geometry")
+    match = geometry.get("thickness_match") if isinstance(geometry, dict) else None
+    scale = match.get("scale") if isinstance(match, dict) else None
+    try:
+        distribution, scale = check_scene_options(DEFAULT_DISTRIBUTION if distribution is None else distribution,
+                                                  1.0 if scale is None else scale)
+    except StimulusError as exc:
+        raise StimulusError(f"{root / 'provenance.json'}: {exc}") from None
+    return {"distribution": distribution, "medium_scale": scale}
+
+
+def stimulus_set_geometry_spec(stimulus_root: str | os.PathLike) -> str:
+    """The geometry spec a stimulus set was rendered with (its provenance's, else stimuli.csv's name)."""
+    root = Path(stimulus_root)
+    geometry = _provenance_config(root).get("geometry")
+    spec = geometry.get("spec") if isinstance(geometry, dict) else None
+    if spec is None:
+        from .io import read_stimulus_set
+
+        spec = str(read_stimulus_set(root).stimuli["geometry"].iloc[0])
+    return str(spec)
+
+
+def _resolution(value: Any) -> tuple[int, int]:
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        value = (int(value), int(value))
+    try:
+        width, height = (int(v) for v in value)
+    except (TypeError, ValueError):
+        raise StimulusError(f"resolution {value!r} must be a size in pixels or a (width, height) pair") from None
+    if not (1 <= width <= 8192 and 1 <= height <= 8192):
+        raise StimulusError(f"resolution {width}x{height} must be 1..8192 pixels a side")
+    return width, height
+
+
+@dataclass(frozen=True)
+class MaterialRenderer:
+    """How a material is rendered for a comparison: everything but the material and the lighting.
+
+    Parameters
+    ----------
+    geometry : str, path or Geometry
+        A spec for :func:`~translucency.stimuli.geometry.load_geometry` (loaded on the first render)
+        or a loaded geometry.
+    resolution : int or (width, height)
+        Image size in pixels.
+    spp : int
+        Samples per pixel.
+    variant : str, optional
+        Mitsuba variant (default: the toolkit's).
+    seed : int, default=0
+        Render seed; result and target rendered with one seed share their noise.
+    cache_dir : path, optional
+        Render cache folder (:class:`~translucency.stimuli.cache.RenderCache`); None keeps renders
+        in memory only.
+    geometry_cache_dir : path, optional
+        Folder of normalised meshes (default: ``cache_dir/geometry`` with a ``cache_dir``, as
+        ``translucency render``; else load_geometry's default).
+    distribution : {"beckmann", "ggx"}, default=DEFAULT_DISTRIBUTION
+        Microfacet distribution of the stimulus set.
+    medium_scale : float, default=1.0
+        Factor on sigma_t of the stimulus set (a thickness-matched set's scale).
+    integrator : str, default="volpath"
+        The stimuli's integrator (unbounded depth).
+
+    Examples
+    --------
+    >>> renderer = MaterialRenderer("sphere", resolution=16, spp=8, distribution="ggx")
+    >>> scene = renderer.scene(Material(0.1, 10.0, 0.9, 0.0), "side")
+    >>> scene["obj"]["bsdf"]["distribution"], scene["sensor"]["film"]["width"]
+    ('ggx', 16)
+    """
+
+    geometry: Any
+    resolution: tuple[int, int]
+    spp: int
+    variant: str | None = None
+    seed: int = 0
+    cache_dir: Path | None = None
+    geometry_cache_dir: Path | None = None
+    distribution: str = DEFAULT_DISTRIBUTION
+    medium_scale: float = 1.0
+    integrator: str = "volpath"
+    _state: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "resolution", _resolution(self.resolution))
+        if isinstance(self.spp, bool) or not isinstance(self.spp, (int, np.integer)) or self.spp < 1:
+            raise StimulusError(f"spp={self.spp!r} must be a positive integer")
+        distribution, scale = check_scene_options(self.distribution, self.medium_scale)
+        object.__setattr__(self, "distribution", distribution)
+        object.__setattr__(self, "medium_scale", scale)
+        for name in ("cache_dir", "geometry_cache_dir"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, Path(value))
+
+    @classmethod
+    def for_stimulus_set(cls, path: str | os.PathLike, **overrides: Any) -> "MaterialRenderer":
+        """The renderer of stimulus set ``path``: its geometry, size, largest spp, distribution and
+        medium scale (:func:`stimulus_set_scene_options`); ``overrides`` replace any field.
+
+        Raises
+        ------
+        InputFileError, StimulusError
+            An unreadable set, or invalid recorded scene options.
+        """
+        from .io import read_stimulus_set
+
+        root = Path(path)
+        settings: dict[str, Any] = {}
+        if not {"geometry", "resolution", "spp"} <= set(overrides):
+            stimuli = read_stimulus_set(root).stimuli
+            settings = {"resolution": (int(stimuli["width"].iloc[0]), int(stimuli["height"].iloc[0])),
+                        "spp": int(stimuli["spp"].max())}
+            if "geometry" not in overrides:
+                settings["geometry"] = stimulus_set_geometry_spec(root)
+        settings.update(stimulus_set_scene_options(root))
+        settings.update(overrides)
+        return cls(**settings)
+
+    def replace(self, **changes: Any) -> "MaterialRenderer":
+        """A copy with fields changed (a new renderer: its memory starts empty)."""
+        return replace(self, **changes)
+
+    @property
+    def width(self) -> int:
+        return self.resolution[0]
+
+    @property
+    def height(self) -> int:
+        return self.resolution[1]
+
+    # -- the scene ------------------------------------------------------------------------------
+    def loaded_geometry(self) -> Any:
+        """The geometry, loaded once."""
+        if not isinstance(self.geometry, (str, os.PathLike)):
+            return self.geometry
+        with self._lock:
+            if "geometry" not in self._state:
+                from .geometry import load_geometry
+
+                folder = self.geometry_cache_dir
+                if folder is None and self.cache_dir is not None:
+                    folder = self.cache_dir / "geometry"
+                self._state["geometry"] = load_geometry(self.geometry, cache_dir=folder)
+            return self._state["geometry"]
+
+    def _rig(self, lighting: str) -> Any:
+        with self._lock:
+            rigs = self._state.setdefault("rigs", {})
+            if lighting not in rigs:
+                from .lighting import get_lighting
+
+                rigs[lighting] = get_lighting(lighting)
+            return rigs[lighting]
+
+    def scene(self, material: Material, lighting: str, *, spp: int | None = None) -> dict[str, Any]:
+        """The scene dict of ``material`` under the rig ``lighting`` (``front|side|back``)."""
+        return build_scene(material, self.loaded_geometry(), self._rig(lighting), width=self.width,
+                           height=self.height, spp=int(spp or self.spp), integrator=self.integrator,
+                           distribution=self.distribution, medium_scale=self.medium_scale)
+
+    def description(self, material: Material, lighting: str, *, spp: int | None = None,
+                    seed: int | None = None) -> dict[str, Any]:
+        """What decides the image (the render cache's key is its hash)."""
+        return {
+            "kind": "material-render", "scene_version": SCENE_VERSION, "material": material.to_dict(),
+            "geometry": self.loaded_geometry().key, "lighting": self._rig(lighting).key(),
+            "width": self.width, "height": self.height, "integrator": self.integrator, "max_depth": -1,
+            "rr_depth": 5, "sampler": "independent", "distribution": self.distribution,
+            "medium_scale": self.medium_scale, "spp": int(spp or self.spp),
+            "seed": int(self.seed if seed is None else seed), "variant": self._variant(),
+            "versions": software_versions(),
+        }
+
+    def _variant(self) -> str:
+        from ._mitsuba import set_variant
+
+        return set_variant(self.variant)  # the variant that renders (None: the toolkit's choice)
+
+    # -- rendering ------------------------------------------------------------------------------
+    def render(self, material: Material, lighting: str, *, spp: int | None = None,
+               seed: int | None = None) -> np.ndarray:
+        """H x W x 3 float32 linear render of ``material`` under ``lighting`` (the renderer's spp
+        and seed unless given), from memory or the render cache when it was rendered before."""
+        spp = int(spp or self.spp)
+        seed = int(self.seed if seed is None else seed)
+        scene = self.scene(material, lighting, spp=spp)
+        key = description_key(self.description(material, lighting, spp=spp, seed=seed)) if self.cache_dir else None
+        memory_key = key or (material, lighting, spp, seed)
+        with self._lock:
+            memory: OrderedDict = self._state.setdefault("images", OrderedDict())
+            if memory_key in memory:
+                memory.move_to_end(memory_key)
+                return memory[memory_key]
+        image = None
+        cache = RenderCache(self.cache_dir) if self.cache_dir is not None else None
+        if cache is not None:
+            hit = cache.get(key)
+            image = None if hit is None else hit[0]
+        if image is None:
+            image = np.asarray(_render.render_image(scene, spp=spp, seed=seed, variant=self.variant), dtype=np.float32)
+            if cache is not None:
+                cache.put(key, image, self.description(material, lighting, spp=spp, seed=seed))
+        with self._lock:
+            memory[memory_key] = image
+            while len(memory) > MEMORY_ENTRIES:
+                memory.popitem(last=False)
+        return image
+
+
+def error_to_target(renderer: MaterialRenderer, material: Material, target_image: np.ndarray | Any,
+                    lighting: str) -> float:
+    """The cube-root error of ``material`` to ``target_image`` under ``lighting``.
+
+    ``material`` is rendered with ``renderer`` (its seed) and compared with the first three channels of
+    the target by :func:`translucency.metrics.cubic_root.cubic_root_distance`: the plain L2 norm of
+    the cube-root difference over all pixels and channels (not the per-value rms), the distance
+    the stimuli's noise estimates, the manifold's evaluation and the editing study use. Means over
+    lightings are the caller's (e.g. :func:`translucency.manifold.inverse.evaluate_error`).
+
+    Raises
+    ------
+    StimulusError
+        The target's size is not the renderer's resolution.
+    """
+    target = np.asarray(target_image)
+    image = renderer.render(material, lighting)
+    if target.shape[:2] != image.shape[:2]:
+        raise StimulusError(
+            f"target image is {target.shape[1]}x{target.shape[0]} but the renders are "
+            f"{image.shape[1]}x{image.shape[0]}; render at the target's size (resolution={target.shape[1]}x{target.shape[0]})"
+        )
+    return float(cubic_root_distance(target[..., :3], image[..., :3]))
