@@ -107,3 +107,27 @@ def test_render_failure_is_reported_not_fatal():
 def test_bad_spp_schedule():
     with pytest.raises(EditorError, match="first_spp"):
         PreviewWorker(lambda *a: None, first_spp=8, max_spp=4)
+
+
+def test_mitsuba_preview_renders_the_stimulus_sets_scene(tmp_path, monkeypatch):
+    """The preview of a manifold whose set was rendered with GGX at medium scale 0.25 renders GGX at
+    0.25 (it rendered build_scene's Beckmann at scale 1 before); without a set, the defaults."""
+    import translucency.stimuli.render as render_module
+    from translucency._io import write_provenance
+    from translucency.editor.preview import mitsuba_preview_renderer
+
+    seen = []
+
+    def fake_render(scene, *, spp, seed, variant=None):
+        obj = scene["obj"]
+        seen.append((obj["bsdf"]["distribution"], obj["interior"].get("scale", 1.0), spp, seed,
+                     scene["sensor"]["film"]["width"], scene["sensor"]["film"]["height"]))
+        return np.zeros((12, 16, 3), np.float32)
+
+    monkeypatch.setattr(render_module, "render_image", fake_render)
+    write_provenance(tmp_path, config={"distribution": "ggx", "geometry": {"thickness_match": {"scale": 0.25}}})
+    material = Material(0.1, 10.0, 0.5, 0.0)
+    render = mitsuba_preview_renderer("sphere", width=16, height=12, stimuli=tmp_path)
+    assert render(material, "front", 4, 1).shape == (12, 16, 3)
+    mitsuba_preview_renderer("sphere", width=16, height=12)(material, "front", 8, 2)
+    assert seen == [("ggx", 0.25, 4, 1, 16, 12), ("beckmann", 1.0, 8, 2, 16, 12)]

@@ -134,3 +134,35 @@ def test_cli_renders_fills_the_error(tmp_path, capsys):
     argv[argv.index(str(tmp_path / "targets.csv"))] = str(tmp_path / "bad_targets.csv")
     assert main(argv) == 1
     assert "target_id 'm1' is not in the targets file" in capsys.readouterr().err
+
+
+def test_renders_with_stimuli_use_the_sets_distribution_and_scale(tmp_path, monkeypatch):
+    """A set rendered with GGX at medium scale 0.25 gets result and target renders with GGX at 0.25
+    (before MaterialRenderer, analyze user-study rendered Beckmann at scale 1 whatever the set)."""
+    import translucency.stimuli.render as render_module
+    from translucency._io import write_provenance
+
+    stimuli = tmp_path / "stimuli"
+    stimuli.mkdir()
+    write_provenance(stimuli, config={"distribution": "ggx", "geometry": {"spec": "sphere",
+                                                                          "thickness_match": {"scale": 0.25}}})
+    seen = []
+
+    def fake_render(scene, *, spp, seed, variant=None):
+        obj = scene["obj"]
+        seen.append((obj["bsdf"]["distribution"], obj["interior"].get("scale", 1.0), spp, seed))
+        return np.full((8, 8, 3), 0.1 * len(seen), dtype=np.float32)
+
+    monkeypatch.setattr(render_module, "render_image", fake_render)
+    (tmp_path / "targets.csv").write_text(TARGETS_CSV)
+    rows = [{"participant_id": s, "task": "matching", "condition": c, "block": b, "trial": 1, "target_id": "m1",
+             "lighting": "back", "time_s": 30.0, "satisfaction": 5, "roughness": 0.3, "sigma_t": 100.0 + i,
+             "albedo": 0.5, "g": 0.0}
+            for i, (s, (b, c)) in enumerate((s, bc) for s in ("s1", "s2") for bc in ((1, "manifold"), (2, "sliders")))]
+    path = write_trials(tmp_path / "trials.csv", pd.DataFrame(rows))
+    record = analyze_trials_file(path, renders=True, targets=tmp_path / "targets.csv", stimuli=stimuli,
+                                 resolution=8, spp=4, seed=2, dvs=["error"], likert=None)
+    assert record["rendered_errors"] == 4 and len(seen) == 5  # one target, four results
+    assert set(seen) >= {("ggx", 0.25, 4, 2)} and {s[:2] for s in seen} == {("ggx", 0.25)}
+    with pytest.raises(AnalysisError, match="--stimuli is only used with --renders"):
+        analyze_trials_file(path, stimuli=stimuli)

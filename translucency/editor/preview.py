@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import EditorError
+from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import Material
 
 __all__ = ["RenderFunction", "PreviewFrame", "PreviewWorker", "mitsuba_preview_renderer", "encode_png"]
@@ -269,31 +270,26 @@ def mitsuba_preview_renderer(
     height: int = 128,
     cache_dir: Path | None = None,
     variant: str | None = None,
+    stimuli: str | Path | None = None,
 ) -> RenderFunction:
-    """A :data:`RenderFunction` that renders ``geometry`` with the stimuli pipeline.
+    """A :data:`RenderFunction` that renders ``geometry`` like the stimuli: a
+    :class:`~translucency.stimuli.material_renderer.MaterialRenderer`.
 
-    The geometry and the lighting rigs are loaded once (lazily, on the first render); each call
-    builds the scene dict (:func:`translucency.stimuli.scene.build_scene`) and renders it
-    (:func:`translucency.stimuli.render.render_image`).
+    With ``stimuli`` (the manifold's stimulus set) the previews have that set's microfacet
+    distribution and medium scale (:meth:`MaterialRenderer.for_stimulus_set`), so a preview looks
+    like the set's images; without it build_scene's defaults. ``cache_dir`` is the folder of
+    normalised meshes. Previews are not written to the render cache: every slider move is a new
+    material, rendered in small batches, which would fill the disk with images never asked for
+    again (the renderer keeps its last few in memory).
     """
     if width < 8 or height < 8 or width > 2048 or height > 2048:
         raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
-    state: dict = {}
-    lock = threading.Lock()
+    settings = {"geometry": geometry, "resolution": (width, height), "spp": 1, "variant": variant,
+                "geometry_cache_dir": cache_dir}
+    renderer = (MaterialRenderer.for_stimulus_set(stimuli, **settings) if stimuli is not None
+                else MaterialRenderer(**settings))
 
     def render(material: Material, lighting: str, spp: int, seed: int) -> np.ndarray:
-        from ..stimuli.geometry import load_geometry
-        from ..stimuli.lighting import get_lighting
-        from ..stimuli.render import render_image
-        from ..stimuli.scene import build_scene
-
-        with lock:
-            if "geometry" not in state:
-                state["geometry"] = load_geometry(geometry, cache_dir=cache_dir)
-            rigs = state.setdefault("rigs", {})
-            if lighting not in rigs:
-                rigs[lighting] = get_lighting(lighting)
-        scene = build_scene(material, state["geometry"], rigs[lighting], width=width, height=height, spp=spp)
-        return render_image(scene, spp=spp, seed=seed, variant=variant)
+        return renderer.render(material, lighting, spp=spp, seed=seed)
 
     return render

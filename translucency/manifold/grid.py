@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_json, ensure_writable_dir
-from ..errors import InputFileError, ManifoldError, TranslucencyError
+from ..errors import ManifoldError, StimulusError, TranslucencyError
+from ..stimuli.material_renderer import stimulus_set_geometry_spec, stimulus_set_scene_options
 from ..stimuli.materials import Material
 from ..stimuli.scene import DEFAULT_DISTRIBUTION
 from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe, selection_seed
@@ -66,28 +67,18 @@ def grid_points(model: Any, size: int) -> np.ndarray:
 
 
 def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathLike | None = None) -> Any:
-    """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name)."""
-    from .._io import read_provenance
+    """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name:
+    :func:`~translucency.stimuli.material_renderer.stimulus_set_geometry_spec`)."""
     from ..stimuli.geometry import load_geometry
 
-    if override is not None:
-        return load_geometry(override)
-    root = Path(stimulus_root)
-    try:
-        spec = read_provenance(root).get("config", {}).get("geometry", {}).get("spec")
-    except (InputFileError, AttributeError):  # a hand-made set without (this) provenance: use the table
-        spec = None
-    if spec is None:
-        from ..stimuli.io import read_stimulus_set
-
-        spec = str(read_stimulus_set(root).stimuli["geometry"].iloc[0])
-    return load_geometry(spec)
+    return load_geometry(override if override is not None else stimulus_set_geometry_spec(stimulus_root))
 
 
 def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
     """``distribution`` and ``medium_scale`` a stimulus set was rendered with (its provenance's
     ``distribution`` and ``geometry.thickness_match.scale``), which every render of an inversion
-    and of its evaluation must use too.
+    and of its evaluation must use too
+    (:func:`~translucency.stimuli.material_renderer.stimulus_set_scene_options`).
 
     A set without them (hand-made, no provenance) was rendered as :func:`build_scene` defaults:
     the default distribution at scale 1.
@@ -98,26 +89,10 @@ def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
         A recorded distribution that is not one of :data:`~translucency.stimuli.scene.DISTRIBUTIONS`,
         or a recorded scale that is not a positive number (the message names provenance.json).
     """
-    from .._io import read_provenance
-    from .inverse import check_scene_options
-
-    root = Path(stimulus_root)
     try:
-        config = read_provenance(root).get("config", {})
-    except InputFileError:
-        config = {}
-    if not isinstance(config, dict):
-        config = {}
-    distribution = config.get("distribution")
-    geometry = config.get("geometry")
-    match = geometry.get("thickness_match") if isinstance(geometry, dict) else None
-    scale = match.get("scale") if isinstance(match, dict) else None
-    try:
-        distribution, scale = check_scene_options(DEFAULT_DISTRIBUTION if distribution is None else distribution,
-                                                  1.0 if scale is None else scale)
-    except ManifoldError as exc:
-        raise ManifoldError(f"{root / 'provenance.json'}: {exc}") from None
-    return {"distribution": distribution, "medium_scale": scale}
+        return stimulus_set_scene_options(stimulus_root)
+    except StimulusError as exc:
+        raise ManifoldError(str(exc)) from None
 
 
 def render_settings(model: Any) -> dict[str, Any]:

@@ -595,19 +595,16 @@ def evaluate_error(
     Renders at the targets' size with the stimuli's integrator (``volpath``, unbounded depth), so
     the error is comparable with the distances between stimuli; ``distribution`` and
     ``medium_scale`` must be the stimulus set's (:func:`translucency.manifold.grid.render_settings`).
+    Lighting k renders with ``seed + k``; each error is
+    :func:`~translucency.stimuli.material_renderer.error_to_target`.
     """
-    from ..metrics import get
-    from ..stimuli.lighting import get_lighting
-    from ..stimuli.render import render_image
-    from ..stimuli.scene import build_scene
+    from ..stimuli.material_renderer import MaterialRenderer, error_to_target
 
     distribution, medium_scale = check_scene_options(distribution, medium_scale)
-    metric = get("cubic_root")
     errors = []
     for k, (light, target) in enumerate(targets.items()):
         h, w = np.asarray(target).shape[:2]
-        scene = build_scene(material, geometry, get_lighting(light), width=int(w), height=int(h), spp=int(spp),
-                            integrator=integrator, max_depth=-1, distribution=distribution, medium_scale=medium_scale)
-        image = render_image(scene, spp=int(spp), seed=int(seed) + k, variant=variant)
-        errors.append(metric.distance(np.asarray(target)[..., :3], image[..., :3]))
+        renderer = MaterialRenderer(geometry, (int(w), int(h)), int(spp), variant=variant, seed=int(seed) + k,
+                                    integrator=integrator, distribution=distribution, medium_scale=medium_scale)
+        errors.append(error_to_target(renderer, material, target, light))
     return float(np.mean(errors))

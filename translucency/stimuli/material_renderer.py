@@ -188,12 +188,12 @@ class MaterialRenderer:
 
         root = Path(path)
         settings: dict[str, Any] = {}
-        if not {"geometry", "resolution", "spp"} <= set(overrides):
+        if not {"resolution", "spp"} <= set(overrides):
             stimuli = read_stimulus_set(root).stimuli
             settings = {"resolution": (int(stimuli["width"].iloc[0]), int(stimuli["height"].iloc[0])),
                         "spp": int(stimuli["spp"].max())}
-            if "geometry" not in overrides:
-                settings["geometry"] = stimulus_set_geometry_spec(root)
+        if "geometry" not in overrides:
+            settings["geometry"] = stimulus_set_geometry_spec(root)
         settings.update(stimulus_set_scene_options(root))
         settings.update(overrides)
         return cls(**settings)
