@@ -15,6 +15,7 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "render": ('SplitRender', 'load_scene', 'object_mask', 'render_halves', 'render_image'),
     "cache": ('RenderCache', 'default_cache_dir'),
     "batch": ('PARTS', 'render_set', 'render_stimulus_set'),
+    "material_renderer": ('MaterialRenderer', 'error_to_target'),
     "geometry": ('BUILTIN_GEOMETRIES', 'Geometry', 'ThicknessStats', 'load_geometry', 'measure_thickness', 'thickness_matched_size'),
     "denoise": ('denoise_image', 'denoise_render', 'render_features'),
 })
