@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ManifoldError
+from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
 from .grid import grid_points, render_settings, stimulus_geometry
 from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
@@ -55,19 +56,8 @@ def normalised_reduced(material: Material) -> np.ndarray:
 def known_targets(model: Any, truth: Material, *, seed: int) -> dict[str, np.ndarray]:
     """Renders of ``truth`` under each of the manifold's lightings, with its stimulus set's size,
     samples, geometry and scene options; lighting k renders with seed ``seed + k``."""
-    from ..stimuli.lighting import get_lighting
-    from ..stimuli.render import render_image
-    from ..stimuli.scene import build_scene
-
-    settings = render_settings(model)
-    geometry = stimulus_geometry(settings["stimuli"])
-    targets = {}
-    for k, light in enumerate(model.lightings):
-        scene = build_scene(truth, geometry, get_lighting(light), width=settings["width"], height=settings["height"],
-                            spp=settings["spp"], integrator="volpath", max_depth=-1,
-                            distribution=settings["distribution"], medium_scale=settings["medium_scale"])
-        targets[light] = render_image(scene, spp=settings["spp"], seed=seed + k)
-    return targets
+    renderer = MaterialRenderer.for_stimulus_set(render_settings(model)["stimuli"])
+    return {light: renderer.render(truth, light, seed=seed + k) for k, light in enumerate(model.lightings)}
 
 
 def recover_known(
