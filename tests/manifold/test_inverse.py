@@ -183,3 +183,57 @@ def test_a_point_the_optimiser_cannot_improve_is_reported_as_such():
     # without keep_start the optimiser's (worse) parameters come back, and say so
     plain = invert_at(model, (0.0, 0.0), recipe=wild, geometry=geom, seed=3, eval_spp=256, keep_start=False)
     assert plain["returned"] == "optimizer" and plain["image_error"] == plain["optimizer_error"] > plain["eq5_error"]
+
+
+def test_a_recipe_checks_its_line_search():
+    with pytest.raises(ManifoldError, match="search="):
+        InverseRecipe("bad", (InverseLevel(1.0, 1, 4, 0.1),), search=(-0.5, 1.0))
+    with pytest.raises(ManifoldError, match="search_spp"):
+        InverseRecipe("bad", (InverseLevel(1.0, 1, 4, 0.1),), search=(1.0,), search_spp=0)
+
+
+@pytest.mark.slow
+def test_the_line_search_picks_the_best_step_with_its_own_fit_seeds():
+    """On a target rendered from the start itself, a search that may return the start (step 0)
+    does, or a step whose shared-seed loss is no higher; its seeds are listed fit seeds."""
+    from translucency.manifold.inverse import InverseRenderer, evaluation_seeds, fit_seeds
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true = Material(0.2, 5.0, 0.9, 0.0)
+    target = render_image(build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=512), spp=512, seed=5)
+    # Two wild steps leave the (exact) start far behind; the search compares start, half-way and end.
+    recipe = InverseRecipe("wild+search", (InverseLevel(1.0, 2, 8, 3.0, spp_grad=4),), resolution=16,
+                           search=(0.0, 0.5, 1.0), search_spp=64)
+    fitted = InverseRenderer(geom, recipe=recipe, seed=2).fit({"side": target}, init=true)
+    search = fitted.search_
+    assert search["steps"] == [0.0, 0.5, 1.0] and len(search["losses"]) == 3
+    assert search["losses"][search["steps"].index(search["chosen"])] == min(search["losses"])
+    assert search["chosen"] == 0.0 and fitted.material_.as_array() == pytest.approx(true.as_array(), rel=1e-5)
+    listed = {s for *_, p, a in fit_seeds(2, recipe, 1) for s in (p, a)}
+    assert set(fitted.seeds_) == listed and not listed & evaluation_seeds(2, 1)
+
+
+@pytest.mark.slow
+def test_a_debiased_level_renders_two_halves_with_listed_seeds():
+    from translucency.manifold.inverse import InverseRenderer, evaluation_seeds, fit_seeds
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    with pytest.raises(ManifoldError, match="two halves: spp=1"):
+        InverseLevel(1.0, 1, 1, 0.1, debiased=True)
+    geom = load_geometry("sphere")
+    true = Material(0.3, 1.0, 0.8, 0.0)
+    targets = {light: render_image(build_scene(true, geom, get_lighting(light), width=16, height=16, spp=64), spp=64, seed=3)
+               for light in ("side", "back")}
+    recipe = InverseRecipe("debiased", (InverseLevel(1.0, 3, 8, 0.05, spp_grad=4, debiased=True),), resolution=16)
+    fitted = InverseRenderer(geom, recipe=recipe, seed=4).fit(targets, init=Material(0.1, 1.0, 0.4, 0.0))
+    listed = {s for *_, p, a in fit_seeds(4, recipe, 2) for s in (p, a)}
+    # two renders (primal and adjoint seed each) per lighting and step, none an evaluation's
+    assert set(fitted.seeds_) == listed and len(listed) == 3 * 2 * 2 * 2 and not listed & evaluation_seeds(4, 2)
+    assert len(fitted.loss_history_) == 3 and all(v >= 0 and math.isfinite(v) for v in fitted.loss_history_)

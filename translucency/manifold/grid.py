@@ -231,6 +231,8 @@ def invert_at(
         "loss_first": float(history[0]) if history else float("nan"),
         "loss_last": float(history[-1]) if history else float("nan"),
         "loss_history": [round(float(v), 5) for v in history],
+        # the recipe's line search (if any): the step it chose, 0 being the start
+        "search_step": float(renderer.search_["chosen"]) if getattr(renderer, "search_", None) else float("nan"),
     }
 
 

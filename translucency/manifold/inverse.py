@@ -104,6 +104,16 @@ class InverseLevel:
         Fraction of the level's last iterates whose mean (in latent space) ends the level
         (0: the last iterate). With a noisy gradient the iterates jitter around the optimum; their
         mean is closer to it than any one of them.
+    debiased : bool, default=False
+        Render the primal as two independent halves (``spp // 2`` and ``spp_grad // 2`` samples
+        each, so a step costs what it did) and minimise the sum over pixels of the product of
+        their cube-root residuals, ``sum (cbrt(a) - t) (cbrt(b) - t)``. With independent noise its
+        expectation is the noise-free squared distance plus the target's own noise (the same for
+        every material), whereas the squared residual of one render adds that render's noise
+        variance, which differs between materials: the plain loss is pulled towards materials that
+        render with less noise (measured on a 16-px sphere: a clear sphere scored 1.23 against the
+        true milky material's 2.02 at 64 spp). The reported loss is the square root of the
+        estimate (0 where it is negative).
     """
 
     scale: float
@@ -114,8 +124,11 @@ class InverseLevel:
     spp_grad: int = 0
     lr_final: float = 0.0
     average: float = 0.0
+    debiased: bool = False
 
     def __post_init__(self) -> None:
+        if self.debiased and self.spp < 2:
+            raise ManifoldError(f"a debiased level renders two halves: spp={self.spp} must be at least 2")
         if not (0 < self.scale <= 1):
             raise ManifoldError(f"level scale={self.scale} must be in (0, 1]")
         if not (0.0 <= self.average < 1.0) or self.lr_final < 0:
@@ -152,6 +165,16 @@ class InverseRecipe:
         prbvolpath depth (-1 unbounded, Russian roulette; DESIGN.md: its default 6 darkens dense media).
     min_size : int, default=32
         Smallest side of a coarse level in pixels (levels are never smaller, nor larger than the final size).
+    search : tuple of float, default=()
+        A line search after the last level: the debiased losses (:class:`InverseLevel`'s
+        ``debiased``) at ``start + t (end - start)`` (latent space) for each t listed, rendered at
+        the final size as two renders of ``search_spp // 2`` samples per lighting whose seeds are
+        shared by every t (common random numbers, so that the comparison sees the parameters'
+        difference rather than noise draws), and the lowest wins. Its seeds are
+        fit seeds (:func:`fit_seeds`), never an evaluation's. ``(0.0, ...)`` lets the optimiser
+        return its start where it found nothing better; t > 1 goes further than the iterates did.
+        () : no search.
+    search_spp : int, default=64
     keep_start : bool, default=False
         Return the start (or the Eq. 5 parameters) instead of the optimum when a render of it with
         a selection seed is closer to the target (:func:`translucency.manifold.grid.invert_at`
@@ -170,10 +193,14 @@ class InverseRecipe:
     max_depth: int = -1
     keep_start: bool = False
     min_size: int = 32
+    search: tuple[float, ...] = ()
+    search_spp: int = 64
 
     def __post_init__(self) -> None:
         if not self.levels:
             raise ManifoldError("an inverse-rendering recipe needs at least one level")
+        if any(not (math.isfinite(float(x)) and float(x) >= 0) for x in self.search) or self.search_spp < 1:
+            raise ManifoldError(f"recipe search={self.search!r} needs finite steps >= 0 and search_spp >= 1")
         if self.start not in ("eq5", "best"):
             raise ManifoldError(f"recipe start={self.start!r} must be 'eq5' or 'best'")
         if self.resolution < 4:
@@ -226,8 +253,11 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     """The renders of a fit: ``(level, step, lighting index, primal seed, adjoint seed)``.
 
     Lighting index k is the k-th target; a level that renders fewer lightings per step uses only
-    the rows of the lightings it renders. Hashes that land on an evaluation seed of ``seed`` or on
-    a seed already given out are re-drawn, so every seed is distinct and none is an evaluation's.
+    the rows of the lightings it renders. A ``debiased`` level's second render of lighting k is
+    row ``k + n_lightings``. The recipe's line search (``search``) adds one row per lighting at
+    level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders.
+    Hashes that land on an evaluation seed of ``seed`` or on a seed already given out are
+    re-drawn, so every seed is distinct and none is an evaluation's.
     """
     recipe = get_recipe(recipe)
     taken = evaluation_seeds(seed, n_lightings) | selection_seeds(seed, n_lightings)
@@ -243,9 +273,13 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
             retry += 1
 
     for li, level in enumerate(recipe.levels):
+        renders = 2 if level.debiased else 1
         for it in range(level.iterations):
-            for k in range(n_lightings):
+            for k in range(renders * n_lightings):
                 rows.append((li, it, k, draw(li, it, k, "primal"), draw(li, it, k, "adjoint")))
+    if recipe.search:  # the line search: two renders per lighting, the same for all its steps
+        for k in range(n_lightings):
+            rows.append((len(recipe.levels), 0, k, draw("search", k, "a"), draw("search", k, "b")))
     return rows
 
 
@@ -531,18 +565,30 @@ class InverseRenderer:
                     params.update()
                     seed, seed_grad = seeds[(li, it, k)]
                     used.extend((seed, seed_grad))
-                    img = mi.render(scene, params, spp=level.spp, spp_grad=level.spp_grad or level.spp, seed=seed,
-                                    seed_grad=seed_grad)
-                    # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
-                    # is numpy (no gradient, and no offset to keep d cbrt/dx finite at black pixels).
-                    diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
-                    term = dr.sqrt(dr.sum(dr.square(diff), axis=None))
+                    spp_grad = level.spp_grad or level.spp
+                    if level.debiased:
+                        seed_b, seed_grad_b = seeds[(li, it, k + len(names))]
+                        used.extend((seed_b, seed_grad_b))
+                        half, half_grad = level.spp // 2, max(1, spp_grad // 2)
+                        img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
+                        img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
+                        diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
+                        diff_b = dr.cbrt(dr.maximum(img_b, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
+                        term = dr.sum(diff * diff_b, axis=None)  # squared distance, noise-free in expectation
+                    else:
+                        img = mi.render(scene, params, spp=level.spp, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
+                        # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
+                        # is numpy (no gradient, and no offset to keep d cbrt/dx finite at black pixels).
+                        diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
+                        term = dr.sqrt(dr.sum(dr.square(diff), axis=None))
                     loss = term if loss is None else loss + term
                 loss = loss / len(chosen)
                 dr.backward(loss)
                 opt.step()
                 steps += 1
                 value = float(loss.array[0])
+                if level.debiased:
+                    value = math.sqrt(max(value, 0.0))  # on the distance's scale, as the plain loss
                 history.append(value)
                 level_history.append(value)
                 current = {name: float(opt[name].array[0]) for name in free}
@@ -566,6 +612,10 @@ class InverseRenderer:
                     latent[name] = float(np.mean([a[name] for a in averaged]))
                 else:
                     latent[name] = float(opt[name].array[0])
+        self.search_ = None
+        if recipe.search:
+            latent = self._line_search(mi, recipe, targets, names, latent_from_material(start_material), latent,
+                                       (final_h, final_w), seeds, used)
         self.material_ = material_from_latent(latent)
         self.loss_history_ = history
         self.level_histories_ = level_histories
@@ -576,6 +626,41 @@ class InverseRenderer:
         self.start_material_ = start_material
         self.seeds_ = used
         return self
+
+
+    def _line_search(self, mi: Any, recipe: InverseRecipe, targets: Mapping[str, np.ndarray], names: list[str],
+                     start: dict[str, float], end: dict[str, float], size: tuple[int, int],
+                     seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int]) -> dict[str, float]:
+        """The latent at the best of ``recipe.search``'s steps from ``start`` towards ``end``."""
+        from ..stimuli.scene import TRAVERSAL_KEYS
+
+        h, w = size
+        cbrt_targets = {light: np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET)
+                        for light, img in targets.items()}
+        level = len(recipe.levels)
+        losses, trials = [], []
+        for step in recipe.search:
+            trial = {name: start[name] + float(step) * (end[name] - start[name]) for name in PARAMETERS}
+            total = 0.0
+            for k, light in enumerate(names):
+                scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, material_from_latent(trial),
+                                       distribution=self.distribution, medium_scale=self.medium_scale)
+                for name in PARAMETERS:
+                    params[TRAVERSAL_KEYS[name]] = mi.Float(_transform(name, trial[name]))
+                params.update()
+                residuals = []
+                for seed in seeds[(level, 0, k)]:
+                    image = np.asarray(mi.render(scene, params, spp=max(1, recipe.search_spp // 2), seed=seed))[..., :3]
+                    residuals.append(np.cbrt(np.maximum(image, 0.0) + _CBRT_OFFSET) - cbrt_targets[light])
+                # the debiased squared distance (see InverseLevel.debiased): a material's own noise
+                # would otherwise favour the step that renders with less of it
+                total += math.sqrt(max(float(np.sum(residuals[0] * residuals[1])), 0.0))
+            losses.append(total / len(names))
+            trials.append(trial)
+        used.extend(s for k in range(len(names)) for s in seeds[(level, 0, k)])
+        best = int(np.argmin(losses))
+        self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best])}
+        return trials[best]
 
 
 def evaluate_error(
