@@ -23,8 +23,10 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
 
 def _export_sessions(args: argparse.Namespace) -> dict:
-    from translucency.studies.editing import export_sessions, export_sessions_from_server, rendered_error
-
     if args.url is not None:
+        from translucency.cli._http import export_sessions_from_server
+
         return export_sessions_from_server(args.url, args.out, token=args.token, error=not args.no_error)
+    from translucency.studies.editing import export_sessions, rendered_error
+
     return export_sessions(args.db, args.out, error=None if args.no_error else rendered_error())
