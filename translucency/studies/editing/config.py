@@ -285,8 +285,8 @@ def load_editing_study(path: str | os.PathLike) -> EditingStudyConfig:
     except tomllib.TOMLDecodeError as exc:
         raise InputFileError(f"study config {p} is not valid TOML: {exc}") from None
     root = p.resolve().parent
-    known = {"name", "task", "manifold", "geometry", "lightings", "conditions", "break_seconds", "seed",
-             "render", "training", "targets", "sliders", "synchronous"}
+    known = {"name", "task", "manifold", "geometry", "lightings", "conditions", "render", "training", "targets",
+             "sliders", *_TOP_LEVEL_SETTINGS}
     extra = sorted(set(raw) - known)
     if extra:
         raise StudyError(f"study config {p}: unknown key {extra[0]!r}; allowed: {', '.join(sorted(known))}")
