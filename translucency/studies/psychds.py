@@ -211,7 +211,7 @@ def export_psychds(
         raise StudyError("give exactly one of --db (with --study), --responses or --trials")
     if db is not None:
         from .io import read_study
-        from .runner import export_participants, export_responses
+        from .runner_sessions import export_participants, export_responses
 
         if study is None:
             raise StudyError("--db needs --study (the runner's study folder, for its design)")

@@ -7,7 +7,8 @@ design's page of trials, controls included) with the fewest participants so far,
 collects ``answers_per_triplet`` participants before any gets more. Participants who stop without
 finishing stop counting after ``abandon_after_s`` without an answer, so their HIT is handed out again.
 
-Storage: one SQLite file in WAL mode. Each answer is one ``INSERT`` committed before the response
+Storage: one SQLite file in WAL mode, kept by :class:`~translucency.studies.runner_sessions.RunnerSessions`
+(on :class:`~translucency.studies.session_store.SessionStore`; the routes hold no SQL). Each answer is one ``INSERT`` committed before the response
 goes back; ``UNIQUE(participant_id, trial_id)`` makes a repeated POST (double click, resubmitted
 form, retry after a lost connection) store the answer once (the first one counts). ``/trial``
 always shows the first unanswered trial, so a reload resumes.
@@ -45,30 +46,32 @@ participant: ids, HIT, times, completion code and the recorded display) and ``/a
 """
 from __future__ import annotations
 
-import hashlib
 import io
+import json
 import math
 import re
 import secrets
-import sqlite3
-import time
-from contextlib import closing
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, quote, urlencode
 
+import jinja2
 import pandas as pd
-from fastapi import Request  # at module level: handler annotations are resolved from module globals
+# at module level: handler annotations are resolved from module globals
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
 
 from .._web import BodyLimit, admin_token_matches, admin_token_problem
 from ..errors import StudyError
 from .design import IMAGE_DISPLAYS  # one list: the study's setting (study.json) and serve's override
-from .io import RESPONSE_COLUMNS, read_study, rt_ms_problem
+from .io import Study, read_study, rt_ms_problem
+from .runner_sessions import (CLIENT_FIELDS, PARTICIPANT_COLUMNS, PARTICIPANT_ID_PATTERN, Participant, RunnerSessions,
+                              export_participants, export_responses)
 
 __all__ = ["create_app", "PARTICIPANT_ID_PATTERN", "PROLIFIC_COMPLETION_URL", "PARTICIPANT_COLUMNS",
            "IMAGE_DISPLAYS", "export_responses", "export_participants"]
 
-PARTICIPANT_ID_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 #: A study's completion code (Prolific's are upper-case letters and digits).
 COMPLETION_CODE_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
 #: Where Prolific expects a finished participant; ``{code}`` becomes the study's completion code.
@@ -76,43 +79,12 @@ PROLIFIC_COMPLETION_URL = "https://app.prolific.com/submissions/complete?cc={cod
 _STATIC = Path(__file__).with_name("static")
 _STATIC_FILES = {"study.css": "text/css", "trial.js": "text/javascript", "instructions.js": "text/javascript",
                  "consent.js": "text/javascript", "favicon.svg": "image/svg+xml"}
-#: What the consent form reports about the participant's display: (column, type, low, high).
-_CLIENT_FIELDS = (("viewport_w", int, 1, 100_000), ("viewport_h", int, 1, 100_000),
-                  ("device_pixel_ratio", float, 0.05, 20.0), ("screen_w", int, 1, 100_000),
-                  ("screen_h", int, 1, 100_000), ("fullscreen", bool, None, None))
-#: Columns of :func:`export_participants`.
-PARTICIPANT_COLUMNS = ("participant_id", "study_id", "session_id", "hit_id", "consented_at", "completed_at",
-                       "completion_code", *(f[0] for f in _CLIENT_FIELDS), "user_agent")
-
-#: Participant columns added after the first runner: in the schema, and added to an older database.
-_ADDED_PARTICIPANT_COLUMNS = {"secret_sha256": "TEXT", "study_id": "TEXT", "session_id": "TEXT", "viewport_w": "INTEGER",
-                              "viewport_h": "INTEGER", "device_pixel_ratio": "REAL", "screen_w": "INTEGER",
-                              "screen_h": "INTEGER", "fullscreen": "INTEGER", "user_agent": "TEXT"}
-_SCHEMA = """
-CREATE TABLE IF NOT EXISTS participants (
-    participant_id TEXT PRIMARY KEY,
-    hit_id TEXT NOT NULL,
-    consented_at TEXT NOT NULL,
-    completed_at TEXT,
-    completion_code TEXT,
-    """ + ",\n    ".join(f"{name} {kind}" for name, kind in _ADDED_PARTICIPANT_COLUMNS.items()) + """
-);
-CREATE TABLE IF NOT EXISTS answers (
-    participant_id TEXT NOT NULL REFERENCES participants(participant_id),
-    trial_id TEXT NOT NULL,
-    choice TEXT NOT NULL CHECK (choice IN ('a', 'b')),
-    rt_ms REAL,
-    answered_at TEXT NOT NULL,
-    UNIQUE (participant_id, trial_id)
-);
-"""
-
 
 #: The cookie that carries a participant's secret; one per participant id, so that several
 #: participants in one browser (a lab machine) do not log each other out.
 SECRET_COOKIE_PREFIX = "tl2afc_"
 _SECRET_MAX_AGE_S = 7 * 86400
-_FORM_FIELDS = {"/consent": {"participant_id", "consent", "study_id", "session_id", *(f[0] for f in _CLIENT_FIELDS)},
+_FORM_FIELDS = {"/consent": {"participant_id", "consent", "study_id", "session_id", *(f[0] for f in CLIENT_FIELDS)},
                 "/answer": {"participant_id", "trial_id", "choice", "rt_ms"}}
 
 
@@ -120,7 +92,7 @@ def _client_values(data: dict[str, str]) -> dict[str, Any]:
     """The display fields of a consent form, checked (missing ones are None: a browser without
     JavaScript sends none); ValueError names a bad one."""
     values: dict[str, Any] = {}
-    for name, kind, low, high in _CLIENT_FIELDS:
+    for name, kind, low, high in CLIENT_FIELDS:
         text = data.get(name, "").strip()
         if not text:
             values[name] = None
@@ -139,95 +111,155 @@ def _client_values(data: dict[str, str]) -> dict[str, Any]:
     return values
 
 
-def _hash_secret(secret: str) -> str:
-    return hashlib.sha256(secret.encode()).hexdigest()
-
-
-def _open_db(db_path: Path) -> None:
-    """Create (or check) the responses database; one clear line when ``db_path`` cannot be one."""
+def _rt_ms(text: str) -> float:
+    """A posted response time in ms (NaN when empty: sent without JavaScript); ValueError says why not."""
     try:
-        db_path.parent.mkdir(parents=True, exist_ok=True)
-        with closing(_connect(db_path)) as con:
-            con.execute("PRAGMA journal_mode = WAL")
-            con.executescript(_SCHEMA)
-            columns = {r[1] for r in con.execute("PRAGMA table_info(participants)")}
-            for name, kind in _ADDED_PARTICIPANT_COLUMNS.items():  # a database of an older runner
-                if name not in columns:
-                    con.execute(f"ALTER TABLE participants ADD COLUMN {name} {kind}")
-            answer_columns = {r[1] for r in con.execute("PRAGMA table_info(answers)")}
-            if not {"participant_id", "trial_id", "choice", "rt_ms", "answered_at"} <= answer_columns:
-                raise StudyError(f"--db {db_path} is another program's SQLite database (no runner answers table); give another --db")
-    except sqlite3.Error as exc:
-        raise StudyError(f"--db {db_path} cannot be the runner's database ({exc}); give a new or a runner's .sqlite file") from None
-    except OSError as exc:
-        raise StudyError(f"--db {db_path} cannot be created ({exc.strerror or exc}); give a writable path") from None
+        rt = float(text) if text else math.nan
+        if text and math.isnan(rt):
+            raise ValueError(text)
+    except ValueError:
+        raise ValueError(f"rt_ms={text[:40]!r} is not a number of milliseconds.") from None
+    problem = rt_ms_problem(rt)
+    if problem:
+        raise ValueError(problem)
+    return rt
 
 
-def _now(offset_s: float = 0.0) -> str:
-    # UTC with a fixed format, so that timestamps compare correctly as strings in SQL.
-    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(time.time() + offset_s))
+class _BadForm(Exception):
+    """A request body that is not a form of the route's fields (answered 422)."""
 
 
-# Participants who count towards a HIT's quota: finished, or active within the abandonment window.
-_ACTIVE_PER_HIT = """
-SELECT p.hit_id, COUNT(*) FROM participants p
-LEFT JOIN (SELECT participant_id, MAX(answered_at) AS last FROM answers GROUP BY participant_id) a USING (participant_id)
-WHERE p.completion_code IS NOT NULL OR COALESCE(a.last, p.consented_at) >= ?
-GROUP BY p.hit_id
-"""
+def _wants_json(request: Request) -> bool:
+    return "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", "")
 
 
-def _connect(db_path: Path) -> sqlite3.Connection:
-    # One connection per request: sqlite3 connections must not cross threads, and FastAPI runs
-    # plain handlers in a thread pool. isolation_level=None: we issue BEGIN/COMMIT ourselves.
-    con = sqlite3.connect(str(db_path), timeout=30, isolation_level=None)
-    con.execute("PRAGMA busy_timeout = 30000")
-    con.execute("PRAGMA synchronous = FULL")
-    return con
+async def _form_data(request: Request, route: str) -> dict[str, str]:
+    """The posted fields (form or JSON object) as strings; :class:`_BadForm` for a body that is
+    not one, or for an unknown or repeated field."""
+    raw = await request.body()
+    try:
+        body = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise _BadForm("The request body is not UTF-8 text.") from None
+    if "json" in request.headers.get("content-type", ""):
+        try:
+            data = json.loads(body or "{}")
+        except ValueError:
+            raise _BadForm("The request body is not valid JSON.") from None
+        if not isinstance(data, dict) or not all(isinstance(v, (str, int, float)) and not isinstance(v, bool)
+                                                  for v in data.values()):
+            raise _BadForm("The request body must be a JSON object of strings and numbers.")
+        fields = {str(k): str(v) for k, v in data.items()}
+    else:
+        # Parsed by hand: FastAPI's Form() needs python-multipart, which this toolkit does not depend on.
+        parsed = parse_qs(body, keep_blank_values=True)
+        repeated = sorted(k for k, v in parsed.items() if len(v) > 1)
+        if repeated:
+            raise _BadForm(f"The field {repeated[0]!r} is given more than once.")
+        fields = {k: v[0] for k, v in parsed.items()}
+    unknown = sorted(set(fields) - _FORM_FIELDS[route])
+    if unknown:
+        raise _BadForm(f"Unknown field {unknown[0][:40]!r}; this form takes {', '.join(sorted(_FORM_FIELDS[route]))}.")
+    return fields
 
 
-def export_responses(db_path: Path, design: pd.DataFrame) -> pd.DataFrame:
-    """All stored answers joined with the design.
-
-    Returns
-    -------
-    DataFrame
-        :data:`~translucency.studies.io.RESPONSE_COLUMNS` plus ``hit_id, answered_at, study_id,
-        session_id`` (Prolific's ``STUDY_ID`` and ``SESSION_ID``; empty when the link had none),
-        ordered by participant and answer time.
-    """
-    with closing(_connect(db_path)) as con:
-        answers = pd.read_sql_query(
-            "SELECT a.participant_id, a.trial_id, a.choice, a.rt_ms, a.answered_at, p.hit_id, "
-            "COALESCE(p.study_id, '') AS study_id, COALESCE(p.session_id, '') AS session_id "
-            "FROM answers a JOIN participants p USING (participant_id) ORDER BY a.participant_id, a.rowid", con)
-    merged = answers.merge(design.drop(columns=["hit_id"]), on="trial_id", how="left")
-    merged["is_control"] = merged["is_control"].astype(bool)
-    return merged[list(RESPONSE_COLUMNS) + ["hit_id", "answered_at", "study_id", "session_id"]]
+def _to(path: str, participant: str) -> RedirectResponse:
+    return RedirectResponse(f"{path}?{urlencode({'participant': participant})}", status_code=303)
 
 
-def export_participants(db_path: Path) -> pd.DataFrame:
-    """One row per participant who consented.
+@dataclass(frozen=True)
+class _Runner:
+    """What the routes share: the study, its sessions, the files served and the checked settings."""
 
-    Returns
-    -------
-    DataFrame
-        :data:`PARTICIPANT_COLUMNS`: ``participant_id`` (``PROLIFIC_PID`` when the link had one),
-        ``study_id``, ``session_id`` (empty without), ``hit_id``, ``consented_at``,
-        ``completed_at``, ``completion_code``, the display the consent form recorded
-        (``viewport_w, viewport_h`` CSS px, ``device_pixel_ratio``, ``screen_w, screen_h`` CSS px,
-        ``fullscreen`` bool; missing without JavaScript) and ``user_agent``.
-    """
-    with closing(_connect(db_path)) as con:
-        frame = pd.read_sql_query(f"SELECT {', '.join(PARTICIPANT_COLUMNS)} FROM participants ORDER BY rowid", con)
-    frame[["study_id", "session_id"]] = frame[["study_id", "session_id"]].fillna("")
-    frame["fullscreen"] = frame["fullscreen"].map({1: True, 0: False})
-    return frame
+    study: Study
+    sessions: RunnerSessions
+    trials_by_hit: dict[str, pd.DataFrame]
+    trial_hit: dict[str, str]
+    #: The only images served: the design's, checked once at start, so a request is a dict
+    #: look-up (no path from the URL ever reaches the file system).
+    image_files: dict[str, Path]
+    static_files: dict[str, bytes]
+    admin_token: str
+    completion_url: str | None
+    completion_code: str | None
+    image_display: str
+    templates: jinja2.Environment
+
+    @property
+    def n_trials(self) -> int:
+        return int(max(len(t) for t in self.trials_by_hit.values()))
+
+    def page(self, name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
+        context.setdefault("title", "Material similarity study")
+        return HTMLResponse(self.templates.get_template(name).render(**context), status_code=status_code)
+
+    def refuse(self, status_code: int, message: str, request: Request) -> Response:
+        """The one-line refusal: JSON ``{"error": ...}`` to a JSON client, else the message page."""
+        if _wants_json(request):
+            return JSONResponse({"error": message}, status_code=status_code)
+        return self.page("runner_message.html", status_code, title="Cannot continue", message=message)
+
+    def not_yours(self, request: Request) -> Response:
+        return self.refuse(403, "This browser has no session for that participant: continue in the browser where you "
+                           "gave consent.", request)
+
+    def taken(self, request: Request) -> Response:
+        return self.refuse(403, "This participant id has already started the study in another browser: continue there.",
+                           request)
+
+    @staticmethod
+    def holds_secret(request: Request, participant: Participant) -> bool:
+        """Whether the request carries the secret issued to ``participant`` at consent."""
+        return participant.holds(request.cookies.get(SECRET_COOKIE_PREFIX + participant.participant_id, ""))
+
+    def progress(self, pid: str) -> tuple[Participant, pd.DataFrame, set[str]] | None:
+        """(participant, their HIT's trials, answered trial ids), or None for an unknown participant."""
+        person = self.sessions.participant(pid)
+        return None if person is None else (person, self.trials_by_hit[person.hit_id], self.sessions.answered(pid))
+
+
+def _runner(study_dir: Path, db_path: Path, admin_token: str, completion_url: str | None, completion_code: str | None,
+            image_display: str | None, abandon_after_s: float) -> _Runner:
+    """create_app's arguments checked, the study read and its database opened."""
+    problem = admin_token_problem(admin_token)
+    if problem:
+        raise StudyError(problem)
+    if completion_url is not None and not re.match(r"^https?://", completion_url):
+        raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
+    if completion_code is not None:
+        if not COMPLETION_CODE_PATTERN.match(completion_code):
+            raise StudyError(f"completion code {completion_code[:80]!r} must be 1 to 64 letters, digits, _ or - "
+                             "(the code your Prolific study shows)")
+        completion_url = completion_url or PROLIFIC_COMPLETION_URL
+    study = read_study(study_dir)
+    if image_display is None:
+        image_display = study.config.get("image_display", "pixelated")
+    if image_display not in IMAGE_DISPLAYS:
+        raise StudyError(f"image display {image_display!r} is unknown: use {' or '.join(IMAGE_DISPLAYS)}")
+    images_dir = study.images_dir.resolve()
+    image_files = {f"{s}.png": images_dir / f"{s}.png"
+                   for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())}
+    missing = [name for name, path in image_files.items() if not path.is_file()]
+    if missing:
+        raise StudyError(f"{images_dir} lacks {len(missing)} image(s), e.g. {missing[0]}; re-run 'translucency study design'")
+    templates = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates"))),
+        autoescape=jinja2.select_autoescape(["html"]),
+        auto_reload=False,  # package templates do not change while serving: no stat per page
+    )
+    return _Runner(
+        study=study, sessions=RunnerSessions(Path(db_path), study.hit_ids, abandon_after_s=abandon_after_s),
+        trials_by_hit={h: study.hit(h) for h in study.hit_ids},
+        trial_hit=dict(zip(study.design["trial_id"], study.design["hit_id"])), image_files=image_files,
+        static_files={name: (_STATIC / name).read_bytes() for name in _STATIC_FILES},  # a few kB, read once
+        admin_token=admin_token, completion_url=completion_url, completion_code=completion_code,
+        image_display=image_display, templates=templates,
+    )
 
 
 def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_url: str | None = None,
                completion_code: str | None = None, image_display: str | None = None,
-               abandon_after_s: float = 1800.0):
+               abandon_after_s: float = 1800.0) -> FastAPI:
     """The FastAPI app running ``study_dir`` for participants (see the module docstring).
 
     Parameters
@@ -260,331 +292,204 @@ def create_app(study_dir: Path, *, db_path: Path, admin_token: str, completion_u
         An admin token under 8 characters, a study whose images are missing, or a ``db_path``
         that is not (and cannot become) the runner's SQLite database.
     """
-    import jinja2
-    from fastapi import FastAPI
-    from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
-
-    problem = admin_token_problem(admin_token)
-    if problem:
-        raise StudyError(problem)
-    if completion_url is not None and not re.match(r"^https?://", completion_url):
-        raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
-    if completion_code is not None:
-        if not COMPLETION_CODE_PATTERN.match(completion_code):
-            raise StudyError(f"completion code {completion_code[:80]!r} must be 1 to 64 letters, digits, _ or - "
-                             "(the code your Prolific study shows)")
-        completion_url = completion_url or PROLIFIC_COMPLETION_URL
-    study = read_study(study_dir)
-    if image_display is None:
-        image_display = study.config.get("image_display", "pixelated")
-    if image_display not in IMAGE_DISPLAYS:
-        raise StudyError(f"image display {image_display!r} is unknown: use {' or '.join(IMAGE_DISPLAYS)}")
-    images_dir = study.images_dir.resolve()
-    # The only images served: the design's, checked once here, so a request is a dict look-up
-    # (no path from the URL ever reaches the file system).
-    image_files = {f"{s}.png": images_dir / f"{s}.png"
-                   for s in pd.unique(study.design[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())}
-    missing = [name for name, path in image_files.items() if not path.is_file()]
-    if missing:
-        raise StudyError(f"{images_dir} lacks {len(missing)} image(s), e.g. {missing[0]}; re-run 'translucency study design'")
-    design = study.design
-    hit_ids = study.hit_ids
-    trials_by_hit = {h: study.hit(h) for h in hit_ids}
-    n_trials = int(max(len(t) for t in trials_by_hit.values()))
-    static_files = {name: (_STATIC / name).read_bytes() for name in _STATIC_FILES}  # a few kB, read once
-    trial_hit = dict(zip(design["trial_id"], design["hit_id"]))
-    db_path = Path(db_path)
-    _open_db(db_path)
-
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(Path(__file__).with_name("templates"))),
-        autoescape=jinja2.select_autoescape(["html"]),
-        auto_reload=False,  # package templates do not change while serving: no stat per page
-    )
-
-    def page(name: str, status_code: int = 200, **context: Any) -> HTMLResponse:
-        context.setdefault("title", "Material similarity study")
-        return HTMLResponse(env.get_template(name).render(**context), status_code=status_code)
-
-    def refuse(status_code: int, message: str, request: Request) -> Response:
-        if "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", ""):
-            return JSONResponse({"error": message}, status_code=status_code)
-        return page("runner_message.html", status_code, title="Cannot continue", message=message)
-
-    def participant_row(con: sqlite3.Connection, pid: str):
-        return con.execute("SELECT hit_id, completion_code, secret_sha256 FROM participants WHERE participant_id = ?",
-                           (pid,)).fetchone()
-
-    def known_participant(con: sqlite3.Connection, pid: str):
-        """The participant's row, or None for an id that is malformed or has not consented."""
-        return participant_row(con, pid) if PARTICIPANT_ID_PATTERN.match(pid) else None
-
-    def holds_secret(request: Request, pid: str, row) -> bool:
-        """Whether the request carries the secret issued to ``pid`` at consent."""
-        given = request.cookies.get(SECRET_COOKIE_PREFIX + pid, "")
-        return bool(given) and row[2] is not None and secrets.compare_digest(_hash_secret(given), row[2])
-
-    def answered(con: sqlite3.Connection, pid: str) -> set[str]:
-        return {r[0] for r in con.execute("SELECT trial_id FROM answers WHERE participant_id = ?", (pid,))}
-
-    def hit_progress(con: sqlite3.Connection, pid: str):
-        """(participant row, their HIT's trials, answered trial ids), or None for an unknown participant."""
-        row = known_participant(con, pid)
-        return None if row is None else (row, trials_by_hit[row[0]], answered(con, pid))
-
-    def not_yours(request: Request) -> Response:
-        return refuse(403, "This browser has no session for that participant: continue in the browser where you "
-                      "gave consent.", request)
-
-    def taken(request: Request) -> Response:
-        return refuse(403, "This participant id has already started the study in another browser: continue there.",
-                      request)
-
-    class _BadForm(Exception):
-        pass
-
-    async def form_data(request: Request, route: str) -> dict[str, str]:
-        """The posted fields (form or JSON object) as strings; :class:`_BadForm` for a body that is
-        not one, or for an unknown or repeated field."""
-        raw = await request.body()
-        try:
-            body = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            raise _BadForm("The request body is not UTF-8 text.") from None
-        if "json" in request.headers.get("content-type", ""):
-            import json
-
-            try:
-                data = json.loads(body or "{}")
-            except ValueError:
-                raise _BadForm("The request body is not valid JSON.") from None
-            if not isinstance(data, dict) or not all(isinstance(v, (str, int, float)) and not isinstance(v, bool)
-                                                      for v in data.values()):
-                raise _BadForm("The request body must be a JSON object of strings and numbers.")
-            fields = {str(k): str(v) for k, v in data.items()}
-        else:
-            # Parsed by hand: FastAPI's Form() needs python-multipart, which this toolkit does not depend on.
-            parsed = parse_qs(body, keep_blank_values=True)
-            repeated = sorted(k for k, v in parsed.items() if len(v) > 1)
-            if repeated:
-                raise _BadForm(f"The field {repeated[0]!r} is given more than once.")
-            fields = {k: v[0] for k, v in parsed.items()}
-        unknown = sorted(set(fields) - _FORM_FIELDS[route])
-        if unknown:
-            raise _BadForm(f"Unknown field {unknown[0][:40]!r}; this form takes {', '.join(sorted(_FORM_FIELDS[route]))}.")
-        return fields
-
+    runner = _runner(Path(study_dir), Path(db_path), admin_token, completion_url, completion_code, image_display,
+                     abandon_after_s)
     app = FastAPI(title="translucency 2AFC study", docs_url=None, redoc_url=None, openapi_url=None)
     app.add_middleware(BodyLimit, error_key="error")
 
-    @app.exception_handler(_BadForm)
-    async def _bad_form(request: Request, exc: _BadForm):  # noqa: ANN202
-        return refuse(422, str(exc), request)
+    async def bad_form(request: Request, exc: Exception) -> Response:
+        return runner.refuse(422, str(exc), request)
 
-    @app.get("/", response_class=HTMLResponse)
+    app.add_exception_handler(_BadForm, bad_form)
+    for routes in (_consent_routes, _trial_routes, _file_routes, _admin_routes):
+        app.include_router(routes(runner))
+    return app
+
+
+def _consent_routes(r: _Runner) -> APIRouter:
+    """``/`` (the consent page; a returning participant goes on) and ``POST /consent`` (joining)."""
+    router = APIRouter()
+
+    @router.get("/", response_class=HTMLResponse)
     def consent(request: Request):
         pid = request.query_params.get("PROLIFIC_PID") or request.query_params.get("participant") or ""
         if pid and not PARTICIPANT_ID_PATTERN.match(pid):
-            return refuse(400, "The participant id in this link is not valid (letters, digits, . _ - only).", request)
+            return r.refuse(400, "The participant id in this link is not valid (letters, digits, . _ - only).", request)
         prolific = {"study_id": request.query_params.get("STUDY_ID", ""),
                     "session_id": request.query_params.get("SESSION_ID", "")}
         for key, value in prolific.items():
             if value and not PARTICIPANT_ID_PATTERN.match(value):
-                return refuse(400, f"The {key.upper()} in this link is not valid (letters, digits, . _ - only).", request)
+                return r.refuse(400, f"The {key.upper()} in this link is not valid (letters, digits, . _ - only).", request)
         if pid:
-            with closing(_connect(db_path)) as con:
-                row = participant_row(con, pid)
-            if row is not None:
-                if not holds_secret(request, pid, row):
-                    return taken(request)
-                return RedirectResponse(f"/trial?{urlencode({'participant': pid})}", status_code=303)
+            person = r.sessions.participant(pid)
+            if person is not None:
+                return _to("/trial", pid) if r.holds_secret(request, person) else r.taken(request)
         else:
             pid = "P" + secrets.token_hex(6)
-        return page("runner_consent.html", participant_id=pid, n_trials=n_trials, minutes=max(1, round(n_trials * 4 / 60)),
-                    **prolific)
+        return r.page("runner_consent.html", participant_id=pid, n_trials=r.n_trials,
+                      minutes=max(1, round(r.n_trials * 4 / 60)), **prolific)
 
-    @app.post("/consent")
+    @router.post("/consent")
     async def give_consent(request: Request):
-        data = await form_data(request, "/consent")
+        data = await _form_data(request, "/consent")
         pid = data.get("participant_id", "")
         if not PARTICIPANT_ID_PATTERN.match(pid):
-            return refuse(400, "Missing or invalid participant id.", request)
+            return r.refuse(400, "Missing or invalid participant id.", request)
         if data.get("consent") != "yes":
-            return refuse(400, "Please tick the consent box to take part.", request)
+            return r.refuse(400, "Please tick the consent box to take part.", request)
         prolific = {k: data.get(k, "") for k in ("study_id", "session_id")}
         for key, value in prolific.items():
             if value and not PARTICIPANT_ID_PATTERN.match(value):
-                return refuse(400, f"Invalid {key} (letters, digits, . _ - only).", request)
+                return r.refuse(400, f"Invalid {key} (letters, digits, . _ - only).", request)
         try:
             client = _client_values(data)
         except ValueError as exc:
-            return refuse(422, str(exc), request)
+            return r.refuse(422, str(exc), request)
         client["user_agent"] = request.headers.get("user-agent", "")[:512]
-        secret = None
-        with closing(_connect(db_path)) as con:
-            con.execute("BEGIN IMMEDIATE")
-            try:
-                row = participant_row(con, pid)
-                if row is None:
-                    counts = dict(con.execute(_ACTIVE_PER_HIT, (_now(-abandon_after_s),)).fetchall())
-                    hit = min(hit_ids, key=lambda h: counts.get(h, 0))  # min keeps the first of equals
-                    secret = secrets.token_urlsafe(32)
-                    extra = {**{k: v or None for k, v in prolific.items()}, **client}
-                    con.execute(f"INSERT INTO participants (participant_id, hit_id, consented_at, secret_sha256, "
-                                f"{', '.join(extra)}) VALUES (?, ?, ?, ?{', ?' * len(extra)})",
-                                (pid, hit, _now(), _hash_secret(secret), *extra.values()))
-                con.execute("COMMIT")
-            except BaseException:
-                con.execute("ROLLBACK")
-                raise
-        if secret is None and not holds_secret(request, pid, row):
+        person, secret = r.sessions.join(pid, {**{k: v or None for k, v in prolific.items()}, **client})
+        if secret is None and not r.holds_secret(request, person):
             # A repeated consent from the participant's own browser is harmless; from anyone else it
             # would take the id over.
-            return taken(request)
-        resp = RedirectResponse(f"/instructions?{urlencode({'participant': pid})}", status_code=303)
+            return r.taken(request)
+        resp = _to("/instructions", pid)
         if secret is not None:
             resp.set_cookie(SECRET_COOKIE_PREFIX + pid, secret, max_age=_SECRET_MAX_AGE_S, path="/", httponly=True,
                             samesite="lax", secure=request.url.scheme == "https")
         return resp
 
-    @app.get("/instructions", response_class=HTMLResponse)
-    def instructions(request: Request, participant: str = ""):
-        with closing(_connect(db_path)) as con:
-            row = known_participant(con, participant)
-        if row is None:
-            return RedirectResponse("/", status_code=303)
-        if not holds_secret(request, participant, row):
-            return not_yours(request)
-        return page("runner_instructions.html", participant_id=participant)
+    return router
 
-    @app.get("/trial", response_class=HTMLResponse)
+
+def _trial_routes(r: _Runner) -> APIRouter:
+    """A consented participant's pages: instructions, one trial at a time, answers, the done page."""
+    router = APIRouter()
+
+    @router.get("/instructions", response_class=HTMLResponse)
+    def instructions(request: Request, participant: str = ""):
+        person = r.sessions.participant(participant)
+        if person is None:
+            return RedirectResponse("/", status_code=303)
+        if not r.holds_secret(request, person):
+            return r.not_yours(request)
+        return r.page("runner_instructions.html", participant_id=participant)
+
+    @router.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
-        with closing(_connect(db_path)) as con:
-            progress = hit_progress(con, participant)
+        progress = r.progress(participant)
         if progress is None:
             return RedirectResponse("/", status_code=303)
-        row, trials, done = progress
-        if not holds_secret(request, participant, row):
-            return not_yours(request)
+        person, trials, done = progress
+        if not r.holds_secret(request, person):
+            return r.not_yours(request)
         remaining = trials[~trials["trial_id"].isin(done)]
         if remaining.empty:
-            return RedirectResponse(f"/done?{urlencode({'participant': participant})}", status_code=303)
+            return _to("/done", participant)
         t = remaining.iloc[0]
         upcoming = remaining.iloc[1:2]  # the next trial's images, preloaded while this one is answered
         preload = [f"{s}.png" for s in upcoming[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()]
-        return page("runner_trial.html", participant_id=participant, trial_id=t["trial_id"], reference=t["reference"],
-                    candidate_a=t["candidate_a"], candidate_b=t["candidate_b"], done=len(trials) - len(remaining),
-                    total=len(trials), preload=preload, image_display=image_display)
+        return r.page("runner_trial.html", participant_id=participant, trial_id=t["trial_id"], reference=t["reference"],
+                      candidate_a=t["candidate_a"], candidate_b=t["candidate_b"], done=len(trials) - len(remaining),
+                      total=len(trials), preload=preload, image_display=r.image_display)
 
-    @app.post("/answer")
+    @router.post("/answer")
     async def answer(request: Request):
-        data = await form_data(request, "/answer")
+        data = await _form_data(request, "/answer")
         pid, trial_id, choice = data.get("participant_id", ""), data.get("trial_id", ""), data.get("choice", "")
-        rt_text = data.get("rt_ms", "").strip()
-        with closing(_connect(db_path)) as con:
-            row = known_participant(con, pid)
-            if row is None:
-                return refuse(403, "Unknown participant: start from the study link.", request)
-            if not holds_secret(request, pid, row):
-                return refuse(403, "This request does not carry the participant's session: answer from the browser "
-                              "where consent was given.", request)
-            if trial_id not in trial_hit:
-                return refuse(404, f"No trial {trial_id[:80]!r} in this study.", request)
-            if trial_hit[trial_id] != row[0]:
-                return refuse(403, "That trial belongs to another participant's set.", request)
-            if choice not in ("a", "b"):
-                return refuse(422, "The answer must be a or b.", request)
-            try:
-                rt = float(rt_text) if rt_text else math.nan  # empty: sent without JavaScript
-                if rt_text and math.isnan(rt):
-                    raise ValueError(rt_text)
-            except ValueError:
-                return refuse(422, f"rt_ms={rt_text[:40]!r} is not a number of milliseconds.", request)
-            problem = rt_ms_problem(rt)
-            if problem:
-                return refuse(422, problem, request)
-            cursor = con.execute(
-                "INSERT OR IGNORE INTO answers (participant_id, trial_id, choice, rt_ms, answered_at) VALUES (?, ?, ?, ?, ?)",
-                (pid, trial_id, choice, None if math.isnan(rt) else rt, _now()),
-            )  # autocommit: durable before we answer
-            stored = cursor.rowcount == 1
+        person = r.sessions.participant(pid)
+        if person is None:
+            return r.refuse(403, "Unknown participant: start from the study link.", request)
+        if not r.holds_secret(request, person):
+            return r.refuse(403, "This request does not carry the participant's session: answer from the browser "
+                            "where consent was given.", request)
+        if trial_id not in r.trial_hit:
+            return r.refuse(404, f"No trial {trial_id[:80]!r} in this study.", request)
+        if r.trial_hit[trial_id] != person.hit_id:
+            return r.refuse(403, "That trial belongs to another participant's set.", request)
+        if choice not in ("a", "b"):
+            return r.refuse(422, "The answer must be a or b.", request)
+        try:
+            rt = _rt_ms(data.get("rt_ms", "").strip())
+        except ValueError as exc:
+            return r.refuse(422, str(exc), request)
+        stored = r.sessions.record_answer(pid, trial_id, choice, None if math.isnan(rt) else rt)
         next_url = f"/trial?{urlencode({'participant': pid})}"
         if "json" in request.headers.get("content-type", "") or "application/json" in request.headers.get("accept", ""):
             return JSONResponse({"stored": stored, "next": next_url})
         return RedirectResponse(next_url, status_code=303)
 
-    @app.get("/done", response_class=HTMLResponse)
+    @router.get("/done", response_class=HTMLResponse)
     def finished(request: Request, participant: str = ""):
-        with closing(_connect(db_path)) as con:
-            progress = hit_progress(con, participant)
-            if progress is None:
-                return RedirectResponse("/", status_code=303)
-            row, trials, done = progress
-            if not holds_secret(request, participant, row):
-                return not_yours(request)
-            if len(done & set(trials["trial_id"])) < len(trials):
-                return RedirectResponse(f"/trial?{urlencode({'participant': participant})}", status_code=303)
-            code = row[1]
-            if code is None:
-                code = completion_code or secrets.token_hex(4).upper()
-                con.execute("UPDATE participants SET completion_code = ?, completed_at = ? "
-                            "WHERE participant_id = ? AND completion_code IS NULL", (code, _now(), participant))
-                code = participant_row(con, participant)[1]
-        back = completion_url.replace("{code}", quote(code, safe="")) if completion_url else None
-        return page("runner_done.html", code=code, total=len(trials), completion_link=back,
-                    redirect=back if completion_code else None)
+        progress = r.progress(participant)
+        if progress is None:
+            return RedirectResponse("/", status_code=303)
+        person, trials, done = progress
+        if not r.holds_secret(request, person):
+            return r.not_yours(request)
+        if len(done & set(trials["trial_id"])) < len(trials):
+            return _to("/trial", participant)
+        code = person.completion_code
+        if code is None:
+            code = r.sessions.complete(participant, r.completion_code or secrets.token_hex(4).upper())
+        back = r.completion_url.replace("{code}", quote(code, safe="")) if r.completion_url else None
+        return r.page("runner_done.html", code=code, total=len(trials), completion_link=back,
+                      redirect=back if r.completion_code else None)
 
-    @app.get("/images/{name}")
+    return router
+
+
+def _file_routes(r: _Runner) -> APIRouter:
+    """The design's images and the package's scripts, styles and icon (nothing else from disk)."""
+    router = APIRouter()
+
+    @router.get("/images/{name}")
     def image(name: str):
-        path = image_files.get(name)
+        path = r.image_files.get(name)
         if path is None:
             return PlainTextResponse("not found", status_code=404)
         # cacheable: the next trial's images are fetched ahead and must still be there after the
         # page changes (a study's images do not change while it runs)
         return FileResponse(path, media_type="image/png", headers={"Cache-Control": "private, max-age=86400"})
 
-    @app.get("/favicon.ico")
+    @router.get("/favicon.ico")
     def favicon():  # browsers ask for it whatever the page links; answer with the page's icon
-        return Response(static_files["favicon.svg"], media_type="image/svg+xml")
+        return Response(r.static_files["favicon.svg"], media_type="image/svg+xml")
 
-    @app.get("/static/{name}")
+    @router.get("/static/{name}")
     def static(name: str):
-        if name not in static_files:
+        if name not in r.static_files:
             return PlainTextResponse("not found", status_code=404)
-        return Response(static_files[name], media_type=_STATIC_FILES[name])
+        return Response(r.static_files[name], media_type=_STATIC_FILES[name])
 
-    @app.get("/admin/export")
+    return router
+
+
+def _admin_routes(r: _Runner) -> APIRouter:
+    """``/admin/*``: the responses and participants CSVs and the counts, behind the admin token."""
+    router = APIRouter()
+
+    @router.get("/admin/export")
     def admin_export(request: Request):
-        if not admin_token_matches(request, admin_token):
+        if not admin_token_matches(request, r.admin_token):
             return PlainTextResponse("admin token required", status_code=401)
         buf = io.StringIO()
-        frame = export_responses(db_path, design)
+        frame = r.sessions.responses(r.study.design)
         frame.assign(is_control=frame["is_control"].map(lambda v: "true" if v else "false")).to_csv(buf, index=False)
         return Response(buf.getvalue(), media_type="text/csv",
                         headers={"Content-Disposition": 'attachment; filename="responses.csv"'})
 
-    @app.get("/admin/participants")
+    @router.get("/admin/participants")
     def admin_participants(request: Request):
-        if not admin_token_matches(request, admin_token):
+        if not admin_token_matches(request, r.admin_token):
             return PlainTextResponse("admin token required", status_code=401)
-        frame = export_participants(db_path)
+        frame = r.sessions.participants()
         frame["fullscreen"] = frame["fullscreen"].map({True: "true", False: "false"}).fillna("")
         return Response(frame.to_csv(index=False), media_type="text/csv",
                         headers={"Content-Disposition": 'attachment; filename="participants.csv"'})
 
-    @app.get("/admin/status")
+    @router.get("/admin/status")
     def admin_status(request: Request):
-        if not admin_token_matches(request, admin_token):
+        if not admin_token_matches(request, r.admin_token):
             return JSONResponse({"error": "admin token required"}, status_code=401)
-        with closing(_connect(db_path)) as con:
-            per_hit = dict(con.execute("SELECT hit_id, COUNT(*) FROM participants GROUP BY hit_id").fetchall())
-            n_answers = con.execute("SELECT COUNT(*) FROM answers").fetchone()[0]
-            completed = con.execute("SELECT COUNT(*) FROM participants WHERE completion_code IS NOT NULL").fetchone()[0]
-        wanted = study.answers_per_triplet
-        return JSONResponse({
-            "participants": int(sum(per_hit.values())), "completed": int(completed), "answers": int(n_answers),
-            "hits": len(hit_ids), "hits_with_enough_participants": sum(1 for h in hit_ids if per_hit.get(h, 0) >= wanted),
-            "participants_per_hit": {h: int(per_hit.get(h, 0)) for h in hit_ids},
-        })
+        return JSONResponse(r.sessions.status(r.study.answers_per_triplet))
 
-    return app
+    return router
