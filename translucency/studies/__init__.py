@@ -1,4 +1,4 @@
-"""Studies: 2AFC design, control trials, HIT packing, MTurk export/import, the self-hosted runner, editing-study protocol and session logs.
+"""Studies: 2AFC design, control trials, HIT packing, MTurk export/import, the self-hosted runner and the SQLite session store of the study servers, editing-study protocol and session logs.
 
 The modules load on first use (``translucency._lazy``), so that ``translucency --help`` and
 the command-line parsers import none of them.
@@ -18,6 +18,8 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "evaluate": None,
     "lagunas_votes": None,
     "matching": None,
+    "session_store": None,
+    "runner_sessions": None,
     "editing": None,
     "psychds": None,
 })

@@ -29,7 +29,7 @@ from .io import RESPONSE_COLUMNS
 from .session_store import SessionStore
 
 __all__ = ["RunnerSessions", "Participant", "PARTICIPANT_ID_PATTERN", "CLIENT_FIELDS", "PARTICIPANT_COLUMNS",
-           "ADDED_PARTICIPANT_COLUMNS", "export_responses", "export_participants"]
+           "ADDED_PARTICIPANT_COLUMNS", "hash_secret", "export_responses", "export_participants"]
 
 PARTICIPANT_ID_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 #: What the consent form reports about the participant's display: (column, type, low, high).
@@ -160,9 +160,10 @@ class RunnerSessions:
             counts = dict(db.execute(_ACTIVE_PER_HIT, (_now(-self.abandon_after_s),)).fetchall())
             hit = min(self.hit_ids, key=lambda h: counts.get(h, 0))  # min keeps the first of equals
             digest = hash_secret(secret)
-            db.execute(f"INSERT INTO participants (participant_id, hit_id, consented_at, secret_sha256, "
-                       f"{', '.join(details)}) VALUES (?, ?, ?, ?{', ?' * len(details)})",
-                       (participant_id, hit, _now(), digest, *details.values()))
+            row = {"participant_id": participant_id, "hit_id": hit, "consented_at": _now(), "secret_sha256": digest,
+                   **details}
+            db.execute(f"INSERT INTO participants ({', '.join(row)}) VALUES ({', '.join('?' * len(row))})",
+                       tuple(row.values()))
             return Participant(participant_id, hit, None, digest), secret
 
         return self.store.write(do)
