@@ -30,7 +30,7 @@ def test_manifold_step_passes_linear_blend_raw_distances_and_the_paper_recipe(sy
     cfg = configure("demo", method="paper", geometry="sphere", generality_geometries=(), invert=True,
                     scheduler="tcp://127.0.0.1:1", invert_points=3)
     ctx = PipelineContext(config=cfg, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
-    ctx.artifacts["stimuli"] = synthetic_stimuli
+    ctx.artifacts.stimuli = synthetic_stimuli
     with pytest.raises(RuntimeError, match="inversion reached"):
         step.run(ctx)
     (mdir, interp), (mdir2, invert) = calls

@@ -14,9 +14,9 @@ def test_step_adds_section_figures_and_artifact(synthetic_stimuli, tmp_path):
 
     cfg = PipelineConfig(geometry="sphere", lightings=("front", "back"), grid_size=2, generality_geometries=("sphere",))
     ctx = PipelineContext(config=cfg, work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
-    ctx.artifacts["stimuli"] = synthetic_stimuli
+    ctx.artifacts.stimuli = synthetic_stimuli
     step.run(ctx)
-    assert Path(ctx.artifacts["manifold"], "coords.csv").is_file()
+    assert Path(ctx.artifacts.manifold, "coords.csv").is_file()
     section = ctx.report.sections[-1]
     names = [f for f, _ in section.figures]
     assert names == ["manifold_fig2.png", "manifold_fig3.png", "manifold_fig4.png", "manifold_stability.png"]

@@ -21,20 +21,20 @@ def _isolated(tmp_path, monkeypatch, one_torch_thread):
 def _context(tmp_path, data_dir):
     root, ids = make_stimulus_set(tmp_path / "set", n=4)
     ctx = PipelineContext(config=PipelineConfig(data_dir=data_dir), work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
-    ctx.artifacts["stimuli"] = root
+    ctx.artifacts.stimuli = root
     return ctx, ids
 
 
 def test_all_five_with_the_shared_lpips_weights(tmp_path, shared_data):
     ctx, ids = _context(tmp_path, shared_data)
     _report.run(ctx)
-    paths = ctx.artifacts["distances"]
+    paths = ctx.artifacts.distances
     assert list(paths) == ["cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips"]
     for name, path in paths.items():
         assert path == tmp_path / "work" / "distances" / f"{name}.csv"
         assert list(read_distances(path).index) == ids
         assert path.with_name(path.name + ".provenance.json").is_file()
-    assert ctx.artifacts["distances_debiased"]["cubic_root"].name == "cubic_root_debiased.csv"
+    assert ctx.artifacts.distances_debiased["cubic_root"].name == "cubic_root_debiased.csv"
     prov = json.loads((tmp_path / "work" / "distances" / "provenance.json").read_text())
     assert prov["config"]["metrics"]["lpips"]["net"] == "squeeze"
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
@@ -47,7 +47,7 @@ def test_all_five_with_the_shared_lpips_weights(tmp_path, shared_data):
 def test_lpips_without_weights_is_named_not_silently_skipped(tmp_path):
     ctx, _ = _context(tmp_path, None)
     _report.run(ctx)
-    assert "lpips" not in ctx.artifacts["distances"] and "cubic_root" in ctx.artifacts["distances"]
+    assert "lpips" not in ctx.artifacts.distances and "cubic_root" in ctx.artifacts.distances
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     assert any("Not computed" in p and "lpips" in p and "--lpips-weights" in p for p in section.paragraphs)
 
@@ -59,7 +59,7 @@ def test_seconds_table_summarises_the_written_matrices(tmp_path):
     _report.run(ctx)
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     table = section.tables[0][1].set_index("metric")
-    files = {**ctx.artifacts["distances"], "cubic_root (debiased)": ctx.artifacts["distances_debiased"]["cubic_root"]}
+    files = {**ctx.artifacts.distances, "cubic_root (debiased)": ctx.artifacts.distances_debiased["cubic_root"]}
     assert list(table.index) == list(files)
     for name, path in files.items():
         off = read_distances(path).to_numpy()[np.triu_indices(4, k=1)]

@@ -21,9 +21,9 @@ def test_step_renders_and_adds_contact_sheet(tmp_path):
                      cache_dir=tmp_path / "cache")
     ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
     step.run(ctx)
-    assert ctx.artifacts["stimuli"] == tmp_path / "work" / "stimuli"
-    assert ctx.artifacts["variant"] in ("llvm_ad_rgb", "scalar_rgb")
-    stim = read_stimulus_set(ctx.artifacts["stimuli"])
+    assert ctx.artifacts.stimuli == tmp_path / "work" / "stimuli"
+    assert ctx.artifacts.variant in ("llvm_ad_rgb", "scalar_rgb")
+    stim = read_stimulus_set(ctx.artifacts.stimuli)
     assert len(stim.materials) == 3 and stim.lightings == ["side", "back"]
     (section,) = ctx.report.sections
     name, _ = section.figures[0]

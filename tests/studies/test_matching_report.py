@@ -20,7 +20,7 @@ def test_step_without_the_data_adds_nothing(tmp_path):
 
     ctx = PipelineContext(config=PipelineConfig(data_dir=tmp_path), work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
     run(ctx)
-    assert ctx.report.sections == [] and "matching" not in ctx.artifacts
+    assert ctx.report.sections == [] and ctx.artifacts.matching is None
 
 
 def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
@@ -55,7 +55,7 @@ def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
     # the distances went into the cache: a second run computes none and gives the same table
     again = PipelineContext(config=config, work_dir=tmp_path / "work2", report=Report(tmp_path / "r2"))
     run(again)
-    results = again.artifacts["matching"]["results"]
+    results = again.artifacts.matching.results
     assert all(r["distances"] == {"computed": 0, "cached": 216} for r in results.values())
     assert again.report.sections[0].tables[0][1].drop(columns="seconds").equals(table.drop(columns="seconds"))
 
@@ -72,4 +72,4 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
         ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
         run(ctx)
     assert list((tmp_path / "work" / "matching" / "cache" / "matching-distances").glob("cubic_root-*.json"))
-    assert ctx.artifacts["matching"]["results"]["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
+    assert ctx.artifacts.matching.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}

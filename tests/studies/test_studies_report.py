@@ -16,7 +16,7 @@ def test_report_step(tmp_path):
     stimuli = make_stimulus_set(tmp_path / "set", n_materials=5, size=16)
     ctx = PipelineContext(config=PipelineConfig(study_materials=4, simulated_participants=8), work_dir=tmp_path / "work",
                           report=Report(tmp_path / "report"))
-    ctx.artifacts["stimuli"] = stimuli
+    ctx.artifacts.stimuli = stimuli
     run(ctx)
     (section,) = ctx.report.sections
     assert "SIMULATED" in section.title and "SIMULATED" in section.paragraphs[0]
@@ -29,8 +29,8 @@ def test_report_step(tmp_path):
     assert by_metric.loc["cubic_root", "majority_all"] > 0.8
     assert by_metric.loc["cubic_root", "majority_all"] == by_metric["majority_all"].max()
     assert (by_metric["raw_all"] <= by_metric["ceiling_all"] + 1e-12).all()
-    assert ctx.artifacts["study"]["simulated"] is True
-    kept = pd.read_csv(ctx.artifacts["study"]["responses"])
+    assert ctx.artifacts.study.simulated is True
+    kept = pd.read_csv(ctx.artifacts.study.responses)
     assert len(kept) > 0 and kept["participant_id"].str.startswith("SIMW").all()
 
 

@@ -1,7 +1,8 @@
 """The whole pipeline, step by step, writing one report folder.
 
 Each step is an area module with ``run(ctx: PipelineContext) -> None`` that does that area's work
-in ``ctx.work_dir``, records what later steps need in ``ctx.artifacts`` and adds its sections to
+in ``ctx.work_dir``, records what later steps need in ``ctx.artifacts`` (a :class:`PipelineArtifacts`:
+one typed field per thing handed on) and adds its sections to
 ``ctx.report``. ``translucency demo`` runs it on the small built-in configuration;
 ``translucency report`` on a configuration of the user's choice.
 """
@@ -13,14 +14,17 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .._io import write_provenance
 from ..errors import TranslucencyError
 from .report import Report
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 __all__ = [
-    "PipelineConfig", "PipelineContext", "STEPS", "DEMO_CONFIG", "PAPER_CONFIG", "configure", "check_config", "run_pipeline",
+    "PipelineConfig", "PipelineContext", "PipelineArtifacts", "StudyArtifacts", "MatchingArtifacts", "STEPS", "DEMO_CONFIG", "PAPER_CONFIG", "configure", "check_config", "run_pipeline",
     "Method", "METHODS", "PAPER_METHOD", "TOOLKIT_METHOD", "DEPARTURES", "PAPER_SILENT", "methods_of", "method_section",
 ]
 
@@ -258,6 +262,67 @@ def configure(scale: str = "demo", *, data_dir: str | os.PathLike | None = None,
     return replace(config, **changes)
 
 
+@dataclass(frozen=True)
+class StudyArtifacts:
+    """What the studies step leaves: the SIMULATED 2AFC study."""
+
+    #: The study folder (``study design``'s output).
+    dir: Path
+    #: The simulated responses kept by the control-trial filter (CSV).
+    responses: Path
+    #: Table 1 of the simulated observers (CSV).
+    table1: Path
+    #: Always True: no person answered (the report labels the section SIMULATED).
+    simulated: bool = True
+
+
+@dataclass(frozen=True)
+class MatchingArtifacts:
+    """What the matching step leaves: the metrics against the Lanza et al. 2022 matching data."""
+
+    #: The step's work folder.
+    dir: Path
+    #: Box-average factor applied to the 512 px images before the metrics.
+    downsample: int
+    #: Metric names, best r_human first.
+    ranking: list[str]
+    #: Per metric: ``evaluate_matching_study``'s summary (``r_human``, intervals, ``distances``
+    #: computed/cached ...).
+    results: dict[str, dict[str, Any]]
+
+
+@dataclass
+class PipelineArtifacts:
+    """What the steps hand on to later steps and to :func:`run_pipeline`, one field each.
+
+    A field is None (or empty) until the step that sets it has run; the step modules under
+    :mod:`translucency.reports.steps` name which they read and set.
+    """
+
+    #: stimuli step: the rendered stimulus set's folder.
+    stimuli: Path | None = None
+    #: stimuli step: the Mitsuba variant it rendered with.
+    variant: str | None = None
+    #: metrics step: metric name -> its distances CSV (mean over lightings).
+    distances: dict[str, Path] = field(default_factory=dict)
+    #: metrics step: ``{"cubic_root": CSV}`` debiased by the set's noise estimates (empty without them).
+    distances_debiased: dict[str, Path] = field(default_factory=dict)
+    #: manifold step: the first method's manifold folder.
+    manifold: Path | None = None
+    #: manifold step: per Table 2 geometry, how it was thickness-matched to the reference
+    #: (``render_stimulus_set``'s ``thickness_match``; None when it was not).
+    thickness_match: dict[str, dict[str, Any] | None] = field(default_factory=dict)
+    #: manifold step under ``method="both"``: the ablation table (one row per method variant).
+    ablation: pd.DataFrame | None = None
+    #: studies step.
+    study: StudyArtifacts | None = None
+    #: matching step (None when the step was skipped: no matching data).
+    matching: MatchingArtifacts | None = None
+    #: analysis step: the user-study analyses' results (``simulated_trials``, ``matching``,
+    #: ``natural`` and with the data ``lanza2021``), as written to its JSON.
+    user_study: dict[str, Any] | None = None
+
+
 @dataclass
 class PipelineContext:
     """What the steps share: the config, the work folder, the report and the artifacts so far."""
@@ -265,7 +330,7 @@ class PipelineContext:
     config: PipelineConfig
     work_dir: Path
     report: Report
-    artifacts: dict[str, Any] = field(default_factory=dict)
+    artifacts: PipelineArtifacts = field(default_factory=PipelineArtifacts)
     timings: dict[str, float] = field(default_factory=dict)
     #: Progress bars of the long work (renders, distances, grid points): None = when stderr is a terminal.
     show_progress: bool | None = None
@@ -371,9 +436,9 @@ def run_pipeline(config: PipelineConfig, out_dir: str | os.PathLike, *, steps: t
     )
     index = report.write()
     config_record = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(config).items()}
-    write_provenance(out, config=config_record, seeds={"seed": config.seed}, variant=ctx.artifacts.get("variant"))
+    write_provenance(out, config=config_record, seeds={"seed": config.seed}, variant=ctx.artifacts.variant)
     result = {"out": str(out), "report": str(index), "seconds": ctx.timings, "sections": len(report.sections),
               "method": config.method}
-    if "ablation" in ctx.artifacts:
-        result["ablation"] = ctx.artifacts["ablation"].to_dict(orient="records")
+    if ctx.artifacts.ablation is not None:
+        result["ablation"] = ctx.artifacts.ablation.to_dict(orient="records")
     return result

@@ -124,4 +124,4 @@ def run(ctx: PipelineContext) -> None:
     write_provenance(out, config={"participants": 16, "natural_participants": 10,
                                   "data_dir": str(data_dir) if data_dir else None},
                      seeds={"simulated_editing_trials": seed}, inputs_hash=hash_files(inputs))
-    ctx.artifacts["user_study"] = record
+    ctx.artifacts.user_study = record

@@ -1,12 +1,11 @@
 """Pipeline step: the manifold of the stimulus set, Figures 2-4, stability and Table 2, per method.
 
 For each method of ``config.method`` (:func:`translucency.reports.pipeline.methods_of`) it builds
-the manifold of ``ctx.artifacts["stimuli"]`` from the metrics step's cubic root matrix, debiased
-when the method says so and the set has noise estimates (``ctx.artifacts["distances_debiased"]``,
-else ``ctx.artifacts["distances"]``; a DataFrame or a distances.csv path; without either it
-computes the matrix), with the method's Eq. 5 blend, into ``work_dir/manifold`` (the first
+the manifold of ``ctx.artifacts.stimuli`` from the metrics step's cubic root matrix, debiased
+when the method says so and the set has noise estimates (``ctx.artifacts.distances_debiased``,
+else ``ctx.artifacts.distances``: distances.csv paths; without either it computes the matrix), with the method's Eq. 5 blend, into ``work_dir/manifold`` (the first
 method) or ``work_dir/manifold_<debias>_<blend>`` (the others), and records
-``ctx.artifacts["manifold"]`` (the first method's folder). Then: leave-one-out stability (d_P); a
+``ctx.artifacts.manifold`` (the first method's folder). Then: leave-one-out stability (d_P); a
 ``config.grid_size`` grid with parameter interpolation (Eq. 5) plus inverse rendering (Eq. 4, the
 method's recipe) when ``config.invert`` (the demo has it off: about half a minute per point on two
 cores); and Table 2 over ``config.generality_geometries``, for which the same materials are
@@ -15,7 +14,7 @@ method says so (``render --match-thickness``).
 
 Under ``method="both"`` the renders are shared and an ablation table is added: the paper's method,
 the paper's method with each of the toolkit's departures alone, and the toolkit's method, each with
-Table 2, d_P and Figure 3's mean errors (``ctx.artifacts["ablation"]``, a DataFrame).
+Table 2, d_P and Figure 3's mean errors (``ctx.artifacts.ablation``).
 """
 from __future__ import annotations
 
@@ -25,21 +24,23 @@ from typing import Any
 
 import pandas as pd
 
+from translucency.errors import TranslucencyError
+from translucency.reports.pipeline import PipelineArtifacts, PipelineContext
+
 __all__ = ["run", "ablation_variants"]
 
 _ORDER = 40
 
 
-def _reuse_distances(ctx: Any, debias: bool) -> tuple[Any, str]:
-    """The metrics step's cubic root matrix for ``debias`` and how it was made ("debiased" or "raw")."""
-    keys = (("distances_debiased", "debiased"), ("distances", "raw")) if debias else (("distances", "raw"),)
-    for key, label in keys:
-        table = ctx.artifacts.get(key)
-        found = table.get("cubic_root") if isinstance(table, dict) else None
-        if isinstance(found, pd.DataFrame):
+def _reuse_distances(artifacts: PipelineArtifacts, debias: bool) -> tuple[Path | None, str]:
+    """The metrics step's cubic root CSV for ``debias`` and how it was made ("debiased" or "raw");
+    (None, "raw") when that step left none."""
+    sources = ((artifacts.distances_debiased, "debiased"), (artifacts.distances, "raw")) if debias else \
+        ((artifacts.distances, "raw"),)
+    for paths, label in sources:
+        found = paths.get("cubic_root")
+        if found is not None and found.is_file():
             return found, label
-        if found is not None and Path(found).is_file():
-            return Path(found), label
     return None, "raw"
 
 
@@ -66,7 +67,7 @@ def ablation_variants(methods: tuple) -> list[tuple[str, Any]]:
 class _Shared:
     """Work shared between variants: distances, manifold folders, stability, Table 2 matrices, grids."""
 
-    def __init__(self, ctx: Any, stim_dir: Path, primary: Any) -> None:
+    def __init__(self, ctx: PipelineContext, stim_dir: Path, primary: Any) -> None:
         self.ctx, self.stim_dir, self.primary = ctx, stim_dir, primary
         self.work = Path(ctx.work_dir)
         self.folders: dict[tuple, dict] = {}
@@ -92,7 +93,7 @@ class _Shared:
         key = (method.debias, method.blend, method.n_neighbors)
         if key in self.folders:
             return self.folders[key]
-        distances, kind = _reuse_distances(self.ctx, method.debias)
+        distances, kind = _reuse_distances(self.ctx.artifacts, method.debias)
         has_noise = NOISE_COLUMN in self.stim.stimuli.columns
         # Without the metrics step's matrices, compute them here (debiased only with noise estimates).
         debias = distances is None and method.debias and has_noise
@@ -168,7 +169,7 @@ class _Shared:
                     show_progress=self.ctx.show_progress, distribution=method.distribution,
                     match_thickness=config.geometry if method.match_thickness else None, scheduler=config.scheduler,
                 )
-                self.ctx.artifacts.setdefault("thickness_match", {})[label] = summary.get("thickness_match")
+                self.ctx.artifacts.thickness_match[label] = summary.get("thickness_match")
                 sets[label] = out
             gm = sets[label].parent / f"{sets[label].name}_manifold_{folder['kind']}"
             build_manifold(sets[label], gm, metric="cubic_root", n_neighbors=method.n_neighbors,
@@ -214,7 +215,7 @@ def _variant_row(label: str, method: Any, shared: _Shared) -> dict[str, Any]:
     return row
 
 
-def run(ctx: Any) -> None:
+def run(ctx: PipelineContext) -> None:
     """Build, check and draw the manifold of each method; add the report section (and the ablation)."""
     from translucency.reports.manifold import (
         figure_grid_error, figure_manifold_images, figure_reduced_parameters, figure_stability, generality_matrix,
@@ -227,7 +228,9 @@ def run(ctx: Any) -> None:
     # --neighbors sets both methods' Isomap neighbours (and N of Eq. 3 stays 5); the paper's is 5.
     methods = tuple(replace(m, n_neighbors=int(config.neighbors)) for m in methods_of(config.method))
     primary = methods[0]
-    shared = _Shared(ctx, Path(ctx.artifacts["stimuli"]), primary)
+    if ctx.artifacts.stimuli is None:
+        raise TranslucencyError("the manifold step needs the stimuli step's set: run the stimuli step first")
+    shared = _Shared(ctx, ctx.artifacts.stimuli, primary)
     variants = ablation_variants(methods)
     # Cheap work first (manifolds, d_P, Table 2 for every variant), then the grids: the methods
     # themselves before the single-departure variants, so a run cut short has those first.
@@ -240,7 +243,7 @@ def run(ctx: Any) -> None:
 
     folder = shared.manifold(primary)
     mdir, built, distances_kind = folder["dir"], folder["built"], folder["kind"]
-    ctx.artifacts["manifold"] = mdir
+    ctx.artifacts.manifold = mdir
     stability = shared.stability_of(primary)
     grid, grid_frame = shared.grid(primary)
     # Variants sharing the primary's folder (same distances and blend) wrote their grid.csv after it.
@@ -282,7 +285,7 @@ def run(ctx: Any) -> None:
                        "between the reference geometry's manifold distances and each other geometry's "
                        "(paper: Armadillo 0.96, Bunny 0.94, sphere 0.88, cube 0.82)"))
         tables.append(("manifold_table2_long", t2, "Table 2 in full: Mantel r, permutation p (999, seeded) and shared materials"))
-        matched = {k: v for k, v in ctx.artifacts.get("thickness_match", {}).items() if v}
+        matched = {k: v for k, v in ctx.artifacts.thickness_match.items() if v}
         if matched and primary.match_thickness:
             tables.append(("manifold_thickness_match", pd.DataFrame([
                 {"geometry": k, "reference": _geometry_label(v["reference"]), "reference_p95_thickness": v["reference_thickness"],
@@ -306,7 +309,7 @@ def run(ctx: Any) -> None:
     ])
     tables.insert(0, ("manifold_summary", summary, f"The manifold at a glance ({primary.name} method)"))
     if len(methods) > 1:
-        ctx.artifacts["ablation"] = table
+        ctx.artifacts.ablation = table
         tables.append(("manifold_ablation", table, "Ablation on the same renders: the paper's method, the paper's method with "
                        "each toolkit departure alone, and the toolkit's method. d_P: mean leave-one-out Procrustes distance "
                        "(paper 0.017); interp_error / invert_error: Figure 3's mean errors; invert_won: points (of `points`) "

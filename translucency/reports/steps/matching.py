@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from translucency.reports.pipeline import MatchingArtifacts, PipelineContext
+
 __all__ = ["run", "PAPER_TABLE1_MAJORITY", "DOWNSAMPLE"]
 
 _ORDER = 31
@@ -118,7 +120,7 @@ def _figure(results: dict[str, dict], path: Path, note: str) -> None:
     save_figure(fig, path)
 
 
-def run(ctx) -> None:
+def run(ctx: PipelineContext) -> None:
     """Evaluate every usable metric on the lanza2021 matching data; add the section and figure."""
     from translucency._io import atomic_write_csv
     from translucency.metrics.matrix import available_metrics
@@ -190,6 +192,6 @@ def run(ctx) -> None:
         figures=[("matching_lanza2021.png", "Metric's match against human mean per cell, one panel per metric (real data)")],
         order=_ORDER,
     )
-    ctx.artifacts["matching"] = {"dir": work, "downsample": downsample,
-                                 "ranking": table["metric"].tolist(), "results": {m: {k: v for k, v in r.items() if k != "_result"}
-                                                                                  for m, r in results.items()}}
+    ctx.artifacts.matching = MatchingArtifacts(
+        dir=work, downsample=downsample, ranking=table["metric"].tolist(),
+        results={m: {k: v for k, v in r.items() if k != "_result"} for m, r in results.items()})

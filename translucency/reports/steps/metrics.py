@@ -1,9 +1,9 @@
 """Pipeline step: the distance matrix of every available metric on the stimulus set.
 
-Reads the stimulus set of the stimuli step (``ctx.artifacts["stimuli"]``), writes
+Reads the stimulus set of the stimuli step (``ctx.artifacts.stimuli``), writes
 ``work_dir/distances/<metric>.csv`` (each with ``<metric>.csv.provenance.json``, and a
-``provenance.json`` for the folder), records ``ctx.artifacts["distances"] = {metric: path}`` (and,
-when the set has noise estimates, ``ctx.artifacts["distances_debiased"] = {"cubic_root": path}``
+``provenance.json`` for the folder), records ``ctx.artifacts.distances = {metric: path}`` (and,
+when the set has noise estimates, ``ctx.artifacts.distances_debiased = {"cubic_root": path}``
 for ``cubic_root_debiased.csv``) and adds
 a section with each metric's seconds and the rank correlations between the metrics' distances.
 Metrics that cannot run here (no torch; no LPIPS backbone weights) are named in the report with the
@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from translucency.errors import TranslucencyError
+from translucency.reports.pipeline import PipelineContext
 from translucency.reports.report import save_figure
 
 __all__ = ["run", "metric_correlations"]
@@ -76,13 +78,15 @@ def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:
     }
 
 
-def run(ctx: Any) -> None:
+def run(ctx: PipelineContext) -> None:
     """Compute and write every available metric's matrix; add the report section."""
     from translucency._io import write_provenance
     from translucency.errors import MetricError
     from translucency.metrics.matrix import available_metrics, compute_distances
 
-    stimuli = Path(ctx.artifacts["stimuli"])
+    stimuli = ctx.artifacts.stimuli
+    if stimuli is None:
+        raise TranslucencyError("the metrics step needs the stimuli step's set: run the stimuli step first")
     out_dir = Path(ctx.work_dir) / "distances"
     usable, skipped = available_metrics(ctx.config.data_dir)
     paths: dict[str, Path] = {}
@@ -113,11 +117,11 @@ def run(ctx: Any) -> None:
         config={"stimuli": str(stimuli), "metrics": {k: {o: str(v) for o, v in opts.items()} for k, opts in usable.items()},
                 "skipped": skipped},
         seeds={"seed": ctx.config.seed},
-        variant=ctx.artifacts.get("variant"),
+        variant=ctx.artifacts.variant,
         extra={"files": {k: v.name for k, v in paths.items()}, "debiased_files": {k: v.name for k, v in debiased.items()}},
     )
-    ctx.artifacts["distances"] = paths
-    ctx.artifacts["distances_debiased"] = debiased
+    ctx.artifacts.distances = paths
+    ctx.artifacts.distances_debiased = debiased
 
     tables = [("metrics_seconds", pd.DataFrame(summary), "Distance matrices (mean over lightings): seconds to compute, median and largest distance between materials")]
     figures = []

@@ -2,13 +2,14 @@
 
 Renders ``config.materials`` Halton materials (seed ``config.seed``) on ``config.geometry`` under
 ``config.lightings`` at ``config.resolution`` and ``config.spp`` into ``work_dir/stimuli`` (cached
-in ``config.cache_dir``), and records ``ctx.artifacts["stimuli"]`` (that folder, a Path) and
-``ctx.artifacts["variant"]`` (the Mitsuba variant used).
+in ``config.cache_dir``), and records ``ctx.artifacts.stimuli`` (that folder) and
+``ctx.artifacts.variant`` (the Mitsuba variant used).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
+from translucency.reports.pipeline import PipelineContext
 from translucency.reports.report import save_figure
 
 __all__ = ["run", "contact_sheet"]
@@ -54,7 +55,7 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
     return save_figure(fig, path, dpi=150)
 
 
-def run(ctx) -> None:
+def run(ctx: PipelineContext) -> None:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
     from translucency.stimuli.batch import PARTS, PREVIEW_EXPOSURE, render_set
     from translucency.stimuli.io import read_stimulus_set
@@ -67,8 +68,8 @@ def run(ctx) -> None:
         cache_dir=config.cache_dir, variant=config.variant, show_progress=ctx.show_progress,
         distribution=config.distribution, scheduler=config.scheduler,
     )
-    ctx.artifacts["stimuli"] = out
-    ctx.artifacts["variant"] = summary["variant"]
+    ctx.artifacts.stimuli = out
+    ctx.artifacts.variant = summary["variant"]
     contact_sheet(out, ctx.report.figure_path(_FIGURE))
 
     stimuli = read_stimulus_set(out).stimuli

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from translucency.reports.pipeline import PipelineContext, StudyArtifacts
+
 __all__ = ["run"]
 
 _ORDER = 30
@@ -41,7 +43,7 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
     ]
 
 
-def run(ctx) -> None:
+def run(ctx: PipelineContext) -> None:
     """Design, export, simulate, import, filter and tabulate; add the report section."""
     from translucency.metrics import names
     from translucency.studies.design import DesignSpec, create_study
@@ -52,8 +54,7 @@ def run(ctx) -> None:
     from translucency.studies.simulate import simulate_study
 
     config = ctx.config
-    stimuli = ctx.artifacts.get("stimuli")  # the stimuli step records its folder (a Path)
-    stimuli_dir = Path(stimuli) if stimuli is not None else None
+    stimuli_dir = ctx.artifacts.stimuli
     if stimuli_dir is None or not (stimuli_dir / "stimuli.csv").is_file():
         ctx.report.add_section("2AFC metric study (simulated)", "Skipped: the stimuli step left no stimulus set.", order=_ORDER)
         return
@@ -106,5 +107,5 @@ def run(ctx) -> None:
         tables=[("table1_simulated", shown, "Table 1 shape from SIMULATED observers: majority and raw accuracy per lighting")],
         order=_ORDER,
     )
-    ctx.artifacts["study"] = {"dir": study_dir, "responses": work / "responses_filtered_SIMULATED.csv",
-                              "table1": table["csv"], "simulated": True}
+    ctx.artifacts.study = StudyArtifacts(dir=study_dir, responses=work / "responses_filtered_SIMULATED.csv",
+                                         table1=Path(table["csv"]), simulated=True)
