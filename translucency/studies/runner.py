@@ -413,7 +413,7 @@ def _trial_routes(r: _Runner) -> APIRouter:
             return r.refuse(422, str(exc), request)
         stored = r.sessions.record_answer(pid, trial_id, choice, None if math.isnan(rt) else rt)
         next_url = f"/trial?{urlencode({'participant': pid})}"
-        if "json" in request.headers.get("content-type", "") or "application/json" in request.headers.get("accept", ""):
+        if _wants_json(request):
             return JSONResponse({"stored": stored, "next": next_url})
         return RedirectResponse(next_url, status_code=303)
 
