@@ -42,8 +42,8 @@ def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, 
     assert (other > 0.01).all(), other.tolist()
 
 def test_rendered_error_renders_each_target_reference_once(monkeypatch):
-    """Trials sharing a (target, lighting) reuse one reference render: one render per trial for
-    its final parameters plus one per reference, not two per trial."""
+    """Trials sharing a (target, lighting) reuse one reference render: one render per distinct
+    final material plus one per reference, not two per trial."""
     import translucency.stimuli.render as render_module
     from translucency.studies.editing import rendered_error
 
@@ -62,6 +62,8 @@ def test_rendered_error_renders_each_target_reference_once(monkeypatch):
     rows = [{"target_id": "jade", "lighting": "side", **jade, "albedo": a} for a in (0.9, 0.5, 0.2)]
     values = [error(row, config) for row in rows]
     assert values[0] == pytest.approx(0.0, abs=1e-9) and 0 < values[1] < values[2]
-    assert len(calls) == len(rows) + 1, calls
+    # one render per distinct (material, lighting): the reference, and each final that differs
+    # from it (the first trial's final is the target itself, served from the renderer's memory)
+    assert calls == [0.9, 0.5, 0.2], calls
     assert error({"target_id": "jade", "lighting": "back", **jade}, config) == pytest.approx(0.0, abs=1e-9)
-    assert len(calls) == len(rows) + 3  # a new lighting is a new reference
+    assert calls == [0.9, 0.5, 0.2, 0.9]  # a new lighting is a new reference (and here the final too)

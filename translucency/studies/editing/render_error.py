@@ -9,12 +9,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ...images import read_image
-from ...metrics import get as get_metric
-from ...stimuli import render as render_module  # looked up per call: a test substitutes render_image
-from ...stimuli.geometry import load_geometry
-from ...stimuli.lighting import get_lighting
+from ...stimuli.material_renderer import MaterialRenderer, error_to_target
 from ...stimuli.materials import PARAMETERS, Material
-from ...stimuli.scene import build_scene
 from .export import ErrorFunction
 
 __all__ = ["rendered_error"]
@@ -23,26 +19,26 @@ __all__ = ["rendered_error"]
 def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike | None = None,
                    render_lock: threading.Lock | None = None) -> ErrorFunction:
     """An :data:`ErrorFunction`: render the final parameters like the target and take the cubic
-    root distance (``translucency.metrics.get("cubic_root")``).
+    root distance (:func:`~translucency.stimuli.material_renderer.error_to_target`).
 
     The final material is rendered on the study's geometry under the trial's lighting at the
-    study's resolution, spp and seed 0, the settings of the target renders, and compared with the
+    study's resolution, spp and seed 0, the settings of the target renders, and the scene options
+    of the study's stimulus set when the log records them (``scene_options``: microfacet
+    distribution and medium scale; build_scene's defaults otherwise), and compared with the
     target's stored image (``target_images`` in the log); a target without a stored image of that
-    size is rendered with the same settings.
+    size is rendered with the same settings. ``cache_dir`` is the folder of normalised meshes.
     """
-    metric = get_metric("cubic_root")
     lock = render_lock or threading.Lock()
-    geometries: dict[str, Any] = {}
+    renderers: dict[tuple[Any, ...], MaterialRenderer] = {}
     # Every trial of a (target, lighting) compares with the same reference: read or render it once.
     references: dict[tuple[Any, ...], np.ndarray] = {}
 
-    def render(material: Material, geometry: str, lighting: str, config: Mapping[str, Any]) -> np.ndarray:
-        if geometry not in geometries:
-            geometries[geometry] = load_geometry(geometry, cache_dir=cache_dir)
-        w, h, spp = int(config["width"]), int(config["height"]), int(config["spp"])
-        scene = build_scene(material, geometries[geometry], get_lighting(lighting), width=w, height=h, spp=spp)
-        with lock:
-            return render_module.render_image(scene, spp=spp, seed=0, variant=variant)
+    def renderer_for(geometry: str, config: Mapping[str, Any]) -> MaterialRenderer:
+        key = (geometry, int(config["width"]), int(config["height"]), int(config["spp"]))
+        if key not in renderers:
+            renderers[key] = MaterialRenderer(geometry, resolution=key[1:3], spp=key[3], seed=0, variant=variant,
+                                              geometry_cache_dir=cache_dir, **dict(config.get("scene_options") or {}))
+        return renderers[key]
 
     def error(row: Mapping[str, Any], config: Mapping[str, Any]) -> float | None:
         target = next((t for t in config.get("targets", []) if t["id"] == row["target_id"]), None)
@@ -50,18 +46,20 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
             return None
         lighting = str(row["lighting"])
         geometry = target.get("geometry") or config["geometry"]
-        final = render(Material(*(float(row[k]) for k in PARAMETERS)), geometry, lighting, config)
+        renderer = renderer_for(geometry, config)
         key = (target["id"], geometry, lighting, config["width"], config["height"], config["spp"])
         reference = references.get(key)
         if reference is None:
             stored = (config.get("target_images") or {}).get(target["id"], {}).get(lighting)
             if stored and Path(stored).is_file():
                 reference = read_image(stored)
-                if reference.shape != final.shape:
+                if reference.shape[:2] != (renderer.height, renderer.width):
                     reference = None
             if reference is None:
-                reference = render(Material(**target["material"]), geometry, lighting, config)
+                with lock:
+                    reference = renderer.render(Material(**target["material"]), lighting)
             references[key] = reference
-        return float(metric.distance(final, reference))
+        with lock:
+            return error_to_target(renderer, Material(*(float(row[k]) for k in PARAMETERS)), reference, lighting)
 
     return error

@@ -13,7 +13,6 @@ import json
 import os
 import secrets
 import sqlite3
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -21,6 +20,7 @@ from typing import Any, Callable, Mapping, Sequence
 import pandas as pd
 
 from ...errors import StudyError
+from ..session_store import SessionStore
 from ...stimuli.lighting import LIGHTINGS
 from .config import EditingStudyConfig
 from .protocol import check_event, check_lighting, check_satisfaction, finite_number, plan_session, validate_params
@@ -94,17 +94,12 @@ class SessionLog:
         if sync not in ("FULL", "NORMAL"):
             raise StudyError(f"synchronous={synchronous!r}: use full (fsync each commit) or normal")
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._db = sqlite3.connect(str(self.path), check_same_thread=False, isolation_level=None, timeout=30)
-            self._db.execute("PRAGMA journal_mode=WAL")
-            # Either way a commit is in the WAL before the call returns, so a killed server loses
-            # nothing acknowledged; FULL also fsyncs each commit (survives power loss, ~5 ms a commit
-            # here), NORMAL leaves that to the next checkpoint (~0.3 ms a commit).
-            self._db.execute(f"PRAGMA synchronous={sync}")
-            self._db.executescript(_SCHEMA)
-        except sqlite3.Error as exc:
+            # A commit is in the WAL before the call returns either way (SessionStore); FULL also
+            # fsyncs each commit (survives power loss, ~5 ms a commit here), NORMAL leaves that to
+            # the next checkpoint (~0.3 ms a commit).
+            self._store = SessionStore(self.path, _SCHEMA, synchronous=sync)
+        except (sqlite3.Error, OSError) as exc:
             raise StudyError(f"session log {self.path} cannot be opened: {exc}") from None
-        self._lock = threading.RLock()
         if config is not None:
             snap = config.snapshot()
             old = self.meta("config")
@@ -118,25 +113,13 @@ class SessionLog:
 
     # -- plumbing ---------------------------------------------------------------------------
     def close(self) -> None:
-        with self._lock:
-            self._db.close()
+        self._store.close()
 
     def _write(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
-        with self._lock:
-            self._db.execute("BEGIN IMMEDIATE")
-            try:
-                out = fn(self._db)
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            self._db.execute("COMMIT")
-            return out
+        return self._store.write(fn)
 
-    def _rows(self, sql: str, args: Sequence[Any] = ()) -> list[sqlite3.Row]:
-        with self._lock:
-            cur = self._db.execute(sql, args)
-            names = [d[0] for d in cur.description]
-            return [dict(zip(names, r)) for r in cur.fetchall()]
+    def _rows(self, sql: str, args: Sequence[Any] = ()) -> list[dict[str, Any]]:
+        return self._store.rows(sql, args)
 
     def meta(self, key: str) -> Any:
         rows = self._rows("SELECT value FROM meta WHERE key = ?", (key,))
