@@ -94,7 +94,7 @@ def random_inside(model, rng, k):
 
 def bench_interpolation(mdir: Path, points: int) -> None:
     from translucency.editor.preview import encode_png
-    from translucency.editor.server import _resize, field_png
+    from translucency.editor.views import _resize, field_png
     from translucency.manifold import load_manifold
 
     model = load_manifold(mdir)
@@ -114,7 +114,7 @@ def bench_interpolation(mdir: Path, points: int) -> None:
     summary("image_at (Eq. 3)", alone)
     summary("image_at + resize 192 + PNG (/api/image.png)", route)
     fields = []
-    from translucency.editor.server import sample_thumbnails
+    from translucency.editor.views import sample_thumbnails
 
     t = time.perf_counter()
     thumbs = sample_thumbnails(model, lighting, 30)  # once per lighting and cell size, then cached

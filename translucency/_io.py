@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import platform
 import re
@@ -21,7 +22,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .errors import InputFileError
+from .errors import InputFileError, TranslucencyError
 
 __all__ = [
     "atomic_write_bytes",
@@ -34,6 +35,7 @@ __all__ = [
     "temporary_name_prefix",
     "check_safe_id",
     "check_inside",
+    "finite_number",
     "hash_files",
     "package_versions",
     "write_provenance",
@@ -220,6 +222,64 @@ def check_inside(root: str | os.PathLike, relative: Any, *, what: str) -> Path:
     if not text.strip() or rel.is_absolute() or any(part == ".." for part in rel.parts) or "\x00" in text:
         raise InputFileError(f"{what} {text!r} must be a relative path inside {root} (no '..', not absolute)")
     return Path(root) / rel
+
+
+def finite_number(name: str, value: Any, *, error: type[TranslucencyError] = InputFileError,
+                  parse_text: bool = False) -> float:
+    """``value`` as a finite float: the one check of a number argument from a request or a file.
+
+    Parameters
+    ----------
+    name : str
+        What the value is, as the message names it (``x``, ``event field zoom``).
+    value : any
+        A JSON number (``True`` and ``False`` are not numbers), or, with ``parse_text``, anything
+        ``float()`` takes (a query argument such as ``"0.5"``).
+    error : TranslucencyError subclass, default=InputFileError
+        What to raise: the caller's area (``EditorError`` gives a 422 in the editor).
+    parse_text : bool, default=False
+        Parse text; the message then says the text ``is not a number`` (``is not finite``), where
+        a JSON value ``must be a number`` (``must be finite``), the wordings the clients know.
+
+    Raises
+    ------
+    error
+        Not a number, or not finite.
+
+    Examples
+    --------
+    >>> finite_number("x", "0.5", parse_text=True)
+    0.5
+    >>> finite_number("x", "abc", parse_text=True)
+    Traceback (most recent call last):
+    ...
+    translucency.errors.InputFileError: x='abc' is not a number
+    >>> finite_number("x", "0.5")
+    Traceback (most recent call last):
+    ...
+    translucency.errors.InputFileError: x='0.5' must be a number
+    >>> finite_number("zoom", float("inf"))
+    Traceback (most recent call last):
+    ...
+    translucency.errors.InputFileError: zoom=inf must be finite
+    """
+    if parse_text:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise error(f"{name}={value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise error(f"{name}={value!r} is not finite")
+        return number
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise error(f"{name}={value!r} must be a number")
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond float's range (JSON allows any)
+        number = math.inf
+    if not math.isfinite(number):
+        raise error(f"{name}={str(value)[:40]} must be finite")
+    return number
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:

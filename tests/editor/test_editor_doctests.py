@@ -8,7 +8,8 @@ import pytest
 
 
 @pytest.mark.parametrize("module", ["translucency.editor.export", "translucency.editor.preview",
-                                    "translucency.editor.server", "translucency.studies.editing"])
+                                    "translucency.editor.server", "translucency.editor.arguments",
+                                    "translucency.studies.editing", "translucency.studies.editing_service"])
 def test_doctests(module):
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
     assert result.failed == 0

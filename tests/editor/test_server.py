@@ -11,6 +11,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from translucency.editor import server as server_module
+from translucency.editor import views as views_module
 from translucency.editor.server import create_app
 from translucency.errors import EditorError, InputFileError
 from translucency.images import preview_8bit
@@ -61,7 +62,7 @@ def test_field_thumbnails_are_made_once_per_lighting_and_size(client, monkeypatc
         made.append((lighting, px))
         return original(model, lighting, px)
 
-    monkeypatch.setattr(server_module, "sample_thumbnails", counting)
+    monkeypatch.setattr(views_module, "sample_thumbnails", counting)
     view = dict(lighting="side", x0=-1.0, y0=-1.0, x1=1.0, y1=1.0, cols=4, rows=4, px=6)
     for shift in (0.0, 0.1, 0.2):
         png(client.get("/api/field.png", params={**view, "x0": -1.0 + shift, "x1": 1.0 + shift}))
@@ -76,7 +77,7 @@ def test_field_cell_is_the_thumbnail_of_eq3(synthetic_manifold):
     model = load_manifold(synthetic_manifold)
     tile = np.asarray(Image.open(io.BytesIO(server_module.field_png(model, "side", -0.6, -0.6, 0.6, 0.6, 2, 2, 8))))
     for (r, q), centre in {(0, 0): (-0.3, 0.3), (1, 1): (0.3, -0.3)}.items():
-        expected = preview_8bit(server_module._resize(model.image_at(np.array(centre), "side"), 8))
+        expected = preview_8bit(views_module._resize(model.image_at(np.array(centre), "side"), 8))
         cell = tile[r * 8:(r + 1) * 8, q * 8:(q + 1) * 8, :3]
         np.testing.assert_allclose(cell.astype(int), expected.astype(int), atol=1)
 
@@ -191,7 +192,7 @@ def test_static_symlink_escape_is_refused(client, tmp_path, monkeypatch):
     secret = tmp_path / "secret.txt"
     secret.write_text("secret")
     os.symlink(secret, static / "link.css")
-    monkeypatch.setattr(server_module, "STATIC_DIR", static.resolve())
+    monkeypatch.setattr(views_module, "STATIC_DIR", static.resolve())
     assert client.get("/static/ok.css").status_code == 200
     assert client.get("/static/link.css").status_code == 404
 

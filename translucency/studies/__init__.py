@@ -19,5 +19,6 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "lagunas_votes": None,
     "matching": None,
     "editing": None,
+    "editing_service": None,
     "psychds": None,
 })

@@ -1,0 +1,94 @@
+"""What the editor's routes share: one frozen :class:`EditorSettings`, built by ``create_app`` and
+handed to every route through FastAPI's dependency injection (``Settings``)."""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Callable, Mapping
+
+from fastapi import Depends, Request
+
+from ..studies.editing import EditingStudyConfig, SessionLog
+from ..studies.editing_service import EditingStudyService
+from .preview import PreviewWorker, RenderFunction
+from .views import ManifoldImages, ManifoldView
+
+__all__ = ["EditorSettings", "Settings", "StudyService"]
+
+
+@dataclass(frozen=True)
+class EditorSettings:
+    """One editor app: the manifold it navigates, its preview and, in a study, the study.
+
+    Attributes
+    ----------
+    model : ManifoldView
+        The navigated manifold.
+    manifold_dir : Path
+        Its folder (the JSON export names it).
+    admin_token : str
+        Needed by the study's admin pages.
+    geometry : str
+        The preview geometry (a study previews on its own, see :attr:`study_service`).
+    lightings : tuple of str
+        The lightings the editor offers.
+    worker : PreviewWorker
+        The progressive preview renderer.
+    render_for : callable
+        ``render_for(geometry) -> RenderFunction`` (serialised by ``render_lock``).
+    preview_size : int
+        Preview width in pixels.
+    images : ManifoldImages
+        The cached navigation field and inset.
+    render_lock : threading.Lock
+        Held around every render.
+    cache_dir : Path, optional
+        Geometry cache and rendered study targets.
+    study_service : EditingStudyService, optional
+        The running study (None: the editor alone).
+    target_pngs : mapping
+        ``(target_id, lighting) -> PNG`` of every target the study shows.
+    """
+
+    model: ManifoldView
+    manifold_dir: Path
+    admin_token: str
+    geometry: str
+    lightings: tuple[str, ...]
+    worker: PreviewWorker
+    render_for: Callable[[str], RenderFunction]
+    preview_size: int
+    images: ManifoldImages
+    render_lock: threading.Lock
+    cache_dir: Path | None = None
+    study_service: EditingStudyService | None = None
+    target_pngs: Mapping[tuple[str, str], bytes] = field(default_factory=dict)
+
+    @property
+    def study(self) -> EditingStudyConfig | None:
+        """The study's config (None: the editor alone)."""
+        return self.study_service.config if self.study_service is not None else None
+
+    @property
+    def log(self) -> SessionLog | None:
+        """The study's session log (None: the editor alone)."""
+        return self.study_service.log if self.study_service is not None else None
+
+
+async def _settings(request: Request) -> EditorSettings:
+    # async: a plain function would cost every request a trip through the thread pool
+    return request.app.state.editor
+
+
+async def _study_service(request: Request) -> EditingStudyService:
+    service = request.app.state.editor.study_service
+    if service is None:  # the study routes are mounted only with a study
+        raise RuntimeError("the study routes need a study")
+    return service
+
+
+#: A route's parameter ``s: Settings`` is the app's :class:`EditorSettings`.
+Settings = Annotated[EditorSettings, Depends(_settings)]
+#: A route's parameter ``study: StudyService`` is the app's running study.
+StudyService = Annotated[EditingStudyService, Depends(_study_service)]
