@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from translucency._io import (
-    atomic_write_bytes, atomic_write_csv, atomic_write_json, ensure_writable_dir, hash_files,
+    atomic_write_bytes, atomic_write_csv, atomic_write_json, ensure_writable_dir, finite_number, hash_files,
     read_provenance, write_provenance,
 )
 from translucency.errors import InputFileError
@@ -111,3 +111,27 @@ def test_outputs_that_replace_inputs_are_refused(tmp_path):
         check_outputs_apart([("--stimuli", tmp_path / "set", names)], [("--out", tmp_path / "set" / ".." / "set", ("*",))])
     with pytest.raises(InputFileError, match="would write over the input --table"):
         check_outputs_apart([("--table", tmp_path / "set" / "stimuli.csv", None)], [("--out", tmp_path / "set", names)])
+
+
+@pytest.mark.parametrize("value, parse_text, message", [
+    ("abc", True, r"x='abc' is not a number"),
+    (None, True, r"x=None is not a number"),
+    ("nan", True, r"x='nan' is not finite"),
+    ("1e999", True, r"x='1e999' is not finite"),
+    ("0.5", False, r"x='0.5' must be a number"),
+    (True, False, r"x=True must be a number"),
+    (float("inf"), False, r"x=inf must be finite"),
+    (10 ** 400, False, r"x=1000.* must be finite"),
+])
+def test_finite_number_refuses(value, parse_text, message):
+    with pytest.raises(InputFileError, match=message):
+        finite_number("x", value, parse_text=parse_text)
+
+
+def test_finite_number_accepts_and_raises_the_callers_error():
+    from translucency.errors import EditorError
+
+    assert finite_number("x", "-2.5", parse_text=True) == -2.5
+    assert finite_number("x", 3) == 3.0 and isinstance(finite_number("x", 3), float)
+    with pytest.raises(EditorError, match="y=nan must be finite"):
+        finite_number("y", float("nan"), error=EditorError)

@@ -236,3 +236,37 @@ def test_field_covers_the_hull_to_its_edges(tmp_path):
     r, q = cut[0]
     cell = tile[r * px:(r + 1) * px, q * px:(q + 1) * px]
     assert cell[..., :3][cell[..., 3] == 255].max() > 0
+
+
+def test_the_manifold_model_is_what_the_editor_needs(synthetic_manifold):
+    model = load_manifold(synthetic_manifold)
+    assert isinstance(model, views_module.ManifoldView)
+
+    class NoHull:  # a model that cannot clamp a point onto its hull is not one
+        coords = model.coords
+        hull_vertices = model.hull_vertices
+        lightings = model.lightings
+        contains, contains_many, weights = model.contains, model.contains_many, model.weights
+        images, image_at, parameters_at = model.images, model.image_at, model.parameters_at
+
+    assert not isinstance(NoHull(), views_module.ManifoldView)
+    NoHull.clamp = model.clamp
+    assert isinstance(NoHull(), views_module.ManifoldView)
+
+
+def test_settings_are_frozen(client):
+    from dataclasses import FrozenInstanceError
+
+    settings = client.app.state.editor
+    with pytest.raises(FrozenInstanceError):
+        settings.geometry = "sphere"
+    assert settings.study_service is None and settings.log is None
+
+
+def test_offered_lightings_come_from_the_lighting_registry(monkeypatch):
+    from translucency.stimuli import lighting
+
+    assert server_module.offered_lightings(["back", "envmap", "front", "side"]) == ("back", "front", "side")
+    monkeypatch.setitem(lighting.LIGHTINGS, "top", (0.0, 90.0))  # a new rig is offered without editing the editor
+    assert server_module.offered_lightings(["top", "envmap"]) == ("top",)
+    assert server_module.offered_lightings(["envmap"]) == ("envmap",)  # no rig: everything the model has
