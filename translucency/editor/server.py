@@ -27,6 +27,7 @@ from fastapi import FastAPI
 from .._web import BodyLimit, admin_token_problem
 from ..errors import EditorError, InputFileError
 from ..images import read_image
+from ..manifold.model import load_manifold
 from ..stimuli.lighting import LIGHTINGS
 from ..stimuli.materials import Material
 from ..studies.editing import EditingStudyConfig, SessionLog, load_editing_study
@@ -50,12 +51,6 @@ def offered_lightings(model_lightings: Sequence[str]) -> tuple[str, ...]:
     ('envmap',)
     """
     return tuple(l for l in model_lightings if l in LIGHTINGS) or tuple(model_lightings)
-
-
-def _load_model(manifold_dir: Path) -> ManifoldView:
-    from ..manifold import load_manifold
-
-    return load_manifold(manifold_dir)
 
 
 class _Renderers:
@@ -152,7 +147,7 @@ def create_app(
     if model is None:
         if not manifold_dir.is_dir():
             raise InputFileError(f"manifold folder {manifold_dir} not found (build it with 'translucency manifold build')")
-        model = _load_model(manifold_dir)
+        model = load_manifold(manifold_dir)
     lightings = offered_lightings(model.lightings)
     renderers = _Renderers(renderer or (lambda geom: mitsuba_preview_renderer(
         geom, width=preview_size, height=preview_height, cache_dir=cache_dir)))
