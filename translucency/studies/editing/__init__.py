@@ -11,6 +11,9 @@
     replay) and :func:`export_sessions`, which writes both with ``provenance.json``.
 ``render_error``
     :func:`rendered_error`, the ``error`` column: the final parameters rendered like the target.
+``service``
+    :class:`EditingStudyService`: the study's rules the server's routes call (sessions, the trial
+    clock, demographics, the targets to render, the admin's progress), without HTTP.
 
 The server (:mod:`translucency.editor.server`) serves the study; ``translucency study
 export-sessions`` exports it.

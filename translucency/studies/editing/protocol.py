@@ -16,12 +16,12 @@ The rules (:func:`validate_params`, :func:`check_event`, :func:`check_lighting`,
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ..._io import finite_number as _finite_number
 from ...errors import StudyError
 from ...stimuli.materials import PARAMETERS, Material
 from ..trials import LIKERT_RANGE
@@ -107,13 +107,8 @@ def plan_session(config: EditingStudyConfig, participant_index: int) -> tuple[Pl
 
 
 def finite_number(name: str, value: Any) -> float:
-    """``value`` as a float: a JSON number (not a bool), finite."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise StudyError(f"event field {name}={value!r} must be a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise StudyError(f"event field {name}={value!r} must be finite")
-    return v
+    """``value`` as a float: a JSON number (not a bool), finite; the message names the event field."""
+    return _finite_number(f"event field {name}", value, error=StudyError)
 
 
 def validate_params(params: Any) -> Material:
