@@ -125,9 +125,12 @@ def test_mitsuba_preview_renders_the_stimulus_sets_scene(tmp_path, monkeypatch):
         return np.zeros((12, 16, 3), np.float32)
 
     monkeypatch.setattr(render_module, "render_image", fake_render)
-    write_provenance(tmp_path, config={"distribution": "ggx", "geometry": {"thickness_match": {"scale": 0.25}}})
+    write_provenance(tmp_path, config={"distribution": "ggx",
+                                       "geometry": {"spec": "sphere", "thickness_match": {"scale": 0.25}}})
     material = Material(0.1, 10.0, 0.5, 0.0)
     render = mitsuba_preview_renderer("sphere", width=16, height=12, stimuli=tmp_path)
     assert render(material, "front", 4, 1).shape == (12, 16, 3)
     mitsuba_preview_renderer("sphere", width=16, height=12)(material, "front", 8, 2)
-    assert seen == [("ggx", 0.25, 4, 1, 16, 12), ("beckmann", 1.0, 8, 2, 16, 12)]
+    # another geometry than the set's: the set's distribution, but not its thickness-matched scale
+    mitsuba_preview_renderer("cube", width=16, height=12, stimuli=tmp_path)(material, "front", 2, 3)
+    assert seen == [("ggx", 0.25, 4, 1, 16, 12), ("beckmann", 1.0, 8, 2, 16, 12), ("ggx", 1.0, 2, 3, 16, 12)]

@@ -67,3 +67,27 @@ def test_rendered_error_renders_each_target_reference_once(monkeypatch):
     assert calls == [0.9, 0.5, 0.2], calls
     assert error({"target_id": "jade", "lighting": "back", **jade}, config) == pytest.approx(0.0, abs=1e-9)
     assert calls == [0.9, 0.5, 0.2, 0.9]  # a new lighting is a new reference (and here the final too)
+
+
+def test_rendered_error_renders_the_logged_scene_options_of_its_geometry(monkeypatch):
+    import translucency.stimuli.render as render_module
+    from translucency.studies.editing import rendered_error
+
+    seen = []
+
+    def fake_render_image(scene, *, spp, seed, variant=None):
+        seen.append((scene["obj"]["bsdf"]["distribution"], scene["obj"]["interior"].get("scale", 1.0)))
+        return np.full((8, 8, 3), 0.5, np.float32)
+
+    monkeypatch.setattr(render_module, "render_image", fake_render_image)
+    jade = dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3)
+    config = {"geometry": "sphere", "width": 8, "height": 8, "spp": 1, "target_images": {},
+              "scene_options": {"sphere": {"distribution": "ggx", "medium_scale": 0.25}},
+              "targets": [{"id": "jade", "material": jade, "geometry": None},
+                          {"id": "box", "material": jade, "geometry": "cube"}]}
+    error = rendered_error()
+    error({"target_id": "jade", "lighting": "side", **jade, "albedo": 0.5}, config)
+    assert set(seen) == {("ggx", 0.25)}
+    seen.clear()
+    error({"target_id": "box", "lighting": "side", **jade, "albedo": 0.5}, config)  # no options for the cube
+    assert set(seen) == {("beckmann", 1.0)}

@@ -232,6 +232,26 @@ def test_targets_are_rendered_once_and_cached(service, tmp_path):
     assert calls == []
 
 
+def test_the_stimulus_sets_scene_options_are_logged_and_key_the_target_renders(tmp_path):
+    """Targets rendered for a GGX set are other files than Beckmann ones, and the log keeps the
+    options so that the export's error renders the same scene."""
+    render_for = lambda geometry: lambda material, lighting, spp, seed: np.zeros((16, 16, 3), np.float32)
+    logs, found = [], []
+    for k, options in enumerate(({}, {"statue": {"distribution": "ggx", "medium_scale": 0.25}})):
+        log = SessionLog(tmp_path / f"log{k}.sqlite", make_config(tmp_path), lightings=LIGHTINGS)
+        logs.append(log)
+        service = EditingStudyService(log, SquareManifold(), cache_dir=tmp_path / "cache", scene_options=options)
+        found.append(service.prepare_targets(render_for))
+        assert log.meta("scene_options") == options
+    try:
+        statue = [key for key in found[0] if key[0] != "training"]
+        assert all(found[0][key] != found[1][key] for key in statue)  # another scene, another file
+        assert found[0][("training", "front")] == found[1][("training", "front")]  # the sphere has no options
+    finally:
+        for log in logs:
+            log.close()
+
+
 def test_a_target_file_is_used_as_it_is(tmp_path):
     image = tmp_path / "t0_front.exr"
     targets = (StudyTarget("t0", None, images={"front": image}),)

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import EditorError
-from ..stimuli.material_renderer import MaterialRenderer
+from ..stimuli.material_renderer import MaterialRenderer, scene_options_for_geometry
 from ..stimuli.materials import Material
 
 __all__ = ["RenderFunction", "PreviewFrame", "PreviewWorker", "mitsuba_preview_renderer", "encode_png"]
@@ -276,8 +276,9 @@ def mitsuba_preview_renderer(
     :class:`~translucency.stimuli.material_renderer.MaterialRenderer`.
 
     With ``stimuli`` (the manifold's stimulus set) the previews have that set's microfacet
-    distribution and medium scale (:meth:`MaterialRenderer.for_stimulus_set`), so a preview looks
-    like the set's images; without it build_scene's defaults. ``cache_dir`` is the folder of
+    distribution, and its medium scale when ``geometry`` is the set's own
+    (:func:`~translucency.stimuli.material_renderer.scene_options_for_geometry`), so a preview
+    looks like the set's images; without it build_scene's defaults. ``cache_dir`` is the folder of
     normalised meshes. Previews are not written to the render cache: every slider move is a new
     material, rendered in small batches, which would fill the disk with images never asked for
     again (the renderer keeps its last few in memory).
@@ -286,8 +287,9 @@ def mitsuba_preview_renderer(
         raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
     settings = {"geometry": geometry, "resolution": (width, height), "spp": 1, "variant": variant,
                 "geometry_cache_dir": cache_dir}
-    renderer = (MaterialRenderer.for_stimulus_set(stimuli, **settings) if stimuli is not None
-                else MaterialRenderer(**settings))
+    if stimuli is not None:
+        settings.update(scene_options_for_geometry(stimuli, geometry))
+    renderer = MaterialRenderer(**settings)
 
     def render(material: Material, lighting: str, spp: int, seed: int) -> np.ndarray:
         return renderer.render(material, lighting, spp=spp, seed=seed)

@@ -25,10 +25,12 @@ import numpy as np
 from fastapi import FastAPI
 
 from .._web import BodyLimit, admin_token_problem
-from ..errors import EditorError, InputFileError
+from ..errors import EditorError, InputFileError, TranslucencyError
 from ..images import read_image
+from ..manifold.io import manifold_stimuli_dir
 from ..manifold.model import load_manifold
 from ..stimuli.lighting import LIGHTINGS
+from ..stimuli.material_renderer import scene_options_for_geometry
 from ..stimuli.materials import Material
 from ..studies.editing import EditingStudyConfig, SessionLog, load_editing_study
 from ..studies.editing.service import EditingStudyService, start_point
@@ -149,11 +151,12 @@ def create_app(
             raise InputFileError(f"manifold folder {manifold_dir} not found (build it with 'translucency manifold build')")
         model = load_manifold(manifold_dir)
     lightings = offered_lightings(model.lightings)
+    stimuli = _stimulus_set_of(manifold_dir)
     renderers = _Renderers(renderer or (lambda geom: mitsuba_preview_renderer(
-        geom, width=preview_size, height=preview_height, cache_dir=cache_dir)))
+        geom, width=preview_size, height=preview_height, cache_dir=cache_dir, stimuli=stimuli)))
     service, target_pngs = None, {}
     if study is not None:
-        service, target_pngs = _open_study(study, db, model, lightings, renderers, cache_dir)
+        service, target_pngs = _open_study(study, db, model, lightings, renderers, cache_dir, stimuli)
     s = EditorSettings(
         model=model, manifold_dir=manifold_dir, admin_token=admin_token, geometry=str(geometry), lightings=lightings,
         worker=PreviewWorker(renderers.dispatch, first_spp=first_spp, max_spp=preview_spp), render_for=renderers,
@@ -170,12 +173,25 @@ def create_app(
     return app
 
 
+def _stimulus_set_of(manifold_dir: Path) -> Path | None:
+    """The stimulus set the manifold was built from, when its folder records one that exists
+    (previews, targets and the export's errors then render its scene); None otherwise."""
+    try:
+        return manifold_stimuli_dir(manifold_dir)
+    except TranslucencyError:
+        return None
+
+
 def _open_study(study: EditingStudyConfig, db: Path, model: ManifoldView, lightings: tuple[str, ...],
-                renderers: _Renderers, cache_dir: Path | None) -> tuple[EditingStudyService, dict[tuple[str, str], bytes]]:
+                renderers: _Renderers, cache_dir: Path | None,
+                stimuli: Path | None) -> tuple[EditingStudyService, dict[tuple[str, str], bytes]]:
     """The running study and the PNG of every target image it shows (rendered when missing)."""
     # Opened once the manifold is loaded: the log accepts only the lightings the editor shows.
     log = SessionLog(db, study, lightings=lightings)
-    service = EditingStudyService(log, model, cache_dir=cache_dir, render_lock=renderers.lock)
+    geometries = dict.fromkeys([study.geometry, study.training.geometry, *(t.geometry for t in study.targets)])
+    scene_options = ({str(g): scene_options_for_geometry(stimuli, g) for g in geometries if g} if stimuli else {})
+    service = EditingStudyService(log, model, cache_dir=cache_dir, render_lock=renderers.lock,
+                                  scene_options=scene_options)
     try:
         paths = service.prepare_targets(renderers)
         return service, {key: encode_png(read_image(path)) for key, path in paths.items()}

@@ -33,6 +33,7 @@ from .materials import Material
 from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene
 
 __all__ = [
+    "scene_options_for_geometry",
     "MaterialRenderer",
     "error_to_target",
     "stimulus_set_scene_options",
@@ -85,6 +86,28 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     except StimulusError as exc:
         raise StimulusError(f"{root / 'provenance.json'}: {exc}") from None
     return {"distribution": distribution, "medium_scale": scale}
+
+
+def scene_options_for_geometry(stimulus_root: str | os.PathLike, geometry: str | os.PathLike) -> dict[str, Any]:
+    """The scene options to render ``geometry`` like the stimulus set at ``stimulus_root``.
+
+    The distribution is the set's whatever the geometry. The medium scale is the set's only when
+    ``geometry`` is the set's own geometry: a thickness-matched scale is a property of that
+    geometry's thickness (``render --match-thickness``), and applied to another one (an editing
+    study's training object, an editor started with ``--geometry``) it would make the medium too
+    thin or too thick; another geometry renders at scale 1.
+    """
+    options = stimulus_set_scene_options(stimulus_root)
+    if options["medium_scale"] != 1.0 and not _same_geometry(stimulus_set_geometry_spec(stimulus_root), geometry):
+        options["medium_scale"] = 1.0
+    return options
+
+
+def _same_geometry(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    if str(a) == str(b):
+        return True
+    pa, pb = Path(a), Path(b)
+    return pa.is_file() and pb.is_file() and pa.resolve() == pb.resolve()
 
 
 def stimulus_set_geometry_spec(stimulus_root: str | os.PathLike) -> str:

@@ -50,6 +50,7 @@ def trials_frame(log: SessionLog, *, error: ErrorFunction | None = None) -> pd.D
     """
     config = dict(log.meta("config") or {})
     config["target_images"] = log.meta("target_images") or {}
+    config["scene_options"] = log.meta("scene_options") or {}
     task = config.get("task", "matching")
     known = {t["id"]: t for t in config.get("targets", [])}
     frame = log.all_trials()

@@ -23,8 +23,8 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
 
     The final material is rendered on the study's geometry under the trial's lighting at the
     study's resolution, spp and seed 0, the settings of the target renders, and the scene options
-    of the study's stimulus set when the log records them (``scene_options``: microfacet
-    distribution and medium scale; build_scene's defaults otherwise), and compared with the
+    of the study's stimulus set for that geometry when the log records them (``scene_options``:
+    geometry spec -> microfacet distribution and medium scale; build_scene's defaults otherwise), and compared with the
     target's stored image (``target_images`` in the log); a target without a stored image of that
     size is rendered with the same settings. ``cache_dir`` is the folder of normalised meshes.
     """
@@ -37,7 +37,8 @@ def rendered_error(*, variant: str | None = None, cache_dir: str | os.PathLike |
         key = (geometry, int(config["width"]), int(config["height"]), int(config["spp"]))
         if key not in renderers:
             renderers[key] = MaterialRenderer(geometry, resolution=key[1:3], spp=key[3], seed=0, variant=variant,
-                                              geometry_cache_dir=cache_dir, **dict(config.get("scene_options") or {}))
+                                              geometry_cache_dir=cache_dir,
+                                              **dict((config.get("scene_options") or {}).get(str(geometry)) or {}))
         return renderers[key]
 
     def error(row: Mapping[str, Any], config: Mapping[str, Any]) -> float | None:

@@ -126,13 +126,22 @@ class EditingStudyService:
         Rendered target images (``cache_dir/targets``) and the error renders of the export.
     render_lock : threading.Lock, optional
         Held around every render the export makes (the preview renders hold it too).
+    scene_options : mapping, optional
+        Geometry spec -> ``{"distribution", "medium_scale"}`` of the manifold's stimulus set
+        (:func:`~translucency.stimuli.material_renderer.scene_options_for_geometry`); stored in the
+        log as ``scene_options``. None: build_scene's defaults.
     """
 
     def __init__(self, log: SessionLog, manifold: StudyManifold, *, cache_dir: str | Path | None = None,
-                 render_lock: threading.Lock | None = None) -> None:
+                 render_lock: threading.Lock | None = None,
+                 scene_options: Mapping[str, Mapping[str, Any]] | None = None) -> None:
         if log.config is None:
             raise StudyError(f"session log {log.path} was opened without a study config")
         self.log = log
+        # Per geometry spec, the stimulus set's scene (distribution, medium scale) that targets and
+        # the export's error renders use; kept in the log so that an offline export renders alike.
+        self.scene_options = {str(g): dict(o) for g, o in (scene_options or {}).items()}
+        log.set_meta("scene_options", self.scene_options)
         self.config: EditingStudyConfig = log.config
         self.manifold = manifold
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
@@ -306,7 +315,9 @@ class EditingStudyService:
                 if self.cache_dir is None:
                     raise StudyError(f"study {study.name}: target {target_id!r} must be rendered, and there is no cache folder")
                 geom = target.geometry or study.geometry
-                digest = hashlib.sha256(repr((target.material, geom, study.width, study.height, study.spp)).encode()).hexdigest()[:12]
+                scene = sorted(self.scene_options.get(str(geom), {}).items())
+                described = (target.material, geom, study.width, study.height, study.spp) + ((tuple(scene),) if scene else ())
+                digest = hashlib.sha256(repr(described).encode()).hexdigest()[:12]
                 key = f"{target_id}_{lighting}_{digest}"
                 path = self.cache_dir / "targets" / f"{key}.exr"
                 if not path.is_file():
