@@ -74,12 +74,12 @@ def register(top, groups) -> None:
     p.add_argument("--size", required=True, type=int, metavar="N", help="N of the N x N grid")
     p.add_argument("--method", choices=("both", "interp", "invert"), default="both",
                    help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)")
-    p.add_argument("--recipe", choices=("default", "paper"), default="default",
-                   help="inverse-rendering recipe: the project's or the paper's (default: default)")
+    p.add_argument("--recipe", choices=("default", "paper", "debiased"), default="default",
+                   help="inverse-rendering recipe: the project's (default), the paper's, or debiased (the default on a noise-free loss, with a line search)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse renders (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
-    p.add_argument("--max-points", type=int, metavar="N", help="only the first N grid points")
+    p.add_argument("--max-points", type=int, metavar="N", help="only N grid points, spread evenly over the grid")
     p.add_argument("--keep-start", action="store_true",
                    help="return Eq. 5 (or the start) where a selection render beats the optimum; "
                         "the optimiser's own error is still recorded (optimizer_error)")
@@ -88,8 +88,8 @@ def register(top, groups) -> None:
     p.add_argument("--manifold", required=True, type=Path, metavar="DIR", help="manifold folder (manifold build)")
     p.add_argument("--x", required=True, type=float, metavar="X", help="first manifold coordinate of the point (coords.csv units)")
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
-    p.add_argument("--recipe", choices=("default", "paper"), default="default",
-                   help="inverse-rendering recipe: the project's or the paper's (default: default)")
+    p.add_argument("--recipe", choices=("default", "paper", "debiased"), default="default",
+                   help="inverse-rendering recipe: the project's (default), the paper's, or debiased (the default on a noise-free loss, with a line search)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument("--keep-start", action="store_true",

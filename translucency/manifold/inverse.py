@@ -29,6 +29,10 @@ Recipes (:data:`RECIPES`):
   14 Adam steps from the Eq. 5 start with the learning rate falling geometrically from 0.1 to
   0.01, no early stopping (it stopped on noise), and the mean of the last half of the iterates as
   the result (Polyak-Ruppert averaging: the iterates of a noisy gradient jitter around the optimum).
+* ``debiased``: the default's schedule on a debiased loss (``InverseLevel.debiased``: two
+  independent half renders, the product of their residuals, whose expectation has no term for the
+  render's own noise, which the plain loss rewards reducing), then a debiased line search
+  (``InverseRecipe.search``) from the start towards the averaged end at steps 0, 0.5, 1, 1.5.
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
@@ -217,6 +221,14 @@ RECIPES: dict[str, InverseRecipe] = {
         "default",
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5),),
         resolution=128, start="eq5",
+    ),
+    # The default's schedule on the debiased loss (two 16-spp halves, 2-spp adjoints each: the
+    # same samples per step), then a debiased line search over the way from the start to the
+    # averaged end (docs/inverse-rendering.md).
+    "debiased": InverseRecipe(
+        "debiased",
+        (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
+        resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
     ),
 }
 
