@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_json, ensure_writable_dir
-from ..errors import InputFileError, ManifoldError, TranslucencyError
+from ..errors import ManifoldError, StimulusError, TranslucencyError
+from ..stimuli.material_renderer import stimulus_set_geometry_spec, stimulus_set_scene_options
 from ..stimuli.materials import Material
 from ..stimuli.scene import DEFAULT_DISTRIBUTION
 from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe, selection_seed
@@ -66,28 +67,18 @@ def grid_points(model: Any, size: int) -> np.ndarray:
 
 
 def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathLike | None = None) -> Any:
-    """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name)."""
-    from .._io import read_provenance
+    """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name:
+    :func:`~translucency.stimuli.material_renderer.stimulus_set_geometry_spec`)."""
     from ..stimuli.geometry import load_geometry
 
-    if override is not None:
-        return load_geometry(override)
-    root = Path(stimulus_root)
-    try:
-        spec = read_provenance(root).get("config", {}).get("geometry", {}).get("spec")
-    except (InputFileError, AttributeError):  # a hand-made set without (this) provenance: use the table
-        spec = None
-    if spec is None:
-        from ..stimuli.io import read_stimulus_set
-
-        spec = str(read_stimulus_set(root).stimuli["geometry"].iloc[0])
-    return load_geometry(spec)
+    return load_geometry(override if override is not None else stimulus_set_geometry_spec(stimulus_root))
 
 
 def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
     """``distribution`` and ``medium_scale`` a stimulus set was rendered with (its provenance's
     ``distribution`` and ``geometry.thickness_match.scale``), which every render of an inversion
-    and of its evaluation must use too.
+    and of its evaluation must use too
+    (:func:`~translucency.stimuli.material_renderer.stimulus_set_scene_options`).
 
     A set without them (hand-made, no provenance) was rendered as :func:`build_scene` defaults:
     the default distribution at scale 1.
@@ -98,26 +89,10 @@ def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
         A recorded distribution that is not one of :data:`~translucency.stimuli.scene.DISTRIBUTIONS`,
         or a recorded scale that is not a positive number (the message names provenance.json).
     """
-    from .._io import read_provenance
-    from .inverse import check_scene_options
-
-    root = Path(stimulus_root)
     try:
-        config = read_provenance(root).get("config", {})
-    except InputFileError:
-        config = {}
-    if not isinstance(config, dict):
-        config = {}
-    distribution = config.get("distribution")
-    geometry = config.get("geometry")
-    match = geometry.get("thickness_match") if isinstance(geometry, dict) else None
-    scale = match.get("scale") if isinstance(match, dict) else None
-    try:
-        distribution, scale = check_scene_options(DEFAULT_DISTRIBUTION if distribution is None else distribution,
-                                                  1.0 if scale is None else scale)
-    except ManifoldError as exc:
-        raise ManifoldError(f"{root / 'provenance.json'}: {exc}") from None
-    return {"distribution": distribution, "medium_scale": scale}
+        return stimulus_set_scene_options(stimulus_root)
+    except StimulusError as exc:
+        raise ManifoldError(str(exc)) from None
 
 
 def render_settings(model: Any) -> dict[str, Any]:
@@ -187,7 +162,8 @@ def invert_at(
     keep_start : bool, optional
         Override the recipe's ``keep_start``.
     distribution, medium_scale : optional
-        The scene of the targets, when no ``renderer`` (which has its own) is given; default: the
+        The scene of the targets, when no ``renderer`` (which has its own; a different value here
+        is an error) is given; default: the
         model's stimulus set's (:func:`render_settings`), or build_scene's defaults for a model
         without a folder.
 
@@ -203,6 +179,12 @@ def invert_at(
     if keep_start is not None:
         rec = get_recipe(rec, keep_start=bool(keep_start))
     settings: dict[str, Any] = {}
+    if renderer is not None:
+        # The renderer renders its own scene: a different one asked for here would be ignored.
+        for name, asked in (("distribution", distribution), ("medium_scale", medium_scale)):
+            if asked is not None and asked != getattr(renderer, name):
+                raise ManifoldError(f"invert_at: {name}={asked!r} differs from the renderer's "
+                                    f"{getattr(renderer, name)!r}; pass one or the other")
     if renderer is None:
         # The set's distribution and medium scale: the optimiser must render the targets' scene.
         settings = render_settings(model) if geometry is None or getattr(model, "root", None) is not None else {}
@@ -249,6 +231,8 @@ def invert_at(
         "loss_first": float(history[0]) if history else float("nan"),
         "loss_last": float(history[-1]) if history else float("nan"),
         "loss_history": [round(float(v), 5) for v in history],
+        # the recipe's line search (if any): the step it chose, 0 being the start
+        "search_step": float(renderer.search_["chosen"]) if getattr(renderer, "search_", None) else float("nan"),
     }
 
 
@@ -349,7 +333,9 @@ def compute_grid(
     geometry : str, optional
         Geometry spec, when the stimulus set's is not loadable where this runs.
     max_points : int, optional
-        Only the first points (row-major), e.g. for a quick look.
+        Only this many points, spread evenly over the grid's row-major order (the first, the last
+        and every k-th between), e.g. for a quick look. A point keeps its index, and so its seed,
+        in the full grid, so its Eq. 5 row and its inversion stay paired with a full run's.
     keep_start : bool, optional
         Override the recipe's ``keep_start`` (see :func:`invert_at`).
 
@@ -381,10 +367,9 @@ def compute_grid(
     _clear_caches()  # a rebuilt manifold folder is read afresh; the in-process points reuse this model
     model = _cached_model(mdir_s)
     pts = grid_points(model, size)
-    if max_points is not None:
-        pts = pts[: int(max_points)]
     if len(pts) == 0:
         raise ManifoldError(f"no point of a {size} x {size} grid lies inside the hull: use a larger --size")
+    index = spread_indices(len(pts), max_points)
     points_dir = ensure_writable_dir(mdir / POINTS_DIR)
     from .._io import read_provenance
 
@@ -394,7 +379,8 @@ def compute_grid(
     scene = _cached_settings(mdir_s)
     scene = {"distribution": scene["distribution"], "medium_scale": scene["medium_scale"]}
     jobs = []
-    for i, xy in enumerate(pts):
+    for i in index:
+        xy = pts[i]
         for m in GRID_METHODS[method]:
             path = points_dir / f"{m}-{_point_key(xy, m, recipe, seed + i, stamp, **scene)}.json"
             jobs.append((i, xy, m, path))
@@ -449,7 +435,7 @@ def compute_grid(
     out = write_grid(mdir, frame)
     means = frame.groupby("method")["image_error"].mean().to_dict()
     result = {
-        "out": str(out), "points": int(len(pts)), "computed": len(todo), "cached": len(jobs) - len(todo),
+        "out": str(out), "points": int(len(index)), "computed": len(todo), "cached": len(jobs) - len(todo),
         "methods": list(GRID_METHODS[method]), "mean_error": {k: float(v) for k, v in means.items()},
         "seconds": round(time.perf_counter() - t0, 3),
     }
@@ -457,6 +443,17 @@ def compute_grid(
     if not inv.empty:
         result.update(inverse_summary(inv))
     return result
+
+
+def spread_indices(n: int, count: int | None) -> list[int]:
+    """``count`` indices of ``range(n)`` spread evenly from the first to the last (all when
+    ``count`` is None or at least ``n``): a capped grid still covers the whole manifold, where
+    its first rows would cover one edge of it."""
+    if count is None or count >= n:
+        return list(range(n))
+    if count < 1:
+        raise ManifoldError(f"max_points={count} must be at least 1")
+    return sorted({int(round(k)) for k in np.linspace(0, n - 1, count)})
 
 
 def inverse_summary(rows: pd.DataFrame) -> dict[str, Any]:

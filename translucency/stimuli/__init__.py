@@ -17,6 +17,7 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "parts": ('PARTS', 'StimulusParts'),
     "noise_target": ('noise_ratios', 'refine_to_noise_target'),
     "batch": ('StimulusSetRequest', 'render_set', 'render_stimulus_set'),
+    "material_renderer": ('MaterialRenderer', 'error_to_target'),
     "geometry": ('BUILTIN_GEOMETRIES', 'Geometry', 'ThicknessStats', 'load_geometry', 'measure_thickness', 'thickness_matched_size'),
     "denoise": ('denoise_image', 'denoise_render', 'render_features'),
     "distances": ('compute_distances', 'stimulus_set_distances'),
