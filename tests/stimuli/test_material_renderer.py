@@ -24,24 +24,19 @@ MATERIAL = Material(0.1, 10.0, 0.9, 0.3)
 def write_stimulus_set(root, *, distribution="ggx", scale=0.25, size=8, spp=16):
     """A stimulus-set folder (one material, two lightings) with the provenance of
     ``render --distribution D --match-thickness REF`` (scale None: not thickness-matched)."""
-    from translucency._io import write_provenance
-    from translucency.images import write_exr
-    from translucency.stimuli.io import write_materials_csv
+    from translucency.stimuli.io import write_stimulus_set as write_set
 
-    root.mkdir(parents=True, exist_ok=True)
-    write_materials_csv(root / "materials.csv", [MATERIAL], ["m000"])
-    rows = []
+    rows, images = [], {}
     for light in ("front", "back"):
-        write_exr(root / f"m000_{light}.exr", np.full((size, size, 3), 0.5, np.float32))
+        images[f"m000_{light}"] = np.full((size, size, 3), 0.5, np.float32)
         rows.append({"stimulus_id": f"m000_{light}", "material_id": "m000", "geometry": "sphere", "lighting": light,
                      "width": size, "height": size, "spp": spp, "seed": 0, "image": f"m000_{light}.exr",
                      "preview": "", "render_seconds": 0.0})
-    pd.DataFrame(rows).to_csv(root / "stimuli.csv", index=False)
     geometry = {"spec": "cube", "name": "cube", "thickness_match": None if scale is None else {"scale": scale}}
     config = {"geometry": geometry}
     if distribution is not None:
         config["distribution"] = distribution
-    write_provenance(root, config=config)
+    write_set(root, [MATERIAL], rows, images, material_ids=["m000"], provenance={"config": config})
     return root
 
 
@@ -117,6 +112,25 @@ def test_error_to_target_is_the_plain_cube_root_distance(scenes):
     assert error == pytest.approx(cubic_root_distance(np.full((4, 6, 3), 0.9), np.full((4, 6, 3), 0.1)))
     with pytest.raises(StimulusError, match="target image is 8x8 but the renders are 6x4"):
         error_to_target(renderer, MATERIAL, np.zeros((8, 8, 3)), "side")
+
+
+def test_the_cache_description_is_read_from_the_scene_and_keys_stay_as_they_were(monkeypatch):
+    from translucency.stimuli import material_renderer, scene as scene_module
+    from translucency.stimuli.cache import software_versions
+    from translucency.stimuli.lighting import get_lighting
+
+    renderer = MaterialRenderer("sphere", 8, 4, variant="scalar_rgb", distribution="ggx", medium_scale=0.5)
+    got = renderer.description(MATERIAL, "side", seed=2)
+    # the dict written out by hand before it was read from the scene: cached renders stay valid
+    assert got == {
+        "kind": "material-render", "scene_version": scene_module.SCENE_VERSION, "material": MATERIAL.to_dict(),
+        "geometry": renderer.loaded_geometry().key, "lighting": get_lighting("side").key(), "width": 8, "height": 8,
+        "integrator": "volpath", "max_depth": -1, "rr_depth": 5, "sampler": "independent", "distribution": "ggx",
+        "medium_scale": 0.5, "spp": 4, "seed": 2, "variant": "scalar_rgb", "versions": software_versions(),
+    }
+    real = scene_module.build_scene
+    monkeypatch.setattr(material_renderer, "build_scene", lambda *a, **k: real(*a, **k, rr_depth=9))
+    assert renderer.description(MATERIAL, "side", seed=2)["rr_depth"] == 9  # a new scene default, a new key
 
 
 def test_bad_settings_are_one_line():

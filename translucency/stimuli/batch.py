@@ -54,7 +54,7 @@ from .materials import Material
 from .noise_target import noise_ratios, refine_to_noise_target
 from .parts import PARTS, StimulusParts
 from .render import part_seed
-from .scene import DEFAULT_DISTRIBUTION, SCENE_VERSION, build_scene
+from .scene import DEFAULT_DISTRIBUTION, SCENE_VERSION, build_scene, scene_description
 
 __all__ = [
     "DEFAULT_SPP",
@@ -242,21 +242,15 @@ def render_description(
 ) -> dict[str, Any]:
     """What a render of ``scene`` depends on: the render cache's key, less each part's spp, seed and part.
 
-    The integrator (its type and every setting, such as ``max_depth`` and ``rr_depth``), the image
-    size, the sampler, the microfacet distribution and the medium's scale are read from the scene
-    dict that :func:`~.scene.build_scene` made, so a changed scene default changes the key. What
-    the scene dict holds in other forms (the material's values, the mesh, the rig) enters through
-    its key, and everything else through :data:`~.scene.SCENE_VERSION`.
+    The scene's settings (:func:`~.scene.scene_description`: integrator and its depths, image size,
+    sampler, microfacet distribution) and the medium's scale are read from the scene dict, so a
+    changed scene default changes the key.
     """
-    integrator = dict(scene["integrator"])
-    film = scene["sensor"]["film"]
     description = {
         "scene_version": SCENE_VERSION, "material": material.to_dict(), "geometry": geometry_key,
-        "lighting": lighting_key, "width": film["width"], "height": film["height"],
-        "integrator": integrator.pop("type"), **integrator, "sampler": scene["sensor"]["sampler"]["type"],
-        "variant": variant, "versions": versions, "distribution": scene["obj"]["bsdf"]["distribution"],
+        "lighting": lighting_key, **scene_description(scene), "variant": variant, "versions": versions,
     }
-    if "scale" in scene["obj"]["interior"]:
+    if "scale" in scene["obj"]["interior"]:  # build_scene sets it only when it is not 1
         description["medium_scale"] = scene["obj"]["interior"]["scale"]
     return description
 

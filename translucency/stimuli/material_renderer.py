@@ -30,7 +30,7 @@ from ..metrics.cubic_root import cubic_root_distance
 from . import render as _render
 from .cache import RenderCache, description_key, software_versions
 from .materials import Material
-from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene
+from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene, scene_description
 
 __all__ = [
     "scene_options_for_geometry",
@@ -265,12 +265,12 @@ class MaterialRenderer:
 
     def description(self, material: Material, lighting: str, *, spp: int | None = None,
                     seed: int | None = None) -> dict[str, Any]:
-        """What decides the image (the render cache's key is its hash)."""
+        """What decides the image (the render cache's key is its hash); the scene's settings are read
+        from its scene dict (:func:`~.scene.scene_description`)."""
         return {
             "kind": "material-render", "scene_version": SCENE_VERSION, "material": material.to_dict(),
             "geometry": self.loaded_geometry().key, "lighting": self._rig(lighting).key(),
-            "width": self.width, "height": self.height, "integrator": self.integrator, "max_depth": -1,
-            "rr_depth": 5, "sampler": "independent", "distribution": self.distribution,
+            **scene_description(self.scene(material, lighting, spp=spp)),
             "medium_scale": self.medium_scale, "spp": int(spp or self.spp),
             "seed": int(self.seed if seed is None else seed), "variant": self._variant(),
             "versions": software_versions(),

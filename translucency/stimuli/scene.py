@@ -27,7 +27,7 @@ Transforms are 4 x 4 numpy matrices and the procedural environment a numpy array
 from __future__ import annotations
 
 import copy
-from typing import Any, Protocol
+from typing import Any, Mapping, Protocol
 
 import numpy as np
 
@@ -43,6 +43,7 @@ __all__ = [
     "SAMPLERS",
     "TRAVERSAL_KEYS",
     "build_scene",
+    "scene_description",
     "material_parameters",
 ]
 
@@ -200,3 +201,20 @@ def build_scene(
     }
     scene.update(lighting.scene_entries())
     return scene
+
+
+def scene_description(scene: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings of a :func:`build_scene` dict that render-cache keys name, read from the dict.
+
+    ``width``, ``height``, ``integrator`` (its type) with every setting of the integrator
+    (``max_depth``, ``rr_depth``), ``sampler`` and ``distribution``: a changed default of
+    :func:`build_scene` changes them, and so the keys. What the dict holds in other forms (the
+    material, the mesh, the rig) enters a key through its own key, the rest through
+    :data:`SCENE_VERSION`.
+    """
+    integrator = dict(scene["integrator"])
+    film = scene["sensor"]["film"]
+    return {
+        "width": film["width"], "height": film["height"], "integrator": integrator.pop("type"), **integrator,
+        "sampler": scene["sensor"]["sampler"]["type"], "distribution": scene["obj"]["bsdf"]["distribution"],
+    }
