@@ -5,7 +5,6 @@ slow test, which checks the real render against a direct one)."""
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 
 from translucency.errors import StimulusError
