@@ -73,6 +73,12 @@ def test_configure_scales_overrides_and_the_papers_geometries(tmp_path):
     assert configure("paper", data_dir=tmp_path, geometry="statue").geometry == "statue"
     with pytest.raises(TranslucencyError, match="unknown scale 'huge'"):
         configure("huge")
+    # known materials are recovered by inverse rendering: a count, and only with it on
+    assert configure("paper", known=4).known == 4 and configure("demo").known == 0
+    with pytest.raises(TranslucencyError, match="known=2 recovers materials by inverse rendering: turn invert on"):
+        configure("demo", known=2, invert=False)
+    with pytest.raises(TranslucencyError, match="known=-1 must be a non-negative integer"):
+        configure("paper", known=-1)
 
 
 def test_save_figure_writes_a_png_atomically_and_closes_the_figure(tmp_path):

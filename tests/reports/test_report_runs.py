@@ -33,11 +33,20 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
                 "eq5_error": interp_error, "optimizer_error": factor * interp_error, "returned": "optimizer",
                 "seconds": 0.0, "iterations": 0, "start": "eq5", "recipe": recipe}
 
+    known_calls = []
+
+    def recorded_recover_known(model, truths, *, recipe, seed, **kwargs):
+        known_calls.append((recipe, len(truths), model.blend))
+        return pd.DataFrame([{"known": j, "recipe": recipe, "mae": 0.1 + j, "mae_eq5": 0.2, "mae_reduced": 0.05,
+                              "mae_reduced_eq5": 0.1, "image_error": 1.0, "eq5_error": 2.0 - 1.5 * j, "rms_error": 0.04,
+                              "seconds": 0.0} for j in range(len(truths))])
+
     monkeypatch.setattr(grid, "invert_at", recorded_invert_at)
     monkeypatch.setattr("translucency.manifold.inverse.require_ad_variant", lambda *a, **k: None)
+    monkeypatch.setattr("translucency.manifold.recovery.recover_known", recorded_recover_known)
     cfg = configure("demo", method="both", materials=7, resolution=12, spp=4, grid_size=3, invert=True, invert_points=1,
                     geometry="sphere", generality_geometries=("cube",), lightings=("front", "back"),
-                    cache_dir=tmp_path / "cache")
+                    cache_dir=tmp_path / "cache", known=2)
     result = run_pipeline(cfg, tmp_path / "out", steps=_STEPS)
     table = pd.read_csv(tmp_path / "out" / "tables" / "manifold_ablation.csv")
     assert list(table["variant"]) == ["paper", "paper + debias", "paper + blend", "paper + recipe", "toolkit"]
@@ -62,6 +71,13 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
     assert (tmp_path / "out" / "tables" / "manifold_thickness_match.csv").is_file()
     prov = json.loads((tmp_path / "out" / "work" / "manifold" / "provenance.json").read_text())
     assert prov["blend"] == "linear"
+    # Known materials are recovered on each method's manifold with its recipe, and summarised.
+    assert known_calls == [("paper", 2, "linear"), ("default", 2, "log")]
+    recovery = pd.read_csv(tmp_path / "out" / "tables" / "manifold_recovery.csv")
+    assert list(recovery["method"]) == ["paper", "paper", "toolkit", "toolkit"]
+    summary = pd.read_csv(tmp_path / "out" / "tables" / "manifold_summary.csv").set_index("quantity")["value"]
+    assert float(summary["parameter MAE, 2 known materials (paper 0.14)"]) == pytest.approx(0.6)
+    assert float(summary["known materials where the optimiser beat its Eq. 5 start"]) == 1
 
 
 @pytest.mark.slow

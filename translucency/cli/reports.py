@@ -35,6 +35,9 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
             p.add_argument("--invert", action=argparse.BooleanOptionalAction, default=None,
                            help="inverse rendering on the grid (default: on at paper scale)")
             p.add_argument("--invert-points", type=int, metavar="N", help="inverse-render only N grid points per method, spread evenly over the grid")
+            p.add_argument("--known", type=int, metavar="N",
+                           help="also recover N known materials not in the manifold by inverse rendering, per method "
+                                "(the paper's parameter MAE 0.14 and image error 0.048; default 0; needs --invert)")
             p.add_argument("--steps", metavar="STEP,STEP", help="comma-separated steps to run (default all: " + ", ".join(_STEP_NAMES) + ")")
             p.add_argument("--generality", metavar="G,G", help="comma-separated Table 2 geometries (names or mesh paths)")
             count = p.add_argument("--count", dest="materials", type=int, metavar="N",
@@ -56,7 +59,7 @@ def _config(args: argparse.Namespace, scale: str):
         scale, data_dir=args.data, cache_dir=args.cache, variant=args.variant, scheduler=args.scheduler,
         generality_geometries=tuple(g.strip() for g in generality.split(",") if g.strip()) if generality else None,
         **{k: getattr(args, k, None) for k in ("materials", "resolution", "spp", "geometry", "neighbors", "method", "grid_size",
-                                               "invert", "invert_points")},
+                                               "invert", "invert_points", "known")},
     )
 
 

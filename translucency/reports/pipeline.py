@@ -166,6 +166,9 @@ class PipelineConfig:
     one set of renders feeds both and an ablation table is written); ``neighbors`` is the Isomap
     neighbours of both (the paper's 5 by default). ``scheduler`` is a dask.distributed address for
     every render and inversion (the workers must see ``cache_dir`` and the work folder).
+    ``known`` is the number of known materials (another Halton seed than the set's) that each
+    method's inverse rendering recovers, for the paper's parameter MAE and image error (0: none;
+    :func:`translucency.manifold.recovery.recover_known`).
     ``invert_points`` caps the grid points that are inverse-rendered per method (spread evenly
     over the grid, :func:`translucency.manifold.grid.spread_indices`; None: all); Eq. 5 is
     evaluated at every point.
@@ -190,6 +193,7 @@ class PipelineConfig:
     method: str = "toolkit"
     scheduler: str | None = None
     invert_points: int | None = None
+    known: int = 0
 
     def __post_init__(self) -> None:
         methods_of(self.method)
@@ -200,6 +204,10 @@ class PipelineConfig:
         if self.invert_points is not None and (isinstance(self.invert_points, bool) or not isinstance(self.invert_points, int)
                                                or self.invert_points < 1):
             raise TranslucencyError(f"invert_points={self.invert_points!r} must be a positive integer or None")
+        if isinstance(self.known, bool) or not isinstance(self.known, int) or self.known < 0:
+            raise TranslucencyError(f"known={self.known!r} must be a non-negative integer")
+        if self.known and not self.invert:
+            raise TranslucencyError(f"known={self.known} recovers materials by inverse rendering: turn invert on")
 
     @property
     def methods(self) -> tuple[Method, ...]:

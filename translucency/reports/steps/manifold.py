@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import pandas as pd
 
@@ -179,6 +179,37 @@ class _Shared:
         return self.table2[key]
 
 
+def _recovery(ctx: PipelineContext, shared: Any, methods: Sequence[Any]) -> pd.DataFrame | None:
+    """``config.known`` known materials recovered on each method's manifold with its recipe."""
+    from translucency.manifold.model import load_manifold
+    from translucency.manifold.recovery import recover_known
+    from translucency.stimuli.materials import sample_materials
+
+    config = ctx.config
+    if not config.known:
+        return None
+    # Another Halton seed than the stimulus set's, so that no known material is a sample.
+    truths = sample_materials(int(config.known), seed=int(config.seed) + 96)
+    frames = []
+    for method in methods:
+        model = load_manifold(shared.manifold(method)["dir"])
+        frame = recover_known(model, truths, recipe=method.recipe, seed=1000)
+        frame.insert(0, "method", method.name)
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
+
+
+def _recovery_summary(rows: pd.DataFrame) -> list[dict[str, Any]]:
+    return [
+        {"quantity": f"parameter MAE, {len(rows)} known materials (paper 0.14)", "value": float(rows["mae"].mean())},
+        {"quantity": "parameter MAE of the Eq. 5 starts", "value": float(rows["mae_eq5"].mean())},
+        {"quantity": "reduced-parameter MAE (sigma_t*, albedo*)", "value": float(rows["mae_reduced"].mean())},
+        {"quantity": "image error per value, known materials (paper 0.048)", "value": float(rows["rms_error"].mean())},
+        {"quantity": "known materials where the optimiser beat its Eq. 5 start",
+         "value": int((rows["image_error"] < rows["eq5_error"]).sum())},
+    ]
+
+
 def _figure3_numbers(grid_frame: pd.DataFrame) -> dict[str, Any]:
     """Mean image error per method and at how many points inverse rendering beat Eq. 5."""
     out: dict[str, Any] = {}
@@ -295,6 +326,13 @@ def run(ctx: PipelineContext) -> None:
     else:
         table2_note = " Table 2 is skipped: no geometry besides the reference was configured."
 
+    recovery = _recovery(ctx, shared, methods)
+    if recovery is not None:
+        tables.append(("manifold_recovery", recovery, "Parameter recovery: known materials (another Halton seed than the "
+                       "set's) rendered like the stimuli and inverted from Eq. 5 at the closest grid point, per method. "
+                       "mae: mean absolute error of the four parameters in normalised units (roughness and log10 sigma_t "
+                       "over their bounds, albedo, (g + 1) / 2); mae_reduced: of sigma_t* and albedo*; rms_error: image "
+                       "error per RGB value (the paper: MAE 0.14, error 0.048 at 128 px)"))
     figure3 = _figure3_numbers(grid_frame)
     summary = pd.DataFrame([
         {"quantity": "materials (M)", "value": built["materials"]},
@@ -306,6 +344,7 @@ def run(ctx: PipelineContext) -> None:
         *({"quantity": f"mean image error ({m})", "value": v} for m, v in grid["mean_error"].items()),
         *([{"quantity": "points where inverse rendering won", "value": figure3["invert_won"]}]
           if figure3["invert_won"] is not None else []),
+        *([] if recovery is None else _recovery_summary(recovery[recovery["method"] == primary.name])),
     ])
     tables.insert(0, ("manifold_summary", summary, f"The manifold at a glance ({primary.name} method)"))
     if len(methods) > 1:
