@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from .._io import write_provenance
 from ..errors import TranslucencyError
+from ..stimuli.lighting import LIGHTINGS
 from .report import Report
 
 if TYPE_CHECKING:
@@ -177,7 +178,7 @@ class PipelineConfig:
     materials: int = 16
     study_materials: int = 6
     geometry: str = "statue"
-    lightings: tuple[str, ...] = ("front", "side", "back")
+    lightings: tuple[str, ...] = tuple(LIGHTINGS)  # every rig of the registry
     resolution: int = 64
     spp: int = 64
     seed: int = 1

@@ -14,8 +14,11 @@ __getattr__, __dir__ = lazy_package(__name__, {
     "scene": ('TRAVERSAL_KEYS', 'build_scene', 'material_parameters'),
     "render": ('SplitRender', 'load_scene', 'object_mask', 'render_halves', 'render_image'),
     "cache": ('RenderCache', 'default_cache_dir'),
-    "batch": ('PARTS', 'render_set', 'render_stimulus_set'),
+    "parts": ('PARTS', 'StimulusParts'),
+    "noise_target": ('noise_ratios', 'refine_to_noise_target'),
+    "batch": ('StimulusSetRequest', 'render_set', 'render_stimulus_set'),
     "material_renderer": ('MaterialRenderer', 'error_to_target'),
     "geometry": ('BUILTIN_GEOMETRIES', 'Geometry', 'ThicknessStats', 'load_geometry', 'measure_thickness', 'thickness_matched_size'),
     "denoise": ('denoise_image', 'denoise_render', 'render_features'),
+    "distances": ('compute_distances', 'stimulus_set_distances'),
 })
