@@ -109,17 +109,20 @@ def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
         require_ad_variant("scalar_rgb")
 
 
-@pytest.mark.parametrize("recipe", ["paper", "default"])
+@pytest.mark.parametrize("recipe", ["paper", "default", "debiased"])
 def test_fit_seeds_are_distinct_and_never_an_evaluation_or_selection_seed(recipe):
     from translucency.manifold.inverse import evaluation_seeds, fit_seeds, selection_seeds
 
+    rec = get_recipe(recipe)
+    # one render per step and lighting (two on a debiased level), and two per lighting for a line search
+    expected = sum((2 if level.debiased else 1) * level.iterations * 3 for level in rec.levels) + (3 if rec.search else 0)
     for seed in range(40):
         rows = fit_seeds(seed, recipe, 3)
-        assert len(rows) == get_recipe(recipe).iterations * 3
+        assert len(rows) == expected
         used = [s for *_, p, a in rows for s in (p, a)]
         assert len(set(used)) == len(used)  # primal and adjoint apart, every step and lighting apart
-        reserved = evaluation_seeds(seed, 3)
-        assert len(reserved) == 3 and not reserved & set(used) and not selection_seeds(seed, 3) & (set(used) | reserved)
+        reserved = evaluation_seeds(seed, 3)  # the plain evaluation's and the debiased one's second renders
+        assert len(reserved) == 6 and not reserved & set(used) and not selection_seeds(seed, 3) & (set(used) | reserved)
         assert all(0 <= s < 2**31 for s in used + sorted(reserved))
     # the listing depends on the base seed: two points never share a fit's noise
     assert {p for *_, p, _ in fit_seeds(0, recipe, 3)}.isdisjoint({p for *_, p, _ in fit_seeds(1, recipe, 3)})
@@ -237,3 +240,25 @@ def test_a_debiased_level_renders_two_halves_with_listed_seeds():
     # two renders (primal and adjoint seed each) per lighting and step, none an evaluation's
     assert set(fitted.seeds_) == listed and len(listed) == 3 * 2 * 2 * 2 and not listed & evaluation_seeds(4, 2)
     assert len(fitted.loss_history_) == 3 and all(v >= 0 and math.isfinite(v) for v in fitted.loss_history_)
+
+
+@pytest.mark.slow
+def test_the_debiased_evaluation_takes_the_renders_noise_out():
+    """Against a clean target, a noisy render of the true material has a plain error of about its
+    noise; the debiased one is near zero, and a wrong material stays clearly above it."""
+    from translucency.manifold.inverse import evaluate_error, evaluate_error_debiased
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true, wrong = Material(0.2, 5.0, 0.9, 0.0), Material(0.2, 5.0, 0.6, 0.0)
+    target = {"side": render_image(build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=2048),
+                                   spp=2048, seed=5)}
+    plain = evaluate_error(target, true, geom, spp=16, seed=11)
+    debiased = evaluate_error_debiased(target, true, geom, spp=16, seed=11)
+    assert debiased < 0.5 * plain
+    assert evaluate_error_debiased(target, wrong, geom, spp=16, seed=11) > 2 * debiased
+    with pytest.raises(ManifoldError, match="two halves: spp=1"):
+        evaluate_error_debiased(target, true, geom, spp=1)

@@ -57,6 +57,7 @@ __all__ = [
     "InverseLevel",
     "InverseRecipe",
     "RECIPES",
+    "evaluate_error_debiased",
     "get_recipe",
     "InverseRenderer",
     "latent_from_material",
@@ -255,10 +256,15 @@ def evaluation_seed(seed: int) -> int:
     return min(_hash_seed("evaluation", int(seed)), 0x7FFFFFFF - 64)
 
 
+#: Offset of the second render's seeds in :func:`evaluate_error_debiased`.
+DEBIASED_SEED_OFFSET = 32
+
+
 def evaluation_seeds(seed: int, n_lightings: int) -> set[int]:
-    """Every seed the evaluation renders of ``n_lightings`` lightings use."""
+    """Every seed the evaluation renders of ``n_lightings`` lightings use (the plain evaluation's
+    ``base + k`` and the debiased one's second renders, ``base + DEBIASED_SEED_OFFSET + k``)."""
     base = evaluation_seed(seed)
-    return {base + k for k in range(int(n_lightings))}
+    return {base + k for k in range(int(n_lightings))} | {base + DEBIASED_SEED_OFFSET + k for k in range(int(n_lightings))}
 
 
 def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[tuple[int, int, int, int, int]]:
@@ -704,4 +710,44 @@ def evaluate_error(
         renderer = MaterialRenderer(geometry, (int(w), int(h)), int(spp), variant=variant, seed=int(seed) + k,
                                     integrator=integrator, distribution=distribution, medium_scale=medium_scale)
         errors.append(error_to_target(renderer, material, target, light))
+    return float(np.mean(errors))
+
+
+def evaluate_error_debiased(
+    targets: Mapping[str, np.ndarray],
+    material: Material,
+    geometry: Any,
+    *,
+    spp: int,
+    seed: int = 0,
+    variant: str | None = None,
+    distribution: str = DEFAULT_DISTRIBUTION,
+    medium_scale: float = 1.0,
+) -> float:
+    """The cubic root error with the render's own noise taken out, mean over lightings.
+
+    Two independent renders of ``spp // 2`` samples (seeds ``seed + k`` and
+    ``seed + DEBIASED_SEED_OFFSET + k`` for lighting k) and ``sqrt(max(sum (cbrt(a) - t) (cbrt(b) - t), 0))``
+    per lighting: with independent noise the sum's expectation is the noise-free squared distance
+    plus the target's own noise variance, the same for every material. The plain
+    :func:`evaluate_error` adds the render's noise variance instead, which differs between
+    materials (a clear or dark material renders with less noise and scores better than it is), so
+    two materials whose noise-free distances are close are ranked by their noise. Offsets as
+    :func:`evaluate_error` (the target's first three channels, the stimuli's integrator).
+    """
+    from ..stimuli.material_renderer import MaterialRenderer
+
+    if int(spp) < 2:
+        raise ManifoldError(f"a debiased evaluation renders two halves: spp={spp} must be at least 2")
+    distribution, medium_scale = check_scene_options(distribution, medium_scale)
+    errors = []
+    for k, (light, target) in enumerate(targets.items()):
+        target = np.asarray(target)[..., :3]
+        h, w = target.shape[:2]
+        renderer = MaterialRenderer(geometry, resolution=(int(w), int(h)), spp=int(spp) // 2, variant=variant,
+                                    distribution=distribution, medium_scale=medium_scale)
+        cbrt_target = np.cbrt(np.maximum(target, 0.0))
+        residuals = [np.cbrt(np.maximum(renderer.render(material, light, seed=int(seed) + offset + k)[..., :3], 0.0))
+                     - cbrt_target for offset in (0, DEBIASED_SEED_OFFSET)]
+        errors.append(math.sqrt(max(float(np.sum(residuals[0] * residuals[1])), 0.0)))
     return float(np.mean(errors))
