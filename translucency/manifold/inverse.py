@@ -514,10 +514,6 @@ class InverseRenderer:
         if unknown or not free:
             raise ManifoldError(f"free parameters {list(free)} must be a non-empty subset of {', '.join(PARAMETERS)}")
         mi = require_ad_variant(self.variant)
-        import drjit as dr
-
-        from ..stimuli.scene import TRAVERSAL_KEYS
-
         t0 = time.perf_counter()
         shapes = {np.asarray(t).shape[:2] for t in targets.values()}
         if len(shapes) != 1:
@@ -541,95 +537,16 @@ class InverseRenderer:
                 start_material, start_label = best_material, best_label
 
         latent = latent_from_material(start_material)
-        history: list[float] = []
         level_histories: list[list[float]] = []
         path: list[dict[str, float]] = []
-        steps = 0
         for li, level in enumerate(recipe.levels):
             level_history: list[float] = []
             level_histories.append(level_history)
-            if level.iterations == 0:
-                continue
-            # A coarse level never goes below min_size px (or the final size): smaller images hold
-            # too few pixels of the object for its gradient to mean much.
-            floor = min(recipe.min_size, final_h, final_w)
-            scale = max(level.scale, floor / min(final_h, final_w))
-            h, w = max(4, round(final_h * scale)), max(4, round(final_w * scale))
-            cbrt_targets = {
-                light: mi.TensorXf(np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET))
-                for light, img in targets.items()
-            }
-            opt = mi.ad.Adam(lr=level.lr)
-            for name in free:
-                opt[name] = mi.Float(latent[name])
-            per_step = level.lightings_per_step or len(names)
-            cycle = max(1, math.ceil(len(names) / per_step))
-            n_average = int(math.floor(level.average * level.iterations))
-            averaged: list[dict[str, float]] = []
-            ema, best_ema, since, cycle_losses = None, math.inf, 0, []
-            for it in range(level.iterations):
-                if level.lr_final > 0 and level.iterations > 1:
-                    opt.set_learning_rate(level.lr * (level.lr_final / level.lr) ** (it / (level.iterations - 1)))
-                chosen = [(it * per_step + j) % len(names) for j in range(min(per_step, len(names)))]
-                values = {name: (_transform(name, opt[name], dr) if name in free else mi.Float(_transform(name, latent[name])))
-                          for name in PARAMETERS}
-                loss = None
-                for k in chosen:
-                    light = names[k]
-                    scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, start_material,
-                                           distribution=self.distribution, medium_scale=self.medium_scale)
-                    for name, value in values.items():
-                        params[TRAVERSAL_KEYS[name]] = value
-                    params.update()
-                    seed, seed_grad = seeds[(li, it, k)]
-                    used.extend((seed, seed_grad))
-                    spp_grad = level.spp_grad or level.spp
-                    if level.debiased:
-                        seed_b, seed_grad_b = seeds[(li, it, k + len(names))]
-                        used.extend((seed_b, seed_grad_b))
-                        half, half_grad = level.spp // 2, max(1, spp_grad // 2)
-                        img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
-                        img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
-                        diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
-                        diff_b = dr.cbrt(dr.maximum(img_b, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
-                        term = dr.sum(diff * diff_b, axis=None)  # squared distance, noise-free in expectation
-                    else:
-                        img = mi.render(scene, params, spp=level.spp, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
-                        # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
-                        # is numpy (no gradient, and no offset to keep d cbrt/dx finite at black pixels).
-                        diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_targets[light]
-                        term = dr.sqrt(dr.sum(dr.square(diff), axis=None))
-                    loss = term if loss is None else loss + term
-                loss = loss / len(chosen)
-                dr.backward(loss)
-                opt.step()
-                steps += 1
-                value = float(loss.array[0])
-                if level.debiased:
-                    value = math.sqrt(max(value, 0.0))  # on the distance's scale, as the plain loss
-                history.append(value)
-                level_history.append(value)
-                current = {name: float(opt[name].array[0]) for name in free}
-                path.append(current)
-                if it >= level.iterations - n_average:
-                    averaged.append(current)
-                cycle_losses.append(value)
-                if len(cycle_losses) < cycle:
-                    continue  # compare whole cycles over the lightings (their losses differ in scale)
-                value, cycle_losses = float(np.mean(cycle_losses)), []
-                ema = value if ema is None else recipe.smoothing * ema + (1 - recipe.smoothing) * value
-                if recipe.patience:
-                    if ema < best_ema * (1 - recipe.min_improvement):
-                        best_ema, since = ema, 0
-                    else:
-                        since += 1
-                        if since >= recipe.patience:
-                            break
-            for name in free:
-                if averaged and len(averaged) == n_average:  # a level stopped early keeps its last iterate
-                    latent[name] = float(np.mean([a[name] for a in averaged]))
-                else:
-                    latent[name] = float(opt[name].array[0])
+            if level.iterations:
+                latent = self._run_level(mi, recipe, li, level, targets, names, latent, free, start_material,
+                                         (final_h, final_w), seeds, used, level_history, path)
+        history = [value for level_history in level_histories for value in level_history]
+        steps = len(history)
         self.search_ = None
         if recipe.search:
             latent = self._line_search(mi, recipe, targets, names, latent_from_material(start_material), latent,
@@ -645,6 +562,109 @@ class InverseRenderer:
         self.seeds_ = used
         return self
 
+
+    def _run_level(self, mi: Any, recipe: InverseRecipe, li: int, level: InverseLevel,
+                   targets: Mapping[str, np.ndarray], names: list[str], latent: dict[str, float],
+                   free: Sequence[str], start_material: Material, final_size: tuple[int, int],
+                   seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int],
+                   level_history: list[float], path: list[dict[str, float]]) -> dict[str, float]:
+        """Adam steps of one level from ``latent``; the latent it ends at (its averaged iterates').
+        Appends each step's loss to ``level_history`` and its free latents to ``path``."""
+        import drjit as dr
+
+        final_h, final_w = final_size
+        # A coarse level never goes below min_size px (or the final size): smaller images hold
+        # too few pixels of the object for its gradient to mean much.
+        floor = min(recipe.min_size, final_h, final_w)
+        scale = max(level.scale, floor / min(final_h, final_w))
+        h, w = max(4, round(final_h * scale)), max(4, round(final_w * scale))
+        cbrt_targets = {
+            light: mi.TensorXf(np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET))
+            for light, img in targets.items()
+        }
+        opt = mi.ad.Adam(lr=level.lr)
+        for name in free:
+            opt[name] = mi.Float(latent[name])
+        per_step = level.lightings_per_step or len(names)
+        cycle = max(1, math.ceil(len(names) / per_step))
+        n_average = int(math.floor(level.average * level.iterations))
+        averaged: list[dict[str, float]] = []
+        ema, best_ema, since, cycle_losses = None, math.inf, 0, []
+        for it in range(level.iterations):
+            if level.lr_final > 0 and level.iterations > 1:
+                opt.set_learning_rate(level.lr * (level.lr_final / level.lr) ** (it / (level.iterations - 1)))
+            chosen = [(it * per_step + j) % len(names) for j in range(min(per_step, len(names)))]
+            values = {name: (_transform(name, opt[name], dr) if name in free else mi.Float(_transform(name, latent[name])))
+                      for name in PARAMETERS}
+            loss = None
+            for k in chosen:
+                term = self._lighting_loss(mi, recipe, level, names, k, (h, w), values, start_material,
+                                           cbrt_targets[names[k]], (seeds[(li, it, k)], seeds.get((li, it, k + len(names)))),
+                                           used)
+                loss = term if loss is None else loss + term
+            loss = loss / len(chosen)
+            dr.backward(loss)
+            opt.step()
+            value = float(loss.array[0])
+            if level.debiased:
+                value = math.sqrt(max(value, 0.0))  # on the distance's scale, as the plain loss
+            level_history.append(value)
+            current = {name: float(opt[name].array[0]) for name in free}
+            path.append(current)
+            if it >= level.iterations - n_average:
+                averaged.append(current)
+            cycle_losses.append(value)
+            if len(cycle_losses) < cycle:
+                continue  # compare whole cycles over the lightings (their losses differ in scale)
+            value, cycle_losses = float(np.mean(cycle_losses)), []
+            ema = value if ema is None else recipe.smoothing * ema + (1 - recipe.smoothing) * value
+            if recipe.patience:
+                if ema < best_ema * (1 - recipe.min_improvement):
+                    best_ema, since = ema, 0
+                else:
+                    since += 1
+                    if since >= recipe.patience:
+                        break
+        latent = dict(latent)
+        for name in free:
+            if averaged and len(averaged) == n_average:  # a level stopped early keeps its last iterate
+                latent[name] = float(np.mean([a[name] for a in averaged]))
+            else:
+                latent[name] = float(opt[name].array[0])
+        return latent
+
+    def _lighting_loss(self, mi: Any, recipe: InverseRecipe, level: InverseLevel, names: list[str], k: int,
+                       size: tuple[int, int], values: Mapping[str, Any], start_material: Material, cbrt_target: Any,
+                       seed_pairs: tuple[tuple[int, int], tuple[int, int] | None], used: list[int]) -> Any:
+        """One lighting's differentiable loss at one step (a Dr.Jit scalar): the cubic root distance
+        of a render, or on a debiased level the product of two half renders' residuals."""
+        import drjit as dr
+
+        from ..stimuli.scene import TRAVERSAL_KEYS
+
+        h, w = size
+        scene, params = _scene(mi, self.geometry, names[k], w, h, recipe.max_depth, start_material,
+                               distribution=self.distribution, medium_scale=self.medium_scale)
+        for name, value in values.items():
+            params[TRAVERSAL_KEYS[name]] = value
+        params.update()
+        (seed, seed_grad), second = seed_pairs
+        used.extend((seed, seed_grad))
+        spp_grad = level.spp_grad or level.spp
+        if level.debiased:
+            seed_b, seed_grad_b = second
+            used.extend((seed_b, seed_grad_b))
+            half, half_grad = level.spp // 2, max(1, spp_grad // 2)
+            img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
+            img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
+            diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_target
+            diff_b = dr.cbrt(dr.maximum(img_b, 0.0) + _CBRT_OFFSET) - cbrt_target
+            return dr.sum(diff * diff_b, axis=None)  # squared distance, noise-free in expectation
+        img = mi.render(scene, params, spp=level.spp, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
+        # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
+        # is numpy (no gradient, and no offset to keep d cbrt/dx finite at black pixels).
+        diff = dr.cbrt(dr.maximum(img, 0.0) + _CBRT_OFFSET) - cbrt_target
+        return dr.sqrt(dr.sum(dr.square(diff), axis=None))
 
     def _line_search(self, mi: Any, recipe: InverseRecipe, targets: Mapping[str, np.ndarray], names: list[str],
                      start: dict[str, float], end: dict[str, float], size: tuple[int, int],
