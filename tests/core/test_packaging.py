@@ -82,3 +82,17 @@ def test_render_scheduler_without_distributed_names_the_extra(monkeypatch, tmp_p
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     with pytest.raises(StimulusError, match=r"pip install 'translucency\[distributed\]'"):
         _Runner(RenderCache(tmp_path), "scalar_rgb", "tcp://127.0.0.1:9", False)
+
+
+def test_the_architecture_map_names_modules_that_exist():
+    """docs/architecture.md is the newcomer's map: every module path it names must be there."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "docs" / "architecture.md").read_text()
+    named = set(re.findall(r"`((?:[a-z_]+/)+[a-z_]+\.py)", text)) | set(re.findall(r"`([a-z_]+\.py)`", text))
+    assert len(named) > 20
+    missing = [p for p in sorted(named)
+               if not any((base / p).is_file() for base in (root / "translucency", root / "translucency" / "cli", root))]
+    assert not missing, missing
