@@ -94,7 +94,9 @@ def main(argv=None) -> int:
     parser.add_argument("--known-recipes", help="recipes for the known materials (default: --recipes)")
     parser.add_argument("--eval-spp-high", type=int, default=256,
                         help="also evaluate the optimum and Eq. 5 at this spp, same seeds (0: do not)")
-    parser.add_argument("--json-out", type=Path, help="also write the per-point results here")
+    parser.add_argument("--json-out", type=Path,
+                        help="also write the per-point results here (rewritten after every point, so a cut-off run "
+                             "keeps what it measured)")
     args = parser.parse_args(argv)
 
     from translucency.manifold.build import build_manifold
@@ -128,6 +130,14 @@ def main(argv=None) -> int:
     runs = lambda r, i: r != "paper" or i % every == 0
     rows, known_rows = [], []
     t_bench = time.perf_counter()
+
+    def save(summary=None) -> None:
+        if args.json_out:
+            from translucency._io import atomic_write_text
+
+            atomic_write_text(args.json_out, json.dumps({"rows": rows, "known": known_rows, "summary": summary,
+                                                         "complete": summary is not None}, indent=1, default=str))
+
     order = [int(k) for k in args.only.split(",")] if args.only else range(len(points))
     for i in order:
         xy = points[i]
@@ -153,6 +163,7 @@ def main(argv=None) -> int:
                 high = (f"; at {args.eval_spp_high} spp {row['optimizer_error_high']:.4f} vs {row['eq5_error_high']:.4f} "
                         f"{'below' if row['optimizer_error_high'] < row['eq5_error_high'] else 'NOT below'}")
             rows.append(row)
+            save()
             print(f"point {i} {r:8s} optimiser {row['optimizer_error']:.4f} eq5 {eq5_error:.4f} "
                   f"{'below' if row['optimizer_error'] < eq5_error else 'NOT below'}{high}; {row['wall']:.1f} s "
                   f"({row['cpu']:.0f} CPU s), "
@@ -162,12 +173,13 @@ def main(argv=None) -> int:
     truths = sample_materials(args.known, seed=97) if args.known else []
     for r in known_recipes if truths else ():
         frame = recover_known(model, truths, recipe=r, seed=1000, search_size=12)
-        for row in frame.to_dict(orient="records"):
+        for row in frame.to_dict(orient="records"):  # recover_known returns all K at once: saved per recipe
             row.update(point=1000 + row["known"], wall=row["seconds"], optimizer_error=row["image_error"])
             known_rows.append(row)
             print(f"known {row['known']} {r:8s} MAE {row['mae']:.3f} (eq5 {row['mae_eq5']:.3f}) reduced "
                   f"{row['mae_reduced']:.3f} (eq5 {row['mae_reduced_eq5']:.3f}) image error {row['image_error']:.4f} "
                   f"(eq5 {row['eq5_error']:.4f}, per value {row['rms_error']:.4f}); {row['seconds']:.1f} s", flush=True)
+        save()
 
     summary = {"grid": _summary(rows, recipes, "grid points (Eq. 3 targets)")}
     if known_rows:
@@ -182,11 +194,7 @@ def main(argv=None) -> int:
                       f"  {m['rms_error']:15.4f}")
     print(f"\nbenchmark wall time {time.perf_counter() - t_bench:.0f} s; timings on a shared machine "
           "(2 cores, other jobs running): compare the interleaved ratios, not absolutes")
-    if args.json_out:
-        from translucency._io import atomic_write_text
-
-        atomic_write_text(args.json_out, json.dumps({"rows": rows, "known": known_rows, "summary": summary},
-                                                    indent=1, default=str))
+    save(summary)
     return 0
 
 
