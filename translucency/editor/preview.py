@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import EditorError
+from ..images import preview_8bit
 from ..stimuli.material_renderer import MaterialRenderer, scene_options_for_geometry
 from ..stimuli.materials import Material
 
@@ -34,8 +35,6 @@ RenderFunction = Callable[[Material, str, int, int], np.ndarray]
 def encode_png(image: np.ndarray) -> bytes:
     """sRGB 8-bit PNG bytes of a linear float image (:func:`translucency.images.preview_8bit`)."""
     from PIL import Image
-
-    from ..images import preview_8bit
 
     buf = io.BytesIO()
     Image.fromarray(preview_8bit(image)).save(buf, format="PNG", compress_level=1)

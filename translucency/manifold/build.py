@@ -10,7 +10,12 @@ import pandas as pd
 
 from .._io import hash_files
 from ..errors import ManifoldError
+from ..metrics.io import read_distances
+from ..stimuli.distances import stimulus_set_distances
+from ..stimuli.io import read_stimulus_set
 from .embedding import IsomapManifold
+from .interpolation import check_blend
+from .io import write_manifold_folder
 
 __all__ = ["build_manifold", "manifold_distances"]
 
@@ -18,9 +23,6 @@ __all__ = ["build_manifold", "manifold_distances"]
 def manifold_distances(stimuli_dir: str | os.PathLike, metric: str = "cubic_root", *, debias: bool = False) -> pd.DataFrame:
     """The material x material distance matrix of a stimulus set, averaged over its lightings
     (``debias=True``: render noise removed, cubic root only; see docs/noise.md)."""
-    from ..stimuli.distances import stimulus_set_distances
-    from ..stimuli.io import read_stimulus_set
-
     return stimulus_set_distances(read_stimulus_set(stimuli_dir), metric, debias=debias)
 
 
@@ -69,17 +71,10 @@ def build_manifold(
     ManifoldError
         Materials that do not match, or a neighbourhood graph in pieces.
     """
-    from ..stimuli.io import read_stimulus_set
-    from ..metrics.io import read_distances
-
-    from .interpolation import check_blend
-
     check_blend(blend)
     t0 = time.perf_counter()
     stimulus_set = read_stimulus_set(stimuli_dir)
     if distances is None:
-        from ..stimuli.distances import stimulus_set_distances
-
         frame = stimulus_set_distances(stimulus_set, metric, debias=debias)
         source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
     elif isinstance(distances, pd.DataFrame):
@@ -101,8 +96,6 @@ def build_manifold(
     inputs = [stimulus_set.root / "materials.csv", stimulus_set.root / "stimuli.csv"]
     if distances is not None and not isinstance(distances, pd.DataFrame):
         inputs.append(Path(distances))
-    from .io import write_manifold_folder
-
     out = write_manifold_folder(
         out_dir,
         coords=fitted.coords_,

@@ -11,6 +11,7 @@ from ..analysis.mantel import mantel_test
 from ..analysis.procrustes import procrustes_distance
 from ..errors import ManifoldError
 from .embedding import IsomapManifold
+from .io import manifold_provenance, read_manifold_distances
 
 __all__ = ["StabilityResult", "leave_one_out_stability", "manifold_stability", "compare_manifolds", "generality_table"]
 
@@ -83,8 +84,6 @@ def leave_one_out_stability(distances: pd.DataFrame, *, n_neighbors: int = 5) ->
 
 def manifold_stability(mdir: str | os.PathLike) -> StabilityResult:
     """:func:`leave_one_out_stability` of a manifold folder (its distances and neighbour count)."""
-    from .io import manifold_provenance, read_manifold_distances
-
     prov = manifold_provenance(mdir)
     return leave_one_out_stability(read_manifold_distances(mdir), n_neighbors=int(prov.get("n_neighbors", 5)))
 
@@ -97,8 +96,6 @@ def compare_manifolds(mdir_a: str | os.PathLike, mdir_b: str | os.PathLike, *, p
     dict
         ``mantel_r``, ``p``, ``n`` (shared materials), ``permutations``.
     """
-    from .io import read_manifold_distances
-
     res = mantel_test(read_manifold_distances(mdir_a), read_manifold_distances(mdir_b), permutations=permutations, seed=seed)
     return {"mantel_r": res.r, "p": res.p, "n": res.n, "permutations": res.permutations}
 

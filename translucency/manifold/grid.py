@@ -24,12 +24,18 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_json, ensure_writable_dir
+from .._io import atomic_write_json, ensure_writable_dir, read_provenance
+from .._progress import progress
 from ..errors import ManifoldError, StimulusError, TranslucencyError
+from ..metrics import get as get_metric
+from ..stimuli.geometry import load_geometry
+from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import stimulus_set_geometry_spec, stimulus_set_scene_options
 from ..stimuli.materials import Material
 from ..stimuli.scene import DEFAULT_DISTRIBUTION
 from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe, selection_seed
+from .io import manifold_stimuli_dir, read_hull, write_grid
+from .model import load_manifold
 
 __all__ = [
     "GRID_METHODS",
@@ -69,8 +75,6 @@ def grid_points(model: Any, size: int) -> np.ndarray:
 def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathLike | None = None) -> Any:
     """The geometry a stimulus set was rendered with (its provenance's spec, else stimuli.csv's name:
     :func:`~translucency.stimuli.material_renderer.stimulus_set_geometry_spec`)."""
-    from ..stimuli.geometry import load_geometry
-
     return load_geometry(override if override is not None else stimulus_set_geometry_spec(stimulus_root))
 
 
@@ -98,9 +102,6 @@ def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
 def render_settings(model: Any) -> dict[str, Any]:
     """Size and sample count of the stimuli (the target images and the evaluation renders), and the
     set's ``distribution`` and ``medium_scale`` (:func:`stimulus_scene_options`)."""
-    from ..stimuli.io import read_stimulus_set
-    from .io import manifold_stimuli_dir
-
     root = manifold_stimuli_dir(model.root)
     stim = read_stimulus_set(root).stimuli
     return {"stimuli": root, "width": int(stim["width"].iloc[0]), "height": int(stim["height"].iloc[0]),
@@ -118,9 +119,7 @@ def point_targets(model: Any, xy: Sequence[float]) -> dict[str, np.ndarray]:
 
 def _sample_candidates(model: Any, xy: Sequence[float], targets: dict[str, np.ndarray]) -> list[tuple[str, Material, float]]:
     """The nearest samples as starts, with their (free) cubic root errors against the target."""
-    from ..metrics import get
-
-    metric = get("cubic_root")
+    metric = get_metric("cubic_root")
     idx, _ = model.weights(xy)
     out = []
     for j in idx:
@@ -238,8 +237,6 @@ def invert_at(
 
 @lru_cache(maxsize=2)
 def _cached_model(mdir: str) -> Any:
-    from .model import load_manifold
-
     return load_manifold(mdir)
 
 
@@ -355,9 +352,6 @@ def compute_grid(
     opt_g`` (the optimiser's parameters, whatever was returned), ``start``, ``recipe``,
     ``iterations``, ``seconds``, ``eval_seed``, ``loss_first``, ``loss_last``.
     """
-    from .._progress import progress
-    from .io import read_hull, write_grid
-
     t0 = time.perf_counter()
     if method not in GRID_METHODS:
         raise ManifoldError(f"unknown grid method {method!r}: choose from {', '.join(GRID_METHODS)}")
@@ -371,8 +365,6 @@ def compute_grid(
         raise ManifoldError(f"no point of a {size} x {size} grid lies inside the hull: use a larger --size")
     index = spread_indices(len(pts), max_points)
     points_dir = ensure_writable_dir(mdir / POINTS_DIR)
-    from .._io import read_provenance
-
     prov = read_provenance(mdir)
     # The Eq. 5 blend changes the interp rows and the inversions' start: part of every point's key.
     stamp = str(prov.get("inputs_hash")) + json.dumps(read_hull(mdir)["vertices"].tolist()) + str(prov.get("blend", "log"))
@@ -386,7 +378,7 @@ def compute_grid(
             jobs.append((i, xy, m, path))
     todo = [j for j in jobs if not j[3].is_file()]
     if todo and any(m == "invert" for _, _, m, _ in todo):
-        from .inverse import require_ad_variant
+        from .inverse import require_ad_variant  # looked up at call time: tests stand in for it
 
         require_ad_variant()
     # Eq. 5 errors already on disk: an inversion reuses its point's instead of rendering it again.
@@ -491,8 +483,7 @@ def invert_manifold_point(
     ManifoldError
         The point is outside the hull, or no differentiable Mitsuba variant is available.
     """
-    from .inverse import require_ad_variant
-    from .model import load_manifold
+    from .inverse import require_ad_variant  # looked up at call time: tests stand in for it
 
     get_recipe(recipe)
     model = load_manifold(mdir)

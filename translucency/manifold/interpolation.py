@@ -35,7 +35,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ManifoldError
-from ..stimuli.materials import PARAMETERS, Material
+from ..stimuli.materials import BOUNDS, PARAMETERS, Material
 
 __all__ = ["TriangleKernelInterpolator", "interpolate_parameters", "blend_parameter_rows", "LOG_PARAMETERS",
            "BLENDS", "DEFAULT_BLEND"]
@@ -218,8 +218,6 @@ def interpolate_parameters(
     idx = np.asarray(indices, dtype=np.int64)
     blended = blend_parameter_rows(values[idx], weights, blend=blend)
     # Convex combinations stay inside the bounds; clip only the last-bit overshoot of exp/log.
-    from ..stimuli.materials import BOUNDS
-
     lo, hi = BOUNDS["sigma_t"]
     blended[1] = min(max(blended[1], lo), hi)
     return Material(*map(float, blended))

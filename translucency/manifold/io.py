@@ -17,6 +17,7 @@ import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_json, ensure_writable_dir, read_provenance, write_provenance
 from ..errors import InputFileError, ManifoldError
+from ..metrics.io import read_distances, write_distances
 
 __all__ = [
     "COORDS_FILE", "DISTANCES_FILE", "HULL_FILE", "GRID_FILE", "GRID_COLUMNS", "MANIFOLD_FILES",
@@ -49,8 +50,6 @@ def write_manifold_folder(
     extra: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write a manifold folder atomically, file by file (``provenance.json`` last)."""
-    from ..metrics.io import write_distances
-
     out = ensure_writable_dir(out_dir)
     frame = coords.reset_index()
     frame.columns = ["material_id", "x", "y"]
@@ -117,8 +116,6 @@ def read_hull(mdir: str | os.PathLike) -> dict[str, Any]:
 
 def read_manifold_distances(mdir: str | os.PathLike) -> pd.DataFrame:
     """``distances.csv`` of a manifold folder (metrics' CSV format)."""
-    from ..metrics.io import read_distances
-
     return read_distances(_need(Path(mdir) / DISTANCES_FILE, "distances"))
 
 

@@ -16,8 +16,10 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ManifoldError
+from ..stimuli.io import read_stimulus_set
 from ..stimuli.materials import PARAMETERS, Material
 from .interpolation import DEFAULT_BLEND, TriangleKernelInterpolator, check_blend, interpolate_parameters
+from .io import manifold_provenance, manifold_stimuli_dir, read_coords, read_grid, read_hull
 
 __all__ = ["ManifoldModel", "load_manifold", "PARAMETER_METHODS"]
 
@@ -251,9 +253,6 @@ def load_manifold(mdir: str | os.PathLike, *, stimuli: str | os.PathLike | None 
     InputFileError, ManifoldError
         Missing or broken files, or a stimulus set that does not match.
     """
-    from ..stimuli.io import read_stimulus_set
-    from .io import manifold_stimuli_dir, read_coords, read_grid, read_hull, manifold_provenance
-
     root = Path(mdir)
     coords = read_coords(root)
     hull = read_hull(root)

@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ManifoldError
+from ..metrics import get as get_metric
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
 from .grid import grid_points, render_settings, stimulus_geometry
@@ -93,15 +94,13 @@ def recover_known(
         fresh evaluation seed; ``rms_error`` is ``image_error`` per RGB value, i.e. divided by
         sqrt(3 H W) (the paper's 0.048 is per value).
     """
-    from ..metrics import get
-
     if not truths:
         raise ManifoldError("recover_known needs at least one known material")
     rec = get_recipe(recipe)
     settings = render_settings(model)
     geometry = stimulus_geometry(settings["stimuli"])
     scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
-    metric = get("cubic_root")
+    metric = get_metric("cubic_root")
     search = grid_points(model, search_size)
     images = [{light: model.image_at(xy, light) for light in model.lightings} for xy in search]
     renderer = InverseRenderer(geometry, recipe=rec, **scene)

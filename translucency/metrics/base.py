@@ -17,6 +17,7 @@ from typing import Any, Callable, Sequence, Union
 
 import numpy as np
 
+from .._progress import progress
 from ..errors import MetricError
 from ..images import read_image, srgb_to_linear
 
@@ -182,8 +183,6 @@ class Metric:
         stderr is a terminal). The default is the double loop over :meth:`distance`; metrics
         override it with batched code that must agree with that loop.
         """
-        from .._progress import progress
-
         batch = as_image_batch(images)
         mask_list = as_mask_batch(masks, len(batch), batch.shape[1:3])
         n = len(batch)

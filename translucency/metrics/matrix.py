@@ -16,7 +16,7 @@ import pandas as pd
 
 from .._progress import progress
 from ..errors import MetricError
-from .base import ImageLike, Metric, debiasable_names, entry, get, symmetrize
+from .base import ImageLike, Metric, debiasable_names, entry, get, names, symmetrize
 from .debias import debias_distance_matrix
 
 __all__ = ["View", "distance_matrix", "mean_distance_matrix", "metric_options", "available_metrics"]
@@ -172,8 +172,6 @@ def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[s
         ``{name: options}`` for the metrics that can be built (pass the options to :func:`get`),
         and ``{name: reason}`` (the one-line MetricError) for the others.
     """
-    from .base import names
-
     usable: dict[str, dict[str, Any]] = {}
     reasons: dict[str, str] = {}
     for name in names():

@@ -14,6 +14,9 @@ import numpy as np
 import pandas as pd
 
 from ..errors import ManifoldError
+from ..images import preview_8bit
+from ..manifold.grid import grid_points
+from ..stimuli.materials import Material
 from .report import save_figure
 
 __all__ = [
@@ -53,9 +56,6 @@ def figure_manifold_images(model: Any, path: str | os.PathLike, *, grid_size: in
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from ..images import preview_8bit
-    from ..manifold.grid import grid_points
 
     lightings = lightings or list(model.lightings)
     pts = grid_points(model, grid_size)
@@ -148,8 +148,6 @@ def figure_reduced_parameters(model: Any, grid: pd.DataFrame, path: str | os.Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
-
-    from ..stimuli.materials import Material
 
     if method is None:
         method = "invert" if not _grid_rows(grid, "invert").empty else "interp"

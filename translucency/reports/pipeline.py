@@ -18,7 +18,10 @@ from typing import TYPE_CHECKING, Any
 
 from .._io import write_provenance
 from ..errors import TranslucencyError
+from ..manifold.interpolation import check_blend
+from ..manifold.inverse import get_recipe
 from ..stimuli.lighting import LIGHTINGS
+from ..stimuli.scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS
 from .report import Report
 
 if TYPE_CHECKING:
@@ -78,38 +81,22 @@ class Method:
     n_neighbors: int = 5
 
     def __post_init__(self) -> None:
-        from ..manifold.interpolation import check_blend
-        from ..manifold.inverse import get_recipe
-        from ..stimuli.scene import DISTRIBUTIONS
-
         check_blend(self.blend)
         get_recipe(self.recipe)
         if self.distribution not in DISTRIBUTIONS:
             raise TranslucencyError(f"unknown distribution {self.distribution!r}: choose from {', '.join(DISTRIBUTIONS)}")
 
 
-def _toolkit_distribution() -> str:
-    from ..stimuli.scene import DEFAULT_DISTRIBUTION
-
-    return DEFAULT_DISTRIBUTION
-
-
 #: The paper wherever it is explicit (Sections 3.2, 4.1-4.3, 4.4.3; Mitsuba 0.6's rough dielectric default).
 PAPER_METHOD = Method("paper", debias=False, blend="linear", recipe="paper", distribution="beckmann", match_thickness=True)
 #: The toolkit's own method: each field that differs from PAPER_METHOD is a departure in DEPARTURES.
-TOOLKIT_METHOD = Method("toolkit", debias=True, blend="log", recipe="default", distribution=_toolkit_distribution(),
+TOOLKIT_METHOD = Method("toolkit", debias=True, blend="log", recipe="default", distribution=DEFAULT_DISTRIBUTION,
                         match_thickness=True)
 METHODS = ("paper", "toolkit", "both")
 
 
-def _recipe_of(method: Method) -> Any:
-    from ..manifold.inverse import get_recipe
-
-    return get_recipe(method.recipe)
-
-
 # The recipes' numbers in the texts below come from RECIPES, so the prose cannot drift from them.
-_PAPER_RECIPE, _TOOLKIT_RECIPE = _recipe_of(PAPER_METHOD), _recipe_of(TOOLKIT_METHOD)
+_PAPER_RECIPE, _TOOLKIT_RECIPE = get_recipe(PAPER_METHOD.recipe), get_recipe(TOOLKIT_METHOD.recipe)
 _TOOLKIT_LEVEL = _TOOLKIT_RECIPE.levels[0]
 
 #: Why the toolkit departs from the paper, one line per Method field where they differ.

@@ -24,6 +24,8 @@ from ..errors import AnalysisError, TranslucencyError
 from ..stimuli.material_renderer import MaterialRenderer, error_to_target
 from ..stimuli.materials import Material
 from ..studies.trials import TARGET_PARAMETERS, read_targets, read_trials
+from .report import save_figure
+from .user_study import condition_comparison_figure, significance_table
 
 __all__ = ["render_errors", "trials_renderer", "analysis_figure", "analyze_trials_file"]
 
@@ -110,13 +112,13 @@ def render_errors(
             lighting = str(out["lighting"].iloc[position])
             if (target_id, lighting) not in target_images:
                 try:
-                    target = Material(**{c: float(targets.at[target_id, c]) for c in TARGET_PARAMETERS})
+                    target = Material.from_mapping(targets.loc[target_id])
                     target_images[target_id, lighting] = renderer.render(target, lighting)
                 except TranslucencyError as exc:
                     raise AnalysisError(f"target {target_id}: cannot render ({exc})") from None
             target_image = target_images[target_id, lighting]
             try:
-                result = Material(**{c: float(v) for c, v in zip(TARGET_PARAMETERS, parameters.iloc[position])})
+                result = Material.from_mapping(parameters.iloc[position])
                 filled[position] = error_to_target(renderer, result, target_image, lighting)
             except TranslucencyError as exc:
                 raise AnalysisError(f"{where}: cannot render ({exc})") from None
@@ -130,8 +132,6 @@ def analysis_figure(result: UserStudyAnalysis, *, title: str, dvs: list[str] | N
     """The per-condition figure of ``result`` (the layout of Figures 7 and 11: time, the other
     ANOVA variables, the rating, unless ``dvs`` names them); ``options`` go to
     :func:`~translucency.reports.user_study.condition_comparison_figure`."""
-    from .user_study import condition_comparison_figure, significance_table
-
     if dvs is None:
         dvs = ["time_s", *[d for d in result.dvs if d != "time_s"], *([result.likert] if result.likert else [])]
     return condition_comparison_figure(result.descriptives, result.subject_means,
@@ -201,8 +201,6 @@ def analyze_trials_file(
     if rendered is not None:
         record["rendered_errors"] = rendered
     if figure is not None:
-        from .report import save_figure
-
         title = f"{result.task or 'study'}: {' vs '.join(result.conditions)} ({Path(path).name})"
         record["figure"] = str(save_figure(analysis_figure(result, title=title), figure))
     return record

@@ -15,7 +15,11 @@ from typing import Any, Sequence
 import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir, write_provenance
+from .._output import markdown_table
+from ..analysis.accuracy import accuracy_table, responses_accuracy, triplet_distances, votes_accuracy, votes_from_responses
+from ..analysis.agreement import fleiss_kappa_votes, triplet_agreement
 from ..errors import MetricError, StudyError
+from ..metrics import get as get_metric, names as registered_metrics
 from .io import load_images, load_masks, read_responses, read_votes
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]
@@ -41,16 +45,11 @@ def read_answers(votes: str | os.PathLike | None, responses: str | os.PathLike |
 
 
 def _with_distances(frame: pd.DataFrame, images: dict, metric_name: str, masks: dict | None) -> pd.DataFrame:
-    from ..analysis.accuracy import triplet_distances
-    from ..metrics import get
-
-    return triplet_distances(frame, images, get(metric_name), masks=masks or None)
+    return triplet_distances(frame, images, get_metric(metric_name), masks=masks or None)
 
 
 def _accuracy(kind: str, frame: pd.DataFrame, images: dict, metric_name: str, *, n_boot: int, confidence: float, seed: int,
               masks: dict | None = None):
-    from ..analysis.accuracy import responses_accuracy, votes_accuracy
-
     if kind == "responses":
         frame = frame[~frame["is_control"]]
     scored = _with_distances(frame, images, metric_name, masks)
@@ -93,8 +92,6 @@ def study_accuracy(
 
 
 def _markdown(table: pd.DataFrame, lightings: Sequence[str], title: str) -> str:
-    from .._output import markdown_table
-
     show = pd.DataFrame({"Metric": table["metric"]})
     for kind in ("majority", "raw"):
         for lt in list(lightings) + ["all"]:
@@ -125,12 +122,9 @@ def study_table(
     dict
         ``csv, markdown, metrics, skipped`` ({name: reason}), ``simulated``, ``_table`` (DataFrame).
     """
-    from ..analysis.accuracy import accuracy_table
-    from ..metrics import names
-
     kind, frame = read_answers(votes, responses)
     image_arrays, masks = _images_for(frame, images, kind)
-    metric_names = list(metrics) if metrics else names()
+    metric_names = list(metrics) if metrics else registered_metrics()
     results, skipped = [], {}
     for name in metric_names:
         try:
@@ -173,9 +167,6 @@ def study_agreement(
         kappa_subsampled, kappa_dropped, simulated`` (+ ``by_lighting`` means), and ``out`` when the
         per-triplet table was written.
     """
-    from ..analysis.accuracy import votes_from_responses
-    from ..analysis.agreement import fleiss_kappa_votes, triplet_agreement
-
     kind, frame = read_answers(votes, responses)
     vote_table = votes_from_responses(frame) if kind == "responses" else frame
     per_triplet = triplet_agreement(vote_table)

@@ -26,6 +26,7 @@ import pandas as pd
 from .._io import atomic_write_csv, atomic_write_json, check_inside, check_safe_id
 from .._io import read_csv_table as _read_csv_table
 from ..errors import InputFileError, StudyError
+from ..images import IMAGE_SUFFIXES, read_image, read_mask
 
 __all__ = [
     "STUDY_FILES",
@@ -304,8 +305,6 @@ def image_paths(folder: str | os.PathLike) -> dict[str, Path]:
     InputFileError
         The folder does not exist or holds no images.
     """
-    from ..images import IMAGE_SUFFIXES
-
     root = Path(folder)
     if not root.is_dir():
         raise InputFileError(f"image folder {root} not found")
@@ -336,8 +335,6 @@ def load_images(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.n
     StudyError
         An id has no image in the folder (the first few are named).
     """
-    from ..images import read_image
-
     paths = image_paths(folder)
     wanted = list(dict.fromkeys(str(i) for i in ids))
     unknown = [i for i in wanted if i not in paths]
@@ -360,8 +357,6 @@ def load_masks(folder: str | os.PathLike, ids: Iterable[str]) -> dict[str, np.nd
     Returns an empty dict for folders without ``stimuli.csv`` or without a ``mask`` column; ids
     with an empty mask entry are left out (metrics then fall back to their own mask rule).
     """
-    from ..images import read_mask
-
     root = Path(folder)
     table = root / "stimuli.csv"
     if not table.is_file():

@@ -35,14 +35,19 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 import numpy as np
 import pandas as pd
 
+from .. import __version__
 from .._io import atomic_write_csv, atomic_write_json, read_csv_table
 from .._progress import progress
+from ..analysis.matching import evaluate_matching
 from ..errors import InputFileError, StudyError
+from ..metrics import get as get_metric
+from ..metrics.matrix import metric_options
+from .lanza_sessions import read_lanza2021
 
 __all__ = [
     "MATCHING_FORMATS", "LANZA2021_KEYS", "MatchingSet", "read_lanza2021_matching", "read_tidy_matching",
@@ -106,8 +111,6 @@ def read_lanza2021_matching(path: str | os.PathLike) -> MatchingSet:
         The folder lacks the sessions or ``website_interface/pf_<k>/final.json``, a static target
         image is missing, or a cell with trials has no match image.
     """
-    from .lanza_sessions import read_lanza2021
-
     root = _lanza_root(Path(path))
     sessions = read_lanza2021(root)
     static = sessions[sessions["condition"] == "static"]
@@ -218,8 +221,6 @@ def _file_hash(path: Path) -> str:
 
 
 def _cache_file(cache_dir: Path, metric: str, options: Mapping[str, Any], downsample: int) -> Path:
-    from .. import __version__
-
     spec = json.dumps({"metric": metric, "options": {k: str(v) for k, v in sorted(options.items())},
                        "downsample": downsample, "version": __version__, "cache": _CACHE_VERSION}, sort_keys=True)
     return Path(cache_dir) / "matching-distances" / f"{metric}-{hashlib.sha256(spec.encode()).hexdigest()[:16]}.json"
@@ -260,8 +261,7 @@ def candidate_distances(
     MetricError, InputFileError
         Unknown metric or bad options, unreadable images, images of different shapes.
     """
-    from ..images import read_image
-    from ..metrics import get
+    from ..images import read_image  # looked up at call time: tests count the reads
 
     k = int(downsample)
     if k < 1:
@@ -281,7 +281,7 @@ def candidate_distances(
     keys = [f"{hashes[str(t)]}:{hashes[str(m)]}" for t, m in zip(candidates["target_image"], candidates["match_image"])]
     todo = [i for i, key in enumerate(keys) if key not in cache]
     if todo:
-        built = get(metric, **options)
+        built = get_metric(metric, **options)
         images: dict[str, np.ndarray] = {}
 
         def image(p: str) -> np.ndarray:
@@ -343,9 +343,6 @@ def evaluate_matching_study(
     ------
     StudyError, MetricError, InputFileError, AnalysisError
     """
-    from ..analysis.matching import evaluate_matching
-    from ..metrics.matrix import metric_options
-
     options = metric_options(metric, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device)
     mset = matching_set if matching_set is not None else read_matching(source, format)
     scored, timing = candidate_distances(mset.candidates, metric, options=options, downsample=downsample,

@@ -39,8 +39,16 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
+from .._progress import progress
 from ..errors import StudyError, TranslucencyError
+from ..images import write_exr
+from ..stimuli import render as _render  # render_image looked up at call time, as in MaterialRenderer
+from ..stimuli.cache import RenderCache, default_cache_dir, description_key, software_versions
+from ..stimuli.geometry import load_geometry
+from ..stimuli.lighting import get_lighting
 from ..stimuli.materials import PARAMETERS, Material
+from ..stimuli.scene import build_scene
+from .trials import read_targets, read_trials
 
 __all__ = ["AXES", "AXIS_RANGES", "PATH_RANGE", "candidate_family", "matching_from_sessions"]
 
@@ -92,7 +100,7 @@ def candidate_family(target: Mapping[str, float], final: Mapping[str, float], ax
             values = dict(target)
             values[axis] = float(2.0 ** level) if axis == "sigma_t" else level
         try:
-            out.append((level, Material(**{k: values[k] for k in PARAMETERS})))
+            out.append((level, Material.from_mapping(values)))
         except TranslucencyError:
             continue  # beyond the bounds on the far side of the path: no such material
     return out
@@ -144,15 +152,6 @@ def matching_from_sessions(
         No ``target_lighting``, or every usable trial is under it (the metric would equal the truth
         by construction); no usable trial; a bad axis or steps; a target without a material.
     """
-    from .._progress import progress
-    from ..images import write_exr
-    from ..stimuli.cache import RenderCache, default_cache_dir, description_key, software_versions
-    from ..stimuli.geometry import load_geometry
-    from ..stimuli.lighting import get_lighting
-    from ..stimuli.render import render_image
-    from ..stimuli.scene import build_scene
-    from .trials import read_targets, read_trials
-
     trials_path = Path(trials)
     _check_family(axis, steps)
     same = ("the target and the candidates would share the lighting, so every metric with d(x, x) = 0 "
@@ -216,7 +215,7 @@ def matching_from_sessions(
             try:
                 scene = build_scene(material, shape, get_lighting(lighting), width=resolution, height=resolution,
                                     spp=spp)
-                pixels = render_image(scene, spp=spp, seed=seed, variant=variant)
+                pixels = _render.render_image(scene, spp=spp, seed=seed, variant=variant)
             except TranslucencyError as exc:
                 raise StudyError(f"{where}: cannot render ({exc})") from None
             cache.put(key, pixels, description)
@@ -242,7 +241,7 @@ def matching_from_sessions(
             cell = f"{row['condition']}/{row['target_id']}@{lighting}"
             as_level = (lambda v: math.log2(v)) if axis == "sigma_t" else float
             estimate, truth = as_level(chosen[axis]), as_level(target[axis])
-        target_image = image(Material(**target), target_lighting, f"{where} (target)")
+        target_image = image(Material.from_mapping(target, where=f"{where} (target)"), target_lighting, f"{where} (target)")
         trial_rows.append({"participant_id": participant, "cell": cell, "estimate": estimate, "truth": truth,
                            "condition": str(row["condition"]), "target_id": str(row["target_id"]), "lighting": lighting,
                            "target_lighting": target_lighting, "block": row["block"], "trial": row["trial"],

@@ -34,6 +34,10 @@ import pandas as pd
 
 from .._io import atomic_write_csv, atomic_write_json, hash_files, write_provenance
 from ..errors import StudyError
+from .evaluate import is_simulated
+from .io import read_responses, read_study
+from .runner_sessions import export_participants, export_responses
+from .trials import read_trials
 
 __all__ = ["PSYCHDS_VARIABLES", "export_psychds", "psychds_problems", "write_psychds"]
 
@@ -210,9 +214,6 @@ def export_psychds(
     if sum(x is not None for x in (db, responses, trials)) != 1:
         raise StudyError("give exactly one of --db (with --study), --responses or --trials")
     if db is not None:
-        from .io import read_study
-        from .runner_sessions import export_participants, export_responses
-
         if study is None:
             raise StudyError("--db needs --study (the runner's study folder, for its design)")
         if not Path(db).is_file():
@@ -224,20 +225,14 @@ def export_psychds(
                   f"study-{label}_task-2afc_description-participants": export_participants(Path(db))}
         what, inputs = "2AFC material-similarity responses collected with the translucency study runner", (Path(db),)
     elif responses is not None:
-        from .io import read_responses
-
         frame = read_responses(responses)
         name = name or Path(responses).stem
         label = _label(name)
         tables = {f"study-{label}_task-2afc": frame}
         what, inputs = "2AFC material-similarity responses (imported from MTurk Batch results or a runner export)", (Path(responses),)
-        from .evaluate import is_simulated
-
         if is_simulated(frame):  # 'study simulate' answers: the project labels them wherever they go
             what = "SIMULATED (simulated observers, not people): " + what
     else:
-        from .trials import read_trials
-
         frame = read_trials(trials)
         name = name or Path(trials).resolve().parent.name
         label = _label(name)

@@ -28,7 +28,9 @@ import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_csv
+from ..analysis.accuracy import triplet_distances
 from ..errors import StudyError
+from ..metrics import get as get_metric
 from .importer import SIMULATED_ANNOTATION
 from .io import Study, load_images, load_masks, read_study
 from .mturk import LAYOUT_VERSION, batch_input
@@ -176,9 +178,6 @@ def simulate_study(
     dict
         ``out, simulated`` (always true), ``metric`` and the summary of :func:`simulate_batch_results`.
     """
-    from ..analysis.accuracy import triplet_distances
-    from ..metrics import get
-
     study = read_study(study_dir)
     if images_dir is None:
         source = Path(study.config.get("stimuli_dir", ""))
@@ -186,7 +185,7 @@ def simulate_study(
     design = study.design
     ids = set(design["reference"]) | set(design["candidate_a"]) | set(design["candidate_b"])
     images = load_images(images_dir, ids)
-    distances = triplet_distances(design, images, get(metric), masks=load_masks(images_dir, ids) or None)
+    distances = triplet_distances(design, images, get_metric(metric), masks=load_masks(images_dir, ids) or None)
     table, summary = simulate_batch_results(
         study, distances, participants=participants, random_fraction=random_fraction, slope=slope, lapse=lapse,
         seed=seed, answer_format=answer_format,

@@ -14,7 +14,12 @@ from pathlib import Path
 import pandas as pd
 
 from translucency._io import ensure_writable_dir, hash_files, write_provenance
+from translucency.analysis.user_study import analyze_user_study
 from translucency.reports.pipeline import PipelineContext
+from translucency.reports.user_study import figure_7, figure_11, save_figure, significance_table, statistics_table
+from translucency.reports.user_study_analysis import analysis_figure
+from translucency.studies.lanza_sessions import find_lanza2021_raw_dir, read_lanza2021
+from translucency.studies.trials import simulated_editing_trials, write_trials
 
 __all__ = ["run"]
 
@@ -34,10 +39,6 @@ def _describe(result) -> str:
 
 def run(ctx: PipelineContext) -> None:
     """Analyse the simulated editing study (and lanza2021 when present); add sections and figures."""
-    from translucency.reports.user_study import figure_7, figure_11, save_figure, significance_table, statistics_table
-    from translucency.studies.trials import simulated_editing_trials, write_trials
-    from translucency.analysis.user_study import analyze_user_study
-
     out = ensure_writable_dir(Path(ctx.work_dir) / "user_study")
     seed = int(ctx.config.seed)
     trials = simulated_editing_trials(participants=16, natural_participants=10, seed=seed)
@@ -87,9 +88,6 @@ def run(ctx: PipelineContext) -> None:
     data_dir = getattr(ctx.config, "data_dir", None)
     lanza_dir = Path(data_dir) / "lanza2021_dynamic" if data_dir else None
     if lanza_dir is not None and lanza_dir.is_dir():
-        from translucency.reports.user_study_analysis import analysis_figure
-        from translucency.studies.lanza_sessions import find_lanza2021_raw_dir, read_lanza2021
-
         # Read in place; the unlicensed data (and tables derived from it row by row) is not copied out.
         lanza = read_lanza2021(lanza_dir)
         with warnings.catch_warnings():

@@ -25,7 +25,18 @@ from typing import Any, Sequence
 import pandas as pd
 
 from translucency.errors import TranslucencyError
-from translucency.reports.pipeline import PipelineArtifacts, PipelineContext
+from translucency.manifold.build import build_manifold
+from translucency.manifold.checks import generality_table, leave_one_out_stability
+from translucency.manifold.io import read_manifold_distances, write_grid
+from translucency.manifold.model import load_manifold
+from translucency.reports.manifold import (
+    figure_grid_error, figure_manifold_images, figure_reduced_parameters, figure_stability, generality_matrix,
+)
+from translucency.reports.pipeline import DEPARTURES, PipelineArtifacts, PipelineContext, methods_of
+from translucency.stimuli.batch import render_stimulus_set
+from translucency.stimuli.distances import NOISE_COLUMN
+from translucency.stimuli.io import read_stimulus_set
+from translucency.stimuli.materials import sample_materials
 
 __all__ = ["run", "ablation_variants"]
 
@@ -51,8 +62,6 @@ def _geometry_label(spec: str) -> str:
 def ablation_variants(methods: tuple) -> list[tuple[str, Any]]:
     """(label, Method) of every variant a run computes: each method, and under paper + toolkit the
     paper's method with each toolkit departure alone (``paper + debias`` ...), in the table's order."""
-    from translucency.reports.pipeline import DEPARTURES
-
     if len(methods) == 1:
         return [(methods[0].name, methods[0])]
     paper, toolkit = methods
@@ -81,15 +90,10 @@ class _Shared:
     def stim(self) -> Any:
         """The stimulus set, read once for every variant."""
         if self._stim is None:
-            from translucency.stimuli.io import read_stimulus_set
-
             self._stim = read_stimulus_set(self.stim_dir)
         return self._stim
 
     def manifold(self, method: Any) -> dict:
-        from translucency.stimuli.distances import NOISE_COLUMN
-        from translucency.manifold.build import build_manifold
-
         key = (method.debias, method.blend, method.n_neighbors)
         if key in self.folders:
             return self.folders[key]
@@ -108,9 +112,6 @@ class _Shared:
         return self.folders[key]
 
     def stability_of(self, method: Any) -> Any:
-        from translucency.manifold.checks import leave_one_out_stability
-        from translucency.manifold.io import read_manifold_distances
-
         folder = self.manifold(method)
         key = (folder["kind"], method.n_neighbors)  # the blend does not move the samples
         if key not in self.stability:
@@ -118,6 +119,7 @@ class _Shared:
         return self.stability[key]
 
     def grid(self, method: Any) -> tuple[dict, pd.DataFrame]:
+        # Looked up at call time: tests stand in for them.
         from translucency.manifold.grid import compute_grid
         from translucency.manifold.io import read_grid
 
@@ -131,7 +133,7 @@ class _Shared:
             frame = read_grid(folder["dir"])
             if config.invert:
                 # Inversions at invert_points points spread over the grid (all by default); Eq. 5 at every point.
-                inv = compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
+                compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
                 inv_frame = read_grid(folder["dir"])
                 frame = pd.concat([frame, inv_frame[inv_frame["method"].astype(str) == "invert"]], ignore_index=True)
                 summary = {**summary, "mean_error": frame.groupby("method")["image_error"].mean().to_dict()}
@@ -140,11 +142,6 @@ class _Shared:
 
     def generality(self, method: Any) -> pd.DataFrame | None:
         """Table 2 (long form) for ``method``, or None when no other geometry is configured."""
-        from translucency.stimuli.batch import render_stimulus_set
-        from translucency.manifold.build import build_manifold
-        from translucency.manifold.checks import generality_table
-        from translucency.manifold.io import read_manifold_distances
-
         config = self.ctx.config
         folder = self.manifold(method)
         key = (folder["kind"], method.match_thickness, method.n_neighbors)
@@ -181,9 +178,7 @@ class _Shared:
 
 def _recovery(ctx: PipelineContext, shared: Any, methods: Sequence[Any]) -> pd.DataFrame | None:
     """``config.known`` known materials recovered on each method's manifold with its recipe."""
-    from translucency.manifold.model import load_manifold
-    from translucency.manifold.recovery import recover_known
-    from translucency.stimuli.materials import sample_materials
+    from translucency.manifold.recovery import recover_known  # looked up at call time: tests stand in for it
 
     config = ctx.config
     if not config.known:
@@ -248,13 +243,6 @@ def _variant_row(label: str, method: Any, shared: _Shared) -> dict[str, Any]:
 
 def run(ctx: PipelineContext) -> None:
     """Build, check and draw the manifold of each method; add the report section (and the ablation)."""
-    from translucency.reports.manifold import (
-        figure_grid_error, figure_manifold_images, figure_reduced_parameters, figure_stability, generality_matrix,
-    )
-    from translucency.reports.pipeline import methods_of
-    from translucency.manifold.io import write_grid
-    from translucency.manifold.model import load_manifold
-
     config = ctx.config
     # --neighbors sets both methods' Isomap neighbours (and N of Eq. 3 stays 5); the paper's is 5.
     methods = tuple(replace(m, n_neighbors=int(config.neighbors)) for m in methods_of(config.method))

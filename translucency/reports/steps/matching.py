@@ -21,7 +21,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from translucency._io import atomic_write_csv
+from translucency.analysis.matching import paired_difference
 from translucency.reports.pipeline import MatchingArtifacts, PipelineContext
+from translucency.reports.report import save_figure
+from translucency.studies.matching import evaluate_matching_study, read_lanza2021_matching
 
 __all__ = ["run", "PAPER_TABLE1_MAJORITY", "DOWNSAMPLE"]
 
@@ -61,8 +65,6 @@ def _num(value) -> float:
 def ranking_table(results: dict[str, dict]) -> pd.DataFrame:
     """The metrics ranked by ``r_human`` (NaN last), with intervals, the paired difference to the
     first metric (``r_below_first`` and its interval) and the paper's Table 1 rank."""
-    from translucency.analysis.matching import paired_difference
-
     paper = _paper_ranks()
     rows = []
     for metric, r in results.items():
@@ -96,8 +98,6 @@ def _figure(results: dict[str, dict], path: Path, note: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from translucency.reports.report import save_figure
-
     metrics = list(results)
     fig, axes = plt.subplots(1, len(metrics), figsize=(3.0 * len(metrics), 3.3), squeeze=False, sharex=True, sharey=True)
     colours = {"front": "tab:blue", "back": "tab:orange", "side_left": "tab:green"}
@@ -122,9 +122,8 @@ def _figure(results: dict[str, dict], path: Path, note: str) -> None:
 
 def run(ctx: PipelineContext) -> None:
     """Evaluate every usable metric on the lanza2021 matching data; add the section and figure."""
-    from translucency._io import atomic_write_csv
+    # Looked up at call time: tests stand in for it.
     from translucency.metrics.matrix import available_metrics
-    from translucency.studies.matching import evaluate_matching_study, read_lanza2021_matching
 
     config = ctx.config
     data_dir = Path(config.data_dir) if config.data_dir else None

@@ -18,9 +18,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from translucency.errors import TranslucencyError
+from translucency._io import write_provenance
+from translucency.errors import MetricError, TranslucencyError
+from translucency.metrics.matrix import available_metrics
 from translucency.reports.pipeline import PipelineContext
 from translucency.reports.report import save_figure
+from translucency.stimuli.distances import NOISE_COLUMN, compute_distances
 
 __all__ = ["run", "metric_correlations"]
 
@@ -80,11 +83,6 @@ def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:
 
 def run(ctx: PipelineContext) -> None:
     """Compute and write every available metric's matrix; add the report section."""
-    from translucency._io import write_provenance
-    from translucency.errors import MetricError
-    from translucency.metrics.matrix import available_metrics
-    from translucency.stimuli.distances import compute_distances
-
     stimuli = ctx.artifacts.stimuli
     if stimuli is None:
         raise TranslucencyError("the metrics step needs the stimuli step's set: run the stimuli step first")
@@ -105,8 +103,6 @@ def run(ctx: PipelineContext) -> None:
         summary.append(_summary_row(name, shown or "defaults", result))
     debiased: dict[str, Path] = {}
     if "cubic_root" in frames:
-        from translucency.stimuli.distances import NOISE_COLUMN
-
         # The header is enough: reading the whole set would hash every EXR once more (image_sha256),
         # and compute_distances below reads and checks it anyway.
         if NOISE_COLUMN in pd.read_csv(Path(stimuli) / "stimuli.csv", nrows=0).columns:

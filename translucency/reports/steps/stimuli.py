@@ -11,6 +11,8 @@ from pathlib import Path
 
 from translucency.reports.pipeline import PipelineContext
 from translucency.reports.report import save_figure
+from translucency.stimuli.batch import PARTS, PREVIEW_EXPOSURE
+from translucency.stimuli.io import read_stimulus_set
 
 __all__ = ["run", "contact_sheet"]
 
@@ -25,8 +27,6 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from PIL import Image
-
-    from translucency.stimuli.io import read_stimulus_set
 
     stim = read_stimulus_set(stimulus_dir)
     ids, lightings = stim.material_ids, stim.lightings
@@ -57,8 +57,7 @@ def contact_sheet(stimulus_dir: Path, path: Path) -> Path:
 
 def run(ctx: PipelineContext) -> None:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
-    from translucency.stimuli.batch import PARTS, PREVIEW_EXPOSURE, render_set
-    from translucency.stimuli.io import read_stimulus_set
+    from translucency.stimuli.batch import render_set  # looked up at call time: tests stand in for it
 
     config = ctx.config
     out = Path(ctx.work_dir) / "stimuli"

@@ -13,7 +13,18 @@ from pathlib import Path
 
 import pandas as pd
 
+from translucency.analysis.accuracy import triplet_distances, votes_accuracy
+from translucency.analysis.agreement import fleiss_kappa_votes
+from translucency.metrics import get as get_metric, names as metric_names
 from translucency.reports.pipeline import PipelineContext, StudyArtifacts
+from translucency.studies.design import DesignSpec, create_study
+from translucency.studies.evaluate import study_agreement, study_table
+from translucency.studies.filtering import filter_responses_file
+from translucency.studies.importer import import_answers
+from translucency.studies.io import load_images
+from translucency.studies.lagunas_votes import lagunas2019_votes
+from translucency.studies.mturk import export_mturk
+from translucency.studies.simulate import simulate_study
 
 __all__ = ["run"]
 
@@ -21,15 +32,9 @@ _ORDER = 30
 
 
 def _lagunas_section(ctx, data_dir: Path) -> list[str]:
-    from translucency.analysis.accuracy import triplet_distances, votes_accuracy
-    from translucency.analysis.agreement import fleiss_kappa_votes
-    from translucency.metrics import get
-    from translucency.studies.io import load_images
-    from translucency.studies.lagunas_votes import lagunas2019_votes
-
     votes, images_dir = lagunas2019_votes(data_dir / "lagunas2019", "test")
     images = load_images(images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel()))
-    r = votes_accuracy(triplet_distances(votes, images, get("cubic_root")), metric="cubic_root", n_boot=500, seed=ctx.config.seed)
+    r = votes_accuracy(triplet_distances(votes, images, get_metric("cubic_root")), metric="cubic_root", n_boot=500, seed=ctx.config.seed)
     kappa = fleiss_kappa_votes(votes, raters=2, seed=ctx.config.seed)
     return [
         "**Real data (Lagunas et al. 2019, test split; not simulated).** "
@@ -45,14 +50,6 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
 
 def run(ctx: PipelineContext) -> None:
     """Design, export, simulate, import, filter and tabulate; add the report section."""
-    from translucency.metrics import names
-    from translucency.studies.design import DesignSpec, create_study
-    from translucency.studies.evaluate import study_agreement, study_table
-    from translucency.studies.filtering import filter_responses_file
-    from translucency.studies.importer import import_answers
-    from translucency.studies.mturk import export_mturk
-    from translucency.studies.simulate import simulate_study
-
     config = ctx.config
     stimuli_dir = ctx.artifacts.stimuli
     if stimuli_dir is None or not (stimuli_dir / "stimuli.csv").is_file():
@@ -69,7 +66,7 @@ def run(ctx: PipelineContext) -> None:
                          participants=participants, random_fraction=0.2, slope=2.0, seed=config.seed)
     imported = import_answers(study_dir, work / "responses_SIMULATED.csv", batch_results=work / "batch_results_SIMULATED.csv")
     filtered = filter_responses_file(work / "responses_SIMULATED.csv", work / "responses_filtered_SIMULATED.csv")
-    table = study_table(images=stimuli_dir, metrics=names(), out_dir=work / "table1", responses=work / "responses_filtered_SIMULATED.csv",
+    table = study_table(images=stimuli_dir, metrics=metric_names(), out_dir=work / "table1", responses=work / "responses_filtered_SIMULATED.csv",
                         n_boot=200, seed=config.seed, title="Table 1 (SIMULATED observers)")
     agreement = study_agreement(responses=work / "responses_filtered_SIMULATED.csv")
     skipped = "; ".join(f"{k} ({v})" for k, v in table["skipped"].items())
