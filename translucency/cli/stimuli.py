@@ -23,7 +23,10 @@ def register(top, groups) -> None:
                     inputs=[("materials", None), ("envmap", None)], outputs=[("out", STIMULUS_SET_FILES)])
     p.add_argument("--count", type=int, metavar="N", help="sample N materials (Halton, paper's warps; default 16)")
     p.add_argument("--materials", type=Path, metavar="CSV",
-                   help="render the rows of this materials CSV (roughness,sigma_t,albedo,g[,material_id]) instead")
+                   help="render the rows of this materials CSV (roughness,sigma_t,albedo,g[,material_id]"
+                        "[,albedo_r,albedo_g,albedo_b]) instead")
+    p.add_argument("--chromatic", action="store_true",
+                   help="sample coloured albedos too (OKLab hue and chroma at the albedo's luminance; docs/chromatic.md)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="statue (default), sphere, cube, or a .ply/.obj mesh")
     p.add_argument("--lightings", type=_lightings, metavar="L,L", help="comma-separated rigs (default front,side,back)")
     p.add_argument("--resolution", type=int, metavar="PX", help="square image size in pixels (default 128)")
@@ -52,7 +55,7 @@ def _render(args: argparse.Namespace) -> dict[str, Any]:
     from translucency.stimuli.batch import render_set
 
     return render_set(
-        out=args.out, count=args.count, materials_file=args.materials, seed=args.seed,
+        out=args.out, count=args.count, materials_file=args.materials, seed=args.seed, chromatic=args.chromatic,
         geometry=args.geometry, lightings=args.lightings, resolution=args.resolution, spp=args.spp,
         cache_dir=args.cache, variant=args.variant, envmap=args.envmap, scheduler=args.scheduler,
         sampler=args.sampler, noise_target=args.noise_target, max_spp=args.max_spp,

@@ -17,7 +17,8 @@ def _design(args: argparse.Namespace) -> dict:
                       controls_per_hit=args.controls_per_hit, seed=args.seed, image_display=args.image_display)
     lightings = [x.strip() for x in args.lightings.split(",") if x.strip()] if args.lightings else None
     materials = args.count if args.count is not None else args.material_ids
-    return create_study(args.stimuli, args.out, materials=materials, lightings=lightings, spec=spec)
+    return create_study(args.stimuli, args.out, materials=materials, lightings=lightings, spec=spec,
+                        chromatic=args.chromatic)
 
 
 def _export(args: argparse.Namespace) -> dict:
@@ -132,6 +133,9 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
                    help="how the runner shows the images: scaled by a whole number without smoothing, or at their "
                         "pixel size; stored in study.json, 'serve --image-display' overrides it (default: pixelated)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the triplet order and HIT packing (default 0)")
+    p.add_argument("--chromatic", action="store_true",
+                   help="triplets that pit a hue change against a translucency change (reference, same translucency "
+                        "in another hue, another translucency in the same hue); needs a set with albedo_r,g,b columns")
 
     p = add_command(study, "export", _export, "export a study for Mechanical Turk (layout, batch CSV, HTMLQuestion XML, images)",
                     inputs=[("study", STUDY_FILES)], outputs=[("out", ("layout.html", "batch_input.csv", "questions",

@@ -11,11 +11,18 @@ ours                 Blender                                     why
 roughness (alpha)    Glass BSDF Roughness ``r = sqrt(a)``        Cycles squares its roughness: a = r^2
 IOR 1.5              Glass BSDF IOR 1.5
 sigma_t              Principled Volume Density ``sigma_t / s``   s = object size in Blender units
-albedo               Principled Volume Color (grey ``albedo``)   with Absorption Color black, Cycles'
-                                                                 extinction is Density and its
+albedo               Principled Volume Color (grey ``albedo``,   with Absorption Color black, Cycles'
+                     or ``albedo_rgb`` of a chromatic material)  extinction is Density and its
                                                                  single-scattering albedo is Color
+                                                                 (per channel, scene-linear Rec. 709)
 g                    Principled Volume Anisotropy ``g``          both Henyey-Greenstein
 ===================  ==========================================  =====================================
+
+A chromatic material (``Material.albedo_rgb``, docs/chromatic.md) carries its linear-RGB albedo in
+every export: the Mitsuba dict (``{"type": "rgb", "value": [r, g, b]}``, from ``build_scene``), the
+XML (``<rgb name="albedo" value="r, g, b"/>``), the Blender recipe's and script's Volume Color, and
+the JSON (``albedo_r, albedo_g, albedo_b`` next to ``albedo``, the luminance). A grey material's
+exports are as they were.
 
 Scene scale: sigma_t is in inverse *scene units* of our renders, whose object is scaled so that its
 largest bounding-box extent is 1. An object whose largest extent is ``s`` Blender units needs
@@ -78,8 +85,9 @@ def mitsuba_fragment_dict(material: Material) -> dict[str, Any]:
     -------
     dict
         ``bsdf`` (``roughdielectric``, Beckmann, ``alpha`` = roughness, IOR 1.5 inside, 1.0 outside) and
-        ``interior`` (``homogeneous`` medium with scalar ``sigma_t`` and ``albedo`` and an ``hg``
-        phase function with ``g``): the same entries as the stimuli's ``build_scene``.
+        ``interior`` (``homogeneous`` medium with scalar ``sigma_t`` and ``albedo`` -- an ``rgb``
+        value for a chromatic material -- and an ``hg`` phase function with ``g``): the same
+        entries as the stimuli's ``build_scene``.
 
     Examples
     --------
@@ -125,8 +133,13 @@ def mitsuba_fragment_xml(material: Material, *, shape_filename: str = "object.pl
         ``<medium name="interior" type="homogeneous">``) to paste inside a ``<scene version="3.0.0">``.
     """
     a, s, g, r = (_num(material.albedo), _num(material.sigma_t), _num(material.g), _num(material.roughness))
+    if material.albedo_rgb is None:
+        albedo_line, colour_note = f"<float name=\"albedo\" value=\"{a}\"/>", ""
+    else:
+        rgb = ", ".join(_num(v) for v in material.albedo_rgb)
+        albedo_line, colour_note = f"<rgb name=\"albedo\" value=\"{rgb}\"/>", f" albedo_rgb=({rgb}) (linear)"
     return (
-        f"<!-- translucency material: roughness={r} sigma_t={s} albedo={a} g={g} (IOR {IOR}) -->\n"
+        f"<!-- translucency material: roughness={r} sigma_t={s} albedo={a}{colour_note} g={g} (IOR {IOR}) -->\n"
         f"<shape type=\"ply\">\n"
         f"    <string name=\"filename\" value={quoteattr(shape_filename)}/>\n"
         f"    <bsdf type=\"roughdielectric\">\n"
@@ -137,7 +150,7 @@ def mitsuba_fragment_xml(material: Material, *, shape_filename: str = "object.pl
         f"    </bsdf>\n"
         f"    <medium name=\"interior\" type=\"homogeneous\">\n"
         f"        <float name=\"sigma_t\" value=\"{s}\"/>\n"
-        f"        <float name=\"albedo\" value=\"{a}\"/>\n"
+        f"        {albedo_line}\n"
         f"        <boolean name=\"sample_emitters\" value=\"false\"/>\n"
         f"        <phase type=\"hg\">\n"
         f"            <float name=\"g\" value=\"{g}\"/>\n"
@@ -175,6 +188,10 @@ def blender_recipe(material: Material, *, object_size: float = 1.0) -> dict[str,
     glass_roughness = math.sqrt(material.roughness)
     density = material.sigma_t / object_size
     a = material.albedo
+    red, green, blue = material.rgb
+    albedo_text = (f"Volume Color = albedo = {a:.6g} (grey), Absorption Color black" if material.albedo_rgb is None else
+                   f"Volume Color = albedo_rgb = ({red:.6g}, {green:.6g}, {blue:.6g}) (linear Rec. 709; luminance "
+                   f"{a:.6g}), Absorption Color black")
     return {
         "renderer": "CYCLES",
         "nodes": {
@@ -186,7 +203,7 @@ def blender_recipe(material: Material, *, object_size: float = 1.0) -> dict[str,
             "Principled Volume": {
                 "type": "ShaderNodeVolumePrincipled",
                 "inputs": {
-                    "Color": [a, a, a, 1.0],
+                    "Color": [red, green, blue, 1.0],
                     "Density": density,
                     "Anisotropy": material.g,
                     "Absorption Color": [0.0, 0.0, 0.0, 1.0],
@@ -204,7 +221,7 @@ def blender_recipe(material: Material, *, object_size: float = 1.0) -> dict[str,
             "roughness": f"Glass Roughness = sqrt(alpha) = {glass_roughness:.6g} (Cycles uses alpha = Roughness^2)",
             "ior": f"Glass IOR = {IOR}",
             "sigma_t": f"Density = sigma_t / object_size = {material.sigma_t:.6g} / {object_size:.6g}",
-            "albedo": f"Volume Color = albedo = {a:.6g} (grey), Absorption Color black",
+            "albedo": albedo_text,
             "g": f"Anisotropy = g = {material.g:.6g}",
         },
         "notes": [

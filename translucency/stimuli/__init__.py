@@ -7,7 +7,9 @@ from .._lazy import lazy_package
 
 # Public modules, in load order (None: the module's __all__).
 __getattr__, __dir__ = lazy_package(__name__, {
-    "materials": ('BOUNDS', 'IOR', 'Material', 'MaterialSampler', 'sample_materials'),
+    "materials": ('BOUNDS', 'IOR', 'Material', 'MaterialSampler', 'sample_materials', 'sample_chromatic_materials',
+                  'hue_variants'),
+    "colour": ('albedo_from_hue_chroma', 'linear_srgb_to_oklab', 'oklab_to_linear_srgb', 'oklch_of'),
     "io": ('StimulusSet', 'materials_frame', 'read_materials_csv', 'read_stimulus_set', 'write_materials_csv'),
     "_mitsuba": ('mitsuba_module', 'set_variant'),
     "lighting": ('LIGHTINGS', 'LightingRig', 'get_lighting'),

@@ -50,7 +50,7 @@ from ..errors import StimulusError, TranslucencyError
 from .cache import RenderCache, default_cache_dir, description_key, software_versions
 from .io import PREVIEW_EXPOSURE, STIMULUS_COLUMNS, write_stimulus_set
 from .lighting import LIGHTINGS, get_lighting
-from .materials import Material
+from .materials import RGB_COLUMNS, Material
 from .noise_target import noise_ratios, refine_to_noise_target
 from .parts import PARTS, StimulusParts
 from .render import part_seed
@@ -313,17 +313,22 @@ def _write(request: StimulusSetRequest, setting: _Setting, ratios: dict[str, flo
 
     stimuli = setting.stimuli
     mask_rel = "masks/mask.png"
+    # A chromatic set's stimuli.csv carries each stimulus's albedo channels (a grey set's is as before).
+    chromatic = any(m.is_chromatic for m in request.materials)
+    colour_columns = list(RGB_COLUMNS) if chromatic else []
     rows = [{
         "stimulus_id": s.stimulus_id, "material_id": s.material_id, "geometry": setting.geometry.name,
         "lighting": s.lighting, "width": request.resolution, "height": request.resolution, "spp": s.spp,
         "seed": int(request.seed), "image": f"{s.stimulus_id}.exr", "preview": f"{s.stimulus_id}.png",
         "render_seconds": round(s.seconds, 4), "mask": mask_rel,
         "noise_cubic_root": s.noise(), "noise_ratio": ratios[s.stimulus_id], "render_seed": s.seed,
+        **(dict(zip(RGB_COLUMNS, s.material.rgb)) if chromatic else {}),
     } for s in stimuli]
     write_stimulus_set(
         setting.out_dir, request.materials, rows, {s.stimulus_id: s.image() for s in stimuli},
         material_ids=request.material_ids, masks={mask_rel: object_mask(stimuli[0].scene, variant=setting.variant)},
-        columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS), hash_images=True, provenance=provenance,
+        columns=list(STIMULUS_COLUMNS) + list(STIMULUS_EXTRA_COLUMNS) + colour_columns, hash_images=True,
+        provenance=provenance,
     )
 
 
@@ -571,10 +576,17 @@ def render_set(
     count: int | None = None,
     materials_file: str | os.PathLike | None = None,
     seed: int | None = 0,
+    chromatic: bool = False,
     **options: Any,
 ) -> dict[str, Any]:
     """``translucency render``: sample ``count`` materials (Halton, seed ``seed``; default 16) or read
     ``materials_file``, then :func:`render_stimulus_set` with ``options``.
+
+    With ``chromatic`` the sampled materials have a per-channel albedo
+    (:func:`~.materials.sample_chromatic_materials`: OKLab hue and chroma); the summary's
+    ``chromatic`` entry names the colour space, the chroma range and the materials whose chroma was
+    reduced to fit the gamut (``clipped``). A materials file carries its own colour (columns
+    ``albedo_r, albedo_g, albedo_b``), so ``chromatic`` with ``materials_file`` is an error.
 
     Raises
     ------
@@ -584,15 +596,28 @@ def render_set(
         The materials file is missing, lacks a column or has an out-of-range value (with its row).
     """
     from .io import read_materials_csv
-    from .materials import MaterialSampler
+    from .materials import CHROMA_RANGE, MaterialSampler, sample_chromatic_materials
 
     seed = 0 if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise StimulusError(f"--seed {seed!r} must be a non-negative integer (e.g. --seed 0)")
     if materials_file is not None and count is not None:
         raise StimulusError("give --count (sampled materials) or --materials FILE, not both")
+    if materials_file is not None and chromatic:
+        raise StimulusError("--chromatic samples colours; a --materials file gives its own (columns albedo_r, albedo_g, "
+                            "albedo_b): leave out one of them")
+    colour = None
     if materials_file is not None:
         ids, materials = read_materials_csv(materials_file)
+    elif chromatic:
+        n = 16 if count is None else count
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise StimulusError(f"--count {n!r} must be a positive integer")
+        materials, clipped = sample_chromatic_materials(int(n), seed=int(seed))
+        ids = None
+        colour = {"colour_space": "OKLab hue and chroma at the albedo's Rec. 709 luminance",
+                  "chroma_range": list(CHROMA_RANGE),
+                  "clipped": [f"m{i:03d}" for i, c in enumerate(clipped) if c]}
     else:
         n = 16 if count is None else count
         if not isinstance(n, (int, np.integer)) or n < 1:
@@ -601,5 +626,11 @@ def render_set(
         ids = None
     options = {k: v for k, v in options.items() if v is not None}
     config = {"count": count, "materials_file": str(materials_file) if materials_file else None,
-              "material_sampler": "MaterialSampler(seed=seed)" if materials_file is None else None}
-    return render_stimulus_set(materials, material_ids=ids, out=out, seed=seed, config=config, **options)
+              "material_sampler": None if materials_file is not None else
+              "sample_chromatic_materials(seed=seed)" if chromatic else "MaterialSampler(seed=seed)"}
+    if colour is not None:
+        config["chromatic"] = colour
+    summary = render_stimulus_set(materials, material_ids=ids, out=out, seed=seed, config=config, **options)
+    if colour is not None:
+        summary["chromatic"] = colour
+    return summary

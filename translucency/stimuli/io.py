@@ -14,7 +14,7 @@ import pandas as pd
 from .._io import atomic_write_csv, atomic_write_json, check_inside, check_safe_id, read_csv_table, write_provenance
 from ..errors import InputFileError, StimulusError
 from ..images import read_image, write_exr, write_png
-from .materials import PARAMETERS, Material
+from .materials import PARAMETERS, RGB_COLUMNS, Material
 
 __all__ = [
     "MATERIAL_COLUMNS", "STIMULUS_COLUMNS", "StimulusSet", "materials_frame", "write_materials_csv",
@@ -36,14 +36,22 @@ MATERIAL_COLUMNS = ("material_id", "roughness", "sigma_t", "albedo", "g", "sigma
 
 
 def materials_frame(materials: Sequence[Material], ids: Sequence[str] | None = None) -> pd.DataFrame:
-    """The ``materials.csv`` table of DESIGN.md for ``materials`` (ids ``m000``, ``m001``, ... by default)."""
+    """The ``materials.csv`` table of DESIGN.md for ``materials`` (ids ``m000``, ``m001``, ... by default).
+
+    When any material is chromatic the table ends with ``albedo_r, albedo_g, albedo_b``
+    (:data:`~.materials.RGB_COLUMNS`; a grey material's row repeats its albedo there); an
+    all-grey set's table is as it was before colour.
+    """
     if ids is None:
         ids = [f"m{i:03d}" for i in range(len(materials))]
+    chromatic = any(m.is_chromatic for m in materials)
     rows = [
-        {"material_id": mid, **m.to_dict(), "sigma_t_reduced": m.sigma_t_reduced, "albedo_reduced": m.albedo_reduced}
+        {"material_id": mid, **{name: getattr(m, name) for name in PARAMETERS},
+         "sigma_t_reduced": m.sigma_t_reduced, "albedo_reduced": m.albedo_reduced,
+         **(dict(zip(RGB_COLUMNS, m.rgb)) if chromatic else {})}
         for mid, m in zip(ids, materials)
     ]
-    return pd.DataFrame(rows, columns=list(MATERIAL_COLUMNS))
+    return pd.DataFrame(rows, columns=list(MATERIAL_COLUMNS) + (list(RGB_COLUMNS) if chromatic else []))
 
 
 def write_materials_csv(path: str | os.PathLike, materials: Sequence[Material], ids: Sequence[str] | None = None) -> Path:
@@ -53,6 +61,10 @@ def write_materials_csv(path: str | os.PathLike, materials: Sequence[Material], 
 
 def read_materials_csv(path: str | os.PathLike) -> tuple[list[str], list[Material]]:
     """Read a materials CSV: needs ``roughness, sigma_t, albedo, g``; ``material_id`` is optional.
+
+    Optional ``albedo_r, albedo_g, albedo_b`` give a chromatic albedo (``albedo`` must then be their
+    luminance, :class:`~.materials.Material`); without them, or where a row leaves them empty, the
+    albedo is grey.
 
     Raises
     ------
@@ -72,7 +84,7 @@ def read_materials_csv(path: str | os.PathLike) -> tuple[list[str], list[Materia
             raise InputFileError(f"materials file {p} repeats material_id {dup!r}")
     else:
         ids = [f"m{i:03d}" for i in range(len(frame))]
-    rows = frame[list(PARAMETERS)].to_dict("records")
+    rows = frame[list(PARAMETERS) + [c for c in RGB_COLUMNS if c in frame.columns]].to_dict("records")
     return ids, [Material.from_mapping(row, where=f"{p} row {i}") for i, row in enumerate(rows, start=1)]
 
 

@@ -4,6 +4,14 @@ A material is a rough dielectric boundary (IOR fixed at 1.5) around a homogeneou
 medium with a Henyey-Greenstein phase function: ``(roughness, sigma_t, albedo, g)``, the paper's
 ``pi = [rho, sigma_t, alpha, g]`` (Section 2.1).
 
+Beyond the paper (issue 16, docs/chromatic.md): a material may carry a per-channel albedo
+``albedo_rgb`` (linear sRGB / Rec. 709 primaries, each in [0, 1]) with the same extinction in every
+channel. Its ``albedo`` is then the luminance of ``albedo_rgb``
+(:data:`LUMINANCE_WEIGHTS`: Y = 0.2126 R + 0.7152 G + 0.0722 B), so that every achromatic code
+path (the manifold, Eq. 5, metrics on luminance) keeps meaning "how much light survives". A grey
+material (``albedo_rgb=None``; an RGB-equal ``albedo_rgb`` normalises to it) has the same
+``to_dict()``, CSV rows, scene dict and render-cache keys as before colour existed.
+
 Sampling (paper, Section 3.2.1) draws a scrambled Halton sequence in four dimensions and warps it:
 
 * ``albedo = xi_a ** 5`` with ``xi_a`` uniform on [0, 1], which skews albedo towards low values;
@@ -19,12 +27,13 @@ delta phase function, so the default g range stops at +-0.99. Every exponent and
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..errors import StimulusError
+from .colour import albedo_from_hue_chroma
 
 __all__ = [
     "IOR",
@@ -32,6 +41,12 @@ __all__ = [
     "Material",
     "MaterialSampler",
     "sample_materials",
+    "CHROMA_RANGE",
+    "sample_chromatic_materials",
+    "hue_variants",
+    "LUMINANCE_WEIGHTS",
+    "RGB_COLUMNS",
+    "luminance",
 ]
 
 #: Index of refraction of the dielectric boundary (paper, Section 3.2.1).
@@ -46,6 +61,25 @@ BOUNDS = {
 }
 
 PARAMETERS = ("roughness", "sigma_t", "albedo", "g")
+
+#: Rec. 709 / sRGB luminance weights of linear R, G, B (the Y row of the sRGB -> XYZ matrix, D65).
+LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
+#: Optional columns of materials.csv and stimuli.csv (and keys of ``to_dict``) of a chromatic albedo.
+RGB_COLUMNS = ("albedo_r", "albedo_g", "albedo_b")
+#: How far a given ``albedo`` may be from the luminance of ``albedo_rgb`` (a hand-written CSV
+#: rounds); within it, ``albedo`` is replaced by the exact luminance.
+LUMINANCE_TOLERANCE = 1e-3
+
+
+def luminance(rgb: Any) -> Any:
+    """Y of linear Rec. 709 RGB (the last axis): ``0.2126 R + 0.7152 G + 0.0722 B``.
+
+    >>> round(luminance((1.0, 1.0, 1.0)), 12)
+    1.0
+    """
+    rgb = np.asarray(rgb, dtype=np.float64)
+    y = rgb @ np.asarray(LUMINANCE_WEIGHTS)
+    return float(y) if y.ndim == 0 else y
 
 
 @dataclass(frozen=True)
@@ -62,11 +96,16 @@ class Material:
         Single-scattering albedo, in [0, 1].
     g : float
         Henyey-Greenstein asymmetry, in (-1, 1).
+    albedo_rgb : tuple of 3 float, optional
+        Per-channel single-scattering albedo (linear Rec. 709 RGB, each in [0, 1]); ``albedo`` must
+        then be its luminance (within :data:`LUMINANCE_TOLERANCE`; it is set to the exact value).
+        An RGB-equal value normalises to None (grey). :meth:`chromatic` computes ``albedo``.
 
     Raises
     ------
     StimulusError
-        If a value is outside its bounds or not finite; the message names the field and the value.
+        If a value is outside its bounds or not finite, or ``albedo`` is not the luminance of
+        ``albedo_rgb``; the message names the field and the value.
 
     Examples
     --------
@@ -79,8 +118,54 @@ class Material:
     sigma_t: float
     albedo: float
     g: float
+    albedo_rgb: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
+        self._check_parameters()
+        if self.albedo_rgb is not None:
+            self._check_albedo_rgb()
+
+    @classmethod
+    def chromatic(cls, roughness: float, sigma_t: float, rgb: Any, g: float) -> "Material":
+        """The material with per-channel albedo ``rgb`` (linear) and ``albedo`` its luminance.
+
+        >>> m = Material.chromatic(0.1, 10.0, (0.8, 0.4, 0.2), 0.0)
+        >>> round(m.albedo, 4), m.is_chromatic
+        (0.4745, True)
+        >>> Material.chromatic(0.1, 10.0, (0.5, 0.5, 0.5), 0.0) == Material(0.1, 10.0, 0.5, 0.0)
+        True
+        """
+        values = _rgb_tuple(rgb)
+        return cls(roughness, sigma_t, min(1.0, max(0.0, luminance(values))), g, albedo_rgb=values)
+
+    def _check_albedo_rgb(self) -> None:
+        values = _rgb_tuple(self.albedo_rgb)
+        if values[0] == values[1] == values[2]:  # grey: the achromatic material, key and scene alike
+            if abs(values[0] - self.albedo) > LUMINANCE_TOLERANCE:
+                raise StimulusError(f"material albedo={self.albedo} is not the grey albedo_rgb={values}")
+            object.__setattr__(self, "albedo", values[0])
+            object.__setattr__(self, "albedo_rgb", None)
+            return
+        y = min(1.0, max(0.0, luminance(values)))
+        if abs(y - self.albedo) > LUMINANCE_TOLERANCE:
+            raise StimulusError(
+                f"material albedo={self.albedo} is not the luminance {y:.6g} of albedo_rgb={values} "
+                "(0.2126 R + 0.7152 G + 0.0722 B): give albedo as that, or use Material.chromatic"
+            )
+        object.__setattr__(self, "albedo", y)
+        object.__setattr__(self, "albedo_rgb", values)
+
+    @property
+    def is_chromatic(self) -> bool:
+        """Whether the albedo differs across channels."""
+        return self.albedo_rgb is not None
+
+    @property
+    def rgb(self) -> tuple[float, float, float]:
+        """The per-channel albedo (``(albedo,) * 3`` for a grey material)."""
+        return self.albedo_rgb if self.albedo_rgb is not None else (self.albedo,) * 3
+
+    def _check_parameters(self) -> None:
         for name in PARAMETERS:
             value = getattr(self, name)
             try:
@@ -122,7 +207,9 @@ class Material:
     def from_mapping(cls, mapping: Mapping[str, Any], *, where: str | None = None) -> "Material":
         """The material of a mapping with the four :data:`PARAMETERS` (a table row, a JSON object).
 
-        Other keys are ignored. ``where`` (e.g. ``"materials.csv row 3"``) starts the one-line
+        ``albedo_r, albedo_g, albedo_b`` (:data:`RGB_COLUMNS`), when all three are there and not
+        empty (NaN), give ``albedo_rgb``; ``albedo`` must then be their luminance. Other keys are
+        ignored. ``where`` (e.g. ``"materials.csv row 3"``) starts the one-line
         error, so that it names the file or record the values came from.
 
         Raises
@@ -134,19 +221,46 @@ class Material:
         try:
             if missing:
                 raise StimulusError(f"material has no {', '.join(missing)} (it needs {', '.join(PARAMETERS)})")
-            return cls(**{name: mapping[name] for name in PARAMETERS})
+            values = {name: mapping[name] for name in PARAMETERS}
+            given = [mapping.get(c) for c in RGB_COLUMNS]
+            present = [v is not None and not (isinstance(v, float) and math.isnan(v)) and str(v).strip() != "" for v in given]
+            if any(present) and not all(present):
+                raise StimulusError(f"material gives only some of {', '.join(RGB_COLUMNS)}: give all three or none")
+            if all(present):
+                values["albedo_rgb"] = tuple(given)
+            return cls(**values)
         except StimulusError as exc:
             if where is None:
                 raise
             raise StimulusError(f"{where}: {exc}") from None
 
     def to_dict(self) -> dict[str, float]:
-        """The four parameters as a plain dict."""
-        return asdict(self)
+        """The four parameters as a plain dict, then ``albedo_r, albedo_g, albedo_b`` if chromatic.
+
+        A grey material's dict is the four parameters only (its cache keys stay as they were).
+        """
+        out = {name: getattr(self, name) for name in PARAMETERS}
+        if self.albedo_rgb is not None:
+            out.update(zip(RGB_COLUMNS, self.albedo_rgb))
+        return out
 
     def as_array(self) -> np.ndarray:
         """``[roughness, sigma_t, albedo, g]`` as float64."""
         return np.array([self.roughness, self.sigma_t, self.albedo, self.g], dtype=np.float64)
+
+
+def _rgb_tuple(rgb: Any) -> tuple[float, float, float]:
+    """Three finite floats in [0, 1] (a linear RGB albedo), or a StimulusError naming the value."""
+    try:
+        values = tuple(float(v) for v in rgb)
+    except (TypeError, ValueError):
+        raise StimulusError(f"material albedo_rgb={rgb!r} is not three numbers") from None
+    if len(values) != 3:
+        raise StimulusError(f"material albedo_rgb={rgb!r} must have 3 channels (linear R, G, B)")
+    for name, v in zip(RGB_COLUMNS, values):
+        if not math.isfinite(v) or not 0.0 <= v <= 1.0:
+            raise StimulusError(f"material {name}={v} is out of range [0, 1]")
+    return values
 
 
 @dataclass(frozen=True)
@@ -231,3 +345,74 @@ class MaterialSampler:
 def sample_materials(n: int, *, seed: int = 0, **sampler_options: float) -> list[Material]:
     """Shortcut for ``MaterialSampler(seed=seed, **sampler_options).sample(n)``."""
     return MaterialSampler(seed=seed, **sampler_options).sample(n)
+
+
+#: OKLab chroma range of :func:`sample_chromatic_materials` (uniform): 0 (grey) to 0.15, a clearly
+#: coloured albedo that the sRGB gamut holds at every hue for luminances of about 0.2 to 0.7; outside
+#: that the chroma is reduced to fit (and reported).
+CHROMA_RANGE = (0.0, 0.15)
+
+
+def _check_chroma_range(chroma_range: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = (float(v) for v in chroma_range)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+        raise StimulusError(f"chroma_range={chroma_range!r} must be increasing and non-negative (OKLab chroma)")
+    return lo, hi
+
+
+def sample_chromatic_materials(
+    n: int, *, seed: int = 0, chroma_range: tuple[float, float] = CHROMA_RANGE, **sampler_options: Any
+) -> tuple[list[Material], list[bool]]:
+    """``n`` chromatic materials: the warped Halton of :class:`MaterialSampler` in six dimensions.
+
+    The first four dimensions are warped as :meth:`MaterialSampler.warp` warps them (the grey albedo
+    becomes the luminance of the colour); the fifth is the OKLab hue, uniform on [0, 360) degrees,
+    the sixth the OKLab chroma, uniform on ``chroma_range`` (default :data:`CHROMA_RANGE`). The
+    per-channel albedo is :func:`~.colour.albedo_from_hue_chroma` of them (the same extinction in
+    every channel). A six-dimensional Halton sequence is not the four-dimensional one with two
+    columns added, so the parameters differ from :func:`sample_materials` at the same seed.
+
+    Returns
+    -------
+    materials : list of Material
+    clipped : list of bool
+        Per material: the chroma asked for was outside the sRGB gamut at that hue and luminance and
+        was reduced to fit (always reported, never silent).
+
+    Examples
+    --------
+    >>> mats, clipped = sample_chromatic_materials(4, seed=1)
+    >>> len(mats), len(clipped), all(0 <= v <= 1 for m in mats for v in m.rgb)
+    (4, 4, True)
+    """
+    from scipy.stats import qmc
+
+    sampler = MaterialSampler(seed=seed, **sampler_options)
+    lo, hi = _check_chroma_range(chroma_range)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise StimulusError(f"material count must be at least 1, got {n!r}")
+    u = qmc.Halton(d=6, scramble=sampler.scramble, seed=sampler.seed).random(int(n))
+    values = sampler.warp(u[:, :4])
+    hues = 360.0 * u[:, 4]
+    chromas = lo + u[:, 5] * (hi - lo)
+    materials, clipped = [], []
+    for (roughness, sigma_t, albedo, g), hue, chroma in zip(values, hues, chromas):
+        rgb, was_clipped = albedo_from_hue_chroma(float(albedo), float(hue), float(chroma))
+        materials.append(Material.chromatic(float(roughness), float(sigma_t), rgb, float(g)))
+        clipped.append(was_clipped)
+    return materials, clipped
+
+
+def hue_variants(material: Material, hues: Any, chroma: float) -> tuple[list[Material], list[bool]]:
+    """``material`` in each OKLab hue of ``hues`` at ``chroma``, every one at its albedo's luminance.
+
+    The colour set of docs/chromatic.md: equal luminance of albedo, so each variant's achromatic
+    twin is ``material`` itself. Returns the materials and, per hue, whether the chroma was reduced
+    to fit the gamut.
+    """
+    materials, clipped = [], []
+    for hue in hues:
+        rgb, was_clipped = albedo_from_hue_chroma(material.albedo, float(hue), chroma)
+        materials.append(Material.chromatic(material.roughness, material.sigma_t, rgb, material.g))
+        clipped.append(was_clipped)
+    return materials, clipped

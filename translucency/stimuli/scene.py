@@ -11,7 +11,9 @@ The object (shape id ``obj``) is a rough dielectric boundary around a homogeneou
   :data:`DEFAULT_DISTRIBUTION` is the toolkit's choice; docs/reproduction.md has the measurement
   behind it.
 * Interior medium ``homogeneous``: ``sigma_t`` (per scene unit; the object is 1 unit across),
-  ``albedo``, Henyey-Greenstein phase with asymmetry ``g``, and ``sample_emitters: False`` because
+  ``albedo`` (a float; for a chromatic material, :attr:`Material.albedo_rgb` as
+  ``{"type": "rgb", "value": [r, g, b]}``, which an ``_rgb`` variant reads per channel with the same
+  ``sigma_t`` in every channel), Henyey-Greenstein phase with asymmetry ``g``, and ``sample_emitters: False`` because
   shadow rays from inside a dielectric are always blocked (wasted work, up to 2x in dense media).
 * Integrator ``volpath`` with unbounded depth (``max_depth=-1``, like the paper's "no limit to the
   number of bounces") and Russian roulette from ``rr_depth`` (default 5) on; ``prbvolpath`` for
@@ -76,6 +78,13 @@ class _GeometryLike(Protocol):
 def material_parameters(material: Material) -> dict[str, float]:
     """Traversal key -> value for ``material`` (to update a loaded scene in place)."""
     return {key: float(getattr(material, field)) for field, key in TRAVERSAL_KEYS.items()}
+
+
+def _albedo_entry(material: Material) -> float | dict[str, Any]:
+    """The medium's albedo: a float for a grey material (as before colour), an RGB value if chromatic."""
+    if material.albedo_rgb is None:
+        return float(material.albedo)
+    return {"type": "rgb", "value": [float(v) for v in material.albedo_rgb]}
 
 
 def build_scene(
@@ -173,7 +182,7 @@ def build_scene(
     shape["interior"] = {
         "type": "homogeneous",
         "sigma_t": float(material.sigma_t),
-        "albedo": float(material.albedo),
+        "albedo": _albedo_entry(material),
         "phase": {"type": "hg", "g": float(material.g)},
         "sample_emitters": False,
     }

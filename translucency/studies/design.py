@@ -12,6 +12,18 @@ different participants (MTurk's ``MaxAssignments``; the runner hands each HIT to
 participants), so every triplet is answered by at least that many people. Mixing lightings within
 a HIT keeps a participant from adapting to one lighting.
 
+The chromatic design (beyond the paper; docs/chromatic.md) pits a hue change against a translucency
+change: every triplet is a reference (material m in hue h), the same translucency in another hue
+(m, h') and another translucency in the same hue (m', h). A material's *translucency* is its four
+parameters (``roughness, sigma_t, albedo, g``, the albedo being the luminance of the colour) and its
+*hue* the OKLab hue of its per-channel albedo (``albedo_r, albedo_g, albedo_b`` in materials.csv),
+as a set of :func:`translucency.stimuli.materials.hue_variants` has them. The fraction of answers
+that pick the same-translucency candidate says how little hue moves perceived translucency (1:
+hue never wins; 0.5: a hue change weighs as much as that translucency change). The design table
+has the usual columns, so simulate, import and accuracy work on it unchanged; the study's
+``stimuli.csv`` adds each stimulus's ``translucency`` (group id) and ``hue`` (degrees) so an
+analysis can tell the candidates apart.
+
 References
 ----------
 Section 3.2 of "Navigating the manifold of translucent appearance" (the paper in /work/shared/paper).
@@ -30,9 +42,12 @@ import pandas as pd
 
 from .._io import atomic_write_bytes, ensure_writable_dir, hash_files, write_provenance
 from ..errors import StudyError
+from ..stimuli.colour import oklch_of
+from ..stimuli.materials import PARAMETERS, RGB_COLUMNS
 from .io import DESIGN_COLUMNS, write_design
 
-__all__ = ["DesignSpec", "IMAGE_DISPLAYS", "all_triplets", "make_design", "select_stimuli", "create_study"]
+__all__ = ["DesignSpec", "IMAGE_DISPLAYS", "HUE_TOLERANCE", "all_triplets", "chromatic_groups", "chromatic_triplets",
+           "make_design", "select_stimuli", "create_study"]
 
 
 # How the runner may show a study's images (DesignSpec.image_display; the runner's create_app).
@@ -109,7 +124,98 @@ def all_triplets(stimuli: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["reference", "candidate_a", "candidate_b", "lighting"])
 
 
-def make_design(stimuli: pd.DataFrame, spec: DesignSpec = DesignSpec()) -> pd.DataFrame:
+#: Hues closer than this (degrees) are the same hue of the chromatic design.
+HUE_TOLERANCE = 1.0
+
+
+def chromatic_groups(materials: pd.DataFrame) -> pd.DataFrame:
+    """Each material's translucency group and hue, from a ``materials.csv`` table with colour columns.
+
+    Returns
+    -------
+    DataFrame
+        ``material_id, translucency`` (``t01``...: one per distinct ``roughness, sigma_t, albedo,
+        g``, in order of first appearance), ``hue`` (OKLab degrees; NaN for a grey albedo) and
+        ``hue_group`` (``h01``...: hues within :data:`HUE_TOLERANCE`; '' for grey).
+
+    Raises
+    ------
+    StudyError
+        The table has no ``albedo_r, albedo_g, albedo_b`` (not a chromatic set).
+    """
+    missing = [c for c in RGB_COLUMNS if c not in materials.columns]
+    if missing:
+        raise StudyError(f"a chromatic design needs a stimulus set with colour columns {', '.join(RGB_COLUMNS)} in "
+                         "materials.csv (render one with translucency render --chromatic or --materials with them)")
+    params = materials[list(PARAMETERS)].astype(float).round(9)
+    keys = [tuple(row) for row in params.to_numpy()]
+    translucency_ids: dict[tuple, str] = {}
+    for key in keys:
+        translucency_ids.setdefault(key, f"t{len(translucency_ids) + 1:02d}")
+    hues, hue_groups, centres = [], [], []
+    for rgb in materials[list(RGB_COLUMNS)].astype(float).to_numpy():
+        _, chroma, hue = oklch_of(rgb)
+        if chroma < 1e-6:
+            hues.append(float("nan"))
+            hue_groups.append("")
+            continue
+        hues.append(hue)
+        for i, centre in enumerate(centres):
+            if abs((hue - centre + 180.0) % 360.0 - 180.0) <= HUE_TOLERANCE:
+                hue_groups.append(f"h{i + 1:02d}")
+                break
+        else:
+            centres.append(hue)
+            hue_groups.append(f"h{len(centres):02d}")
+    return pd.DataFrame({"material_id": materials["material_id"].astype(str).to_numpy(),
+                         "translucency": [translucency_ids[k] for k in keys], "hue": hues, "hue_group": hue_groups})
+
+
+def chromatic_triplets(stimuli: pd.DataFrame, groups: pd.DataFrame) -> pd.DataFrame:
+    """Every (reference, same translucency other hue, other translucency same hue) triplet per lighting.
+
+    Parameters
+    ----------
+    stimuli : DataFrame
+        ``stimulus_id, material_id, lighting``.
+    groups : DataFrame
+        :func:`chromatic_groups` of the set's materials.
+
+    Returns
+    -------
+    DataFrame
+        ``reference, candidate_a, candidate_b, lighting``: ``candidate_a`` is the same translucency
+        in another hue, ``candidate_b`` another translucency in the reference's hue (before any side
+        randomisation). For T translucencies each in the same H hues: ``T H (H-1) (T-1)`` per lighting.
+        Grey stimuli take no part.
+
+    Raises
+    ------
+    StudyError
+        No triplet can be made under a lighting (hues not shared by two translucencies, or one hue
+        per translucency).
+    """
+    info = groups.set_index("material_id")
+    rows = []
+    for lighting, group in stimuli.groupby("lighting", sort=False):
+        table = group.assign(translucency=group["material_id"].map(info["translucency"]),
+                             hue_group=group["material_id"].map(info["hue_group"]))
+        table = table[table["hue_group"] != ""]
+        for _, ref in table.iterrows():
+            same_t = table[(table["translucency"] == ref["translucency"]) & (table["hue_group"] != ref["hue_group"])]
+            same_h = table[(table["hue_group"] == ref["hue_group"]) & (table["translucency"] != ref["translucency"])]
+            rows.extend((ref["stimulus_id"], a, b, lighting)
+                        for a in same_t["stimulus_id"] for b in same_h["stimulus_id"])
+        if not any(r[3] == lighting for r in rows):
+            raise StudyError(
+                f"lighting {lighting!r}: no chromatic triplet (a material in one hue, the same translucency in "
+                "another, another translucency in the same hue): render several materials each in the same hues "
+                "(translucency.stimuli.materials.hue_variants; docs/chromatic.md)")
+    return pd.DataFrame(rows, columns=["reference", "candidate_a", "candidate_b", "lighting"])
+
+
+def make_design(stimuli: pd.DataFrame, spec: DesignSpec = DesignSpec(), *,
+                triplets: pd.DataFrame | None = None) -> pd.DataFrame:
     """The design table: triplets with randomised sides, packed into HITs with control trials.
 
     Parameters
@@ -117,6 +223,9 @@ def make_design(stimuli: pd.DataFrame, spec: DesignSpec = DesignSpec()) -> pd.Da
     stimuli : DataFrame
         ``stimulus_id, material_id, lighting`` (one stimulus per material and lighting).
     spec : DesignSpec
+    triplets : DataFrame, optional
+        ``reference, candidate_a, candidate_b, lighting`` to pack (default :func:`all_triplets`;
+        :func:`chromatic_triplets` for the chromatic design).
 
     Returns
     -------
@@ -128,7 +237,7 @@ def make_design(stimuli: pd.DataFrame, spec: DesignSpec = DesignSpec()) -> pd.Da
         ``expected`` (``a``/``b`` on controls: the side showing the reference; '' otherwise).
     """
     rng = np.random.default_rng(spec.seed)
-    triplets = all_triplets(stimuli)
+    triplets = all_triplets(stimuli) if triplets is None else triplets.reset_index(drop=True)
     swap = rng.random(len(triplets)) < 0.5
     a = np.where(swap, triplets["candidate_b"], triplets["candidate_a"])
     b = np.where(swap, triplets["candidate_a"], triplets["candidate_b"])
@@ -234,8 +343,13 @@ def create_study(
     materials: str | int | None = None,
     lightings: Sequence[str] | None = None,
     spec: DesignSpec = DesignSpec(),
+    chromatic: bool = False,
 ) -> dict[str, Any]:
     """Design a study from a stimulus set and write the study folder (see :mod:`.io`).
+
+    With ``chromatic`` the triplets are :func:`chromatic_triplets` (hue change against translucency
+    change; the set needs colour columns), the study's ``stimuli.csv`` gains ``translucency`` and
+    ``hue`` and ``study.json`` says ``"design": "chromatic"``.
 
     Returns
     -------
@@ -247,7 +361,9 @@ def create_study(
 
     stimulus_set = read_stimulus_set(stimuli_dir)
     stimuli = select_stimuli(stimulus_set.stimuli, stimulus_set.material_ids, materials, lightings)
-    design = make_design(stimuli, spec)
+    groups = chromatic_groups(stimulus_set.materials) if chromatic else None
+    triplets = chromatic_triplets(stimuli, groups) if chromatic else None
+    design = make_design(stimuli, spec, triplets=triplets)
     out = ensure_writable_dir(out_dir)
     images = out / "images"
     images.mkdir(exist_ok=True)
@@ -258,6 +374,10 @@ def create_study(
         "image": [f"images/{s}.png" for s in stimuli["stimulus_id"]],
         "source": [str(stimulus_set.image_path(r).resolve()) for _, r in stimuli.iterrows()],
     })
+    if groups is not None:
+        info = groups.set_index("material_id")
+        study_stimuli["translucency"] = study_stimuli["material_id"].map(info["translucency"]).to_numpy()
+        study_stimuli["hue"] = study_stimuli["material_id"].map(info["hue"]).round(3).to_numpy()
     material_ids = list(dict.fromkeys(stimuli["material_id"]))
     lighting_list = list(dict.fromkeys(stimuli["lighting"]))
     sizes = design.groupby("hit_id").size()
@@ -271,6 +391,9 @@ def create_study(
         "triplets": n_triplets,
         "hits": int(len(sizes)),
     }
+    if chromatic:
+        config["design"] = "chromatic"
+        config["candidates"] = "candidate sides are randomised; stimuli.csv's translucency and hue tell which is which"
     write_design(out, design, config, study_stimuli)
     source_files = [stimulus_set.root / "stimuli.csv", stimulus_set.root / "materials.csv"]
     write_provenance(out, config=config, seeds={"design": spec.seed}, inputs_hash=hash_files(source_files))
@@ -285,4 +408,5 @@ def create_study(
         "answers_per_triplet": spec.answers_per_triplet,
         "image_display": spec.image_display,
         "answers_needed": n_triplets * spec.answers_per_triplet,
+        **({"design": "chromatic"} if chromatic else {}),
     }
