@@ -150,6 +150,8 @@ def albedo_from_hue_chroma(
     grey = (y, y, y)
     if c == 0.0:
         return grey, False
+    if y in (0.0, 1.0):  # black and white have no chroma within [0, 1]^3
+        return grey, True
     cos_h, sin_h = math.cos(math.radians(h)), math.sin(math.radians(h))
     rgb = _rgb_at_luminance(y, c * cos_h, c * sin_h)
     if _in_gamut(rgb):

@@ -75,11 +75,19 @@ def _split_material(scene: Mapping[str, Any]) -> tuple[str, dict[str, float]] | 
     """(structure key, traversal values) of one of our scene dicts; None for another kind of dict."""
     try:
         obj = scene["obj"]
-        values = {key: float(obj[a][b]) for (a, b), key in _MATERIAL_PATHS.items()}
+        values: dict[str, Any] = {}
+        for (a, b), key in _MATERIAL_PATHS.items():
+            entry = obj[a][b]
+            # A chromatic albedo ({"type": "rgb", "value": [r, g, b]}) stays an RGB kind in the
+            # structure, so a grey scene (float albedo) and a chromatic one are never shared.
+            values[key] = tuple(float(v) for v in entry["value"]) if isinstance(entry, Mapping) else float(entry)
         values["obj.interior_medium.phase_function.g"] = float(obj["interior"]["phase"]["g"])
         structure = json.loads(json.dumps(_canonical(scene)))
         for a, b in _MATERIAL_PATHS:
-            structure["obj"][a].pop(b)
+            if isinstance(structure["obj"][a][b], dict):
+                structure["obj"][a][b].pop("value")
+            else:
+                structure["obj"][a].pop(b)
         structure["obj"]["interior"]["phase"].pop("g")
         structure["sensor"]["sampler"].pop("sample_count", None)
     except (KeyError, TypeError, ValueError):
@@ -110,7 +118,7 @@ def _loaded_for(scene: Mapping[str, Any], variant: str | None) -> Any:
         import drjit as dr
 
         for k, v in values.items():
-            new = type(params[k])(v)
+            new = type(params[k])(*v) if isinstance(v, tuple) else type(params[k])(v)
             dr.make_opaque(new)
             params[k] = new
         params.update()
