@@ -1,6 +1,7 @@
 """Exports of a material: JSON, Mitsuba fragment (XML and dict), Blender recipe."""
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 
@@ -13,6 +14,7 @@ from translucency.stimuli.materials import Material
 from translucency.stimuli.scene import DEFAULT_DISTRIBUTION
 
 M = Material(roughness=0.09, sigma_t=25.0, albedo=0.8, g=-0.4)
+COLOURED = Material.chromatic(0.09, 25.0, (0.9, 0.55, 0.2), -0.4)
 
 
 def test_json_has_parameters_and_reduced_coefficients():
@@ -74,8 +76,24 @@ def test_blender_rejects_bad_object_size():
         blender_recipe(M, object_size=0)
 
 
+def test_chromatic_exports_carry_the_colour():
+    rgb = list(COLOURED.albedo_rgb)
+    out = material_json(COLOURED)
+    assert [out["albedo_r"], out["albedo_g"], out["albedo_b"]] == rgb and out["albedo"] == pytest.approx(COLOURED.albedo)
+    assert "albedo_r" not in material_json(M)  # grey: as before
+    assert mitsuba_fragment_dict(COLOURED)["interior"]["albedo"] == {"type": "rgb", "value": rgb}
+    medium = ET.fromstring(mitsuba_fragment_xml(COLOURED)).find("medium")
+    assert [float(v) for v in medium.find("rgb[@name='albedo']").get("value").split(",")] == rgb
+    assert {e.get("name") for e in medium.findall("float")} == {"sigma_t"}
+    recipe = blender_recipe(COLOURED)
+    assert recipe["nodes"]["Principled Volume"]["inputs"]["Color"] == [*rgb, 1.0]
+    assert "albedo_rgb" in recipe["mapping"]["albedo"]
+    assert json.dumps(rgb + [1.0]).strip("[]") in blender_script(COLOURED)
+
+
 @pytest.mark.slow
-def test_mitsuba_fragments_load_and_render(artifacts_dir):
+@pytest.mark.parametrize("material", [M, COLOURED], ids=["grey", "chromatic"])
+def test_mitsuba_fragments_load_and_render(artifacts_dir, material):
     """Both fragments load in Mitsuba as the interior and boundary of a shape, and the XML one
     renders the same image as the dict one."""
     import numpy as np
@@ -83,7 +101,7 @@ def test_mitsuba_fragments_load_and_render(artifacts_dir):
     from translucency.stimuli._mitsuba import mitsuba_module
 
     mi = mitsuba_module()
-    frag = mitsuba_fragment_dict(M)
+    frag = mitsuba_fragment_dict(material)
     common = {
         "type": "scene",
         "integrator": {"type": "volpath", "max_depth": -1},
@@ -93,7 +111,7 @@ def test_mitsuba_fragments_load_and_render(artifacts_dir):
         "light": {"type": "constant"},
     }
     scene_dict = mi.load_dict({**common, "obj": {"type": "sphere", **frag}})
-    xml = mitsuba_fragment_xml(M).replace('<shape type="ply">', '<shape type="sphere">').replace(
+    xml = mitsuba_fragment_xml(material).replace('<shape type="ply">', '<shape type="sphere">').replace(
         '    <string name="filename" value="object.ply"/>\n', "")
     scene_xml = mi.load_string(
         '<scene version="3.0.0"><integrator type="volpath"><integer name="max_depth" value="-1"/></integrator>'
@@ -110,3 +128,5 @@ def test_mitsuba_fragments_load_and_render(artifacts_dir):
         write_exr(artifacts_dir / "export_fragment_xml.exr", b)
     np.testing.assert_allclose(a, b, atol=1e-5)
     assert a.mean() > 0.01
+    if material.is_chromatic:  # red albedo 0.9, blue 0.2: the object is orange
+        assert a[..., 0].mean() > 1.2 * a[..., 2].mean()
