@@ -131,7 +131,7 @@ class Material:
 
         >>> m = Material.chromatic(0.1, 10.0, (0.8, 0.4, 0.2), 0.0)
         >>> round(m.albedo, 4), m.is_chromatic
-        (0.4745, True)
+        (0.4706, True)
         >>> Material.chromatic(0.1, 10.0, (0.5, 0.5, 0.5), 0.0) == Material(0.1, 10.0, 0.5, 0.0)
         True
         """
