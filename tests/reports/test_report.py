@@ -156,3 +156,26 @@ def test_steps_print_progress_and_a_failed_step_leaves_an_index(tmp_path, monkey
     assert "Run failed" in html and "the graph falls apart" in html and "<strong>3</strong>" in html
     assert html.index("Run failed") < html.index("Stimuli")  # the error comes first
     assert "step 2/2" in log.getvalue()
+
+
+def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, monkeypatch, capsys):
+    import translucency.reports.pipeline as pipeline
+    from translucency.cli import main
+    from translucency.cli.reports import _STEP_NAMES
+
+    assert _STEP_NAMES == pipeline.STEP_NAMES  # the parser's spelled-out list is the pipeline's
+    seen = {}
+
+    def fake_run(config, out, *, steps):
+        seen["steps"] = steps
+        return {"out": str(out)}
+
+    monkeypatch.setattr(pipeline, "run_pipeline", fake_run)
+    assert main(["report", "--steps", "manifold, stimuli", "--out", str(tmp_path / "r"), "--json"]) == 0
+    assert seen["steps"] == ("translucency.reports.steps.stimuli", "translucency.reports.steps.manifold")
+    capsys.readouterr()
+    assert main(["report", "--steps", "stimuli,figures", "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown step(s) figures" in err[0] and "matching" in err[0]
+    assert main(["report", "--steps", ",", "--out", str(tmp_path / "r")]) == 1
+    assert "(none given)" in capsys.readouterr().err

@@ -6,7 +6,9 @@ from pathlib import Path
 
 __all__ = ["register"]
 
-_STEP_NAMES = ("stimuli", "metrics", "studies", "manifold", "analysis")
+# The pipeline's STEP_NAMES, spelled out so that building the parser does not import the pipeline
+# (tests/reports/test_report.py checks that the two agree).
+_STEP_NAMES = ("stimuli", "metrics", "studies", "matching", "manifold", "analysis")
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
@@ -64,16 +66,9 @@ def _config(args: argparse.Namespace, scale: str):
 
 
 def _report(args: argparse.Namespace) -> dict:
-    from translucency.errors import TranslucencyError
-    from translucency.reports.pipeline import STEPS, run_pipeline
+    from translucency.reports.pipeline import STEPS, run_pipeline, select_steps
 
-    steps = STEPS
-    if args.steps:
-        wanted = [s.strip() for s in args.steps.split(",") if s.strip()]
-        unknown = [s for s in wanted if s not in _STEP_NAMES]
-        if unknown:
-            raise TranslucencyError(f"unknown step(s) {', '.join(unknown)}: choose from {', '.join(_STEP_NAMES)}")
-        steps = tuple(step for step in STEPS if step.split(".")[1] in wanted)
+    steps = select_steps(args.steps.split(",")) if args.steps is not None else STEPS
     return run_pipeline(_config(args, args.scale), args.out, steps=steps)
 
 

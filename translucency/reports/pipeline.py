@@ -14,7 +14,7 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 from .._io import write_provenance
 from ..errors import TranslucencyError
@@ -46,6 +46,23 @@ STEPS = (
     "translucency.reports.steps.manifold",  # manifold, Figures 2-4, stability, Table 2
     "translucency.reports.steps.analysis",  # editing-study statistics, Figures 7 and 11
 )
+#: The steps' short names (``report --steps``), in order.
+STEP_NAMES = tuple(step.rpartition(".")[2] for step in STEPS)
+
+
+def select_steps(names: Sequence[str]) -> tuple[str, ...]:
+    """The step modules named by ``names`` (short names, :data:`STEP_NAMES`), in pipeline order.
+
+    Raises
+    ------
+    TranslucencyError
+        A name that is not a step, or no name at all.
+    """
+    wanted = [name.strip() for name in names if name.strip()]
+    unknown = [name for name in wanted if name not in STEP_NAMES]
+    if unknown or not wanted:
+        raise TranslucencyError(f"unknown step(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(STEP_NAMES)}")
+    return tuple(step for step, name in zip(STEPS, STEP_NAMES) if name in wanted)
 
 
 @dataclass(frozen=True)
