@@ -168,6 +168,13 @@ class PreviewWorker:
             self._cond.notify_all()
             return self._generation
 
+    def forget(self, client: str) -> None:
+        """Drop ``client``'s job: its render stops at the next batch boundary (a batch running
+        for it is thrown away)."""
+        with self._cond:
+            self._jobs.pop(client, None)
+            self._cond.notify_all()
+
     def frame(self, client: str) -> PreviewFrame | None:
         """The client's latest frame, or None for an unknown client."""
         with self._cond:
