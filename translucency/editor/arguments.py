@@ -9,7 +9,7 @@ from fastapi import Request
 
 from .._io import finite_number
 from ..errors import EditorError, StimulusError
-from ..stimuli.materials import PARAMETERS, Material
+from ..stimuli.materials import PARAMETERS, RGB_COLUMNS, Material
 from .views import ManifoldView
 
 __all__ = ["SESSION_COOKIE", "finite_arg", "int_arg", "lighting_arg", "point_arg", "material_from_query",
@@ -58,11 +58,18 @@ def point_arg(q: Mapping[str, Any], model: ManifoldView) -> np.ndarray:
 
 
 def material_from_query(q: Mapping[str, Any]) -> Material:
-    """The material of a query or body giving ``roughness``, ``sigma_t``, ``albedo`` and ``g``."""
+    """The material of a query or body giving ``roughness``, ``sigma_t``, ``albedo`` and ``g``, and
+    optionally a chromatic albedo ``albedo_r``, ``albedo_g``, ``albedo_b`` (all three; ``albedo``
+    is then their luminance, to 1e-3)."""
     missing = [k for k in PARAMETERS if k not in q]
     if missing:
         raise EditorError(f"missing parameter(s) {', '.join(missing)}; give roughness, sigma_t, albedo and g")
-    values = {k: finite_arg(k, q[k]) for k in PARAMETERS}
+    values: dict[str, Any] = {k: finite_arg(k, q[k]) for k in PARAMETERS}
+    given = [k for k in RGB_COLUMNS if k in q]
+    if given and len(given) < len(RGB_COLUMNS):
+        raise EditorError(f"give all of {', '.join(RGB_COLUMNS)} or none (got {', '.join(given)})")
+    if given:
+        values["albedo_rgb"] = tuple(finite_arg(k, q[k]) for k in RGB_COLUMNS)
     try:
         return Material(**values)
     except StimulusError as exc:

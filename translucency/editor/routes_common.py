@@ -12,7 +12,7 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import JSONResponse, Response
 
 from ..errors import EditorError, TranslucencyError
-from ..stimuli.materials import BOUNDS
+from ..stimuli.materials import BOUNDS, Material
 from ..studies.editing import SessionAuthError, SessionConflict
 from ..studies.editing.service import StudyNotFound, WrongParticipant, start_point
 from .arguments import finite_arg, int_arg, json_body, lighting_arg, material_from_query, point_arg, session_token
@@ -121,8 +121,24 @@ async def preview_request(request: Request, s: Settings) -> dict:
     geom = s.geometry
     if s.study_service is not None:
         geom = s.study_service.preview_geometry(s.study_service.session(session_token(request)))
+    colour = body.get("colour", False)
+    if not isinstance(colour, bool):
+        raise EditorError("preview colour must be true (also render the colour preview's knots) or false")
+    if colour and s.colour is None:
+        raise EditorError("this server has no colour control (the editing study previews in grey)")
+    knots = None
+    if colour:
+        # The point's grey preview is a knot: the knots are requested first, so that the worker,
+        # which serves the latest request first, renders the point's own preview before them.
+        material = Material(material.roughness, material.sigma_t, material.albedo, material.g)
+        knots = s.colour.request(client, material, f"{geom}|{lighting}")
+    elif s.colour is not None:
+        s.colour.drop(client)
     generation = s.worker.request(client, material, f"{geom}|{lighting}")
-    return {"generation": generation, "params": material.to_dict()}
+    out = {"generation": generation, "params": material.to_dict()}
+    if knots is not None:
+        out["colour_knots"] = list(knots)
+    return out
 
 
 def _frame_headers(frame: Any) -> dict[str, str]:

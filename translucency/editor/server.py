@@ -36,6 +36,7 @@ from ..studies.editing import EditingStudyConfig, SessionLog, load_editing_study
 from ..studies.editing.service import EditingStudyService, start_point
 from . import routes_common, routes_editor, routes_study
 from .arguments import SESSION_COOKIE
+from .colour import ColourPreviews
 from .preview import PreviewWorker, RenderFunction, encode_png, mitsuba_preview_renderer
 from .settings import EditorSettings
 from .views import STATIC_DIR, ManifoldImages, ManifoldView, field_png, sample_thumbnails
@@ -157,11 +158,12 @@ def create_app(
     service, target_pngs = None, {}
     if study is not None:
         service, target_pngs = _open_study(study, db, model, lightings, renderers, cache_dir, stimuli)
+    worker = PreviewWorker(renderers.dispatch, first_spp=first_spp, max_spp=preview_spp)
     s = EditorSettings(
         model=model, manifold_dir=manifold_dir, admin_token=admin_token, geometry=str(geometry), lightings=lightings,
-        worker=PreviewWorker(renderers.dispatch, first_spp=first_spp, max_spp=preview_spp), render_for=renderers,
+        worker=worker, render_for=renderers,
         preview_size=preview_size, images=ManifoldImages(model), render_lock=renderers.lock, cache_dir=cache_dir,
-        study_service=service, target_pngs=target_pngs,
+        study_service=service, target_pngs=target_pngs, colour=ColourPreviews(worker) if service is None else None,
     )
     app = FastAPI(title="translucency editor", docs_url=None, redoc_url=None, openapi_url=None,
                   lifespan=_lifespan(s, warm_up))

@@ -11,6 +11,7 @@ from fastapi import Depends, Request
 
 from ..studies.editing import EditingStudyConfig, SessionLog
 from ..studies.editing.service import EditingStudyService
+from .colour import ColourPreviews
 from .preview import PreviewWorker, RenderFunction
 from .views import ManifoldImages, ManifoldView
 
@@ -49,6 +50,8 @@ class EditorSettings:
         The running study (None: the editor alone).
     target_pngs : mapping
         ``(target_id, lighting) -> PNG`` of every target the study shows.
+    colour : ColourPreviews, optional
+        The colour previews (the editor alone; None in a study, which has no colour control).
     """
 
     model: ManifoldView
@@ -64,6 +67,7 @@ class EditorSettings:
     cache_dir: Path | None = None
     study_service: EditingStudyService | None = None
     target_pngs: Mapping[tuple[str, str], bytes] = field(default_factory=dict)
+    colour: ColourPreviews | None = None
 
     @property
     def study(self) -> EditingStudyConfig | None:
