@@ -304,3 +304,56 @@ def test_editor_fits_a_wide_hull_snaps_outside_clicks_and_fits_800px(browser, tm
         page.screenshot(path=str(artifacts_dir / "editor_wide_snapped.png"))
         page.close()
     assert errors == []
+
+
+def test_editor_colour_control_changes_preview_and_export(browser, synthetic_manifold, artifacts_dir):
+    """Pick a colour beside the manifold: the colour preview appears (assembled from the real
+    Mitsuba knot renders of the point), a new hue changes it and the export's albedo without a
+    render, the luminance-match error is shown, and chroma 0 hides it (grey exports again)."""
+    app = create_app(manifold_dir=synthetic_manifold, admin_token=TOKEN, geometry="sphere", **PREVIEW)
+    errors: list[str] = []
+    with live_server(app) as url:
+        page = open_page(browser, url + "/", errors)
+        preview_done(page, 4)
+        assert page.is_visible("#colour-panel") and not page.is_visible("#colour-area")
+        grey_href = page.get_attribute("#export-mitsuba", "href")
+        assert "albedo_r" not in grey_href
+
+        page.fill("#colour-chroma", "100")  # OKLab chroma 0.1 (fill on a range sets it and fires input)
+        page.dispatch_event("#colour-chroma", "input")
+        page.wait_for_function("Number(document.getElementById('colour-spp').dataset.spp) >= 4", timeout=120_000)
+        assert page.is_visible("#colour-area")
+        status = page.text_content("#colour-status")
+        assert "luminance-match error" in status and "%" in status
+        error = float(page.get_attribute("#colour-status", "data-error"))
+        assert 0.0 < error < 1.0
+        red_albedo = page.get_attribute("#colour-status", "data-albedo")
+        red_img = page.locator("#colour-img").screenshot()
+        page.wait_for_timeout(400)  # the export links refresh every 300 ms
+        red_href = page.get_attribute("#export-mitsuba", "href")
+        assert "albedo_r=" in red_href
+        page.screenshot(path=str(artifacts_dir / "editor_colour_red.png"))
+
+        batches = app.state.editor.worker.rendered_batches
+        frames = int(page.get_attribute("#colour-status", "data-frames"))
+        page.fill("#colour-hue", "250")
+        page.dispatch_event("#colour-hue", "input")
+        page.wait_for_function(f"Number(document.getElementById('colour-status').dataset.frames) > {frames}"
+                               f" && document.getElementById('colour-status').dataset.albedo !== {json.dumps(red_albedo)}")
+        page.wait_for_timeout(400)
+        assert page.locator("#colour-img").screenshot() != red_img
+        blue_href = page.get_attribute("#export-mitsuba", "href")
+        assert blue_href != red_href and "albedo_b=" in blue_href
+        xml = httpx.get(url + blue_href).text
+        rgb = [float(v) for v in xml.split('<rgb name="albedo" value="')[1].split('"')[0].split(",")]
+        assert rgb[2] > rgb[0]  # a blue albedo
+        assert app.state.editor.worker.rendered_batches == batches  # the new hue rendered nothing
+        page.screenshot(path=str(artifacts_dir / "editor_colour_blue.png"))
+
+        page.fill("#colour-chroma", "0")
+        page.dispatch_event("#colour-chroma", "input")
+        page.wait_for_function("document.getElementById('colour-area').hidden")
+        page.wait_for_timeout(400)
+        assert "albedo_r" not in page.get_attribute("#export-mitsuba", "href")
+        page.close()
+    assert errors == []

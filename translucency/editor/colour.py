@@ -296,7 +296,10 @@ class ColourPreviews:
             self.worker.request(knot_client, Material(grey.roughness, grey.sigma_t, a, grey.g), scene)
             clients.append(knot_client)
         with self._lock:
+            old = self._knots.get(client)
             self._knots[client] = _Knots(grey, scene, albedos, tuple(clients))
+        for stale in set(old.clients if old else ()) - set(clients) - {""}:
+            self.worker.forget(stale)
         return albedos
 
     def drop(self, client: str) -> None:

@@ -119,6 +119,13 @@ class Editor {
     this.fieldToken = 0;
     this.previewToken = 0;
     this.drag = null;
+    // The colour control (the editor alone; the study previews in grey): OKLab hue and chroma of
+    // the albedo, chosen apart from "how translucent" (the manifold point or the sliders).
+    this.colourEnabled = CTX.mode === "editor";
+    this.colour = { hue: 30, chroma: 0 };
+    this.colourParams = null; // the material of the last colour preview (per-channel albedo)
+    this.colourToken = 0;
+    $("colour-panel").hidden = !this.colourEnabled;
     this.setInterface(interfaceName);
     this.buildLightingButtons();
     this.bind();
@@ -423,16 +430,90 @@ class Editor {
     }
   }
 
+  // ---------------------------------------------------------------- colour
+  colourActive() { return this.colourEnabled && this.colour.chroma > 0; }
+  showColourValues() {
+    $("value-hue").textContent = `${this.colour.hue}\u00b0`;
+    $("value-chroma").textContent = this.colour.chroma.toFixed(3);
+  }
+  colourMoved() {
+    // Hue or chroma changed: no render, only a new assembly of the knots (unless colour just
+    // turned on or off, which starts or stops the knots' renders).
+    const was = this.colourActive();
+    this.colour = { hue: Number($("colour-hue").value), chroma: Number($("colour-chroma").value) / 1000 };
+    this.showColourValues();
+    const now = this.colourActive();
+    $("colour-area").hidden = !now;
+    if (!now) {
+      this.colourParams = null;
+      $("colour-status").textContent = "grey: the achromatic preview";
+      $("colour-status").dataset.error = "0";
+      $("colour-swatch").style.background = "#808080";
+    }
+    if (now !== was) this.requestPreview();
+    else if (now) this.updateColour();
+  }
+  async updateColour() {
+    // The colour preview of the current hue and chroma, assembled by the server from the knots;
+    // polled until the knots stop refining.
+    if (!this.colourActive()) return;
+    const token = ++this.colourToken;
+    const { hue, chroma } = this.colour;
+    for (let attempt = 0; attempt < 400 && token === this.colourToken; attempt++) {
+      let f;
+      try {
+        f = await fetch(`/api/colour.png?client=${this.clientId}&hue=${hue}&chroma=${chroma}`);
+      } catch (e) { return; }
+      if (token !== this.colourToken || this.dead) return;
+      if (f.status === 200) {
+        const blob = await f.blob();
+        if (token !== this.colourToken) return;
+        const img = $("colour-img");
+        const old = img.src;
+        img.src = URL.createObjectURL(blob);
+        if (old.startsWith("blob:")) URL.revokeObjectURL(old);
+        const rgb = f.headers.get("X-Colour-Albedo").split(",").map(Number);
+        const err = Number(f.headers.get("X-Colour-Luminance-Error"));
+        const plain = Number(f.headers.get("X-Colour-Luminance-Error-Equal-Albedo"));
+        const clipped = f.headers.get("X-Colour-Clipped") === "1";
+        const spp = Number(f.headers.get("X-Colour-Spp"));
+        const lum = 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2];
+        this.colourParams = { ...this.params, albedo: lum, albedo_r: rgb[0], albedo_g: rgb[1], albedo_b: rgb[2] };
+        const st = $("colour-status");
+        st.textContent = `albedo RGB ${rgb.map((v) => v.toFixed(3)).join(", ")}` + (clipped ? " (chroma reduced to fit)" : "") +
+          ` \u00b7 luminance-match error ${(100 * err).toFixed(2)} % (equal albedo luminance: ${(100 * plain).toFixed(2)} %)` +
+          ` \u00b7 ${f.headers.get("X-Colour-Ms")} ms`;
+        st.dataset.error = String(err);
+        st.dataset.albedo = rgb.join(",");
+        st.dataset.frames = String(Number(st.dataset.frames || 0) + 1);
+        const srgb = rgb.map((v) => Math.round(255 * (v <= 0.0031308 ? 12.92 * v : 1.055 * Math.pow(v, 1 / 2.4) - 0.055)));
+        $("colour-swatch").style.background = `rgb(${srgb.join(",")})`;
+        $("colour-spp").textContent = `${spp} / ${this.info.preview.max_spp} spp`;
+        $("colour-spp").dataset.spp = String(spp);
+        if (f.headers.get("X-Colour-Done") === "1") return;
+      } else if (f.status !== 204 && f.status !== 404) {
+        const msg = await f.json().catch(() => ({ detail: f.statusText }));
+        $("colour-status").textContent = "colour preview failed: " + msg.detail;
+        return;
+      }
+      await new Promise((res) => setTimeout(res, 250));
+    }
+  }
+
   // ---------------------------------------------------------------- preview
   async requestPreview() {
     if (!this.params) return;
     const token = ++this.previewToken;
+    const colour = this.colourActive();
     const body = { client: this.clientId, lighting: this.lighting, params: this.params };
+    if (this.colourEnabled) body.colour = colour;
+    if (colour) this.colourParams = null; // until the new point's colour preview comes
     let r;
     try {
       r = await fetch("/api/preview", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
     } catch (e) { return; }
     if (!r.ok || token !== this.previewToken) return;
+    if (colour) this.updateColour();
     const { generation } = await r.json();
     let after = 0;
     while (token === this.previewToken) {
@@ -544,6 +625,10 @@ class Editor {
       on(s, "input", () => this.sliderMoved(n, false));
       on(s, "change", () => this.sliderMoved(n, true));
     }
+    if (this.colourEnabled) {
+      for (const id of ["colour-hue", "colour-chroma"]) on($(id), "input", () => this.colourMoved());
+      this.showColourValues();
+    }
   }
 
   async start(initial = null) {
@@ -561,7 +646,10 @@ class Editor {
 function exportLinks(editor) {
   const update = () => {
     if (!editor.params) return;
-    const q = PARAMS.map((n) => `${n}=${editor.params[n]}`).join("&");
+    // In colour, the exports carry the colour preview's per-channel albedo.
+    const p = editor.colourActive() && editor.colourParams ? editor.colourParams : editor.params;
+    const names = p.albedo_r !== undefined ? [...PARAMS, "albedo_r", "albedo_g", "albedo_b"] : PARAMS;
+    const q = names.map((n) => `${n}=${p[n]}`).join("&");
     const xy = editor.interfaceName === "manifold" ? `&x=${editor.sel.x}&y=${editor.sel.y}` : "";
     $("export-json").href = `/api/export/json?${q}${xy}`;
     $("export-mitsuba").href = `/api/export/mitsuba.xml?${q}`;
