@@ -50,7 +50,13 @@ KNOT_COUNT = 5
 #: ``"image"``: scale the albedo so that the preview's luminance matches; ``"albedo"``: equal
 #: luminance of albedo, no search.
 MATCH_MODES = ("image", "albedo")
-_LUMINANCE = np.asarray(LUMINANCE_WEIGHTS, dtype=np.float64)
+
+def _y(image: np.ndarray) -> np.ndarray:
+    """Rec. 709 luminance of an ... x 3 image, float64 (a weighted sum: no BLAS call, which costs
+    milliseconds on a strided last axis when the machine is busy)."""
+    rgb = np.asarray(image, dtype=np.float64)
+    w = LUMINANCE_WEIGHTS
+    return w[0] * rgb[..., 0] + w[1] * rgb[..., 1] + w[2] * rgb[..., 2]
 
 
 def knot_albedos(albedo: float, count: int = KNOT_COUNT) -> tuple[float, ...]:
@@ -104,6 +110,13 @@ class ChannelInterpolator:
         s = np.sqrt(np.clip(1.0 - self.albedos, 0.0, 1.0))
         flat = self.images.reshape(len(a), -1, 3).astype(np.float64)
         self._channels = [PchipInterpolator(s, flat[:, :, c], axis=0, extrapolate=True) for c in range(3)]
+        self._coarse: ChannelInterpolator | None = None
+
+    def coarse(self) -> "ChannelInterpolator":
+        """The same interpolation on every second row and column (the luminance search's; made once)."""
+        if self._coarse is None:
+            self._coarse = self if min(self.shape[:2]) < 32 else ChannelInterpolator(self.albedos, self.images[:, ::2, ::2])
+        return self._coarse
 
     def channel(self, c: int, albedo: float) -> np.ndarray:
         """Channel ``c`` (H x W) at ``albedo``."""
@@ -128,10 +141,11 @@ def luminance_error(image: np.ndarray, reference: np.ndarray) -> float:
     >>> luminance_error(grey, grey), round(luminance_error(grey * 0.8, grey), 4)
     (0.0, 0.0717)
     """
-    a = cube_root_transform(np.asarray(image, dtype=np.float64) @ _LUMINANCE)
-    b = cube_root_transform(np.asarray(reference, dtype=np.float64) @ _LUMINANCE)
-    norm = float(np.linalg.norm(b))
-    return float(np.linalg.norm(a - b) / norm) if norm > 0 else float(np.linalg.norm(a - b))
+    a = cube_root_transform(_y(image))
+    b = cube_root_transform(_y(reference))
+    # sums, not np.linalg.norm: its BLAS dot costs milliseconds when the machine is busy
+    norm, diff = math.sqrt(float(np.sum(b * b))), math.sqrt(float(np.sum((a - b) ** 2)))
+    return diff / norm if norm > 0 else diff
 
 
 @dataclass(frozen=True)
@@ -165,15 +179,16 @@ class ColourMatch:
     @property
     def albedo(self) -> float:
         """Luminance of :attr:`albedo_rgb`."""
-        return float(np.dot(self.albedo_rgb, _LUMINANCE))
+        return float(sum(w * v for w, v in zip(LUMINANCE_WEIGHTS, self.albedo_rgb)))
 
 
 def match_colour(interpolator: ChannelInterpolator, grey_image: np.ndarray, albedo: float, hue: float,
-                 chroma: float, *, match: str = "image", tolerance: float = 1e-4) -> ColourMatch:
+                 chroma: float, *, match: str = "image", tolerance: float = 1e-3) -> ColourMatch:
     """The colour preview of OKLab ``hue``/``chroma`` for a point of grey albedo ``albedo`` whose
     achromatic preview is ``grey_image``, assembled by ``interpolator`` (no render).
 
-    Chroma 0 gives exactly ``grey_image`` (and albedo ``albedo`` in every channel).
+    Chroma 0 gives exactly ``grey_image`` (and albedo ``albedo`` in every channel). ``tolerance``
+    is the golden-section search's on the scale ``k``.
 
     Raises
     ------
@@ -197,10 +212,14 @@ def match_colour(interpolator: ChannelInterpolator, grey_image: np.ndarray, albe
     error0 = luminance_error(image0, grey)
     if match == "albedo":
         return ColourMatch(tuple(float(v) for v in rgb0), 1.0, clipped, error0, error0, image0)
-    ref = cube_root_transform(grey.astype(np.float64) @ _LUMINANCE)
+    # The search runs on every second row and column (a quarter of the pixels: the hot path's
+    # budget), the result is assembled and scored at full size.
+    coarse = interpolator.coarse()
+    step = 1 if coarse is interpolator else 2
+    ref = cube_root_transform(_y(grey[::step, ::step]))
 
     def cost(k: float) -> float:
-        y = cube_root_transform(interpolator.image(k * rgb0).astype(np.float64) @ _LUMINANCE)
+        y = cube_root_transform(_y(coarse.image(k * rgb0)))
         return float(np.sum((y - ref) ** 2))
 
     lo, hi = 0.0, 1.0 / float(rgb0.max())  # every channel stays in [0, 1]
