@@ -1,7 +1,7 @@
 """What colour does to translucency (issue 16, docs/chromatic.md): renders a small chromatic set and measures.
 
 Renders (cached in ``--work``) ``--count`` Halton materials with albedo luminance in [0.15, 0.85]
-(where the sRGB gamut leaves room for colour) and sigma_t <= 2000, each grey, grey again under
+(where the sRGB gamut leaves room for colour) and sigma_t in [3, 1000], each grey, grey again under
 other seeds (the noise floor) and in ``--hues`` OKLab hues at chroma ``--chroma`` and equal
 luminance of albedo (:func:`translucency.stimuli.materials.hue_variants`), under the three rigs;
 plus, under the side rig, grey renders at each channel's albedo of two coloured variants, twice.
@@ -67,8 +67,11 @@ LIGHTINGS = ("front", "side", "back")
 
 
 def pick_materials(count: int, seed: int) -> list[Material]:
-    """The first ``count`` Halton materials with albedo in [0.15, 0.85] and sigma_t <= 2000."""
-    chosen = [m for m in sample_materials(40 * count, seed=seed) if 0.15 <= m.albedo <= 0.85 and m.sigma_t <= 2000]
+    """The first ``count`` Halton materials with albedo in [0.15, 0.85] and sigma_t in [3, 1000] per
+    scene unit: a thinner medium is nearly clear whatever its albedo (the first run, with no lower
+    bound, drew five of six below 0.4 and measured only noise), a denser one nearly opaque."""
+    chosen = [m for m in sample_materials(40 * count, seed=seed)
+              if 0.15 <= m.albedo <= 0.85 and 3.0 <= m.sigma_t <= 1000.0]
     return chosen[:count]
 
 
@@ -315,9 +318,7 @@ def measure_editor(args) -> dict:
     worker = PreviewWorker(render, first_spp=min(4, args.preview_spp), max_spp=args.preview_spp).start()
     colours = ColourPreviews(worker)
     rng = np.random.default_rng(args.seed + 16)
-    # Points where albedo shows: sigma_t of 3 to 1000 per scene unit (a thinner medium is nearly
-    # clear, whatever its albedo).
-    points = [m for m in pick_materials(20 * args.editor_points, args.seed + 1) if m.sigma_t >= 3.0][:args.editor_points]
+    points = pick_materials(args.editor_points, args.seed + 1)
     try:
         t = time.perf_counter()
         worker.request("warm-up", points[0], lighting, max_spp=worker.first_spp)  # Mitsuba's start-up
