@@ -8,7 +8,7 @@ import pytest
 
 
 @pytest.mark.parametrize("module", ["translucency.editor.export", "translucency.editor.preview",
-                                    "translucency.editor.server", "translucency.editor.arguments",
+                                    "translucency.editor.server", "translucency.editor.arguments", "translucency.editor.colour",
                                     "translucency.studies.editing.service"])
 def test_doctests(module):
     result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
