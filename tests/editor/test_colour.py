@@ -192,3 +192,20 @@ def test_the_study_has_no_colour_control(synthetic_manifold, tmp_path):
     with TestClient(app) as c:
         assert app.state.editor.colour is None
         assert c.get("/api/colour", params={"client": "abcd", "hue": 0, "chroma": 0.1}).status_code == 404
+
+
+def test_knots_follow_the_point_and_stale_ones_stop():
+    from translucency.editor.colour import ColourPreviews
+    from translucency.editor.preview import PreviewWorker
+
+    worker = PreviewWorker(channel_render, first_spp=1, max_spp=1)  # not started: requests only
+    colours = ColourPreviews(worker)
+    assert colours.request("c1", Material(0.1, 4.0, 0.5, 0.3), "side") == (0.0, 0.4375, 0.5, 0.75, 0.9375, 1.0)
+    assert worker.frame("c1~5") is not None and worker.frame("c1~2") is None  # knot 2 is the point's own preview
+    assert worker.frame("c1~1").generation > 0
+    # At albedo 0.75 the point is a fixed knot: five knots, and the sixth knot's job is dropped.
+    assert colours.request("c1", Material(0.1, 4.0, 0.75, 0.3), "side") == (0.0, 0.4375, 0.75, 0.9375, 1.0)
+    assert worker.frame("c1~5") is None and worker.frame("c1~4") is not None
+    colours.drop("c1")
+    assert all(worker.frame(f"c1~{i}") is None for i in range(6))
+    assert colours.preview("c1", 30.0, 0.1) is None

@@ -295,7 +295,7 @@ class ColourPreviews:
 
     def __init__(self, worker: PreviewWorker, *, knot_count: int = KNOT_COUNT, cache_size: int = 8) -> None:
         self.worker, self.knot_count = worker, knot_count
-        self._knots: dict[str, _Knots] = {}
+        self._knots: OrderedDict[str, _Knots] = OrderedDict()  # as many clients as the worker keeps
         self._interpolators: OrderedDict[Any, ChannelInterpolator] = OrderedDict()
         self._cache_size = cache_size
         self._lock = threading.Lock()
@@ -317,8 +317,16 @@ class ColourPreviews:
         with self._lock:
             old = self._knots.get(client)
             self._knots[client] = _Knots(grey, scene, albedos, tuple(clients))
+            self._knots.move_to_end(client)
+            gone = []
+            while len(self._knots) > self.worker.max_clients:
+                gone.append(self._knots.popitem(last=False)[1])
         for stale in set(old.clients if old else ()) - set(clients) - {""}:
             self.worker.forget(stale)
+        for knots in gone:
+            for c in knots.clients:
+                if c:
+                    self.worker.forget(c)
         return albedos
 
     def drop(self, client: str) -> None:
