@@ -60,6 +60,8 @@ from translucency.editor.preview import PreviewWorker, encode_png, mitsuba_previ
 from translucency.images import linear_to_srgb
 from translucency.metrics.cubic_root import cubic_root_distance, cubic_root_pairwise
 from translucency.stimuli.batch import render_stimulus_set
+from translucency.stimuli.material_renderer import MaterialRenderer
+from translucency.stimuli.render import object_mask
 from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.materials import LUMINANCE_WEIGHTS, Material, hue_variants, sample_materials
 
@@ -315,6 +317,10 @@ def measure_editor(args) -> dict:
     t_start = time.perf_counter()
     px, lighting = args.preview_size, args.editor_lighting
     render = mitsuba_preview_renderer(args.geometry, width=px, height=px)
+    # The pixels that see the object (the errors are also given over them alone: the backdrop, most
+    # of the frame, dilutes a whole-image figure).
+    mask = object_mask(MaterialRenderer(args.geometry, resolution=px, spp=1).scene(
+        pick_materials(1, args.seed)[0], lighting))[..., None]
     worker = PreviewWorker(render, first_spp=min(4, args.preview_spp), max_spp=args.preview_spp).start()
     colours = ColourPreviews(worker)
     rng = np.random.default_rng(args.seed + 16)
@@ -352,6 +358,7 @@ def measure_editor(args) -> dict:
                 worker.request(full_id, p.material, lighting)
                 full = _wait_done(worker, full_id).image
                 worker.forget(full_id)
+                on = lambda image: image * mask  # noqa: E731  (both zero off the object)
                 checks.append({
                     "point": i, "albedo": round(m.albedo, 4), "sigma_t": round(m.sigma_t, 3), "hue": round(h, 1),
                     "chroma": round(c, 3), "albedo_rgb": [round(v, 4) for v in p.match.albedo_rgb],
@@ -362,6 +369,12 @@ def measure_editor(args) -> dict:
                     "equal_albedo_error_vs_achromatic": round(p.match.luminance_error_equal_albedo, 4),
                     "full_render_vs_achromatic": round(luminance_error(full, grey), 4),
                     "noise_floor": round(floor, 4),
+                    "object_assembled_vs_full_luminance": round(luminance_error(on(p.match.image), on(full)), 4),
+                    "object_shown_error_vs_achromatic": round(luminance_error(on(p.match.image), on(grey)), 4),
+                    "object_equal_albedo_vs_achromatic": round(luminance_error(
+                        on(colours_equal_albedo(colours, cid, h, c)), on(grey)), 4),
+                    "object_full_render_vs_achromatic": round(luminance_error(on(full), on(grey)), 4),
+                    "object_noise_floor": round(luminance_error(on(rerender), on(grey)), 4),
                 })
             colours.drop(cid)
             worker.forget(cid)
@@ -369,6 +382,10 @@ def measure_editor(args) -> dict:
         worker.close()
     table = pd.DataFrame(checks)
     later_all = later if later else first
+    keys = ("assembled_vs_full_luminance", "assembled_vs_full_rgb", "shown_error_vs_achromatic",
+            "equal_albedo_error_vs_achromatic", "full_render_vs_achromatic", "noise_floor",
+            "object_assembled_vs_full_luminance", "object_shown_error_vs_achromatic",
+            "object_equal_albedo_vs_achromatic", "object_full_render_vs_achromatic", "object_noise_floor")
     return {
         "preview": {"size": px, "spp": args.preview_spp, "lighting": lighting, "geometry": args.geometry,
                     "knots_per_point": len(knots)},
@@ -381,13 +398,16 @@ def measure_editor(args) -> dict:
         "target_ms": 100.0,
         "meets_target": bool(_percentile(first + later, 95) < 100.0),
         "checks": table.to_dict("records"),
-        "checks_median": {k: round(float(table[k].median()), 4) for k in (
-            "assembled_vs_full_luminance", "assembled_vs_full_rgb", "shown_error_vs_achromatic",
-            "equal_albedo_error_vs_achromatic", "full_render_vs_achromatic", "noise_floor")},
-        "checks_max": {k: round(float(table[k].max()), 4) for k in (
-            "assembled_vs_full_luminance", "assembled_vs_full_rgb", "full_render_vs_achromatic")},
+        "object_fraction": round(float(mask.mean()), 4),
+        "checks_median": {k: round(float(table[k].median()), 4) for k in keys},
+        "checks_max": {k: round(float(table[k].max()), 4) for k in keys},
         "seconds": round(time.perf_counter() - t_start, 1),
     }
+
+
+def colours_equal_albedo(colours: ColourPreviews, client: str, hue: float, chroma: float) -> np.ndarray:
+    """The client's colour preview at the equal-luminance albedo (no luminance search)."""
+    return colours.preview(client, hue, chroma, match="albedo").match.image
 
 
 def _relative_cube_root(image: np.ndarray, reference: np.ndarray) -> float:
