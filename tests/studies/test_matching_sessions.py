@@ -84,11 +84,14 @@ def test_converter_then_evaluate_matching(tmp_path, capsys):
         row = cands[(cands["cell"] == trial["cell"]) & (cands["level"] == 1.0)].iloc[0]
         direct = render_image(build_scene(Material(**final), shape, get_lighting("side"), width=RES, height=RES,
                                           spp=SPP), spp=SPP, seed=0)
-        np.testing.assert_array_equal(read_image(out / row["match_image"]), direct)
+        # Equal up to the last float bit: once other tests have kept a loaded scene of the same
+        # structure, a re-parameterised kept scene and a first load can differ by 1 ulp (2e-7;
+        # tests/stimuli/test_render.py); a wrong material or lighting differs by far more.
+        np.testing.assert_allclose(read_image(out / row["match_image"]), direct, rtol=1e-5, atol=1e-6)
         # the target image is the target material under the other lighting
         target = render_image(build_scene(Material(**TARGETS[trial["target_id"]]), shape, get_lighting("front"),
                                           width=RES, height=RES, spp=SPP), spp=SPP, seed=0)
-        np.testing.assert_array_equal(read_image(out / row["target_image"]), target)
+        np.testing.assert_allclose(read_image(out / row["target_image"]), target, rtol=1e-5, atol=1e-6)
     # a second conversion reads every image from the render cache
     code, captured = _convert(capsys, trials, targets, tmp_path / "again", "--target-lighting", "front")
     assert code == 0 and json.loads(captured.out)["images"]["rendered"] == 0
