@@ -14,7 +14,6 @@ from pathlib import Path
 import drjit as dr
 from translucency.manifold.model import load_manifold
 from translucency.manifold.grid import grid_points, stimulus_geometry, render_settings
-from translucency.manifold import inverse as inv
 from translucency.manifold.inverse import require_ad_variant, evaluate_error, _transform, latent_from_material, _scene, _CBRT_OFFSET
 from translucency.stimuli.scene import TRAVERSAL_KEYS, build_scene
 from translucency.stimuli.lighting import get_lighting

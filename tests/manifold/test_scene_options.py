@@ -2,7 +2,6 @@
 scale (a thickness-matched set's factor on sigma_t), in the fit, in the evaluation and in the cache key."""
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest

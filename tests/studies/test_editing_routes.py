@@ -14,7 +14,7 @@ from translucency.studies.editing import SessionLog
 def test_sessions_are_private(app_factory):
     app = app_factory()
     with TestClient(app) as a, TestClient(app) as b:
-        sa, sb = joined(a), joined(b)
+        joined(a), joined(b)
         assert a.get("/api/study/state").json()["participant_id"] == "p001"
         assert b.get("/api/study/state").json()["participant_id"] == "p002"
         # b posting as a: refused, nothing stored.
