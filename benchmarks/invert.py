@@ -1,4 +1,4 @@
-"""Inverse rendering (Eq. 4): the paper's recipe against the toolkit's default on the same grid points.
+"""Inverse rendering (Eq. 4): the paper's recipe against the toolkit's (debiased, plain) on the same grid points.
 
 Renders (or reuses from the render cache) a small stimulus set, builds its manifold, picks
 ``--points`` grid points inside the hull and inverts the Eq. 3 target at each with the recipes,
@@ -24,7 +24,7 @@ reported, and each row carries the process CPU seconds (``cpu``), which contenti
 machine inflates less than wall seconds.
 
     nice -n 10 .venv/bin/python benchmarks/invert.py [--points 12] [--resolution 128] [--count 16]
-        [--known 4] [--known-recipes default] [--paper-every 1] [--eval-spp-high 256] [--json-out FILE]
+        [--known 4] [--known-recipes debiased] [--paper-every 1] [--eval-spp-high 256] [--json-out FILE]
 """
 from __future__ import annotations
 
@@ -64,18 +64,18 @@ def _summary(rows, recipes, label):
                           eval_spp_high=sel[0]["eval_spp_high"])
             print(f"{'':8s}  at {sel[0]['eval_spp_high']} spp: below eq5 {out[r]['beat_eq5_high']}/{len(sel)}, "
                   f"mean optimiser error {opt_h.mean():.4f}, mean eq5 error {eq5_h.mean():.4f}")
-    if "paper" in out and "default" in out:
-        common = {x["point"] for x in rows if x["recipe"] == "paper"}
-        pick = lambda r, key: np.array([x[key] for x in rows if x["recipe"] == r and x["point"] in common])
-        tp, td = pick("paper", "wall").mean(), pick("default", "wall").mean()
-        cp, cd = pick("paper", "cpu").mean(), pick("default", "cpu").mean()
-        ep, ed = pick("paper", "optimizer_error").mean(), pick("default", "optimizer_error").mean()
-        out["paired"] = {"points": len(common), "seconds_paper": float(tp), "seconds_default": float(td),
-                         "time_ratio_default_over_paper": float(td / tp), "cpu_ratio_default_over_paper": float(cd / cp),
-                         "error_paper": float(ep), "error_default": float(ed)}
-        print(f"on the {len(common)} points both ran: default takes {td / tp:.3f} of the paper's time "
+    common = {x["point"] for x in rows if x["recipe"] == "paper"}
+    for r in [r for r in recipes if r != "paper" and r in out] if "paper" in out else []:
+        pick = lambda rec, key: np.array([x[key] for x in rows if x["recipe"] == rec and x["point"] in common])
+        tp, td = pick("paper", "wall").mean(), pick(r, "wall").mean()
+        cp, cd = pick("paper", "cpu").mean(), pick(r, "cpu").mean()
+        ep, ed = pick("paper", "optimizer_error").mean(), pick(r, "optimizer_error").mean()
+        out[f"paired_{r}"] = {"points": len(common), "seconds_paper": float(tp), f"seconds_{r}": float(td),
+                              "time_ratio_over_paper": float(td / tp), "cpu_ratio_over_paper": float(cd / cp),
+                              "error_paper": float(ep), f"error_{r}": float(ed)}
+        print(f"on the {len(common)} points both ran: {r} takes {td / tp:.3f} of the paper's time "
               f"({cd / cp:.3f} of its CPU time) "
-              f"({td:.1f} vs {tp:.1f} s/point); mean optimiser error default {ed:.4f}, paper {ep:.4f}")
+              f"({td:.1f} vs {tp:.1f} s/point); mean optimiser error {r} {ed:.4f}, paper {ep:.4f}")
     return out
 
 
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     parser.add_argument("--spp", type=int, default=32)
     parser.add_argument("--geometry", default="sphere")
     parser.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "translucency-bench-invert")
-    parser.add_argument("--recipes", default="paper,default")
+    parser.add_argument("--recipes", default="paper,debiased")
     parser.add_argument("--paper-every", type=int, default=1, help="run the paper recipe only at every K-th point")
     parser.add_argument("--only", help="comma-separated indices of the points to run (in this order), e.g. 6,3,9")
     parser.add_argument("--known", type=int, default=4, help="known materials (not in the manifold) to recover")

@@ -11,7 +11,7 @@ from translucency.reports.manifold import figure_grid_error, figure_reduced_para
 
 out = Path(sys.argv[1])
 work = Path(sys.argv[2] if len(sys.argv) > 2 else "/tmp/wt12/run/out/work")
-for folder, recipe, name in (("manifold", "paper", "paper"), ("manifold_debiased_log", "default", "toolkit")):
+for folder, recipe, name in (("manifold", "paper", "paper"), ("manifold_debiased_log", "debiased", "toolkit")):
     rows = [json.load(open(f)) for f in sorted(glob.glob(str(work / folder / "grid_points" / "*.json")))]
     frame = pd.DataFrame([r for r in rows if r["method"] == "interp" or r.get("recipe") == recipe])
     frame["point"] = range(len(frame))

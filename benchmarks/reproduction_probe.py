@@ -29,7 +29,7 @@ from translucency.manifold.build import build_manifold
 from translucency.manifold.grid import compute_grid
 
 build_manifold(out / "set", out / "manifold", n_neighbors=5, debias=True)
-for recipe in ("paper", "default"):
+for recipe in ("paper", "debiased"):
     t0 = time.perf_counter()
     g = compute_grid(out / "manifold", size=3, method="invert", recipe=recipe, max_points=1, show_progress=False)
     print(json.dumps({"item": f"invert 1 point, recipe {recipe}", "seconds": round(time.perf_counter() - t0, 2),

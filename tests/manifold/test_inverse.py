@@ -1,6 +1,7 @@
 """Inverse rendering (Eq. 4): reparameterisation (fast) and recovery of known parameters (slow)."""
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -38,6 +39,17 @@ def test_recipes_and_errors():
     assert RECIPES["paper"].resolution == 128 and RECIPES["paper"].start == "eq5"
     with pytest.raises(ManifoldError, match="unknown inverse-rendering recipe 'fast'"):
         get_recipe("fast")
+    # The old name of the plain recipe does not silently mean the new default
+    with pytest.raises(ManifoldError, match="'default' is now called 'plain'; the default recipe is 'debiased'"):
+        get_recipe("default")
+    from translucency.cli.manifold import RECIPE_NAMES
+    from translucency.manifold.grid import compute_grid
+    from translucency.manifold.inverse import DEFAULT_RECIPE, InverseRenderer
+
+    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "debiased"
+    assert RECIPES[DEFAULT_RECIPE].search and all(level.debiased for level in RECIPES[DEFAULT_RECIPE].levels)
+    assert inspect.signature(InverseRenderer).parameters["recipe"].default == DEFAULT_RECIPE
+    assert inspect.signature(compute_grid).parameters["recipe"].default == DEFAULT_RECIPE
     with pytest.raises(ManifoldError, match="scale"):
         InverseLevel(0.0, 10, 4, 0.1)
     with pytest.raises(ManifoldError, match="start"):
@@ -109,7 +121,7 @@ def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
         require_ad_variant("scalar_rgb")
 
 
-@pytest.mark.parametrize("recipe", ["paper", "default", "debiased"])
+@pytest.mark.parametrize("recipe", ["paper", "plain", "debiased"])
 def test_fit_seeds_are_distinct_and_never_an_evaluation_or_selection_seed(recipe):
     from translucency.manifold.inverse import evaluation_seeds, fit_seeds, selection_seeds
 

@@ -59,7 +59,7 @@ def test_the_inverse_scene_is_the_sets_scene(synthetic_stimuli, tmp_path):
     mdir = str((tmp_path / "m").resolve())
     model = grid._cached_model(mdir)
     xy = tuple(map(float, grid.grid_points(model, 3)[0]))
-    row = compute_point(mdir, xy, "interp", "default", seed=3)  # one 8 px evaluation render
+    row = compute_point(mdir, xy, "interp", "plain", seed=3)  # one 8 px evaluation render
     assert np.isfinite(row["image_error"])
     renderer = next(r for k, r in grid._RENDERERS.items() if k[0] == str(render_settings(model)["stimuli"]))
     assert (renderer.distribution, renderer.medium_scale) == ("ggx", 0.25)
@@ -86,11 +86,11 @@ def test_the_inverse_scene_is_the_sets_scene(synthetic_stimuli, tmp_path):
 
 def test_the_point_key_changes_with_the_distribution_and_the_scale():
     xy = np.array([0.1, 0.2])
-    base = _point_key(xy, "invert", "default", 0, "stamp")
-    assert base == _point_key(xy, "invert", "default", 0, "stamp", "beckmann", 1.0)  # old point files stay valid
-    keys = {base, _point_key(xy, "invert", "default", 0, "stamp", "ggx", 1.0),
-            _point_key(xy, "invert", "default", 0, "stamp", "beckmann", 0.25),
-            _point_key(xy, "interp", "default", 0, "stamp", "ggx", 1.0), _point_key(xy, "interp", "default", 0, "stamp")}
+    base = _point_key(xy, "invert", "plain", 0, "stamp")
+    assert base == _point_key(xy, "invert", "plain", 0, "stamp", "beckmann", 1.0)  # old point files stay valid
+    keys = {base, _point_key(xy, "invert", "plain", 0, "stamp", "ggx", 1.0),
+            _point_key(xy, "invert", "plain", 0, "stamp", "beckmann", 0.25),
+            _point_key(xy, "interp", "plain", 0, "stamp", "ggx", 1.0), _point_key(xy, "interp", "plain", 0, "stamp")}
     assert len(keys) == 5
 
 
@@ -154,7 +154,7 @@ def test_the_fit_and_its_start_selection_render_with_the_renderers_options(monke
 
     monkeypatch.setattr(inverse, "_scene", fake_scene)
     monkeypatch.setattr(inverse, "evaluate_error", fake_error)
-    renderer = inverse.InverseRenderer(load_geometry("sphere"), recipe=inverse.get_recipe("default", start="best"),
+    renderer = inverse.InverseRenderer(load_geometry("sphere"), recipe=inverse.get_recipe("plain", start="best"),
                                        distribution="ggx", medium_scale=0.25)
     m = Material(0.1, 10.0, 0.9, 0.0)
     with pytest.raises(Stop):

@@ -3,6 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# manifold.inverse.RECIPES' names, spelled out so that building the parser does not import the
+# inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
+RECIPE_NAMES = ("debiased", "plain", "paper")
+
 
 def _build(args):
     from translucency.manifold.build import build_manifold
@@ -74,8 +78,9 @@ def register(top, groups) -> None:
     p.add_argument("--size", required=True, type=int, metavar="N", help="N of the N x N grid")
     p.add_argument("--method", choices=("both", "interp", "invert"), default="both",
                    help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)")
-    p.add_argument("--recipe", choices=("default", "paper", "debiased"), default="default",
-                   help="inverse-rendering recipe: the project's (default), the paper's, or debiased (the default on a noise-free loss, with a line search)")
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default="debiased",
+                   help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
+                        "plain (the same steps on the plain loss) or paper (Section 4.3)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse renders (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
@@ -88,8 +93,9 @@ def register(top, groups) -> None:
     p.add_argument("--manifold", required=True, type=Path, metavar="DIR", help="manifold folder (manifold build)")
     p.add_argument("--x", required=True, type=float, metavar="X", help="first manifold coordinate of the point (coords.csv units)")
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
-    p.add_argument("--recipe", choices=("default", "paper", "debiased"), default="default",
-                   help="inverse-rendering recipe: the project's (default), the paper's, or debiased (the default on a noise-free loss, with a line search)")
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default="debiased",
+                   help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
+                        "plain (the same steps on the plain loss) or paper (Section 4.3)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument("--keep-start", action="store_true",

@@ -33,7 +33,7 @@ from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import stimulus_set_geometry_spec, stimulus_set_scene_options
 from ..stimuli.materials import Material
 from ..stimuli.scene import DEFAULT_DISTRIBUTION
-from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe, selection_seed
+from .inverse import DEFAULT_RECIPE, InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe, selection_seed
 from .io import manifold_stimuli_dir, read_hull, write_grid
 from .model import load_manifold
 
@@ -133,7 +133,7 @@ def invert_at(
     model: Any,
     xy: Sequence[float],
     *,
-    recipe: str | InverseRecipe = "default",
+    recipe: str | InverseRecipe = DEFAULT_RECIPE,
     geometry: Any = None,
     renderer: InverseRenderer | None = None,
     seed: int = 0,
@@ -304,7 +304,7 @@ def compute_grid(
     *,
     size: int,
     method: str = "both",
-    recipe: str | InverseRecipe = "default",
+    recipe: str | InverseRecipe = DEFAULT_RECIPE,
     scheduler: str | None = None,
     seed: int = 0,
     geometry: str | None = None,
@@ -321,7 +321,7 @@ def compute_grid(
     size : int
         S of the S x S grid (points outside the hull are skipped).
     method : {"both", "interp", "invert"}
-    recipe : {"default", "paper"}
+    recipe : {"debiased", "plain", "paper"}
         Inverse-rendering recipe.
     scheduler : str, optional
         Address of a dask.distributed scheduler; default in-process.
@@ -467,7 +467,7 @@ def inverse_summary(rows: pd.DataFrame) -> dict[str, Any]:
 
 
 def invert_manifold_point(
-    mdir: str | os.PathLike, x: float, y: float, *, recipe: str | InverseRecipe = "default", seed: int = 0,
+    mdir: str | os.PathLike, x: float, y: float, *, recipe: str | InverseRecipe = DEFAULT_RECIPE, seed: int = 0,
     geometry: str | None = None, keep_start: bool | None = None,
 ) -> dict[str, Any]:
     """``translucency manifold invert``: Eq. 4 at one point of a manifold folder.

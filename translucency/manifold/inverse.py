@@ -22,17 +22,19 @@ Recipes (:data:`RECIPES`):
 
 * ``paper``: the paper's Section 4.3, lr 0.025, 100 iterations at 128 x 128 from the Eq. 5 start;
   the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint). Nothing else.
-* ``default``: the toolkit's recipe (docs/inverse-rendering.md has the measurements behind it): one
+* ``plain`` (called ``default`` until 2026-12-17): one
   level at the full 128 px (coarse levels optimise another loss), all lightings every step, a
   32-spp primal and a 4-spp adjoint (a primal sample costs about a tenth of an adjoint one, and
   the gradient's noise comes mostly from the primal residual ``cbrt(render) - cbrt(target)``),
   14 Adam steps from the Eq. 5 start with the learning rate falling geometrically from 0.1 to
   0.01, no early stopping (it stopped on noise), and the mean of the last half of the iterates as
   the result (Polyak-Ruppert averaging: the iterates of a noisy gradient jitter around the optimum).
-* ``debiased``: the default's schedule on a debiased loss (``InverseLevel.debiased``: two
-  independent half renders, the product of their residuals, whose expectation has no term for the
-  render's own noise, which the plain loss rewards reducing), then a debiased line search
-  (``InverseRecipe.search``) from the start towards the averaged end at steps 0, 0.5, 1, 1.5.
+* ``debiased``, the toolkit's default (:data:`DEFAULT_RECIPE`): the plain schedule on a debiased
+  loss (``InverseLevel.debiased``: two independent half renders, the product of their residuals,
+  whose expectation has no term for the render's own noise, which the plain loss rewards
+  reducing), then a debiased line search (``InverseRecipe.search``) from the start towards the
+  averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start: the search found nothing better).
+  On the 12-point benchmark it ended below the plain recipe at every point (docs/inverse-rendering.md).
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
@@ -57,6 +59,7 @@ __all__ = [
     "InverseLevel",
     "InverseRecipe",
     "RECIPES",
+    "DEFAULT_RECIPE",
     "evaluate_error_debiased",
     "get_recipe",
     "InverseRenderer",
@@ -218,14 +221,16 @@ class InverseRecipe:
 
 RECIPES: dict[str, InverseRecipe] = {
     "paper": InverseRecipe("paper", (InverseLevel(1.0, 100, 16, 0.025),), resolution=128, start="eq5"),
-    "default": InverseRecipe(
-        "default",
+    # 14 steps on the plain cubic root loss (named "default" until the debiased recipe, which beat
+    # it at every one of 12 benchmark points, replaced it as the default; docs/inverse-rendering.md).
+    "plain": InverseRecipe(
+        "plain",
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5),),
         resolution=128, start="eq5",
     ),
-    # The default's schedule on the debiased loss (two 16-spp halves, 2-spp adjoints each: the
+    # The plain recipe's schedule on the debiased loss (two 16-spp halves, 2-spp adjoints each: the
     # same samples per step), then a debiased line search over the way from the start to the
-    # averaged end (docs/inverse-rendering.md).
+    # averaged end (docs/inverse-rendering.md). The toolkit's default.
     "debiased": InverseRecipe(
         "debiased",
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
@@ -234,11 +239,25 @@ RECIPES: dict[str, InverseRecipe] = {
 }
 
 
+#: The recipe used wherever none is named (the CLI, the grid, the toolkit method, recovery).
+DEFAULT_RECIPE = "debiased"
+
+
 def get_recipe(name: str | InverseRecipe, /, **overrides: Any) -> InverseRecipe:
-    """A recipe by name (``paper`` or ``default``), optionally with fields replaced."""
+    """A recipe by name (:data:`RECIPES`: ``paper``, ``plain``, ``debiased``), optionally with fields replaced.
+
+    Raises
+    ------
+    ManifoldError
+        An unknown name; ``default`` (the plain recipe's old name) says what it became, rather
+        than silently meaning another recipe than it used to.
+    """
     if isinstance(name, InverseRecipe):
         recipe = name
     else:
+        if name == "default":
+            raise ManifoldError(f"the inverse-rendering recipe 'default' is now called 'plain'; the default recipe "
+                                f"is {DEFAULT_RECIPE!r} (choose from {', '.join(RECIPES)})")
         if name not in RECIPES:
             raise ManifoldError(f"unknown inverse-rendering recipe {name!r}: choose from {', '.join(RECIPES)}")
         recipe = RECIPES[name]
@@ -441,7 +460,7 @@ class InverseRenderer:
     ----------
     geometry : Geometry
         The object of the stimulus set (``translucency.stimuli.geometry.load_geometry``).
-    recipe : str or InverseRecipe, default="default"
+    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("debiased")
     seed : int, default=0
         Base seed of the renders (each render's seed is hashed from it: :func:`fit_seeds`).
     variant : str, optional
@@ -475,7 +494,7 @@ class InverseRenderer:
     (needs Mitsuba with LLVM; see tests/manifold/test_inverse.py).
     """
 
-    def __init__(self, geometry: Any, *, recipe: str | InverseRecipe = "default", seed: int = 0, variant: str | None = None,
+    def __init__(self, geometry: Any, *, recipe: str | InverseRecipe = DEFAULT_RECIPE, seed: int = 0, variant: str | None = None,
                  distribution: str = DEFAULT_DISTRIBUTION, medium_scale: float = 1.0) -> None:
         self.distribution, self.medium_scale = check_scene_options(distribution, medium_scale)
         self.geometry = geometry

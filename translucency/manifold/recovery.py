@@ -27,7 +27,7 @@ from ..metrics import get as get_metric
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
 from .grid import grid_points, render_settings, stimulus_geometry
-from .inverse import InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
+from .inverse import DEFAULT_RECIPE, InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
 
 __all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
 
@@ -65,7 +65,7 @@ def recover_known(
     model: Any,
     truths: Sequence[Material],
     *,
-    recipe: str | InverseRecipe = "default",
+    recipe: str | InverseRecipe = DEFAULT_RECIPE,
     seed: int = 1000,
     search_size: int = 12,
 ) -> pd.DataFrame:

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 from .._io import write_provenance
 from ..errors import TranslucencyError
 from ..manifold.interpolation import check_blend
-from ..manifold.inverse import get_recipe
+from ..manifold.inverse import DEFAULT_RECIPE, get_recipe
 from ..stimuli.lighting import LIGHTINGS
 from ..stimuli.scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS
 from .report import Report
@@ -79,7 +79,7 @@ class Method:
         Build the manifold from debiased cubic root distances (render noise removed, docs/noise.md).
     blend : {"linear", "log"}
         Eq. 5 parameter blend (:func:`translucency.manifold.interpolation.blend_parameter_rows`).
-    recipe : {"paper", "default"}
+    recipe : {"paper", "debiased", "plain"}
         Inverse-rendering recipe (:data:`translucency.manifold.inverse.RECIPES`).
     distribution : {"beckmann", "ggx"}
         Microfacet distribution of the rough dielectric.
@@ -107,7 +107,7 @@ class Method:
 #: The paper wherever it is explicit (Sections 3.2, 4.1-4.3, 4.4.3; Mitsuba 0.6's rough dielectric default).
 PAPER_METHOD = Method("paper", debias=False, blend="linear", recipe="paper", distribution="beckmann", match_thickness=True)
 #: The toolkit's own method: each field that differs from PAPER_METHOD is a departure in DEPARTURES.
-TOOLKIT_METHOD = Method("toolkit", debias=True, blend="log", recipe="default", distribution=DEFAULT_DISTRIBUTION,
+TOOLKIT_METHOD = Method("toolkit", debias=True, blend="log", recipe=DEFAULT_RECIPE, distribution=DEFAULT_DISTRIBUTION,
                         match_thickness=True)
 METHODS = ("paper", "toolkit", "both")
 
@@ -122,10 +122,13 @@ DEPARTURES = {
               "the measured noise (docs/noise.md) gives the distances of noise-free renders at a fraction of the samples",
     "blend": "sigma_t spans six decades and appearance follows its order of magnitude: the linear mean is dominated "
              "by the densest neighbour (equal weights on 0.05 and 5000 give 2500), the log mean gives 15.8",
-    "recipe": f"{_TOOLKIT_RECIPE.iterations} Adam steps at {_TOOLKIT_RECIPE.resolution} px from Eq. 5 with a "
-              f"{_TOOLKIT_LEVEL.spp}-spp primal and a {_TOOLKIT_LEVEL.spp_grad or _TOOLKIT_LEVEL.spp}-spp adjoint (less gradient noise per "
-              "second), a decaying learning rate and the mean of the last iterates: below Eq. 5 at 7 of 12 points at "
-              "about a tenth of the paper recipe's time (docs/inverse-rendering.md)",
+    "recipe": f"{_TOOLKIT_RECIPE.iterations} Adam steps at {_TOOLKIT_RECIPE.resolution} px from Eq. 5 on a debiased loss "
+              f"(two independent {_TOOLKIT_LEVEL.spp // 2}-spp half renders, the product of their residuals, so that a "
+              "material's own render noise does not lower its loss) with "
+              f"{_TOOLKIT_LEVEL.spp_grad or _TOOLKIT_LEVEL.spp} adjoint samples per step, a decaying learning rate, the mean of the "
+              "last iterates and a debiased line search between the start and that mean: on 12 benchmark points "
+              "below Eq. 5 at 8 (judged at 256 spp; tied at 3, where the search kept the start, above at 1), below "
+              "the plain-loss recipe at all 12, at a fifth of the paper recipe's CPU time (docs/inverse-rendering.md)",
     "distribution": "the toolkit's default microfacet distribution (docs/reproduction.md has the measurement)",
     "match_thickness": "Table 2 geometries framed at size 1 instead of thickness-matched",
     "n_neighbors": "Isomap neighbours",
