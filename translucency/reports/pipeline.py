@@ -128,7 +128,7 @@ DEPARTURES = {
               f"{_TOOLKIT_LEVEL.spp_grad or _TOOLKIT_LEVEL.spp} adjoint samples per step, a decaying learning rate, the mean of the "
               "last iterates and a debiased line search between the start and that mean: on 12 benchmark points "
               "below Eq. 5 at 8 (judged at 256 spp; tied at 3, where the search kept the start, above at 1), below "
-              "the plain-loss recipe at all 12, at a fifth of the paper recipe's CPU time (docs/inverse-rendering.md)",
+              "the plain-loss recipe at all 12 (at 10 under a debiased judge), at a fifth of the paper recipe's CPU time (docs/inverse-rendering.md)",
     "distribution": "the toolkit's default microfacet distribution (docs/reproduction.md has the measurement)",
     "match_thickness": "Table 2 geometries framed at size 1 instead of thickness-matched",
     "n_neighbors": "Isomap neighbours",
