@@ -67,7 +67,9 @@ def main(argv=None) -> int:
               f"(mean {o.mean():.4f} vs {e.mean():.4f}); plain below at {(po < pe).sum()}/{len(sel)} "
               f"(mean {po.mean():.4f} vs {pe.mean():.4f})")
     if args.json_out:
-        args.json_out.write_text(json.dumps(out, indent=1))
+        from translucency._io import atomic_write_text
+
+        atomic_write_text(args.json_out, json.dumps({"spp": args.spp, "rows": out}, indent=1))
     return 0
 
 
