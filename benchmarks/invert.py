@@ -94,6 +94,8 @@ def main(argv=None) -> int:
     parser.add_argument("--known-recipes", help="recipes for the known materials (default: --recipes)")
     parser.add_argument("--eval-spp-high", type=int, default=256,
                         help="also evaluate the optimum and Eq. 5 at this spp, same seeds (0: do not)")
+    parser.add_argument("--search", metavar="T,T", help="the line-search steps of the recipes that have one "
+                        "(an experiment; default: each recipe's own)")
     parser.add_argument("--json-out", type=Path,
                         help="also write the per-point results here (rewritten after every point, so a cut-off run "
                              "keeps what it measured)")
@@ -125,7 +127,9 @@ def main(argv=None) -> int:
     known_recipes = args.known_recipes.split(",") if args.known_recipes else recipes
     for r in recipes + known_recipes:
         get_recipe(r)
-    renderers = {r: InverseRenderer(geometry, recipe=r, seed=0, **scene_kw) for r in dict.fromkeys(recipes + known_recipes)}
+    search = tuple(float(t) for t in args.search.split(",")) if args.search else None
+    recipe_of = lambda r: get_recipe(r, search=search) if search and get_recipe(r).search else r
+    renderers = {r: InverseRenderer(geometry, recipe=recipe_of(r), seed=0, **scene_kw) for r in dict.fromkeys(recipes + known_recipes)}
     every = max(1, args.paper_every)
     runs = lambda r, i: r != "paper" or i % every == 0
     rows, known_rows = [], []
@@ -148,9 +152,9 @@ def main(argv=None) -> int:
             if not runs(r, i):
                 continue
             t, c = time.perf_counter(), time.process_time()
-            row = invert_at(model, xy, recipe=r, renderer=renderers[r], seed=i, eval_spp=settings["spp"],
+            row = invert_at(model, xy, recipe=recipe_of(r), renderer=renderers[r], seed=i, eval_spp=settings["spp"],
                             interp_error=eq5_error)
-            row.update(wall=time.perf_counter() - t, cpu=time.process_time() - c, point=i)
+            row.update(wall=time.perf_counter() - t, cpu=time.process_time() - c, point=i, search=list(search) if search else None)
             high = ""
             if args.eval_spp_high:
                 seed_e = evaluation_seed(i)
