@@ -52,6 +52,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import ManifoldError, RenderError
+from ..metrics.debias import cube_root_transform, debiased_norm
 from ..stimuli.materials import BOUNDS, PARAMETERS, Material
 from ..stimuli.scene import DEFAULT_DISTRIBUTION
 
@@ -709,9 +710,9 @@ class InverseRenderer:
                 for seed in seeds[(level, 0, k)]:
                     image = np.asarray(mi.render(scene, params, spp=max(1, recipe.search_spp // 2), seed=seed))[..., :3]
                     residuals.append(np.cbrt(np.maximum(image, 0.0) + _CBRT_OFFSET) - cbrt_targets[light])
-                # the debiased squared distance (see InverseLevel.debiased): a material's own noise
-                # would otherwise favour the step that renders with less of it
-                total += math.sqrt(max(float(np.sum(residuals[0] * residuals[1])), 0.0))
+                # the debiased distance (see InverseLevel.debiased): a material's own noise would
+                # otherwise favour the step that renders with less of it
+                total += debiased_norm(*residuals)
             losses.append(total / len(names))
             trials.append(trial)
         used.extend(s for k in range(len(names)) for s in seeds[(level, 0, k)])
@@ -785,8 +786,8 @@ def evaluate_error_debiased(
         h, w = target.shape[:2]
         renderer = MaterialRenderer(geometry, resolution=(int(w), int(h)), spp=int(spp) // 2, variant=variant,
                                     distribution=distribution, medium_scale=medium_scale)
-        cbrt_target = np.cbrt(np.maximum(target, 0.0))
-        residuals = [np.cbrt(np.maximum(renderer.render(material, light, seed=int(seed) + offset + k)[..., :3], 0.0))
+        cbrt_target = cube_root_transform(target)
+        residuals = [cube_root_transform(renderer.render(material, light, seed=int(seed) + offset + k)[..., :3])
                      - cbrt_target for offset in (0, DEBIASED_SEED_OFFSET)]
-        errors.append(math.sqrt(max(float(np.sum(residuals[0] * residuals[1])), 0.0)))
+        errors.append(debiased_norm(*residuals))
     return float(np.mean(errors))

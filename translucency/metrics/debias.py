@@ -18,6 +18,7 @@ The subtraction holds for metrics that are a Euclidean norm of a per-pixel trans
 """
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -29,6 +30,7 @@ __all__ = [
     "noise_variance_from_halves",
     "expected_noise_distance",
     "debias_distance_matrix",
+    "debiased_norm",
 ]
 
 
@@ -39,6 +41,19 @@ def cube_root_transform(image: np.ndarray) -> np.ndarray:
     transform is the one a distance sees.
     """
     return np.cbrt(np.maximum(np.asarray(image, dtype=np.float64), 0.0))
+
+
+def debiased_norm(residual_a: np.ndarray, residual_b: np.ndarray) -> float:
+    """``sqrt(max(sum(residual_a * residual_b), 0))``: the distance to a target from two independent
+    renders' residuals (``cbrt(render) - cbrt(target)``). With independent noise the sum's
+    expectation is the noise-free squared distance (plus the target's own noise), with no term for
+    the renders' noise; it can come out negative when the distance is below the noise, hence the
+    clamp.
+
+    >>> debiased_norm(np.array([3.0, 1.0]), np.array([3.0, -1.0]))
+    2.8284271247461903
+    """
+    return math.sqrt(max(float(np.sum(np.asarray(residual_a) * np.asarray(residual_b))), 0.0))
 
 
 def noise_variance_from_halves(
