@@ -19,7 +19,7 @@ from .arguments import finite_arg, int_arg, json_body, lighting_arg, material_fr
 from .settings import Settings
 from .views import static_file
 
-__all__ = ["router", "install_error_handlers", "AdminDenied", "MAX_FIELD_CELLS", "MAX_CELL_PX", "MAX_INSET_PX"]
+__all__ = ["router", "install_error_handlers", "AdminDenied", "NotFound", "MAX_FIELD_CELLS", "MAX_CELL_PX", "MAX_INSET_PX"]
 
 #: Limits of the navigation field request (cells a side, pixels a cell) and of the inset.
 MAX_FIELD_CELLS, MAX_CELL_PX, MAX_INSET_PX = 24, 128, 512
@@ -31,12 +31,16 @@ class AdminDenied(Exception):
     """A missing or wrong admin token (403)."""
 
 
+class NotFound(EditorError):
+    """A request for something this server has not got (404), e.g. a preview never asked for."""
+
+
 def _status(exc: TranslucencyError) -> int:
     if isinstance(exc, SessionAuthError):
         return 401
     if isinstance(exc, WrongParticipant):
         return 403
-    if isinstance(exc, StudyNotFound):
+    if isinstance(exc, (StudyNotFound, NotFound)):
         return 404
     if isinstance(exc, SessionConflict):
         return 409

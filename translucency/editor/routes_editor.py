@@ -13,6 +13,7 @@ from ..errors import EditorError
 from .arguments import finite_arg, material_from_query
 from .colour import MATCH_MODES, ColourPreview
 from .preview import encode_png
+from .routes_common import NotFound
 from .export import blender_recipe, blender_script, material_json, mitsuba_fragment_dict, mitsuba_fragment_xml
 from .settings import Settings
 from .views import attachment, page
@@ -51,18 +52,8 @@ def _colour(q: Mapping[str, Any], s: Settings) -> tuple[ColourPreview, str]:
         raise EditorError(f"match={match[:20]!r}; use one of {', '.join(MATCH_MODES)}")
     preview = s.colour.preview(client, hue, chroma, match=match)
     if preview is None:
-        raise _NoColour(client)
+        raise NotFound(f"no colour preview requested for client {client[:64]!r}: POST /api/preview with colour: true first")
     return preview, match
-
-
-class _NoColour(Exception):
-    def __init__(self, client: str) -> None:
-        self.client = client
-
-
-def _no_colour(exc: _NoColour) -> JSONResponse:
-    return JSONResponse({"detail": f"no colour preview requested for client {exc.client[:64]!r}: POST /api/preview "
-                                   "with colour: true first"}, status_code=404)
 
 
 def _colour_json(preview: ColourPreview, match: str, seconds: float) -> dict[str, Any]:
@@ -82,10 +73,7 @@ def _colour_json(preview: ColourPreview, match: str, seconds: float) -> dict[str
 def colour_info(request: Request, s: Settings) -> Response:
     """The colour preview's numbers (no image): per-channel albedo, luminance-match error, knots."""
     t0 = time.perf_counter()
-    try:
-        preview, match = _colour(request.query_params, s)
-    except _NoColour as exc:
-        return _no_colour(exc)
+    preview, match = _colour(request.query_params, s)
     return JSONResponse(_colour_json(preview, match, time.perf_counter() - t0), headers={"Cache-Control": "no-store"})
 
 
@@ -93,10 +81,7 @@ def colour_info(request: Request, s: Settings) -> Response:
 def colour_png(request: Request, s: Settings) -> Response:
     """The colour preview image; its numbers in ``X-Colour-*`` headers (204 while a knot has no frame)."""
     t0 = time.perf_counter()
-    try:
-        preview, match = _colour(request.query_params, s)
-    except _NoColour as exc:
-        return _no_colour(exc)
+    preview, match = _colour(request.query_params, s)
     headers = {"X-Colour-Spp": str(preview.spp), "X-Colour-Done": "1" if preview.done else "0",
                "Cache-Control": "no-store"}
     if preview.match is None:
