@@ -112,17 +112,16 @@ def refine_to_noise_target(
     each lighting, and the stimuli still above the target after at most :data:`REFINEMENT_ROUNDS`
     rounds (at ``max_spp``; empty without a target).
     """
-    if noise_target is not None:
-        for _round in range(REFINEMENT_ROUNDS):
-            ratios, _ = stimulus_noise_ratios(stimuli, lightings, noise_scale)
-            wanted = []
-            for s in stimuli:
-                extra = next_part_spp(s.spp, ratios[s.stimulus_id], noise_target, max_spp)
-                if extra is not None:
-                    wanted.append((s, extra))
-            if not wanted:
-                break
-            add_batches(wanted)
     ratios, scales = stimulus_noise_ratios(stimuli, lightings, noise_scale)
+    for _round in range(REFINEMENT_ROUNDS if noise_target is not None else 0):
+        wanted = []
+        for s in stimuli:
+            extra = next_part_spp(s.spp, ratios[s.stimulus_id], noise_target, max_spp)
+            if extra is not None:
+                wanted.append((s, extra))
+        if not wanted:
+            break
+        add_batches(wanted)
+        ratios, scales = stimulus_noise_ratios(stimuli, lightings, noise_scale)  # only after new samples
     unreached = [] if noise_target is None else [s.stimulus_id for s in stimuli if ratios[s.stimulus_id] > noise_target]
     return ratios, scales, unreached
