@@ -78,7 +78,7 @@ def register(top, groups) -> None:
     p.add_argument("--size", required=True, type=int, metavar="N", help="N of the N x N grid")
     p.add_argument("--method", choices=("both", "interp", "invert"), default="both",
                    help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)")
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default="debiased",
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0],
                    help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
                         "plain (the same steps on the plain loss) or paper (Section 4.3)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
@@ -93,7 +93,7 @@ def register(top, groups) -> None:
     p.add_argument("--manifold", required=True, type=Path, metavar="DIR", help="manifold folder (manifold build)")
     p.add_argument("--x", required=True, type=float, metavar="X", help="first manifold coordinate of the point (coords.csv units)")
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default="debiased",
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0],
                    help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
                         "plain (the same steps on the plain loss) or paper (Section 4.3)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")

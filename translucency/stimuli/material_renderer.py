@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -221,10 +221,6 @@ class MaterialRenderer:
         settings.update(overrides)
         return cls(**settings)
 
-    def replace(self, **changes: Any) -> "MaterialRenderer":
-        """A copy with fields changed (a new renderer: its memory starts empty)."""
-        return replace(self, **changes)
-
     @property
     def width(self) -> int:
         return self.resolution[0]
@@ -288,9 +284,9 @@ class MaterialRenderer:
         and seed unless given), from memory or the render cache when it was rendered before."""
         spp = int(spp or self.spp)
         seed = int(self.seed if seed is None else seed)
-        scene = self.scene(material, lighting, spp=spp)
-        key = description_key(self.description(material, lighting, spp=spp, seed=seed)) if self.cache_dir else None
-        memory_key = key or (material, lighting, spp, seed)
+        # The renderer's other settings are fixed fields, so these four name an image in its memory;
+        # the scene and its description are built only when the memory does not have it.
+        memory_key = (material, lighting, spp, seed)
         with self._lock:
             memory: OrderedDict = self._state.setdefault("images", OrderedDict())
             if memory_key in memory:
@@ -299,12 +295,15 @@ class MaterialRenderer:
         image = None
         cache = RenderCache(self.cache_dir) if self.cache_dir is not None else None
         if cache is not None:
+            description = self.description(material, lighting, spp=spp, seed=seed)
+            key = description_key(description)
             hit = cache.get(key)
             image = None if hit is None else hit[0]
         if image is None:
-            image = np.asarray(_render.render_image(scene, spp=spp, seed=seed, variant=self.variant), dtype=np.float32)
+            image = np.asarray(_render.render_image(self.scene(material, lighting, spp=spp), spp=spp, seed=seed,
+                                                    variant=self.variant), dtype=np.float32)
             if cache is not None:
-                cache.put(key, image, self.description(material, lighting, spp=spp, seed=seed))
+                cache.put(key, image, description)
         with self._lock:
             memory[memory_key] = image
             while len(memory) > MEMORY_ENTRIES:
