@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from translucency.manifold.build import build_manifold
-    from translucency.manifold.grid import grid_points, invert_at, render_settings, stimulus_geometry
+    from translucency.manifold.grid import grid_points, invert_at, point_targets, render_settings, stimulus_geometry
     from translucency.manifold.inverse import InverseRenderer, evaluate_error, evaluation_seed, get_recipe
     from translucency.manifold.model import load_manifold
     from translucency.manifold.recovery import recover_known
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
         get_recipe(r)
     search = tuple(float(t) for t in args.search.split(",")) if args.search else None
     recipe_of = lambda r: get_recipe(r, search=search) if search and get_recipe(r).search else r
-    renderers = {r: InverseRenderer(geometry, recipe=recipe_of(r), seed=0, **scene_kw) for r in dict.fromkeys(recipes + known_recipes)}
+    renderers = {r: InverseRenderer(geometry, recipe=recipe_of(r), seed=0, **scene_kw) for r in recipes}  # recover_known has its own
     every = max(1, args.paper_every)
     runs = lambda r, i: r != "paper" or i % every == 0
     rows, known_rows = [], []
@@ -145,9 +145,12 @@ def main(argv=None) -> int:
     order = [int(k) for k in args.only.split(",")] if args.only else range(len(points))
     for i in order:
         xy = points[i]
-        targets = {light: model.image_at(xy, light) for light in model.lightings}
+        targets = point_targets(model, xy)
         eq5 = model.parameters_at(xy, method="samples")
         eq5_error = evaluate_error(targets, eq5, geometry, spp=settings["spp"], seed=evaluation_seed(i), **scene_kw)
+        # the same for every recipe at this point: rendered once
+        eq5_error_high = (evaluate_error(targets, eq5, geometry, spp=args.eval_spp_high, seed=evaluation_seed(i),
+                                         **scene_kw) if args.eval_spp_high else None)
         for r in recipes:
             if not runs(r, i):
                 continue
@@ -157,13 +160,11 @@ def main(argv=None) -> int:
             row.update(wall=time.perf_counter() - t, cpu=time.process_time() - c, point=i, search=list(search) if search else None)
             high = ""
             if args.eval_spp_high:
-                seed_e = evaluation_seed(i)
-                opt_material = Material(**{k: row["optimizer"][k] for k in ("roughness", "sigma_t", "albedo", "g")})
+                opt_material = Material.from_mapping(row["optimizer"], where=f"point {i} {r}")
                 row.update(eval_spp_high=args.eval_spp_high,
                            optimizer_error_high=evaluate_error(targets, opt_material, geometry, spp=args.eval_spp_high,
-                                                               seed=seed_e, **scene_kw),
-                           eq5_error_high=evaluate_error(targets, eq5, geometry, spp=args.eval_spp_high,
-                                                         seed=seed_e, **scene_kw))
+                                                               seed=evaluation_seed(i), **scene_kw),
+                           eq5_error_high=eq5_error_high)
                 high = (f"; at {args.eval_spp_high} spp {row['optimizer_error_high']:.4f} vs {row['eq5_error_high']:.4f} "
                         f"{'below' if row['optimizer_error_high'] < row['eq5_error_high'] else 'NOT below'}")
             rows.append(row)
@@ -176,7 +177,7 @@ def main(argv=None) -> int:
     # Known materials outside the manifold: another Halton sequence seed than the stimulus set's (1).
     truths = sample_materials(args.known, seed=97) if args.known else []
     for r in known_recipes if truths else ():
-        frame = recover_known(model, truths, recipe=r, seed=1000, search_size=12)
+        frame = recover_known(model, truths, recipe=recipe_of(r), seed=1000, search_size=12)
         for row in frame.to_dict(orient="records"):  # recover_known returns all K at once: saved per recipe
             row.update(point=1000 + row["known"], wall=row["seconds"], optimizer_error=row["image_error"])
             known_rows.append(row)
