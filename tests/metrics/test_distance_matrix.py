@@ -34,13 +34,27 @@ def test_noise_debiases_and_views_are_averaged_after():
 
 def test_masks_reach_only_the_metrics_that_use_them():
     images = _images(3)
-    masks = [np.ones((12, 12), bool)] * 3
+    masks = [np.ones((12, 12), bool) for _ in range(3)]  # three masks, each its own image's
     masks[0][:6] = False
+    masks[2][:, 8:] = False
     aniso = get("anisoshading")
     np.testing.assert_allclose(distance_matrix(images, list("abc"), aniso, masks=masks).to_numpy(),
                                aniso.pairwise(images, masks), rtol=1e-12)
+    swapped = aniso.pairwise(images, [masks[2], masks[1], masks[0]])
+    assert not np.allclose(distance_matrix(images, list("abc"), aniso, masks=masks).to_numpy(), swapped)
     np.testing.assert_array_equal(distance_matrix(images, list("abc"), "cubic_root", masks=masks).to_numpy(),
                                   get("cubic_root").pairwise(images))
+
+    class NoMasks:  # a metric that does not use masks must not be handed them
+        name = "no_masks"
+        uses_masks = False
+        debiasable = False
+
+        def pairwise(self, images, masks=None, show_progress=False):
+            assert masks is None
+            return np.zeros((len(images), len(images)))
+
+    distance_matrix(images, list("abc"), NoMasks(), masks=masks)
 
 
 @pytest.mark.parametrize(
