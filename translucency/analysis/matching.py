@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import AnalysisError
+from ._tables import check_columns
 from .accuracy import _check_boot, _interval
 
 __all__ = ["refine_minimum", "matching_cells", "MatchingResult", "evaluate_matching", "paired_difference",
@@ -100,12 +101,6 @@ def refine_minimum(levels: Sequence[float], distances: Sequence[float]) -> float
     return float(x1 - 0.5 * num / den)
 
 
-def _check(frame: pd.DataFrame, columns: Sequence[str], what: str) -> None:
-    missing = [c for c in columns if c not in frame.columns]
-    if missing:
-        raise AnalysisError(f"{what} has no column(s) {', '.join(missing)}; it has {', '.join(map(str, frame.columns))}")
-
-
 def _numeric(frame: pd.DataFrame, column: str, what: str) -> np.ndarray:
     values = pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=np.float64)
     bad = np.flatnonzero(~np.isfinite(values))
@@ -160,8 +155,8 @@ def matching_cells(
     keys = list(keys)
     if not keys:
         raise AnalysisError("matching_cells needs at least one cell key column")
-    _check(trials, [*keys, estimate, truth], "the trials table")
-    _check(distances, [*keys, level, distance], "the distances table")
+    check_columns(trials, [*keys, estimate, truth], "the trials table")
+    check_columns(distances, [*keys, level, distance], "the distances table")
     if trials.empty:
         raise AnalysisError("the trials table is empty; nothing to evaluate")
     t = trials[[*keys]].copy()
@@ -338,7 +333,7 @@ def evaluate_matching(
     (0.25, 0.0, 0.25)
     """
     _check_boot(n_boot, confidence)
-    _check(trials, [participant], "the trials table")
+    check_columns(trials, [participant], "the trials table")
     table = matching_cells(trials, distances, keys=keys, estimate=estimate, truth=truth, level=level, distance=distance)
     metric = table["metric_value"].to_numpy(dtype=np.float64)
     truth_v = table["truth"].to_numpy(dtype=np.float64)
