@@ -161,8 +161,7 @@ def create_app(
     worker = PreviewWorker(renderers.dispatch, first_spp=first_spp, max_spp=preview_spp)
     s = EditorSettings(
         model=model, manifold_dir=manifold_dir, admin_token=admin_token, geometry=str(geometry), lightings=lightings,
-        worker=worker, render_for=renderers,
-        preview_size=preview_size, images=ManifoldImages(model), render_lock=renderers.lock, cache_dir=cache_dir,
+        worker=worker, preview_size=preview_size, images=ManifoldImages(model),
         study_service=service, target_pngs=target_pngs, colour=ColourPreviews(worker) if service is None else None,
     )
     app = FastAPI(title="translucency editor", docs_url=None, redoc_url=None, openapi_url=None,

@@ -2,17 +2,16 @@
 handed to every route through FastAPI's dependency injection (``Settings``)."""
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Callable, Mapping
+from typing import Annotated, Mapping
 
 from fastapi import Depends, Request
 
-from ..studies.editing import EditingStudyConfig, SessionLog
+from ..studies.editing import SessionLog
 from ..studies.editing.service import EditingStudyService
 from .colour import ColourPreviews
-from .preview import PreviewWorker, RenderFunction
+from .preview import PreviewWorker
 from .views import ManifoldImages, ManifoldView
 
 __all__ = ["EditorSettings", "Settings", "StudyService"]
@@ -36,16 +35,10 @@ class EditorSettings:
         The lightings the editor offers.
     worker : PreviewWorker
         The progressive preview renderer.
-    render_for : callable
-        ``render_for(geometry) -> RenderFunction`` (serialised by ``render_lock``).
     preview_size : int
         Preview width in pixels.
     images : ManifoldImages
         The cached navigation field and inset.
-    render_lock : threading.Lock
-        Held around every render.
-    cache_dir : Path, optional
-        Geometry cache and rendered study targets.
     study_service : EditingStudyService, optional
         The running study (None: the editor alone).
     target_pngs : mapping
@@ -60,19 +53,11 @@ class EditorSettings:
     geometry: str
     lightings: tuple[str, ...]
     worker: PreviewWorker
-    render_for: Callable[[str], RenderFunction]
     preview_size: int
     images: ManifoldImages
-    render_lock: threading.Lock
-    cache_dir: Path | None = None
     study_service: EditingStudyService | None = None
     target_pngs: Mapping[tuple[str, str], bytes] = field(default_factory=dict)
     colour: ColourPreviews | None = None
-
-    @property
-    def study(self) -> EditingStudyConfig | None:
-        """The study's config (None: the editor alone)."""
-        return self.study_service.config if self.study_service is not None else None
 
     @property
     def log(self) -> SessionLog | None:
