@@ -12,7 +12,6 @@ secret is stored.
 """
 from __future__ import annotations
 
-import hashlib
 import re
 import secrets
 import sqlite3
@@ -26,7 +25,7 @@ import pandas as pd
 
 from ..errors import StudyError
 from .io import RESPONSE_COLUMNS
-from .session_store import SessionStore
+from .session_store import SessionStore, hash_secret, secret_matches
 
 __all__ = ["RunnerSessions", "Participant", "PARTICIPANT_ID_PATTERN", "CLIENT_FIELDS", "PARTICIPANT_COLUMNS",
            "ADDED_PARTICIPANT_COLUMNS", "hash_secret", "export_responses", "export_participants"]
@@ -72,9 +71,6 @@ GROUP BY p.hit_id
 _PARTICIPANT = "SELECT participant_id, hit_id, completion_code, secret_sha256 FROM participants WHERE participant_id = ?"
 
 
-def hash_secret(secret: str) -> str:
-    """The SHA-256 (hex) stored for a participant's secret."""
-    return hashlib.sha256(secret.encode()).hexdigest()
 
 
 def _now(offset_s: float = 0.0) -> str:
@@ -93,8 +89,7 @@ class Participant:
 
     def holds(self, secret: str) -> bool:
         """Whether ``secret`` is the one issued to this participant at consent."""
-        return bool(secret) and self.secret_sha256 is not None and secrets.compare_digest(hash_secret(secret),
-                                                                                          self.secret_sha256)
+        return secret_matches(secret, self.secret_sha256)
 
 
 class RunnerSessions:

@@ -20,7 +20,9 @@ Opening errors (``sqlite3.Error``, ``OSError``) are passed on: each server words
 """
 from __future__ import annotations
 
+import hashlib
 import os
+import secrets
 import sqlite3
 import threading
 from collections.abc import Callable, Mapping, Sequence
@@ -29,7 +31,7 @@ from typing import Any, TypeVar
 
 import pandas as pd
 
-__all__ = ["SessionStore", "SYNCHRONOUS_MODES"]
+__all__ = ["SessionStore", "SYNCHRONOUS_MODES", "hash_secret", "secret_matches"]
 
 #: ``PRAGMA synchronous`` settings a store accepts. Either way a commit is in the WAL before
 #: :meth:`SessionStore.write` returns, so a killed server loses nothing acknowledged; FULL also
@@ -169,3 +171,13 @@ class SessionStore:
         """A query as a DataFrame (column names and SQLite's types, NULL as None/NaN): a table export."""
         with self._lock:
             return pd.read_sql_query(sql, self._db, params=tuple(args))
+
+
+def hash_secret(secret: str) -> str:
+    """The SHA-256 (hex) stored for a participant's secret (both study servers store only this)."""
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+def secret_matches(secret: str, digest: str | None) -> bool:
+    """Whether ``secret`` hashes to the stored ``digest``, compared in constant time."""
+    return bool(secret) and digest is not None and secrets.compare_digest(hash_secret(secret), digest)

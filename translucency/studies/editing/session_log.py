@@ -8,7 +8,6 @@ killed at any moment. A reload resumes the current trial from its last stored st
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import secrets
@@ -20,7 +19,7 @@ from typing import Any, Callable, Mapping, Sequence
 import pandas as pd
 
 from ...errors import StudyError
-from ..session_store import SessionStore
+from ..session_store import SessionStore, hash_secret, secret_matches
 from ...stimuli.lighting import LIGHTINGS
 from .config import EditingStudyConfig
 from .protocol import check_event, check_lighting, check_satisfaction, finite_number, plan_session, validate_params
@@ -56,10 +55,6 @@ CREATE TABLE IF NOT EXISTS events (
     UNIQUE (participant_id, client_event_id)
 );
 """
-
-
-def _hash_secret(secret: str) -> str:
-    return hashlib.sha256(secret.encode()).hexdigest()
 
 
 class SessionLog:
@@ -140,7 +135,7 @@ class SessionLog:
             pid = f"p{idx + 1:03d}"
             db.execute(
                 "INSERT INTO participants (participant_id, idx, secret_sha256, created) VALUES (?, ?, ?, ?)",
-                (pid, idx, _hash_secret(secret), time.time()),
+                (pid, idx, hash_secret(secret), time.time()),
             )
             for t in plan_session(self.config, idx):
                 db.execute(
@@ -155,7 +150,7 @@ class SessionLog:
     def authenticate(self, participant_id: str, secret: str) -> str:
         """The participant id when ``secret`` is theirs; else :class:`StudyError`."""
         rows = self._rows("SELECT secret_sha256 FROM participants WHERE participant_id = ?", (participant_id,))
-        if not rows or not secrets.compare_digest(rows[0]["secret_sha256"], _hash_secret(secret)):
+        if not rows or not secret_matches(secret, rows[0]["secret_sha256"]):
             raise SessionAuthError("unknown session: start the study again from its first page")
         return participant_id
 
