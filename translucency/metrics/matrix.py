@@ -19,19 +19,20 @@ from ..errors import MetricError
 from .base import ImageLike, Metric, debiasable_names, entry, get, names, symmetrize
 from .debias import debias_distance_matrix
 
-__all__ = ["View", "distance_matrix", "mean_distance_matrix", "metric_options", "available_metrics"]
+__all__ = ["View", "check_debiasable", "distance_matrix", "mean_distance_matrix", "metric_options", "available_metrics"]
 
 #: One view of N images: the images (N x H x W x C or a sequence), their object masks (one H x W
 #: mask or None per image, or None) and their render-noise variances (N, or None: not debiased).
 View = tuple[Sequence[ImageLike] | np.ndarray, Sequence[Any] | None, np.ndarray | None]
 
 
-def _debiasable(metric: Metric) -> None:
-    registered = entry(metric.name)
+def check_debiasable(metric_name: str) -> None:
+    """Refuse ``--debias`` for a metric whose registry entry is not ``debiasable`` (one MetricError line)."""
+    registered = entry(metric_name)
     if registered is None or not registered.debiasable:
         raise MetricError(
             f"--debias holds only for metrics whose squared distances add the noise variances of both images"
-            f" ({', '.join(debiasable_names())}), not for {metric.name!r}; drop --debias"
+            f" ({', '.join(debiasable_names())}), not for {metric_name!r}; drop --debias"
         )
 
 
@@ -40,7 +41,7 @@ def _view_matrix(metric: Metric, view: View, show_progress: bool | None) -> np.n
     matrix = metric.pairwise(images, masks if metric.uses_masks else None, show_progress=show_progress)
     if noise is None:
         return matrix
-    _debiasable(metric)
+    check_debiasable(metric.name)
     noise = np.asarray(noise, dtype=np.float64)
     if getattr(metric, "rms", False):  # per-value distances: the variances per value too
         noise = noise / np.asarray(images[0]).size

@@ -20,9 +20,9 @@ import pandas as pd
 from .._io import ensure_writable_dir, hash_files, write_provenance
 from ..errors import InputFileError, MetricError
 from ..images import read_mask
-from ..metrics.base import Metric, debiasable_names, get
+from ..metrics.base import Metric, get
 from ..metrics.io import write_distances
-from ..metrics.matrix import View, mean_distance_matrix, metric_options
+from ..metrics.matrix import View, check_debiasable, mean_distance_matrix, metric_options
 from .io import StimulusSet, read_stimulus_set
 
 __all__ = [
@@ -138,11 +138,8 @@ def stimulus_set_distances(
         The folder, a table, an image or a mask is missing or unreadable.
     """
     sset = _as_stimulus_set(stimulus_set)
-    if debias and metric_name not in debiasable_names():
-        raise MetricError(
-            f"--debias holds only for metrics whose squared distances add the noise variances of both images"
-            f" ({', '.join(debiasable_names())}), not for {metric_name!r}; drop --debias"
-        )
+    if debias:
+        check_debiasable(metric_name)
     if debias and NOISE_COLUMN not in sset.stimuli.columns:
         raise MetricError(
             f"{sset.root / 'stimuli.csv'} has no '{NOISE_COLUMN}' column, so it cannot be debiased; re-render the set"
