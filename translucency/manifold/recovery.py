@@ -16,6 +16,7 @@ reduced parameters sigma_t* = sigma_t (1 - albedo g) and albedo* are scored as w
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, Sequence
 
@@ -26,7 +27,7 @@ from ..errors import ManifoldError
 from ..metrics import get as get_metric
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
-from .grid import grid_points, render_settings, stimulus_geometry
+from .grid import grid_points, point_targets, render_settings, stimulus_geometry
 from .inverse import DEFAULT_RECIPE, InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
 
 __all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
@@ -54,10 +55,12 @@ def normalised_reduced(material: Material) -> np.ndarray:
     return np.array([(math.log10(st) - s0) / (s1 - s0), material.albedo_reduced])
 
 
-def known_targets(model: Any, truth: Material, *, seed: int) -> dict[str, np.ndarray]:
+def known_targets(model: Any, truth: Material, *, seed: int, renderer: MaterialRenderer | None = None) -> dict[str, np.ndarray]:
     """Renders of ``truth`` under each of the manifold's lightings, with its stimulus set's size,
-    samples, geometry and scene options; lighting k renders with seed ``seed + k``."""
-    renderer = MaterialRenderer.for_stimulus_set(render_settings(model)["stimuli"])
+    samples, geometry and scene options (``renderer``: one made for that set, reused across
+    materials; by default made here); lighting k renders with seed ``seed + k``."""
+    if renderer is None:
+        renderer = MaterialRenderer.for_stimulus_set(render_settings(model)["stimuli"])
     return {light: renderer.render(truth, light, seed=seed + k) for k, light in enumerate(model.lightings)}
 
 
@@ -68,6 +71,7 @@ def recover_known(
     recipe: str | InverseRecipe = DEFAULT_RECIPE,
     seed: int = 1000,
     search_size: int = 12,
+    cache_dir: str | os.PathLike | None = None,
 ) -> pd.DataFrame:
     """Invert renders of known materials and score the recovered parameters.
 
@@ -85,6 +89,8 @@ def recover_known(
     search_size : int
         The start is Eq. 5 at the point of this ``search_size`` x ``search_size`` grid whose Eq. 3
         images are closest to the targets.
+    cache_dir : path, optional
+        Render cache for the known materials' target renders (a rerun reads them back).
 
     Returns
     -------
@@ -102,19 +108,21 @@ def recover_known(
     scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
     metric = get_metric("cubic_root")
     search = grid_points(model, search_size)
-    images = [{light: model.image_at(xy, light) for light in model.lightings} for xy in search]
+    images = [point_targets(model, xy) for xy in search]
     renderer = InverseRenderer(geometry, recipe=rec, **scene)
+    # one target renderer for every known material: the set read and its geometry loaded once, the render cache
+    target_renderer = MaterialRenderer.for_stimulus_set(settings["stimuli"], cache_dir=cache_dir)
     rows = []
     for j, truth in enumerate(truths):
         point_seed = seed + j
-        targets = known_targets(model, truth, seed=50_000 + 10 * point_seed)
+        targets = known_targets(model, truth, seed=50_000 + 10 * point_seed, renderer=target_renderer)
         distance = [np.mean([metric.distance(targets[light], image[light]) for light in model.lightings])
                     for image in images]
         eq5 = model.parameters_at(search[int(np.argmin(distance))], method="samples")
         eval_seed = evaluation_seed(point_seed)
         eq5_error = evaluate_error(targets, eq5, geometry, spp=settings["spp"], seed=eval_seed, **scene)
         t0 = time.perf_counter()
-        renderer.recipe, renderer.seed = rec, point_seed
+        renderer.seed = point_seed
         renderer.fit(targets, init=eq5)
         found = renderer.material_
         error = evaluate_error(targets, found, geometry, spp=settings["spp"], seed=eval_seed, **scene)

@@ -188,7 +188,7 @@ def _recovery(ctx: PipelineContext, shared: Any, methods: Sequence[Any]) -> pd.D
     frames = []
     for method in methods:
         model = load_manifold(shared.manifold(method)["dir"])
-        frame = recover_known(model, truths, recipe=method.recipe, seed=1000)
+        frame = recover_known(model, truths, recipe=method.recipe, seed=1000, cache_dir=config.cache_dir)
         frame.insert(0, "method", method.name)
         frames.append(frame)
     return pd.concat(frames, ignore_index=True)
