@@ -51,7 +51,7 @@ def main(argv=None) -> int:
             e_eq5 = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
             record = {"recipe": row["recipe"], "point": row["point"], "optimizer_debiased": e_opt, "eq5_debiased": e_eq5,
                       "optimizer_error": row["optimizer_error"], "eq5_error": row["eq5_error"],
-                      "search_step": row.get("search_step")}
+                      "search_step": row.get("search_step"), "polish_moves": row.get("polish_moves")}
             out.append(record)
             print(f"{row['recipe']:9s} point {row['point']:2d}: debiased optimiser {e_opt:.4f} eq5 {e_eq5:.4f} "
                   f"{'below' if e_opt < e_eq5 else 'NOT below'} (plain {row['optimizer_error']:.4f} vs {row['eq5_error']:.4f}); "

@@ -232,6 +232,49 @@ def test_the_line_search_picks_the_best_step_with_its_own_fit_seeds():
     assert set(fitted.seeds_) == listed and not listed & evaluation_seeds(2, 1)
 
 
+def test_a_recipe_checks_its_polish():
+    level = (InverseLevel(1.0, 1, 4, 0.1),)
+    with pytest.raises(ManifoldError, match="polish renders with the line search's seeds"):
+        InverseRecipe("bad", level, polish=(0.2,))
+    with pytest.raises(ManifoldError, match="polish=.*steps > 0"):
+        InverseRecipe("bad", level, search=(0.0,), polish=(0.0,))
+    with pytest.raises(ManifoldError, match="polish_evaluations=-1"):
+        InverseRecipe("bad", level, search=(0.0,), polish=(0.2,), polish_evaluations=-1)
+
+
+@pytest.mark.slow
+def test_the_polish_goes_downhill_where_the_line_search_keeps_the_start():
+    """From a start whose albedo is off, a search that can only return the start (step 0) keeps it;
+    the compass polish then moves the albedo latent towards the truth within its budget, every
+    kept move lowers the common-seed loss, and it renders with the listed fit seeds only."""
+    from translucency.manifold.inverse import InverseRenderer, evaluation_seeds, fit_seeds
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true = Material(0.2, 5.0, 0.9, 0.0)
+    target = render_image(build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=256), spp=256, seed=5)
+    off = material_from_latent({**latent_from_material(true), "albedo": latent_from_material(true)["albedo"] - 1.0})
+    tiny = (InverseLevel(1.0, 1, 4, 1e-4, spp_grad=1),)  # one step that barely moves
+    kept = InverseRenderer(geom, recipe=InverseRecipe("search", tiny, resolution=16, search=(0.0,), search_spp=64),
+                           seed=2).fit({"side": target}, init=off, free=("albedo",))
+    assert kept.search_["polish_moves"] == [] and kept.material_.albedo == pytest.approx(off.albedo, rel=1e-6)
+    recipe = InverseRecipe("polish", tiny, resolution=16, search=(0.0,), search_spp=64, polish=(0.5, 0.25),
+                           polish_evaluations=8)
+    # only the albedo free: with all four, sigma_t and g trade against it along the similarity relation
+    fitted = InverseRenderer(geom, recipe=recipe, seed=2).fit({"side": target}, init=off, free=("albedo",))
+    search = fitted.search_
+    assert {move["parameter"] for move in search["polish_moves"]} == {"albedo"}
+    assert search["chosen"] == 0.0 and 0 < search["polish_evaluations"] <= 8
+    losses = [search["losses"][0]] + [move["loss"] for move in search["polish_moves"]]
+    assert len(losses) > 1 and all(b < a for a, b in zip(losses, losses[1:])) and search["loss"] == losses[-1]
+    assert abs(fitted.material_.albedo - true.albedo) < abs(off.albedo - true.albedo) / 2
+    listed = {s for *_, p, a in fit_seeds(2, recipe, 1) for s in (p, a)}
+    assert set(fitted.seeds_) == listed and not listed & evaluation_seeds(2, 1)
+
+
 @pytest.mark.slow
 def test_a_debiased_level_renders_two_halves_with_listed_seeds():
     from translucency.manifold.inverse import InverseRenderer, evaluation_seeds, fit_seeds

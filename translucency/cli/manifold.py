@@ -5,7 +5,10 @@ from pathlib import Path
 
 # manifold.inverse.RECIPES' names, spelled out so that building the parser does not import the
 # inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
-RECIPE_NAMES = ("debiased", "plain", "paper")
+RECIPE_NAMES = ("debiased", "polished", "plain", "paper")
+RECIPE_HELP = ("inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
+               "polished (debiased, then a common-seed compass search), plain (the same steps on the plain loss) "
+               "or paper (Section 4.3)")
 
 
 def _build(args):
@@ -78,9 +81,7 @@ def register(top, groups) -> None:
     p.add_argument("--size", required=True, type=int, metavar="N", help="N of the N x N grid")
     p.add_argument("--method", choices=("both", "interp", "invert"), default="both",
                    help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)")
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0],
-                   help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
-                        "plain (the same steps on the plain loss) or paper (Section 4.3)")
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0], help=RECIPE_HELP)
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse renders (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
@@ -93,9 +94,7 @@ def register(top, groups) -> None:
     p.add_argument("--manifold", required=True, type=Path, metavar="DIR", help="manifold folder (manifold build)")
     p.add_argument("--x", required=True, type=float, metavar="X", help="first manifold coordinate of the point (coords.csv units)")
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0],
-                   help="inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
-                        "plain (the same steps on the plain loss) or paper (Section 4.3)")
+    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0], help=RECIPE_HELP)
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument("--keep-start", action="store_true",

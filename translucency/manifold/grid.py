@@ -221,6 +221,7 @@ def invert_at(
         elif returned == "sample":
             error = evaluate_error(targets, material, renderer.geometry, spp=spp, seed=eval_seed, **scene)
     history = renderer.loss_history_
+    search = getattr(renderer, "search_", None)
     return {
         "x": float(xy[0]), "y": float(xy[1]), **material.to_dict(), "image_error": float(error),
         "eq5_error": float(interp_error), "optimizer_error": float(optimizer_error), "returned": returned,
@@ -231,7 +232,9 @@ def invert_at(
         "loss_last": float(history[-1]) if history else float("nan"),
         "loss_history": [round(float(v), 5) for v in history],
         # the recipe's line search (if any): the step it chose, 0 being the start
-        "search_step": float(renderer.search_["chosen"]) if getattr(renderer, "search_", None) else float("nan"),
+        "search_step": float(renderer.search_["chosen"]) if search else float("nan"),
+        # and its polish (if any): how many compass moves it kept (0: it kept the search's point)
+        "polish_moves": len(search["polish_moves"]) if search and rec.polish else 0,
     }
 
 
@@ -321,7 +324,7 @@ def compute_grid(
     size : int
         S of the S x S grid (points outside the hull are skipped).
     method : {"both", "interp", "invert"}
-    recipe : {"debiased", "plain", "paper"}
+    recipe : {"debiased", "polished", "plain", "paper"}
         Inverse-rendering recipe.
     scheduler : str, optional
         Address of a dask.distributed scheduler; default in-process.

@@ -184,6 +184,19 @@ class InverseRecipe:
         return its start where it found nothing better; t > 1 goes further than the iterates did.
         () : no search.
     search_spp : int, default=64
+    polish : tuple of float, default=()
+        Step sizes (latent units, largest first) of a compass search after the line search, on
+        the same debiased loss with the line search's seeds (common random numbers): from the
+        best point so far, each free latent in turn moves by +/- the step (the direction the
+        iterates moved first), a move is kept when it lowers the loss by more than
+        ``min_improvement`` (relative) and repeated while it keeps doing so; a step size with no
+        kept move gives way to the next. Derivative-free on purpose: where Eq. 5 is already good
+        the loss is flat within the noise of a step's gradient, so Adam's iterates wander and the
+        line search returns the start, while the difference of two common-seed renders still
+        resolves the slope (docs/inverse-rendering.md, section 6). Needs ``search``.
+        () : no polish.
+    polish_evaluations : int, default=16
+        Losses the polish may render at most (each: two ``search_spp // 2`` renders per lighting).
     keep_start : bool, default=False
         Return the start (or the Eq. 5 parameters) instead of the optimum when a render of it with
         a selection seed is closer to the target (:func:`translucency.manifold.grid.invert_at`
@@ -204,12 +217,19 @@ class InverseRecipe:
     min_size: int = 32
     search: tuple[float, ...] = ()
     search_spp: int = 64
+    polish: tuple[float, ...] = ()
+    polish_evaluations: int = 16
 
     def __post_init__(self) -> None:
         if not self.levels:
             raise ManifoldError("an inverse-rendering recipe needs at least one level")
         if any(not (math.isfinite(float(x)) and float(x) >= 0) for x in self.search) or self.search_spp < 1:
             raise ManifoldError(f"recipe search={self.search!r} needs finite steps >= 0 and search_spp >= 1")
+        if any(not (math.isfinite(float(x)) and float(x) > 0) for x in self.polish) or self.polish_evaluations < 0:
+            raise ManifoldError(f"recipe polish={self.polish!r} needs finite steps > 0 and "
+                                f"polish_evaluations={self.polish_evaluations} >= 0")
+        if self.polish and not self.search:
+            raise ManifoldError("recipe polish renders with the line search's seeds: it needs a search (e.g. search=(0.0, 1.0))")
         if self.start not in ("eq5", "best"):
             raise ManifoldError(f"recipe start={self.start!r} must be 'eq5' or 'best'")
         if self.resolution < 4:
@@ -236,6 +256,15 @@ RECIPES: dict[str, InverseRecipe] = {
         "debiased",
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
         resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
+    ),
+    # debiased, then a compass search on the line search's common-seed loss (InverseRecipe.polish):
+    # where Eq. 5 is already good the line search keeps the start, and a few common-seed moves of
+    # one latent at a time still go downhill (docs/inverse-rendering.md, section 6).
+    "polished": InverseRecipe(
+        "polished",
+        (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
+        resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
+        polish=(0.4, 0.2), polish_evaluations=12,
     ),
 }
 
@@ -293,7 +322,8 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     Lighting index k is the k-th target; a level that renders fewer lightings per step uses only
     the rows of the lightings it renders. A ``debiased`` level's second render of lighting k is
     row ``k + n_lightings``. The recipe's line search (``search``) adds one row per lighting at
-    level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders.
+    level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders (the
+    ``polish`` renders with them too).
     Hashes that land on an evaluation seed of ``seed`` or on a seed already given out are
     re-drawn, so every seed is distinct and none is an evaluation's.
     """
@@ -570,7 +600,7 @@ class InverseRenderer:
         self.search_ = None
         if recipe.search:
             latent = self._line_search(mi, recipe, targets, names, latent_from_material(start_material), latent,
-                                       (final_h, final_w), seeds, used)
+                                       (final_h, final_w), seeds, used, free)
         self.material_ = material_from_latent(latent)
         self.loss_history_ = history
         self.level_histories_ = level_histories
@@ -688,17 +718,18 @@ class InverseRenderer:
 
     def _line_search(self, mi: Any, recipe: InverseRecipe, targets: Mapping[str, np.ndarray], names: list[str],
                      start: dict[str, float], end: dict[str, float], size: tuple[int, int],
-                     seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int]) -> dict[str, float]:
-        """The latent at the best of ``recipe.search``'s steps from ``start`` towards ``end``."""
+                     seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int],
+                     free: Sequence[str] = PARAMETERS) -> dict[str, float]:
+        """The latent at the best of ``recipe.search``'s steps from ``start`` towards ``end``, then
+        ``recipe.polish``'s compass search from there (same seeds: common random numbers)."""
         from ..stimuli.scene import TRAVERSAL_KEYS
 
         h, w = size
         cbrt_targets = {light: np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET)
                         for light, img in targets.items()}
         level = len(recipe.levels)
-        losses, trials = [], []
-        for step in recipe.search:
-            trial = {name: start[name] + float(step) * (end[name] - start[name]) for name in PARAMETERS}
+
+        def loss(trial: dict[str, float]) -> float:
             total = 0.0
             for k, light in enumerate(names):
                 scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, material_from_latent(trial),
@@ -713,12 +744,38 @@ class InverseRenderer:
                 # the debiased distance (see InverseLevel.debiased): a material's own noise would
                 # otherwise favour the step that renders with less of it
                 total += debiased_norm(*residuals)
-            losses.append(total / len(names))
-            trials.append(trial)
+            return total / len(names)
+
+        trials = [{name: start[name] + float(step) * (end[name] - start[name]) for name in PARAMETERS}
+                  for step in recipe.search]
+        losses = [loss(trial) for trial in trials]
         used.extend(s for k in range(len(names)) for s in seeds[(level, 0, k)])
         best = int(np.argmin(losses))
-        self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best])}
-        return trials[best]
+        latent, value = trials[best], losses[best]
+        moves: list[dict[str, Any]] = []
+        evaluations = 0
+        # Try first the way the iterates went (their end against the start), then the other.
+        first = {name: 1.0 if end[name] >= start[name] else -1.0 for name in free}
+        for step in recipe.polish:
+            kept = True
+            while kept and evaluations < recipe.polish_evaluations:
+                kept = False
+                for name in free:
+                    for sign in (first[name], -first[name]):
+                        moved = False
+                        while evaluations < recipe.polish_evaluations:
+                            trial = {**latent, name: latent[name] + sign * float(step)}
+                            trial_value = loss(trial)
+                            evaluations += 1
+                            if not trial_value < value * (1.0 - recipe.min_improvement):
+                                break
+                            moves.append({"parameter": name, "step": sign * float(step), "loss": trial_value})
+                            latent, value, moved, kept = trial, trial_value, True, True
+                        if moved:
+                            break  # it went one way: the other cannot be better as well
+        self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best]),
+                        "polish_moves": moves, "polish_evaluations": evaluations, "loss": value}
+        return latent
 
 
 def evaluate_error(
