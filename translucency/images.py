@@ -24,10 +24,14 @@ __all__ = [
     "write_png",
     "preview_8bit",
     "luminance",
+    "LUMINANCE_WEIGHTS",
     "read_mask",
 ]
 
 IMAGE_SUFFIXES = (".exr", ".png", ".jpg", ".jpeg")
+#: Rec. 709 / sRGB luminance weights of linear R, G, B (the Y row of the sRGB -> XYZ matrix, D65):
+#: the one copy that images, materials (grey albedo of an RGB one) and the colour code use.
+LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 
 
 def srgb_to_linear(encoded: np.ndarray) -> np.ndarray:
@@ -49,7 +53,8 @@ def luminance(image: np.ndarray) -> np.ndarray:
         return a
     if a.shape[-1] == 1:
         return a[..., 0]
-    return a[..., 0] * 0.2126 + a[..., 1] * 0.7152 + a[..., 2] * 0.0722
+    wr, wg, wb = LUMINANCE_WEIGHTS
+    return a[..., 0] * wr + a[..., 1] * wg + a[..., 2] * wb
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:

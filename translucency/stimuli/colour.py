@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import StimulusError
+from ..images import LUMINANCE_WEIGHTS
 
 __all__ = [
     "LINEAR_SRGB_TO_LMS",
@@ -48,7 +49,7 @@ LMS_TO_OKLAB = np.array([
 ])
 _OKLAB_TO_LMS = np.linalg.inv(LMS_TO_OKLAB)
 _LMS_TO_LINEAR_SRGB = np.linalg.inv(LINEAR_SRGB_TO_LMS)
-_LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+_LUMINANCE = np.array(LUMINANCE_WEIGHTS)
 #: How far outside [0, 1] a channel may be before the colour counts as out of gamut.
 GAMUT_TOLERANCE = 1e-9
 

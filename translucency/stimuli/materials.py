@@ -33,6 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import StimulusError
+from ..images import LUMINANCE_WEIGHTS
 from .colour import albedo_from_hue_chroma
 
 __all__ = [
@@ -62,8 +63,6 @@ BOUNDS = {
 
 PARAMETERS = ("roughness", "sigma_t", "albedo", "g")
 
-#: Rec. 709 / sRGB luminance weights of linear R, G, B (the Y row of the sRGB -> XYZ matrix, D65).
-LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
 #: Optional columns of materials.csv and stimuli.csv (and keys of ``to_dict``) of a chromatic albedo.
 RGB_COLUMNS = ("albedo_r", "albedo_g", "albedo_b")
 #: How far a given ``albedo`` may be from the luminance of ``albedo_rgb`` (a hand-written CSV
