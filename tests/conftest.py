@@ -8,11 +8,15 @@ where its absence fails the test: a real-data test must never pass CI unnoticed.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+# editor_helpers (a synthetic manifold, a fake renderer, study configs) serve the editor tests and
+# the editing-study tests in tests/studies alike.
+sys.path.insert(0, str(REPO_ROOT / "tests" / "editor"))
 
 
 def _shared_data_root() -> Path:
@@ -36,3 +40,19 @@ def artifacts_dir() -> Path:
     path = REPO_ROOT / "test-artifacts"
     path.mkdir(exist_ok=True)
     return path
+
+
+@pytest.fixture(scope="session")
+def synthetic_manifold(tmp_path_factory) -> Path:
+    """A small manifold folder with fake stimuli (editor_helpers), built once per test session."""
+    from editor_helpers import write_synthetic_manifold
+
+    return write_synthetic_manifold(tmp_path_factory.mktemp("editor-manifold"))
+
+
+@pytest.fixture
+def fake_renderer():
+    """A renderer factory for the editor's app that returns a cheap synthetic image."""
+    from editor_helpers import fake_render
+
+    return lambda geometry: fake_render

@@ -1,25 +1,10 @@
-"""Fixtures of the studies tests; the editing-study tests share the editor tests' helpers."""
+"""Fixtures of the studies tests; the editing-study tests share the editor tests' helpers
+(``synthetic_manifold`` and ``fake_renderer`` are in tests/conftest.py)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "editor"))  # editor_helpers
-
-from _editing_helpers import TOKEN  # noqa: E402
-from editor_helpers import fake_render, write_study_config, write_synthetic_manifold  # noqa: E402
-
-
-@pytest.fixture(scope="session")
-def synthetic_manifold(tmp_path_factory) -> Path:
-    return write_synthetic_manifold(tmp_path_factory.mktemp("editor-manifold"))
-
-
-@pytest.fixture
-def fake_renderer():
-    return lambda geometry: fake_render
+from _editing_helpers import TOKEN
+from editor_helpers import write_study_config  # on sys.path by tests/conftest.py
 
 
 @pytest.fixture
