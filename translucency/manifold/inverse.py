@@ -35,6 +35,8 @@ Recipes (:data:`RECIPES`):
   reducing), then a debiased line search (``InverseRecipe.search``) from the start towards the
   averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start: the search found nothing better).
   On the 12-point benchmark it ended below the plain recipe at every point (docs/inverse-rendering.md).
+* ``polished``: ``debiased``, then a compass search (``InverseRecipe.polish``) on the line search's
+  common-seed loss, one latent at a time (docs/inverse-rendering.md, section 6).
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
