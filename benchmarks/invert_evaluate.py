@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     settings = render_settings(model)
     geometry = stimulus_geometry(settings["stimuli"])
     scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
-    out = []
+    out, eq5_errors = [], {}
     for path in args.results:
         for row in json.loads(path.read_text())["rows"]:
             t0 = time.perf_counter()
@@ -48,7 +48,9 @@ def main(argv=None) -> int:
             opt = Material.from_mapping(row["optimizer"], where=f"{path} point {row['point']}")
             seed = evaluation_seed(row["point"])
             e_opt = evaluate_error_debiased(targets, opt, geometry, spp=args.spp, seed=seed, **scene)
-            e_eq5 = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
+            if row["point"] not in eq5_errors:  # the same for every recipe at this point: rendered once
+                eq5_errors[row["point"]] = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
+            e_eq5 = eq5_errors[row["point"]]
             record = {"recipe": row["recipe"], "point": row["point"], "optimizer_debiased": e_opt, "eq5_debiased": e_eq5,
                       "optimizer_error": row["optimizer_error"], "eq5_error": row["eq5_error"],
                       "search_step": row.get("search_step"), "polish_moves": row.get("polish_moves")}
