@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import inspect
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -121,13 +122,14 @@ def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
         require_ad_variant("scalar_rgb")
 
 
-@pytest.mark.parametrize("recipe", ["paper", "plain", "debiased"])
+@pytest.mark.parametrize("recipe", ["paper", "plain", "debiased", "polished"])
 def test_fit_seeds_are_distinct_and_never_an_evaluation_or_selection_seed(recipe):
     from translucency.manifold.inverse import evaluation_seeds, fit_seeds, selection_seeds
 
     rec = get_recipe(recipe)
     # one render per step and lighting (two on a debiased level), and two per lighting for a line search
-    expected = sum((2 if level.debiased else 1) * level.iterations * 3 for level in rec.levels) + (3 if rec.search else 0)
+    expected = (sum((2 if level.debiased else 1) * level.iterations * 3 for level in rec.levels) + (3 if rec.search else 0)
+                + (3 if rec.polish_check else 0))
     for seed in range(40):
         rows = fit_seeds(seed, recipe, 3)
         assert len(rows) == expected
@@ -240,6 +242,8 @@ def test_a_recipe_checks_its_polish():
         InverseRecipe("bad", level, search=(0.0,), polish=(0.0,))
     with pytest.raises(ManifoldError, match="polish_evaluations=-1"):
         InverseRecipe("bad", level, search=(0.0,), polish=(0.2,), polish_evaluations=-1)
+    with pytest.raises(ManifoldError, match="polish_check checks a polish"):
+        InverseRecipe("bad", level, search=(0.0,), polish_check=True)
 
 
 @pytest.mark.slow
@@ -273,6 +277,47 @@ def test_the_polish_goes_downhill_where_the_line_search_keeps_the_start():
     assert abs(fitted.material_.albedo - true.albedo) < abs(off.albedo - true.albedo) / 2
     listed = {s for *_, p, a in fit_seeds(2, recipe, 1) for s in (p, a)}
     assert set(fitted.seeds_) == listed and not listed & evaluation_seeds(2, 1)
+
+    # The held-out check keeps a polish that is a real improvement, and renders with two more
+    # listed seeds per lighting than the search and the polish.
+    checked_recipe = replace(recipe, polish_check=True)
+    checked = InverseRenderer(geom, recipe=checked_recipe, seed=2).fit({"side": target}, init=off, free=("albedo",))
+    before, after = checked.search_["polish_check"]
+    assert checked.search_["polish_kept"] and after < before
+    assert abs(checked.material_.albedo - true.albedo) < abs(off.albedo - true.albedo) / 2
+    listed_checked = {s for *_, p, a in fit_seeds(2, checked_recipe, 1) for s in (p, a)}
+    assert set(checked.seeds_) == listed_checked and len(listed_checked - listed) == 2
+
+
+@pytest.mark.slow
+def test_the_polish_check_returns_the_searched_point_when_the_polish_fitted_noise():
+    """From the exact material, any move the polish keeps on a 2-spp common-seed loss fits that
+    seed's noise; where the held-out renders disagree, the search's point (the start) comes back."""
+    from translucency.manifold.inverse import InverseRenderer
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true = Material(0.2, 5.0, 0.9, 0.0)
+    target = render_image(build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=256), spp=256, seed=5)
+    tiny = (InverseLevel(1.0, 1, 4, 1e-4, spp_grad=1),)
+    recipe = InverseRecipe("noisy polish", tiny, resolution=16, search=(0.0,), search_spp=2, polish=(0.05,),
+                           polish_evaluations=6, polish_check=True, min_improvement=0.0)
+    outcomes = set()
+    for seed in range(6):
+        fitted = InverseRenderer(geom, recipe=recipe, seed=seed).fit({"side": target}, init=true)
+        search = fitted.search_
+        if not search["polish_moves"]:
+            assert search["polish_check"] is None and fitted.material_.as_array() == pytest.approx(true.as_array(), rel=1e-6)
+            continue
+        before, after = search["polish_check"]
+        outcomes.add(search["polish_kept"])
+        assert search["polish_kept"] == (after < before)
+        moved = fitted.material_.as_array() != pytest.approx(true.as_array(), rel=1e-6)
+        assert moved == search["polish_kept"]
+    assert False in outcomes  # at least one noise-fitted polish was caught
 
 
 @pytest.mark.slow

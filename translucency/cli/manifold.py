@@ -7,7 +7,7 @@ from pathlib import Path
 # inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
 RECIPE_NAMES = ("debiased", "polished", "plain", "paper")
 RECIPE_HELP = ("inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
-               "polished (debiased, then a common-seed compass search), plain (the same steps on the plain loss) "
+               "polished (fewer debiased steps, then a common-seed compass search), plain (the same steps on the plain loss) "
                "or paper (Section 4.3)")
 
 

@@ -233,8 +233,10 @@ def invert_at(
         "loss_history": [round(float(v), 5) for v in history],
         # the recipe's line search (if any): the step it chose, 0 being the start
         "search_step": float(renderer.search_["chosen"]) if search else float("nan"),
-        # and its polish (if any): how many compass moves it kept (0: it kept the search's point)
+        # and its polish (if any): the compass moves it made and whether they were kept (a held-out
+        # check may return the search's point instead)
         "polish_moves": len(search["polish_moves"]) if search and rec.polish else 0,
+        "polish_kept": bool(search["polish_kept"]) if search and rec.polish else False,
     }
 
 

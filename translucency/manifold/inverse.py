@@ -35,8 +35,9 @@ Recipes (:data:`RECIPES`):
   reducing), then a debiased line search (``InverseRecipe.search``) from the start towards the
   averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start: the search found nothing better).
   On the 12-point benchmark it ended below the plain recipe at every point (docs/inverse-rendering.md).
-* ``polished``: ``debiased``, then a compass search (``InverseRecipe.polish``) on the line search's
-  common-seed loss, one latent at a time (docs/inverse-rendering.md, section 6).
+* ``polished``: 8 of those debiased steps, the line search and then a compass search
+  (``InverseRecipe.polish``) on its common-seed loss, one latent at a time, at 32 spp
+  (docs/inverse-rendering.md, section 6).
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
@@ -199,6 +200,12 @@ class InverseRecipe:
         () : no polish.
     polish_evaluations : int, default=16
         Losses the polish may render at most (each: two ``search_spp // 2`` renders per lighting).
+    polish_check : bool, default=False
+        Render the polished point and the line search's point once more, with two more fit seeds
+        per lighting that neither the search nor the polish used, and keep the polish only where it
+        is lower there too. The polish keeps the lowest of many common-seed losses, so part of what
+        it gains is that seed's noise, fitted (measured at the points where Eq. 5 is good: about
+        half); a held-out pair of renders catches most moves that only fitted noise.
     keep_start : bool, default=False
         Return the start (or the Eq. 5 parameters) instead of the optimum when a render of it with
         a selection seed is closer to the target (:func:`translucency.manifold.grid.invert_at`
@@ -221,6 +228,7 @@ class InverseRecipe:
     search_spp: int = 64
     polish: tuple[float, ...] = ()
     polish_evaluations: int = 16
+    polish_check: bool = False
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -230,6 +238,8 @@ class InverseRecipe:
         if any(not (math.isfinite(float(x)) and float(x) > 0) for x in self.polish) or self.polish_evaluations < 0:
             raise ManifoldError(f"recipe polish={self.polish!r} needs finite steps > 0 and "
                                 f"polish_evaluations={self.polish_evaluations} >= 0")
+        if self.polish_check and not self.polish:
+            raise ManifoldError("recipe polish_check checks a polish: give polish steps too")
         if self.polish and not self.search:
             raise ManifoldError("recipe polish renders with the line search's seeds: it needs a search (e.g. search=(0.0, 1.0))")
         if self.start not in ("eq5", "best"):
@@ -259,14 +269,15 @@ RECIPES: dict[str, InverseRecipe] = {
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
         resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
     ),
-    # debiased, then a compass search on the line search's common-seed loss (InverseRecipe.polish):
-    # where Eq. 5 is already good the line search keeps the start, and a few common-seed moves of
-    # one latent at a time still go downhill (docs/inverse-rendering.md, section 6).
+    # Fewer Adam steps, then the line search and a compass search on a common-seed debiased loss
+    # (InverseRecipe.polish) with a held-out check, all at 32 spp, at about the debiased recipe's cost: where Eq. 5 is
+    # far off the compass moves go much further than Adam's 14 steps did (docs/inverse-rendering.md,
+    # section 6, where the same with debiased's 14 steps and 64 spp was measured as well).
     "polished": InverseRecipe(
         "polished",
-        (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
-        resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
-        polish=(0.4, 0.2), polish_evaluations=12,
+        (InverseLevel(1.0, 8, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
+        resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=32,
+        polish=(0.4, 0.2), polish_evaluations=12, polish_check=True,
     ),
 }
 
@@ -325,7 +336,7 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     the rows of the lightings it renders. A ``debiased`` level's second render of lighting k is
     row ``k + n_lightings``. The recipe's line search (``search``) adds one row per lighting at
     level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders (the
-    ``polish`` renders with them too).
+    ``polish`` renders with them too); ``polish_check`` adds the rows of step 1.
     Hashes that land on an evaluation seed of ``seed`` or on a seed already given out are
     re-drawn, so every seed is distinct and none is an evaluation's.
     """
@@ -350,6 +361,9 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     if recipe.search:  # the line search: two renders per lighting, the same for all its steps
         for k in range(n_lightings):
             rows.append((len(recipe.levels), 0, k, draw("search", k, "a"), draw("search", k, "b")))
+    if recipe.polish and recipe.polish_check:  # the polish's held-out check: two more per lighting
+        for k in range(n_lightings):
+            rows.append((len(recipe.levels), 1, k, draw("check", k, "a"), draw("check", k, "b")))
     return rows
 
 
@@ -731,7 +745,7 @@ class InverseRenderer:
                         for light, img in targets.items()}
         level = len(recipe.levels)
 
-        def loss(trial: dict[str, float]) -> float:
+        def loss(trial: dict[str, float], row: int = 0) -> float:
             total = 0.0
             for k, light in enumerate(names):
                 scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, material_from_latent(trial),
@@ -740,7 +754,7 @@ class InverseRenderer:
                     params[TRAVERSAL_KEYS[name]] = mi.Float(_transform(name, trial[name]))
                 params.update()
                 residuals = []
-                for seed in seeds[(level, 0, k)]:
+                for seed in seeds[(level, row, k)]:
                     image = np.asarray(mi.render(scene, params, spp=max(1, recipe.search_spp // 2), seed=seed))[..., :3]
                     residuals.append(np.cbrt(np.maximum(image, 0.0) + _CBRT_OFFSET) - cbrt_targets[light])
                 # the debiased distance (see InverseLevel.debiased): a material's own noise would
@@ -775,9 +789,16 @@ class InverseRenderer:
                             latent, value, moved, kept = trial, trial_value, True, True
                         if moved:
                             break  # it went one way: the other cannot be better as well
+        searched = trials[best]
+        check = None
+        if moves and recipe.polish_check:
+            check = [loss(searched, row=1), loss(latent, row=1)]
+            used.extend(s for k in range(len(names)) for s in seeds[(level, 1, k)])
+        kept = check is None or check[1] < check[0]
         self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best]),
-                        "polish_moves": moves, "polish_evaluations": evaluations, "loss": value}
-        return latent
+                        "polish_moves": moves, "polish_evaluations": evaluations, "loss": value if kept else losses[best],
+                        "polish_check": check, "polish_kept": bool(moves) and kept}
+        return latent if kept else searched
 
 
 def evaluate_error(
