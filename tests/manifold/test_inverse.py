@@ -41,13 +41,13 @@ def test_recipes_and_errors():
     with pytest.raises(ManifoldError, match="unknown inverse-rendering recipe 'fast'"):
         get_recipe("fast")
     # The old name of the plain recipe does not silently mean the new default
-    with pytest.raises(ManifoldError, match="'default' is now called 'plain'; the default recipe is 'debiased'"):
+    with pytest.raises(ManifoldError, match="'default' is now called 'plain'; the default recipe is 'polished'"):
         get_recipe("default")
     from translucency.cli.manifold import RECIPE_NAMES
     from translucency.manifold.grid import compute_grid
     from translucency.manifold.inverse import DEFAULT_RECIPE, InverseRenderer
 
-    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "debiased"
+    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "polished"
     assert RECIPES[DEFAULT_RECIPE].search and all(level.debiased for level in RECIPES[DEFAULT_RECIPE].levels)
     assert inspect.signature(InverseRenderer).parameters["recipe"].default == DEFAULT_RECIPE
     assert inspect.signature(compute_grid).parameters["recipe"].default == DEFAULT_RECIPE

@@ -25,7 +25,7 @@ def test_paper_method_is_the_papers_and_the_inverse_recipe_matches_section_4_3()
     (level,) = recipe.levels
     assert (level.lr, level.iterations, level.scale, recipe.resolution, recipe.start) == (0.025, 100, 1.0, 128, "eq5")
     assert recipe.keep_start is False
-    assert get_recipe(TOOLKIT_METHOD.recipe).name == "debiased"
+    assert get_recipe(TOOLKIT_METHOD.recipe).name == "polished"
 
 
 def test_configure_picks_the_method_and_the_papers_meshes(tmp_path):

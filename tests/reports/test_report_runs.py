@@ -8,7 +8,7 @@ import warnings
 import pandas as pd
 import pytest
 
-from translucency.reports.pipeline import configure, run_pipeline
+from translucency.reports.pipeline import TOOLKIT_METHOD, configure, run_pipeline
 
 _STEPS = ("translucency.reports.steps.stimuli", "translucency.reports.steps.manifold")
 
@@ -28,7 +28,7 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
         recipe = get_recipe(recipe).name  # a name or an InverseRecipe
         recipes.append((recipe, model.blend))
         start = model.parameters_at(xy, method="samples")
-        factor = 0.5 if recipe == "debiased" else 2.0
+        factor = 0.5 if recipe == TOOLKIT_METHOD.recipe else 2.0
         return {"x": float(xy[0]), "y": float(xy[1]), **start.to_dict(), "image_error": factor * interp_error,
                 "eq5_error": interp_error, "optimizer_error": factor * interp_error, "returned": "optimizer",
                 "seconds": 0.0, "iterations": 0, "start": "eq5", "recipe": recipe}
@@ -50,7 +50,8 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
     result = run_pipeline(cfg, tmp_path / "out", steps=_STEPS)
     table = pd.read_csv(tmp_path / "out" / "tables" / "manifold_ablation.csv")
     assert list(table["variant"]) == ["paper", "paper + debias", "paper + blend", "paper + recipe", "toolkit"]
-    assert list(table["recipe"]) == ["paper", "paper", "paper", "debiased", "debiased"]
+    toolkit = TOOLKIT_METHOD.recipe
+    assert toolkit != "paper" and list(table["recipe"]) == ["paper", "paper", "paper", toolkit, toolkit]
     assert list(table["blend"]) == ["linear", "linear", "log", "linear", "log"]
     assert table[["d_P", "interp_error", "invert_error", "table2_cube"]].notna().all().all()
     assert (table["points"] > 0).all()
@@ -72,7 +73,7 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
     prov = json.loads((tmp_path / "out" / "work" / "manifold" / "provenance.json").read_text())
     assert prov["blend"] == "linear"
     # Known materials are recovered on each method's manifold with its recipe, and summarised.
-    assert known_calls == [("paper", 2, "linear"), ("debiased", 2, "log")]
+    assert known_calls == [("paper", 2, "linear"), (TOOLKIT_METHOD.recipe, 2, "log")]
     recovery = pd.read_csv(tmp_path / "out" / "tables" / "manifold_recovery.csv")
     assert list(recovery["method"]) == ["paper", "paper", "toolkit", "toolkit"]
     summary = pd.read_csv(tmp_path / "out" / "tables" / "manifold_summary.csv").set_index("quantity")["value"]

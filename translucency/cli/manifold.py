@@ -5,10 +5,10 @@ from pathlib import Path
 
 # manifold.inverse.RECIPES' names, spelled out so that building the parser does not import the
 # inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
-RECIPE_NAMES = ("debiased", "polished", "plain", "paper")
-RECIPE_HELP = ("inverse-rendering recipe: debiased (the toolkit's, default: a noise-free loss and a line search), "
-               "polished (fewer debiased steps, then a common-seed compass search), plain (the same steps on the plain loss) "
-               "or paper (Section 4.3)")
+RECIPE_NAMES = ("polished", "debiased", "plain", "paper")
+RECIPE_HELP = ("inverse-rendering recipe: polished (the toolkit's, default: Adam on a noise-free loss, a line "
+               "search and a common-seed compass search), debiased (14 Adam steps and the line search), plain (the "
+               "steps on the plain loss) or paper (Section 4.3)")
 
 
 def _build(args):

@@ -326,7 +326,7 @@ def compute_grid(
     size : int
         S of the S x S grid (points outside the hull are skipped).
     method : {"both", "interp", "invert"}
-    recipe : {"debiased", "polished", "plain", "paper"}
+    recipe : {"polished", "debiased", "plain", "paper"}
         Inverse-rendering recipe.
     scheduler : str, optional
         Address of a dask.distributed scheduler; default in-process.

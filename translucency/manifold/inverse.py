@@ -29,15 +29,17 @@ Recipes (:data:`RECIPES`):
   14 Adam steps from the Eq. 5 start with the learning rate falling geometrically from 0.1 to
   0.01, no early stopping (it stopped on noise), and the mean of the last half of the iterates as
   the result (Polyak-Ruppert averaging: the iterates of a noisy gradient jitter around the optimum).
-* ``debiased``, the toolkit's default (:data:`DEFAULT_RECIPE`): the plain schedule on a debiased
+* ``debiased`` (the default until 2026-12-18): the plain schedule on a debiased
   loss (``InverseLevel.debiased``: two independent half renders, the product of their residuals,
   whose expectation has no term for the render's own noise, which the plain loss rewards
   reducing), then a debiased line search (``InverseRecipe.search``) from the start towards the
   averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start: the search found nothing better).
   On the 12-point benchmark it ended below the plain recipe at every point (docs/inverse-rendering.md).
-* ``polished``: 8 of those debiased steps, the line search and then a compass search
-  (``InverseRecipe.polish``) on its common-seed loss, one latent at a time, at 32 spp
-  (docs/inverse-rendering.md, section 6).
+* ``polished``, the toolkit's default (:data:`DEFAULT_RECIPE`): 8 of those debiased steps, the
+  line search and then a compass search (``InverseRecipe.polish``) on its common-seed loss, one
+  latent at a time, with a held-out check, all at 32 spp: on the same 12 points a lower mean error
+  than ``debiased`` (far lower where Eq. 5 is far off), at about its cost (docs/inverse-rendering.md,
+  section 6).
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
@@ -283,11 +285,11 @@ RECIPES: dict[str, InverseRecipe] = {
 
 
 #: The recipe used wherever none is named (the CLI, the grid, the toolkit method, recovery).
-DEFAULT_RECIPE = "debiased"
+DEFAULT_RECIPE = "polished"
 
 
 def get_recipe(name: str | InverseRecipe, /, **overrides: Any) -> InverseRecipe:
-    """A recipe by name (:data:`RECIPES`: ``paper``, ``plain``, ``debiased``), optionally with fields replaced.
+    """A recipe by name (:data:`RECIPES`: ``paper``, ``plain``, ``debiased``, ``polished``), optionally with fields replaced.
 
     Raises
     ------
@@ -507,7 +509,7 @@ class InverseRenderer:
     ----------
     geometry : Geometry
         The object of the stimulus set (``translucency.stimuli.geometry.load_geometry``).
-    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("debiased")
+    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("polished")
     seed : int, default=0
         Base seed of the renders (each render's seed is hashed from it: :func:`fit_seeds`).
     variant : str, optional

@@ -79,7 +79,7 @@ class Method:
         Build the manifold from debiased cubic root distances (render noise removed, docs/noise.md).
     blend : {"linear", "log"}
         Eq. 5 parameter blend (:func:`translucency.manifold.interpolation.blend_parameter_rows`).
-    recipe : {"paper", "debiased", "plain"}
+    recipe : {"paper", "polished", "debiased", "plain"}
         Inverse-rendering recipe (:data:`translucency.manifold.inverse.RECIPES`).
     distribution : {"beckmann", "ggx"}
         Microfacet distribution of the rough dielectric.
@@ -126,9 +126,11 @@ DEPARTURES = {
               f"(two independent {_TOOLKIT_LEVEL.spp // 2}-spp half renders, the product of their residuals, so that a "
               "material's own render noise does not lower its loss) with "
               f"{_TOOLKIT_LEVEL.spp_grad or _TOOLKIT_LEVEL.spp} adjoint samples per step, a decaying learning rate, the mean of the "
-              "last iterates and a debiased line search between the start and that mean: on 12 benchmark points "
-              "below Eq. 5 at 8 (judged at 256 spp; tied at 3, where the search kept the start, above at 1), below "
-              "the plain-loss recipe at all 12 (at 10 under a debiased judge), at a fifth of the paper recipe's CPU time (docs/inverse-rendering.md)",
+              "last iterates, a debiased line search between the start and that mean and a compass search on a common-seed "
+              f"loss ({_TOOLKIT_RECIPE.search_spp} spp, at most {_TOOLKIT_RECIPE.polish_evaluations} losses, kept only where "
+              "held-out renders agree): on 12 benchmark points below Eq. 5 at 8 (judged at 256 spp), mean error 7.96 "
+              "against Eq. 5's 11.66 and 8.53 for the same without the compass search, at a fifth of the paper recipe's "
+              "CPU time (docs/inverse-rendering.md)",
     "distribution": "the toolkit's default microfacet distribution (docs/reproduction.md has the measurement)",
     "match_thickness": "Table 2 geometries framed at size 1 instead of thickness-matched",
     "n_neighbors": "Isomap neighbours",
