@@ -10,14 +10,13 @@ from typing import Any, Mapping
 import numpy as np
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import JSONResponse, Response
-from starlette.concurrency import run_in_threadpool
 
 from ..errors import EditorError, TranslucencyError
 from ..stimuli.materials import BOUNDS, Material
 from ..studies.editing import SessionAuthError, SessionConflict
 from ..studies.editing.service import StudyNotFound, WrongParticipant, start_point
 from .arguments import finite_arg, int_arg, json_body, lighting_arg, material_from_query, point_arg, session_token
-from .settings import EditorSettings, Settings
+from .settings import Settings
 from .views import static_file
 
 __all__ = ["router", "install_error_handlers", "AdminDenied", "NotFound", "MAX_FIELD_CELLS", "MAX_CELL_PX", "MAX_INSET_PX"]
@@ -115,12 +114,6 @@ def params(request: Request, s: Settings) -> dict:
 @router.post("/api/preview")
 async def preview_request(request: Request, s: Settings) -> dict:
     body = await json_body(request)
-    # The rest reads the study's session from SQLite: in a worker thread, not on the event loop
-    # that serves every other client's requests.
-    return await run_in_threadpool(_preview_request, body, request, s)
-
-
-def _preview_request(body: Mapping, request: Request, s: EditorSettings) -> dict:
     client = body.get("client")
     if not isinstance(client, str) or not 4 <= len(client) <= 64:
         raise EditorError("preview needs client: a string of 4..64 characters")
