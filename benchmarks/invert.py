@@ -102,9 +102,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from translucency.manifold.build import build_manifold
-    from translucency.manifold.grid import grid_points, invert_at, point_targets, render_settings, stimulus_geometry
+    from _invert_common import load_benchmark_manifold
+    from translucency.manifold.grid import grid_points, invert_at, point_targets
     from translucency.manifold.inverse import InverseRenderer, evaluate_error, evaluation_seed, get_recipe
-    from translucency.manifold.model import load_manifold
     from translucency.manifold.recovery import recover_known
     from translucency.stimuli.batch import render_set
     from translucency.stimuli.materials import Material, sample_materials
@@ -116,10 +116,7 @@ def main(argv=None) -> int:
     build_manifold(stim, args.work / "manifold")
     print(f"stimulus set + manifold: {time.perf_counter() - t0:.1f} s "
           f"({args.count} materials, {args.geometry}, {args.resolution}px, {args.spp} spp)", flush=True)
-    model = load_manifold(args.work / "manifold")
-    settings = render_settings(model)
-    geometry = stimulus_geometry(settings["stimuli"])
-    scene_kw = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}  # the set's
+    model, geometry, scene_kw, settings = load_benchmark_manifold(args.work)  # the set's scene
     candidates = grid_points(model, 6)
     pick = np.linspace(0, len(candidates) - 1, min(args.points, len(candidates))).round().astype(int)
     points = candidates[pick]

@@ -29,15 +29,12 @@ def main(argv=None) -> int:
     parser.add_argument("--json-out", type=Path)
     args = parser.parse_args(argv)
 
-    from translucency.manifold.grid import point_targets, render_settings, stimulus_geometry
+    from _invert_common import load_benchmark_manifold
+    from translucency.manifold.grid import point_targets
     from translucency.manifold.inverse import evaluate_error_debiased, evaluation_seed
-    from translucency.manifold.model import load_manifold
     from translucency.stimuli.materials import Material
 
-    model = load_manifold(args.work / "manifold")
-    settings = render_settings(model)
-    geometry = stimulus_geometry(settings["stimuli"])
-    scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
+    model, geometry, scene, _ = load_benchmark_manifold(args.work)
     out, eq5_errors = [], {}
     for path in args.results:
         for row in json.loads(path.read_text())["rows"]:
