@@ -91,6 +91,7 @@ def test_build_debias_removes_the_recorded_noise_from_the_distances(synthetic_st
 def test_invert_json_reports_the_optimisers_own_error_and_what_it_returns(mdir_synthetic, capsys):
     from translucency.manifold import load_manifold
     from translucency.manifold.grid import grid_points
+    from translucency.manifold.inverse import DEFAULT_RECIPE, get_recipe
 
     x, y = grid_points(load_manifold(mdir_synthetic), 3)[0]
     code, out, err = _run(capsys, "manifold", "invert", "--manifold", str(mdir_synthetic), "--x", str(x), "--y", str(y),
@@ -98,7 +99,12 @@ def test_invert_json_reports_the_optimisers_own_error_and_what_it_returns(mdir_s
     assert code == 0, err
     row = json.loads(out)
     assert row["returned"] == "optimizer" and row["image_error"] == row["optimizer_error"]
-    assert row["eq5_error"] > 0 and row["optimizer_error"] > 0 and len(row["loss_history"]) == row["iterations"] == 14
+    default = get_recipe(DEFAULT_RECIPE)  # the CLI's recipe when none is named
+    assert row["recipe"] == DEFAULT_RECIPE and row["iterations"] == default.iterations
+    assert row["eq5_error"] > 0 and row["optimizer_error"] > 0 and len(row["loss_history"]) == row["iterations"]
+    # the default's line search and polish report what they did
+    assert row["search_step"] in default.search and 0 <= row["polish_moves"] <= default.polish_evaluations
+    assert row["polish_kept"] in (True, False) and (row["polish_moves"] > 0 or not row["polish_kept"])
     assert row["optimizer"] == {k: row[k] for k in ("roughness", "sigma_t", "albedo", "g")}
     code, out, err = _run(capsys, "manifold", "invert", "--manifold", str(mdir_synthetic), "--x", str(x), "--y", str(y),
                           "--keep-start", "--json")
