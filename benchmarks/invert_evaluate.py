@@ -29,16 +29,13 @@ def main(argv=None) -> int:
     parser.add_argument("--json-out", type=Path)
     args = parser.parse_args(argv)
 
-    from translucency.manifold.grid import point_targets, render_settings, stimulus_geometry
+    from _invert_common import load_benchmark_manifold
+    from translucency.manifold.grid import point_targets
     from translucency.manifold.inverse import evaluate_error_debiased, evaluation_seed
-    from translucency.manifold.model import load_manifold
     from translucency.stimuli.materials import Material
 
-    model = load_manifold(args.work / "manifold")
-    settings = render_settings(model)
-    geometry = stimulus_geometry(settings["stimuli"])
-    scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
-    out = []
+    model, geometry, scene, _ = load_benchmark_manifold(args.work)
+    out, eq5_errors = [], {}
     for path in args.results:
         for row in json.loads(path.read_text())["rows"]:
             t0 = time.perf_counter()
@@ -48,10 +45,12 @@ def main(argv=None) -> int:
             opt = Material.from_mapping(row["optimizer"], where=f"{path} point {row['point']}")
             seed = evaluation_seed(row["point"])
             e_opt = evaluate_error_debiased(targets, opt, geometry, spp=args.spp, seed=seed, **scene)
-            e_eq5 = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
+            if row["point"] not in eq5_errors:  # the same for every recipe at this point: rendered once
+                eq5_errors[row["point"]] = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
+            e_eq5 = eq5_errors[row["point"]]
             record = {"recipe": row["recipe"], "point": row["point"], "optimizer_debiased": e_opt, "eq5_debiased": e_eq5,
                       "optimizer_error": row["optimizer_error"], "eq5_error": row["eq5_error"],
-                      "search_step": row.get("search_step")}
+                      "search_step": row.get("search_step"), "polish_moves": row.get("polish_moves")}
             out.append(record)
             print(f"{row['recipe']:9s} point {row['point']:2d}: debiased optimiser {e_opt:.4f} eq5 {e_eq5:.4f} "
                   f"{'below' if e_opt < e_eq5 else 'NOT below'} (plain {row['optimizer_error']:.4f} vs {row['eq5_error']:.4f}); "

@@ -29,12 +29,17 @@ Recipes (:data:`RECIPES`):
   14 Adam steps from the Eq. 5 start with the learning rate falling geometrically from 0.1 to
   0.01, no early stopping (it stopped on noise), and the mean of the last half of the iterates as
   the result (Polyak-Ruppert averaging: the iterates of a noisy gradient jitter around the optimum).
-* ``debiased``, the toolkit's default (:data:`DEFAULT_RECIPE`): the plain schedule on a debiased
+* ``debiased`` (the default until 2026-12-18): the plain schedule on a debiased
   loss (``InverseLevel.debiased``: two independent half renders, the product of their residuals,
   whose expectation has no term for the render's own noise, which the plain loss rewards
   reducing), then a debiased line search (``InverseRecipe.search``) from the start towards the
   averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start: the search found nothing better).
   On the 12-point benchmark it ended below the plain recipe at every point (docs/inverse-rendering.md).
+* ``polished``, the toolkit's default (:data:`DEFAULT_RECIPE`): 8 of those debiased steps, the
+  line search and then a compass search (``InverseRecipe.polish``) on its common-seed loss, one
+  latent at a time, with a held-out check, all at 32 spp: on the same 12 points a lower mean error
+  than ``debiased`` (far lower where Eq. 5 is far off), at about its cost (docs/inverse-rendering.md,
+  section 6).
 
 Seeds. Every render of a fit has its own seed, hashed from the renderer's ``seed``, the level, the
 step and the lighting (primal and adjoint apart); :func:`evaluation_seed` gives the seed of the
@@ -184,6 +189,25 @@ class InverseRecipe:
         return its start where it found nothing better; t > 1 goes further than the iterates did.
         () : no search.
     search_spp : int, default=64
+    polish : tuple of float, default=()
+        Step sizes (latent units, largest first) of a compass search after the line search, on
+        the same debiased loss with the line search's seeds (common random numbers): from the
+        best point so far, each free latent in turn moves by +/- the step (the direction the
+        iterates moved first), a move is kept when it lowers the loss by more than
+        ``min_improvement`` (relative) and repeated while it keeps doing so; a step size with no
+        kept move gives way to the next. Derivative-free on purpose: where Eq. 5 is already good
+        the loss is flat within the noise of a step's gradient, so Adam's iterates wander and the
+        line search returns the start, while the difference of two common-seed renders still
+        resolves the slope (docs/inverse-rendering.md, section 6). Needs ``search``.
+        () : no polish.
+    polish_evaluations : int, default=16
+        Losses the polish may render at most (each: two ``search_spp // 2`` renders per lighting).
+    polish_check : bool, default=False
+        Render the polished point and the line search's point once more, with two more fit seeds
+        per lighting that neither the search nor the polish used, and keep the polish only where it
+        is lower there too. The polish keeps the lowest of many common-seed losses, so part of what
+        it gains is that seed's noise, fitted (measured at the points where Eq. 5 is good: about
+        half); a held-out pair of renders catches most moves that only fitted noise.
     keep_start : bool, default=False
         Return the start (or the Eq. 5 parameters) instead of the optimum when a render of it with
         a selection seed is closer to the target (:func:`translucency.manifold.grid.invert_at`
@@ -204,12 +228,22 @@ class InverseRecipe:
     min_size: int = 32
     search: tuple[float, ...] = ()
     search_spp: int = 64
+    polish: tuple[float, ...] = ()
+    polish_evaluations: int = 16
+    polish_check: bool = False
 
     def __post_init__(self) -> None:
         if not self.levels:
             raise ManifoldError("an inverse-rendering recipe needs at least one level")
         if any(not (math.isfinite(float(x)) and float(x) >= 0) for x in self.search) or self.search_spp < 1:
             raise ManifoldError(f"recipe search={self.search!r} needs finite steps >= 0 and search_spp >= 1")
+        if any(not (math.isfinite(float(x)) and float(x) > 0) for x in self.polish) or self.polish_evaluations < 0:
+            raise ManifoldError(f"recipe polish={self.polish!r} needs finite steps > 0 and "
+                                f"polish_evaluations={self.polish_evaluations} >= 0")
+        if self.polish_check and not self.polish:
+            raise ManifoldError("recipe polish_check checks a polish: give polish steps too")
+        if self.polish and not self.search:
+            raise ManifoldError("recipe polish renders with the line search's seeds: it needs a search (e.g. search=(0.0, 1.0))")
         if self.start not in ("eq5", "best"):
             raise ManifoldError(f"recipe start={self.start!r} must be 'eq5' or 'best'")
         if self.resolution < 4:
@@ -237,15 +271,25 @@ RECIPES: dict[str, InverseRecipe] = {
         (InverseLevel(1.0, 14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
         resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=64,
     ),
+    # Fewer Adam steps, then the line search and a compass search on a common-seed debiased loss
+    # (InverseRecipe.polish) with a held-out check, all at 32 spp, at about the debiased recipe's cost: where Eq. 5 is
+    # far off the compass moves go much further than Adam's 14 steps did (docs/inverse-rendering.md,
+    # section 6, where the same with debiased's 14 steps and 64 spp was measured as well).
+    "polished": InverseRecipe(
+        "polished",
+        (InverseLevel(1.0, 8, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5, debiased=True),),
+        resolution=128, start="eq5", search=(0.0, 0.5, 1.0, 1.5), search_spp=32,
+        polish=(0.4, 0.2), polish_evaluations=12, polish_check=True,
+    ),
 }
 
 
 #: The recipe used wherever none is named (the CLI, the grid, the toolkit method, recovery).
-DEFAULT_RECIPE = "debiased"
+DEFAULT_RECIPE = "polished"
 
 
 def get_recipe(name: str | InverseRecipe, /, **overrides: Any) -> InverseRecipe:
-    """A recipe by name (:data:`RECIPES`: ``paper``, ``plain``, ``debiased``), optionally with fields replaced.
+    """A recipe by name (:data:`RECIPES`: ``paper``, ``plain``, ``debiased``, ``polished``), optionally with fields replaced.
 
     Raises
     ------
@@ -293,7 +337,8 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     Lighting index k is the k-th target; a level that renders fewer lightings per step uses only
     the rows of the lightings it renders. A ``debiased`` level's second render of lighting k is
     row ``k + n_lightings``. The recipe's line search (``search``) adds one row per lighting at
-    level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders.
+    level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders (the
+    ``polish`` renders with them too); ``polish_check`` adds the rows of step 1.
     Hashes that land on an evaluation seed of ``seed`` or on a seed already given out are
     re-drawn, so every seed is distinct and none is an evaluation's.
     """
@@ -318,6 +363,9 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     if recipe.search:  # the line search: two renders per lighting, the same for all its steps
         for k in range(n_lightings):
             rows.append((len(recipe.levels), 0, k, draw("search", k, "a"), draw("search", k, "b")))
+    if recipe.polish and recipe.polish_check:  # the polish's held-out check: two more per lighting
+        for k in range(n_lightings):
+            rows.append((len(recipe.levels), 1, k, draw("check", k, "a"), draw("check", k, "b")))
     return rows
 
 
@@ -461,7 +509,7 @@ class InverseRenderer:
     ----------
     geometry : Geometry
         The object of the stimulus set (``translucency.stimuli.geometry.load_geometry``).
-    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("debiased")
+    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("polished")
     seed : int, default=0
         Base seed of the renders (each render's seed is hashed from it: :func:`fit_seeds`).
     variant : str, optional
@@ -570,7 +618,7 @@ class InverseRenderer:
         self.search_ = None
         if recipe.search:
             latent = self._line_search(mi, recipe, targets, names, latent_from_material(start_material), latent,
-                                       (final_h, final_w), seeds, used)
+                                       (final_h, final_w), seeds, used, free)
         self.material_ = material_from_latent(latent)
         self.loss_history_ = history
         self.level_histories_ = level_histories
@@ -688,17 +736,18 @@ class InverseRenderer:
 
     def _line_search(self, mi: Any, recipe: InverseRecipe, targets: Mapping[str, np.ndarray], names: list[str],
                      start: dict[str, float], end: dict[str, float], size: tuple[int, int],
-                     seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int]) -> dict[str, float]:
-        """The latent at the best of ``recipe.search``'s steps from ``start`` towards ``end``."""
+                     seeds: Mapping[tuple[int, int, int], tuple[int, int]], used: list[int],
+                     free: Sequence[str] = PARAMETERS) -> dict[str, float]:
+        """The latent at the best of ``recipe.search``'s steps from ``start`` towards ``end``, then
+        ``recipe.polish``'s compass search from there (same seeds: common random numbers)."""
         from ..stimuli.scene import TRAVERSAL_KEYS
 
         h, w = size
         cbrt_targets = {light: np.cbrt(np.maximum(resize_image(img, h, w)[..., :3], 0.0) + _CBRT_OFFSET)
                         for light, img in targets.items()}
         level = len(recipe.levels)
-        losses, trials = [], []
-        for step in recipe.search:
-            trial = {name: start[name] + float(step) * (end[name] - start[name]) for name in PARAMETERS}
+
+        def loss(trial: dict[str, float], row: int = 0) -> float:
             total = 0.0
             for k, light in enumerate(names):
                 scene, params = _scene(mi, self.geometry, light, w, h, recipe.max_depth, material_from_latent(trial),
@@ -707,18 +756,51 @@ class InverseRenderer:
                     params[TRAVERSAL_KEYS[name]] = mi.Float(_transform(name, trial[name]))
                 params.update()
                 residuals = []
-                for seed in seeds[(level, 0, k)]:
+                for seed in seeds[(level, row, k)]:
                     image = np.asarray(mi.render(scene, params, spp=max(1, recipe.search_spp // 2), seed=seed))[..., :3]
                     residuals.append(np.cbrt(np.maximum(image, 0.0) + _CBRT_OFFSET) - cbrt_targets[light])
                 # the debiased distance (see InverseLevel.debiased): a material's own noise would
                 # otherwise favour the step that renders with less of it
                 total += debiased_norm(*residuals)
-            losses.append(total / len(names))
-            trials.append(trial)
+            return total / len(names)
+
+        trials = [{name: start[name] + float(step) * (end[name] - start[name]) for name in PARAMETERS}
+                  for step in recipe.search]
+        losses = [loss(trial) for trial in trials]
         used.extend(s for k in range(len(names)) for s in seeds[(level, 0, k)])
         best = int(np.argmin(losses))
-        self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best])}
-        return trials[best]
+        latent, value = trials[best], losses[best]
+        moves: list[dict[str, Any]] = []
+        evaluations = 0
+        # Try first the way the iterates went (their end against the start), then the other.
+        first = {name: 1.0 if end[name] >= start[name] else -1.0 for name in free}
+        for step in recipe.polish:
+            kept = True
+            while kept and evaluations < recipe.polish_evaluations:
+                kept = False
+                for name in free:
+                    for sign in (first[name], -first[name]):
+                        moved = False
+                        while evaluations < recipe.polish_evaluations:
+                            trial = {**latent, name: latent[name] + sign * float(step)}
+                            trial_value = loss(trial)
+                            evaluations += 1
+                            if not trial_value < value * (1.0 - recipe.min_improvement):
+                                break
+                            moves.append({"parameter": name, "step": sign * float(step), "loss": trial_value})
+                            latent, value, moved, kept = trial, trial_value, True, True
+                        if moved:
+                            break  # it went one way: the other cannot be better as well
+        searched = trials[best]
+        check = None
+        if moves and recipe.polish_check:
+            check = [loss(searched, row=1), loss(latent, row=1)]
+            used.extend(s for k in range(len(names)) for s in seeds[(level, 1, k)])
+        kept = check is None or check[1] < check[0]
+        self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best]),
+                        "polish_moves": moves, "polish_evaluations": evaluations, "loss": value if kept else losses[best],
+                        "polish_check": check, "polish_kept": bool(moves) and kept}
+        return latent if kept else searched
 
 
 def evaluate_error(
