@@ -176,3 +176,12 @@ def test_invert_at_refuses_scene_options_that_its_renderer_would_ignore(syntheti
         invert_at(model, (0.0, 0.0), renderer=renderer, distribution="beckmann")
     with pytest.raises(ManifoldError, match="medium_scale=1.0 differs"):
         invert_at(model, (0.0, 0.0), renderer=renderer, medium_scale=1.0)
+
+
+def test_recipes_without_a_polish_keep_their_point_keys():
+    """Point files written before the recipe had polish fields stay valid (the keys below are what
+    the code gave before those fields existed); a polished recipe gets a key of its own."""
+    xy = np.array([0.5, -0.25])
+    before = {"paper": "3a0722def92ede61df2f", "plain": "c347bbda89d3a705c0ea", "debiased": "589386272720b85d8f9b"}
+    assert {r: _point_key(xy, "invert", r, 0, "stamp") for r in before} == before
+    assert _point_key(xy, "invert", "polished", 0, "stamp") not in before.values()

@@ -291,10 +291,21 @@ def compute_point(mdir: str, xy: tuple[float, float], method: str, recipe: str |
 _POINT_SCHEME = 2
 
 
+#: Recipe fields added after point files were first written, with the values every recipe had
+#: before: at those values they stay out of the key, so that existing point files stay valid.
+_LATER_RECIPE_FIELDS = {"polish": (), "polish_evaluations": 16, "polish_check": False}
+
+
+def _recipe_key(recipe: str | InverseRecipe) -> dict[str, Any]:
+    fields = asdict(get_recipe(recipe))
+    return {name: value for name, value in fields.items()
+            if not (name in _LATER_RECIPE_FIELDS and value == _LATER_RECIPE_FIELDS[name])}
+
+
 def _point_key(xy: np.ndarray, method: str, recipe: str | InverseRecipe, seed: int, stamp: str,
                distribution: str = "beckmann", medium_scale: float = 1.0) -> str:
     fields = {"x": repr(float(xy[0])), "y": repr(float(xy[1])), "method": method, "scheme": _POINT_SCHEME,
-              "recipe": asdict(get_recipe(recipe)) if method == "invert" else None, "seed": seed, "stamp": stamp}
+              "recipe": _recipe_key(recipe) if method == "invert" else None, "seed": seed, "stamp": stamp}
     # The distribution and medium scale change every render of a point (both methods' evaluations).
     # Beckmann at scale 1, what every point was rendered with before they were read from the set,
     # keeps the old key (those point files are right); any other scene gets its own.
