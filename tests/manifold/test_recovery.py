@@ -26,14 +26,44 @@ def test_normalised_units_span_the_sampling_bounds():
 
 
 @pytest.mark.slow
-def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, tmp_path):
-    from translucency.manifold.inverse import InverseLevel, InverseRecipe
+def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, tmp_path, monkeypatch):
+    from translucency.manifold.grid import grid_points, point_targets, render_settings, stimulus_geometry
+    from translucency.manifold.inverse import InverseLevel, InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed
+    from translucency.manifold.recovery import known_targets
+    from translucency.metrics import get as get_metric
 
     build_manifold(synthetic_stimuli, tmp_path / "m")
     model = load_manifold(tmp_path / "m")
     truths = [Material(0.3, 2.0, 0.7, 0.2), Material(0.1, 50.0, 0.95, -0.3)]
     tiny = InverseRecipe("tiny", (InverseLevel(1.0, 2, 4, 0.05, spp_grad=2),), resolution=8)
+    fits = []
+    real_fit = InverseRenderer.fit
+
+    def recording_fit(self, targets, *, init, **kwargs):
+        result = real_fit(self, targets, init=init, **kwargs)
+        fits.append({"targets": targets, "init": init, "seed": self.seed, "found": self.material_})
+        return result
+
+    monkeypatch.setattr(InverseRenderer, "fit", recording_fit)
     frame = recover_known(model, truths, recipe=tiny, seed=7, search_size=3)
+    # What each row scores is what the fit got and returned, checked against independent renders:
+    # the targets are the truth's renders with the documented seeds, the start is Eq. 5 at the
+    # search grid's point nearest to them, the errors are fresh renders at the evaluation seed.
+    settings = render_settings(model)
+    geometry = stimulus_geometry(settings["stimuli"])
+    search = grid_points(model, 3)
+    metric = get_metric("cubic_root")
+    assert len(fits) == len(truths)
+    for j, (fit, truth, row) in enumerate(zip(fits, truths, frame.itertuples())):
+        targets = known_targets(model, truth, seed=50_000 + 10 * (7 + j))
+        for light in model.lightings:
+            np.testing.assert_allclose(fit["targets"][light], targets[light], rtol=1e-5, atol=1e-6)
+        nearest = int(np.argmin([np.mean([metric.distance(targets[light], point_targets(model, xy)[light])
+                                          for light in model.lightings]) for xy in search]))
+        assert fit["init"] == model.parameters_at(search[nearest], method="samples") and fit["seed"] == 7 + j
+        assert (row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g) == tuple(fit["found"].as_array())
+        fresh = evaluate_error(targets, fit["found"], geometry, spp=settings["spp"], seed=evaluation_seed(7 + j))
+        assert row.image_error == pytest.approx(fresh, rel=1e-5)
     assert list(frame["known"]) == [0, 1] and set(RECOVERY_COLUMNS) <= set(frame.columns)
     for row, truth in zip(frame.itertuples(), truths):
         found = Material(row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g)
