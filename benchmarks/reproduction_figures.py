@@ -2,6 +2,7 @@
 (its report was not written: the run was stopped before the last inversions).
 
     python benchmarks/reproduction_figures.py docs/reproduction  # reads /tmp/wt12/run/out/work
+    python benchmarks/reproduction_figures.py docs/reproduction WORK  # WORK/manifold and, if there, WORK/manifold_debiased_log
 """
 import json, glob, sys
 from pathlib import Path
@@ -12,6 +13,8 @@ from translucency.reports.manifold import figure_grid_error, figure_reduced_para
 out = Path(sys.argv[1])
 work = Path(sys.argv[2] if len(sys.argv) > 2 else "/tmp/wt12/run/out/work")
 for folder, recipe, name in (("manifold", "paper", "paper"), ("manifold_debiased_log", "debiased", "toolkit")):
+    if not (work / folder).is_dir():  # e.g. a copy of a `--method paper` run's manifold alone
+        continue
     rows = [json.load(open(f)) for f in sorted(glob.glob(str(work / folder / "grid_points" / "*.json")))]
     frame = pd.DataFrame([r for r in rows if r["method"] == "interp" or r.get("recipe") == recipe])
     frame["point"] = range(len(frame))
