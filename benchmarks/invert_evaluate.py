@@ -8,7 +8,12 @@ and recipe, renders the optimiser's parameters and the Eq. 5 parameters again at
 two independent halves and compares their debiased errors
 (:func:`translucency.manifold.inverse.evaluate_error_debiased`, seeds of the point's evaluation).
 
+``--seeds K`` judges each point K times (seeds ``evaluation_seed(point) + 1000 k``, k = 0 the
+point's own) and reports the optimiser-minus-Eq. 5 difference as a mean and its standard error,
+which says whether a difference of a few hundredths is a difference at all; ``--only`` picks points.
+
     nice -n 10 .venv/bin/python benchmarks/invert_evaluate.py --work /work/bench/invert a.json b.json [--spp 256]
+        [--seeds 4 --only 0,1,4]
 """
 from __future__ import annotations
 
@@ -26,8 +31,11 @@ def main(argv=None) -> int:
     parser.add_argument("results", nargs="+", type=Path, help="JSON files written by benchmarks/invert.py --json-out")
     parser.add_argument("--work", type=Path, required=True, help="the --work folder of those runs (its manifold)")
     parser.add_argument("--spp", type=int, default=256, help="samples of the two halves together")
+    parser.add_argument("--seeds", type=int, default=1, help="judgements per point, each with its own seed (default 1)")
+    parser.add_argument("--only", help="comma-separated points to evaluate (default: all)")
     parser.add_argument("--json-out", type=Path)
     args = parser.parse_args(argv)
+    only = {int(p) for p in args.only.split(",")} if args.only else None
 
     from _invert_common import load_benchmark_manifold
     from translucency.manifold.grid import point_targets
@@ -38,23 +46,31 @@ def main(argv=None) -> int:
     out, eq5_errors = [], {}
     for path in args.results:
         for row in json.loads(path.read_text())["rows"]:
+            if only is not None and row["point"] not in only:
+                continue
             t0 = time.perf_counter()
             xy = (row["x"], row["y"])
             targets = point_targets(model, xy)
             eq5 = model.parameters_at(xy, method="samples")
             opt = Material.from_mapping(row["optimizer"], where=f"{path} point {row['point']}")
-            seed = evaluation_seed(row["point"])
-            e_opt = evaluate_error_debiased(targets, opt, geometry, spp=args.spp, seed=seed, **scene)
+            seeds = [evaluation_seed(row["point"]) + 1000 * k for k in range(max(1, args.seeds))]
+            opts = [evaluate_error_debiased(targets, opt, geometry, spp=args.spp, seed=seed, **scene) for seed in seeds]
             if row["point"] not in eq5_errors:  # the same for every recipe at this point: rendered once
-                eq5_errors[row["point"]] = evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
-            e_eq5 = eq5_errors[row["point"]]
+                eq5_errors[row["point"]] = [evaluate_error_debiased(targets, eq5, geometry, spp=args.spp, seed=seed, **scene)
+                                            for seed in seeds]
+            eq5s = eq5_errors[row["point"]]
+            e_opt, e_eq5 = opts[0], eq5s[0]
+            diff = np.array(opts) - np.array(eq5s)
+            stderr = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("nan")
             record = {"recipe": row["recipe"], "point": row["point"], "optimizer_debiased": e_opt, "eq5_debiased": e_eq5,
+                      "seeds": len(seeds), "difference_mean": float(diff.mean()), "difference_stderr": stderr,
                       "optimizer_error": row["optimizer_error"], "eq5_error": row["eq5_error"],
                       "search_step": row.get("search_step"), "polish_moves": row.get("polish_moves")}
             out.append(record)
             print(f"{row['recipe']:9s} point {row['point']:2d}: debiased optimiser {e_opt:.4f} eq5 {e_eq5:.4f} "
                   f"{'below' if e_opt < e_eq5 else 'NOT below'} (plain {row['optimizer_error']:.4f} vs {row['eq5_error']:.4f}); "
-                  f"{time.perf_counter() - t0:.0f} s", flush=True)
+                  + (f"over {len(seeds)} seeds optimiser - eq5 {diff.mean():+.4f} +/- {stderr:.4f}; " if len(seeds) > 1 else "")
+                  + f"{time.perf_counter() - t0:.0f} s", flush=True)
     print()
     for recipe in dict.fromkeys(r["recipe"] for r in out):
         sel = [r for r in out if r["recipe"] == recipe]
