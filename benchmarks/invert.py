@@ -102,8 +102,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from translucency.manifold.build import build_manifold
-    from _invert_common import load_benchmark_manifold
-    from translucency.manifold.grid import grid_points, invert_at, point_targets
+    from translucency.manifold.grid import grid_points, invert_at, point_targets, render_context
+    from translucency.manifold.model import load_manifold
     from translucency.manifold.inverse import InverseRenderer, evaluate_error, evaluation_seed, get_recipe
     from translucency.manifold.recovery import recover_known
     from translucency.stimuli.batch import render_set
@@ -116,7 +116,8 @@ def main(argv=None) -> int:
     build_manifold(stim, args.work / "manifold")
     print(f"stimulus set + manifold: {time.perf_counter() - t0:.1f} s "
           f"({args.count} materials, {args.geometry}, {args.resolution}px, {args.spp} spp)", flush=True)
-    model, geometry, scene_kw, settings = load_benchmark_manifold(args.work)  # the set's scene
+    model = load_manifold(args.work / "manifold")
+    settings, geometry, scene_kw = render_context(model)  # the set's scene
     candidates = grid_points(model, 6)
     pick = np.linspace(0, len(candidates) - 1, min(args.points, len(candidates))).round().astype(int)
     points = candidates[pick]

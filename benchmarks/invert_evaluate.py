@@ -37,12 +37,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     only = {int(p) for p in args.only.split(",")} if args.only else None
 
-    from _invert_common import load_benchmark_manifold
-    from translucency.manifold.grid import point_targets
+    from translucency.manifold.grid import point_targets, render_context
+    from translucency.manifold.model import load_manifold
     from translucency.manifold.inverse import evaluate_error_debiased, evaluation_seed
     from translucency.stimuli.materials import Material
 
-    model, geometry, scene, _ = load_benchmark_manifold(args.work)
+    model = load_manifold(args.work / "manifold")
+    _, geometry, scene = render_context(model)
     out, eq5_errors = [], {}
     for path in args.results:
         for row in json.loads(path.read_text())["rows"]:

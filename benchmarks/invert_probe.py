@@ -33,12 +33,13 @@ def main(argv=None) -> int:
     parser.add_argument("--json-out", type=Path)
     args = parser.parse_args(argv)
 
-    from _invert_common import load_benchmark_manifold
     from translucency._io import atomic_write_text
-    from translucency.manifold.grid import grid_points, point_targets
+    from translucency.manifold.grid import grid_points, point_targets, render_context
     from translucency.manifold.inverse import evaluate_error_debiased, latent_from_material, material_from_latent
+    from translucency.manifold.model import load_manifold
 
-    model, geometry, scene, _ = load_benchmark_manifold(args.work)
+    model = load_manifold(args.work / "manifold")
+    _, geometry, scene = render_context(model)
     candidates = grid_points(model, 6)
     points = candidates[np.linspace(0, len(candidates) - 1, min(12, len(candidates))).round().astype(int)]
     out = []

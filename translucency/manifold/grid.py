@@ -17,6 +17,7 @@ import json
 import os
 import time
 from dataclasses import asdict
+from dataclasses import fields as dataclass_fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Sequence
@@ -43,6 +44,7 @@ __all__ = [
     "stimulus_geometry",
     "stimulus_scene_options",
     "render_settings",
+    "render_context",
     "point_targets",
     "invert_at",
     "compute_point",
@@ -97,6 +99,14 @@ def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
         return stimulus_set_scene_options(stimulus_root)
     except StimulusError as exc:
         raise ManifoldError(str(exc)) from None
+
+
+def render_context(model: Any) -> tuple[dict[str, Any], Any, dict[str, Any]]:
+    """``(render_settings(model), geometry, scene options)``: what every render compared with the
+    model's targets must use (the set's size, spp, geometry, ``distribution`` and ``medium_scale``)."""
+    settings = render_settings(model)
+    scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
+    return settings, stimulus_geometry(settings["stimuli"]), scene
 
 
 def render_settings(model: Any) -> dict[str, Any]:
@@ -235,8 +245,8 @@ def invert_at(
         "search_step": float(renderer.search_["chosen"]) if search else float("nan"),
         # and its polish (if any): the compass moves it made and whether they were kept (a held-out
         # check may return the search's point instead)
-        "polish_moves": len(search["polish_moves"]) if search and rec.polish else 0,
-        "polish_kept": bool(search["polish_kept"]) if search and rec.polish else False,
+        "polish_moves": len(search["polish_moves"]) if search else 0,
+        "polish_kept": bool(search["polish_kept"]) if search else False,
     }
 
 
@@ -291,9 +301,10 @@ def compute_point(mdir: str, xy: tuple[float, float], method: str, recipe: str |
 _POINT_SCHEME = 2
 
 
-#: Recipe fields added after point files were first written, with the values every recipe had
-#: before: at those values they stay out of the key, so that existing point files stay valid.
-_LATER_RECIPE_FIELDS = {"polish": (), "polish_evaluations": 16, "polish_check": False}
+#: Recipe fields added after point files were first written: at their defaults (what every recipe
+#: had before them) they stay out of the key, so that existing point files stay valid.
+_LATER_RECIPE_FIELDS = {f.name: f.default for f in dataclass_fields(InverseRecipe)
+                        if f.name in ("polish", "polish_evaluations", "polish_check")}
 
 
 def _recipe_key(recipe: str | InverseRecipe) -> dict[str, Any]:

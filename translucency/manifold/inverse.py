@@ -769,38 +769,46 @@ class InverseRenderer:
         losses = [loss(trial) for trial in trials]
         used.extend(s for k in range(len(names)) for s in seeds[(level, 0, k)])
         best = int(np.argmin(losses))
-        latent, value = trials[best], losses[best]
-        moves: list[dict[str, Any]] = []
-        evaluations = 0
+        searched = trials[best]
         # Try first the way the iterates went (their end against the start), then the other.
         first = {name: 1.0 if end[name] >= start[name] else -1.0 for name in free}
-        for step in recipe.polish:
-            kept = True
-            while kept and evaluations < recipe.polish_evaluations:
-                kept = False
-                for name in free:
-                    for sign in (first[name], -first[name]):
-                        moved = False
-                        while evaluations < recipe.polish_evaluations:
-                            trial = {**latent, name: latent[name] + sign * float(step)}
-                            trial_value = loss(trial)
-                            evaluations += 1
-                            if not trial_value < value * (1.0 - recipe.min_improvement):
-                                break
-                            moves.append({"parameter": name, "step": sign * float(step), "loss": trial_value})
-                            latent, value, moved, kept = trial, trial_value, True, True
-                        if moved:
-                            break  # it went one way: the other cannot be better as well
-        searched = trials[best]
+        latent, value, moves, evaluations = _compass_search(loss, searched, losses[best], recipe, free, first)
         check = None
         if moves and recipe.polish_check:
             check = [loss(searched, row=1), loss(latent, row=1)]
             used.extend(s for k in range(len(names)) for s in seeds[(level, 1, k)])
-        kept = check is None or check[1] < check[0]
+        polished = bool(moves) and (check is None or check[1] < check[0])
         self.search_ = {"steps": [float(s) for s in recipe.search], "losses": losses, "chosen": float(recipe.search[best]),
-                        "polish_moves": moves, "polish_evaluations": evaluations, "loss": value if kept else losses[best],
-                        "polish_check": check, "polish_kept": bool(moves) and kept}
-        return latent if kept else searched
+                        "polish_moves": moves, "polish_evaluations": evaluations,
+                        "loss": value if polished else losses[best], "polish_check": check, "polish_kept": polished}
+        return latent if polished else searched
+
+
+def _compass_search(loss: Any, latent: dict[str, float], value: float, recipe: InverseRecipe, free: Sequence[str],
+                    first: Mapping[str, float]) -> tuple[dict[str, float], float, list[dict[str, Any]], int]:
+    """``recipe.polish``'s compass search from ``latent`` (whose loss is ``value``): the latent it
+    ends at, its loss, the kept moves and the number of losses rendered (:class:`InverseRecipe`)."""
+    moves: list[dict[str, Any]] = []
+    evaluations = 0
+    for step in recipe.polish:
+        moved_this_sweep = True
+        while moved_this_sweep and evaluations < recipe.polish_evaluations:
+            moved_this_sweep = False
+            for name in free:
+                for sign in (first[name], -first[name]):
+                    moved = False
+                    while evaluations < recipe.polish_evaluations:  # repeat a kept move while it helps
+                        trial = {**latent, name: latent[name] + sign * float(step)}
+                        trial_value = loss(trial)
+                        evaluations += 1
+                        if not trial_value < value * (1.0 - recipe.min_improvement):
+                            break
+                        moves.append({"parameter": name, "step": sign * float(step), "loss": trial_value})
+                        latent, value, moved = trial, trial_value, True
+                    if moved:
+                        moved_this_sweep = True
+                        break  # it went one way: the other cannot be better as well
+    return latent, value, moves, evaluations
 
 
 def evaluate_error(

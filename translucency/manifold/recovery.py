@@ -27,7 +27,7 @@ from ..errors import ManifoldError
 from ..metrics import get as get_metric
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
-from .grid import grid_points, point_targets, render_settings, stimulus_geometry
+from .grid import grid_points, point_targets, render_context, render_settings
 from .inverse import DEFAULT_RECIPE, InverseRecipe, InverseRenderer, evaluate_error, evaluation_seed, get_recipe
 
 __all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
@@ -103,9 +103,7 @@ def recover_known(
     if not truths:
         raise ManifoldError("recover_known needs at least one known material")
     rec = get_recipe(recipe)
-    settings = render_settings(model)
-    geometry = stimulus_geometry(settings["stimuli"])
-    scene = {"distribution": settings["distribution"], "medium_scale": settings["medium_scale"]}
+    settings, geometry, scene = render_context(model)
     metric = get_metric("cubic_root")
     search = grid_points(model, search_size)
     images = [point_targets(model, xy) for xy in search]
