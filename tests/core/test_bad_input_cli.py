@@ -246,6 +246,15 @@ def _render(w, t, *extra):
     return ["render", "--cache", w.cache, "--out", t / "out", *extra]
 
 
+def _sky(t: Path, value: float) -> Path:
+    """A 16 x 8 lat-long map of 0.5 with ``value`` at row 1, column 2 (everywhere when it is 0)."""
+    sky = np.full((8, 16, 3), 0.5, np.float32)
+    if value == 0:
+        sky[:] = 0
+    sky[1, 2, 0] = value
+    return write_exr(t / "sky.exr", sky)
+
+
 def _link(t: Path, name: str, target: Path) -> Path:
     (t / name).symlink_to(target, target_is_directory=True)
     return t / name
@@ -432,6 +441,20 @@ CASES = [
         r"--out .*m\.csv is also the input --materials",
     ),
     ("render-envmap-missing", lambda w, t: _render(w, t, "--count", "1", "--envmap", t / "sky.exr"), r"sky\.exr"),
+    # issue 31: a map Mitsuba would have rendered as NaN (before, every --envmap hung before this)
+    *(
+        (
+            f"render-envmap-{name}",
+            lambda w, t, v=value: _render(w, t, "--count", "1", "--envmap", _sky(t, v)),
+            rf"sky\.exr {words}",
+        )
+        for name, value, words in (
+            ("nan", np.nan, r"has 1 NaN value\(s\) \(first at row 1, column 2\)"),
+            ("inf", np.inf, r"has 1 infinite value"),
+            ("negative", -1.0, r"has 1 negative value"),
+            ("black", 0.0, r"is black \(every value is 0\)"),
+        )
+    ),
     # issue 24: another command's folder, a symbolic-link loop, an unmeasurable mesh, a truth value
     (
         "render-out-is-a-manifold",

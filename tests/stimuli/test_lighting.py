@@ -106,3 +106,29 @@ def test_unreadable_or_misshapen_envmap_fails_before_rendering(tmp_path):
     text.write_text("x")
     with pytest.raises(InputFileError, match="expected an .exr or .hdr"):
         get_lighting("side", envmap=text)
+
+
+@pytest.mark.parametrize(
+    "value, words",
+    [(np.nan, "1 NaN value"), (np.inf, "1 infinite value"), (-0.5, "1 negative value")],
+)
+def test_an_envmap_with_a_bad_texel_is_refused_naming_it(tmp_path, value, words):
+    from translucency.images import write_exr
+
+    sky = np.full((8, 16, 3), 0.5, np.float32)
+    sky[2, 7, 1] = value
+    env = write_exr(tmp_path / "env.exr", sky)
+    with pytest.raises(InputFileError, match=rf"env\.exr has {words}\(s\) \(first at row 2, column 7\)"):
+        get_lighting("front", envmap=env)
+    # the same map, once fixed, is taken: the check looks at the texels, not at the file
+    sky[2, 7, 1] = 0.5
+    get_lighting("front", envmap=write_exr(tmp_path / "env.exr", sky))
+
+
+def test_a_black_envmap_is_refused_and_a_very_bright_one_taken(tmp_path):
+    from translucency.images import write_exr
+
+    with pytest.raises(InputFileError, match=r"black \(every value is 0\)"):
+        get_lighting("front", envmap=write_exr(tmp_path / "black.exr", np.zeros((8, 16, 3), np.float32)))
+    # 1e30 is finite: it renders (white), so it is not refused
+    get_lighting("front", envmap=write_exr(tmp_path / "bright.exr", np.full((8, 16, 3), 1e30, np.float32)))

@@ -127,3 +127,34 @@ def test_render_errors(sphere):
     bad = dict(s, obj={"type": "ply", "filename": "/nonexistent/mesh.ply"})
     with pytest.raises(RenderError, match="Mitsuba cannot load the scene"):
         render_image(bad, spp=4, seed=1)
+
+
+def test_render_with_an_envmap_file_finishes_through_the_cli(tmp_path, artifacts_dir):
+    # `render --envmap FILE` waited forever in load_scene (issue 31): Mitsuba's EXR reader needs a
+    # worker of Dr.Jit's pool, and scenes load on one thread, which leaves the pool none. Run as a
+    # real process with a time limit; the map's radiance (0.5, unlike the procedural sky's 0.2 to
+    # 0.35) must be what the top rows, which see the sky, show.
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from translucency.images import read_image, write_exr
+
+    env = write_exr(tmp_path / "sky.exr", np.full((16, 32, 3), 0.5, np.float32))
+    out = tmp_path / "set"
+    argv = ["render", "--count", "1", "--geometry", "sphere", "--lightings", "front", "--resolution", "16"]
+    argv += ["--spp", "4", "--envmap", str(env), "--out", str(out), "--cache", str(tmp_path / "cache")]
+    repo = Path(__file__).resolve().parents[2]
+    done = subprocess.run(
+        [sys.executable, "-m", "translucency", *argv, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": str(repo)},
+    )
+    assert done.returncode == 0, done.stderr
+    image = read_image(out / "m000_front.exr")
+    if not np.allclose(image[0], 0.5, atol=1e-3):
+        _save(artifacts_dir, "envmap", image)
+    np.testing.assert_allclose(image[0], 0.5, atol=1e-3)

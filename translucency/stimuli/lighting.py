@@ -62,6 +62,7 @@ __all__ = [
     "get_lighting",
     "procedural_envmap",
     "look_at_matrix",
+    "check_envmap_values",
 ]
 
 CAMERA_ORIGIN = (0.0, 0.6, 3.6)
@@ -110,6 +111,36 @@ def look_at_matrix(origin, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     return m
 
 
+def check_envmap_values(pixels: np.ndarray, path: str | os.PathLike) -> None:
+    """Refuse an environment map with a NaN, infinite or negative texel (radiance is finite and
+    non-negative; Mitsuba builds its sampling distribution from the texels) or with no light at all.
+
+    Raises
+    ------
+    InputFileError
+        The first bad texel, by row and column, and how many there are; or a map of zeros.
+
+    Examples
+    --------
+    >>> check_envmap_values(np.full((2, 4, 3), 0.5), "sky.exr")
+    >>> check_envmap_values(np.full((2, 4, 3), -1.0), "sky.exr")
+    Traceback (most recent call last):
+    ...
+    translucency.errors.InputFileError: environment map sky.exr has 24 negative value(s) (first at row 0, column 0): radiance must be finite and non-negative; fix or clamp the map
+    """
+    pixels = np.asarray(pixels)
+    for what, bad in (("NaN", np.isnan(pixels)), ("infinite", np.isinf(pixels)), ("negative", pixels < 0)):
+        if bad.any():
+            row, col = (int(i) for i in np.argwhere(bad)[0][:2])
+            raise InputFileError(
+                f"environment map {path} has {int(bad.sum())} {what} value(s) (first at row {row}, column {col}): "
+                "radiance must be finite and non-negative; fix or clamp the map"
+            )
+    if pixels.size and not pixels.any():
+        # Mitsuba normalises its sampling distribution by the map's integral: 0 gives NaN pixels.
+        raise InputFileError(f"environment map {path} is black (every value is 0): give a map with some light")
+
+
 def _file_sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -144,7 +175,8 @@ class LightingRig:
     StimulusError
         An unknown name without a direction, or a value out of range.
     InputFileError
-        ``envmap`` does not exist.
+        ``envmap`` does not exist, or an EXR one is not a lat-long map or has a NaN, infinite or
+        negative value (:func:`check_envmap_values`).
     """
 
     name: str
@@ -192,6 +224,7 @@ class LightingRig:
                     raise InputFileError(
                         f"environment map {p} is {env.shape[1]} x {env.shape[0]}: expected a lat-long map about twice as wide as high"
                     )
+                check_envmap_values(env, p)
             object.__setattr__(self, "envmap", p)
             object.__setattr__(self, "envmap_hash", _file_sha256(p))
         else:

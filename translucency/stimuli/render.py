@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import RenderError
+from ..errors import RenderError, TranslucencyError
 from ._mitsuba import mitsuba_module
 
 __all__ = [
@@ -36,8 +36,12 @@ __all__ = [
 
 
 def _to_mitsuba(value: Any, mi: Any, key: str = "") -> Any:
-    """Copy of a scene dict with numpy matrices/bitmaps turned into Mitsuba objects."""
+    """Copy of a scene dict with numpy matrices/bitmaps turned into Mitsuba objects, and an
+    ``envmap`` read from a file given to Mitsuba as a bitmap (:func:`_envmap_bitmap`)."""
     if isinstance(value, Mapping):
+        if value.get("type") == "envmap" and "filename" in value:
+            rest = {k: _to_mitsuba(v, mi, k) for k, v in value.items() if k != "filename"}
+            return {**rest, "bitmap": _envmap_bitmap(value["filename"], mi)}
         return {k: _to_mitsuba(v, mi, k) for k, v in value.items()}
     if isinstance(value, np.ndarray):
         if key == "to_world" and value.shape == (4, 4):
@@ -46,6 +50,36 @@ def _to_mitsuba(value: Any, mi: Any, key: str = "") -> Any:
             return mi.Bitmap(np.array(value, dtype=np.float32))
         return value.tolist()
     return value
+
+
+def _envmap_bitmap(filename: str, mi: Any) -> Any:
+    """The ``mi.Bitmap`` of an environment-map file, its values checked.
+
+    Mitsuba must not read an EXR itself: its OpenEXR reader hands the decoding to Dr.Jit's thread
+    pool and waits, and with ``dr.set_thread_count(1)`` (every load here, see :class:`_OneThread`;
+    every worker process) that pool has no worker thread since nanothread's "the calling thread
+    counts" (03cacd0, Dr.Jit 1.5), while Mitsuba 3.9's ``EXRThreadPool`` only runs a task at once
+    when the pool size is 0: ``mi.Bitmap("x.exr")`` waited forever (issue 31). So an EXR is read
+    with OpenEXR (:func:`translucency.images.read_image`); Mitsuba's HDR and PFM readers use no pool.
+    """
+    from .lighting import check_envmap_values
+
+    path = str(filename)
+    if path.lower().endswith(".exr"):
+        from ..images import read_image
+
+        try:
+            pixels = read_image(path)
+        except TranslucencyError as exc:
+            raise RenderError(f"environment map {path} cannot be read: {exc}") from None
+    else:
+        try:
+            pixels = np.array(mi.Bitmap(path), dtype=np.float32)
+        except Exception as exc:  # Mitsuba raises RuntimeError with a multi-line message
+            first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+            raise RenderError(f"environment map {path} cannot be read: {first.strip()}") from None
+    check_envmap_values(pixels, path)
+    return mi.Bitmap(np.ascontiguousarray(pixels, dtype=np.float32))
 
 
 def mitsuba_dict(scene: Mapping[str, Any], *, variant: str | None = None) -> dict[str, Any]:
