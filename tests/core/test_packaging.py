@@ -165,3 +165,12 @@ def test_make_setup_runs_the_system_package_check_first():
     makefile = (REPO_ROOT / "Makefile").read_text()
     assert re.search(r"^\$\(STAMP\): pyproject\.toml Makefile \| system-packages$", makefile, re.MULTILINE)
     assert "make test" in (REPO_ROOT / ".ci" / "run").read_text()
+
+
+def test_a_hanging_test_fails_with_its_stack(pytestconfig):
+    # issue 31: a hang (`render --envmap` waited forever) ran into CI's time-out without a stack.
+    # The `test` extra brings pytest-timeout and pyproject gives every test a generous limit.
+    extra = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["test"]
+    assert any(re.match(r"pytest-timeout\b", req) for req in extra)
+    assert pytestconfig.pluginmanager.hasplugin("timeout")
+    assert 300 <= float(pytestconfig.getini("timeout")) <= 1800
