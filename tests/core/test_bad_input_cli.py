@@ -279,6 +279,18 @@ def _embed(w, t, *extra, responses=None, out=None):
     ]
 
 
+def _lagunas(t: Path, train: str) -> list:
+    """``study embed --format lagunas2019`` on a data-set folder of 4 (empty) images whose train
+    answers file is the JSON text ``train`` (the test file is a good one)."""
+    root = t / "lagunas2019" / "data"
+    (root / "havran1_ennis_298x298_LDR").mkdir(parents=True)
+    for name in "abcd":
+        (root / "havran1_ennis_298x298_LDR" / f"{name}.jpg").write_bytes(b"")
+    (root / "answers_processed_train.json").write_text(train)
+    (root / "answers_processed_test.json").write_text('{"answers": [[0, 1, 2]], "agreement": [[2, 1]]}')
+    return ["study", "embed", "--format", "lagunas2019", root.parent, "--dims", "2", "--out", t / "e"]
+
+
 def _tidy(t: Path, *, match_image: str = "images/b.exr", match_size=(8, 8)) -> Path:
     """A tidy matching study (trials.csv, candidates.csv, images/) in ``t/tidy``."""
     root = t / "tidy"
@@ -1488,6 +1500,40 @@ CASES = [
         "embed-lagunas-not-data",
         lambda w, t: ["study", "embed", "--format", "lagunas2019", _empty_dir(t), "--dims", "2", "--out", t / "e"],
         r"is not the lagunas2019 data set",
+    ),
+    # issue 31: tracebacks (a pandas ValueError, TypeErrors) and answers cut or dropped silently
+    ("embed-dims-above-materials", lambda w, t: _embed(w, t, "--dims", "9"), r"dims=9: 6 items span at most 5"),
+    *(
+        (f"embed-lagunas-{name}", lambda w, t, text=text: _lagunas(t, text), pattern)
+        for name, text, pattern in (
+            (
+                "nan-index",
+                '{"answers": [[0, 1, 2], [0, NaN, 2]], "agreement": [[2, 1], [2, 1]]}',
+                r"train\.json answers entry 1 is \[0, NaN, 2\]: NaN is not an integer",
+            ),
+            (
+                "string-indices",
+                '{"answers": [["0", "1", "2"]], "agreement": [[2, 1]]}',
+                r"answers entry 0 is \[\"0\", \"1\", \"2\"\]: \"0\" is not an integer",
+            ),
+            ("top-level-list", "[[0, 1, 2]]", r"train\.json: expected an object .*, got list"),
+            (
+                "agreement-fraction",
+                '{"answers": [[0, 1, 2]], "agreement": [[1.5, 1]]}',
+                r"agreement entry 0 is \[1\.5, 1\]: 1\.5 is not an integer",
+            ),
+            (
+                "answers-longer",
+                '{"answers": [[0, 1, 2], [1, 2, 3]], "agreement": [[2, 1]]}',
+                r"'answers' has 2 entries but 'agreement' 1",
+            ),
+            (
+                "same-image-twice",
+                '{"answers": [[0, 1, 1]], "agreement": [[2, 1]]}',
+                r"answers entry 0 is \[0, 1, 1\]: a triplet needs three different images",
+            ),
+            ("negative-votes", '{"answers": [[0, 1, 2]], "agreement": [[-1, 1]]}', r"vote counts cannot be negative"),
+        )
     ),
     (
         "compare-human-missing",

@@ -265,7 +265,8 @@ def fit_ordinal_embedding(
     Raises
     ------
     AnalysisError
-        Unknown method, bad ``dims``/``n_init``, negative counts, fewer than 3 items or no answer.
+        Unknown method, bad ``dims``/``n_init``, negative counts, fewer than 3 items, ``dims`` of
+        more than the items minus one, or no answer.
     """
     from scipy.optimize import minimize
 
@@ -286,6 +287,12 @@ def fit_ordinal_embedding(
         raise AnalysisError(f"{len(unknown)} id(s) in the votes are not among the items: {', '.join(unknown[:5])}")
     if len(ids) < 3:
         raise AnalysisError(f"only {len(ids)} items: an ordinal embedding needs at least 3")
+    if int(dims) > len(ids) - 1:
+        # n points span at most n - 1 dimensions: more would be axes of nothing (a pandas
+        # ValueError on the principal axes before)
+        raise AnalysisError(
+            f"dims={dims}: {len(ids)} items span at most {len(ids) - 1} dimensions; choose at most {len(ids) - 1}"
+        )
     anchor, near, far, weight = _constraints(votes, index)
     if weight.size == 0:
         raise AnalysisError("the votes hold no answer to fit")

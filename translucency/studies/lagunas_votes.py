@@ -45,7 +45,9 @@ def lagunas2019_votes(folder: str | os.PathLike, split: str = "test") -> tuple[p
     Raises
     ------
     InputFileError
-        Missing files or an index outside the image list.
+        Missing files; an answers file that is not an object with the parallel lists ``answers``
+        and ``agreement`` of one length; an entry that is not 3 (2) integers (a NaN, a string, 1.5),
+        an index outside the image list, an image twice in one triplet or a negative count. The message names the entry.
     """
     root = Path(folder)
     if (root / "data").is_dir():
@@ -57,13 +59,40 @@ def lagunas2019_votes(folder: str | os.PathLike, split: str = "test") -> tuple[p
     names = sorted(p.stem for p in images.glob("*.jpg"))
     try:
         data = json.loads(answers.read_text())
-        triplets, counts = data["answers"], data["agreement"]
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError) as exc:
         raise InputFileError(f"{answers}: cannot read answers/agreement ({exc})") from None
+    if not isinstance(data, dict) or not all(isinstance(data.get(k), list) for k in ("answers", "agreement")):
+        raise InputFileError(
+            f"{answers}: expected an object with the lists 'answers' and 'agreement', got {type(data).__name__}"
+            + (f" with {', '.join(sorted(map(str, data)))}" if isinstance(data, dict) else "")
+        )
+    triplets, counts = data["answers"], data["agreement"]
+    if len(triplets) != len(counts):
+        # zip() kept the shorter list: the extra entries were dropped without a word
+        raise InputFileError(
+            f"{answers}: 'answers' has {len(triplets)} entries but 'agreement' {len(counts)}: they are parallel lists"
+        )
     rows = []
-    for i, ((r, a, b), (na, nb)) in enumerate(zip(triplets, counts)):
+    for i, (triplet, count) in enumerate(zip(triplets, counts)):
+        r, a, b = _integers(triplet, 3, f"{answers} answers entry {i}", "[reference, a, b] image indices")
+        na, nb = _integers(count, 2, f"{answers} agreement entry {i}", "[votes for a, votes for b] counts")
         if max(r, a, b) >= len(names) or min(r, a, b) < 0:
             raise InputFileError(f"{answers} entry {i}: index outside the {len(names)} images")
-        rows.append((names[r], names[a], names[b], int(na), int(nb)))
+        if len({r, a, b}) < 3:
+            raise InputFileError(f"{answers} answers entry {i} is {[r, a, b]}: a triplet needs three different images")
+        if na < 0 or nb < 0:
+            raise InputFileError(f"{answers} agreement entry {i} is {count}: vote counts cannot be negative")
+        rows.append((names[r], names[a], names[b], na, nb))
     frame = pd.DataFrame(rows, columns=["reference", "candidate_a", "candidate_b", "votes_a", "votes_b"])
     return frame, images
+
+
+def _integers(entry: object, n: int, where: str, what: str) -> tuple[int, ...]:
+    """The ``n`` integers of one JSON entry; :class:`InputFileError` naming it otherwise (a NaN or
+    1.5 was cut by ``int()``, a string failed with a TypeError)."""
+    if not isinstance(entry, list) or len(entry) != n:
+        raise InputFileError(f"{where} is {json.dumps(entry)}: expected {what}")
+    for value in entry:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputFileError(f"{where} is {json.dumps(entry)}: {json.dumps(value)} is not an integer ({what})")
+    return tuple(entry)
