@@ -23,7 +23,14 @@ from .atomic import (
     remove_stale_temporary,
     temporary_name_prefix,
 )
-from .outputs import check_output_folder_owner, check_outputs_apart, is_inside, output_lock
+from .outputs import (
+    check_output_folder_owner,
+    check_outputs_apart,
+    is_inside,
+    lock_folder,
+    output_lock,
+    remove_stale_locks,
+)
 from .provenance import (
     RUN_MARKER,
     hash_files,
@@ -50,6 +57,8 @@ __all__ = [
     "recording_command",
     "provenance_command",
     "output_lock",
+    "lock_folder",
+    "remove_stale_locks",
     "remove_stale_temporary",
     "temporary_name_prefix",
     "check_safe_id",

@@ -9,6 +9,7 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 from pathlib import Path
 from typing import Iterable, Iterator, Mapping
 
@@ -182,45 +183,176 @@ def check_output_folder_owner(
         )
 
 
-def _lock_folder() -> Path:
-    """Where the output locks live: one folder per user under the temporary folder, so that a lock
-    leaves no file beside the outputs (readers list those folders)."""
-    uid = os.getuid() if hasattr(os, "getuid") else 0
-    folder = Path(tempfile.gettempdir()) / f"translucency-locks-{uid}"
-    folder.mkdir(mode=0o700, exist_ok=True)
-    return folder
+#: The lock folder's name under the temporary folder, per user.
+LOCK_FOLDER_NAME = "translucency-locks-{uid}"
 
 
-@contextlib.contextmanager
-def output_lock(option: str, path: str | os.PathLike) -> Iterator[None]:
-    """Hold an exclusive lock on the output ``path`` (its resolved name) while the body runs.
+def lock_folder(root: str | os.PathLike | None = None, *, uid: int | None = None) -> Path:
+    """The private folder of the output locks, made if missing: ``ROOT/translucency-locks-UID``.
 
-    Two ``translucency render --out SET`` at once would write one folder's files in turns (and the
-    second removes the first's marker); the second one is refused instead. The lock is an advisory
-    ``flock`` on a file named by the path's hash in :func:`_lock_folder`, released when the process
-    ends, also when it is killed.
+    One folder per user under the temporary folder (``root``; default :func:`tempfile.gettempdir`,
+    i.e. ``$TMPDIR`` or ``/tmp``), so that a lock leaves no file beside the outputs (readers list
+    those folders). In a shared ``/tmp`` anybody may make that name first, so it must be a real
+    folder (not a link), owned by ``uid`` (default: this process's user), with mode ``0700``:
+    another user who can write there could otherwise plant a lock file that is a link to one of
+    your files, or hold a lock to block your commands.
 
     Raises
     ------
     InputFileError
-        Another process holds the lock; the message names its process id.
+        The name is a file, a symbolic link (dangling or not), a folder of another user, a folder
+        others may write or read, a folder its owner cannot write, or it cannot be made; the
+        message says how to fix it (or to set ``TMPDIR``).
+    """
+    import stat
+
+    uid = (os.getuid() if hasattr(os, "getuid") else 0) if uid is None else int(uid)
+    folder = Path(root if root is not None else tempfile.gettempdir()) / LOCK_FOLDER_NAME.format(uid=uid)
+    fix = "or set TMPDIR to a folder of your own"
+    try:
+        os.mkdir(folder, 0o700)  # not exist_ok: a name that exists in any form is checked below
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise InputFileError(
+            f"cannot make the lock folder {folder} ({exc.strerror or exc}): make its parent writable {fix}"
+        ) from None
+    try:
+        st = os.lstat(folder)
+    except OSError as exc:
+        raise InputFileError(f"cannot read the lock folder {folder} ({exc.strerror or exc}): {fix}") from None
+    if stat.S_ISLNK(st.st_mode):
+        target = os.readlink(folder)
+        state = "a symbolic link" + ("" if os.path.exists(folder) else " to nothing")
+        raise InputFileError(f"the lock folder {folder} is {state} ({target}), not a folder: remove the link ({fix})")
+    if not stat.S_ISDIR(st.st_mode):
+        raise InputFileError(f"the lock folder {folder} is a file, not a folder: remove it ({fix})")
+    if st.st_uid != uid:
+        raise InputFileError(
+            f"the lock folder {folder} belongs to uid {st.st_uid}, not to you (uid {uid}): another user "
+            f"made it; do not use it: ask them or root to remove it, {fix}"
+        )
+    mode = stat.S_IMODE(st.st_mode)
+    if mode & 0o077:
+        raise InputFileError(
+            f"the lock folder {folder} has mode {mode:04o}: others may read or write it; "
+            f"run 'chmod 700 {folder}' ({fix})"
+        )
+    if mode & 0o700 != 0o700:
+        raise InputFileError(
+            f"the lock folder {folder} is read-only (mode {mode:04o}): run 'chmod 700 {folder}' ({fix})"
+        )
+    return folder
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether the open ``fd`` is still the file at ``path`` (its holder may have removed it)."""
+    try:
+        named = os.stat(path, follow_symlinks=False)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fd)
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
+
+
+def _open_lock(path: Path, *, create: bool) -> int:
+    # O_NOFOLLOW: a lock file is never a link (one to the user's own file would be truncated below)
+    flags = os.O_RDWR | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0) | (os.O_CREAT if create else 0)
+    return os.open(path, flags, 0o600)
+
+
+def _alive(pid: str) -> bool:
+    """Whether process ``pid`` (as a lock file holds it) runs; True when that cannot be told."""
+    try:
+        os.kill(int(pid), 0)
+    except (ValueError, OverflowError):
+        return True
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_locks(folder: str | os.PathLike) -> int:
+    """Remove the lock files in ``folder`` that no process holds (their command was killed with
+    ``kill -9`` or lost its machine); the number removed. A held lock is left alone."""
+    import fcntl
+
+    removed = 0
+    for path in Path(folder).glob("*.lock"):
+        try:
+            fd = _open_lock(path, create=False)
+        except OSError:  # gone meanwhile, or not a plain file of ours: not a lock to clean
+            continue
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue  # held: its command still runs
+            if _same_file(fd, path):
+                path.unlink()
+                removed += 1
+        finally:
+            os.close(fd)
+    return removed
+
+
+@contextlib.contextmanager
+def output_lock(option: str, path: str | os.PathLike, *, folder: str | os.PathLike | None = None) -> Iterator[None]:
+    """Hold an exclusive lock on the output ``path`` (its resolved name) while the body runs.
+
+    Two ``translucency render --out SET`` at once would write one folder's files in turns (and the
+    second removes the first's marker); the second one is refused instead. The lock is an advisory
+    ``flock`` on a file named by the path's hash in ``folder`` (default: :func:`lock_folder`),
+    released when the process ends, also when it is killed. The file is removed when the body ends
+    (normally, by an error or by a signal the command turns into an exception); those of killed
+    processes are removed by the next lock taken (:func:`remove_stale_locks`). Whoever removes a
+    lock file holds its lock, and a lock taken on a file that was removed meanwhile is taken again
+    on a new one, so two processes never both hold one path.
+
+    Raises
+    ------
+    InputFileError
+        Another process holds the lock (the message names its process id), or the lock folder is
+        unsafe or unusable (:func:`lock_folder`).
     """
     import fcntl
 
     resolved = str(_resolved(path, option))
-    lock_path = _lock_folder() / (hashlib.sha256(resolved.encode()).hexdigest()[:32] + ".lock")
-    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o600)
-    try:
+    where = lock_folder() if folder is None else Path(folder)
+    remove_stale_locks(where)
+    lock_path = where / (hashlib.sha256(resolved.encode()).hexdigest()[:32] + ".lock")
+    tries = 20
+    while True:
+        try:
+            fd = _open_lock(lock_path, create=True)
+        except OSError as exc:
+            raise InputFileError(
+                f"{option} {path}: cannot make its lock file in {where} ({exc.strerror or exc}); "
+                "set TMPDIR to a folder of your own"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            if tries and not _alive(holder):  # a dead command's lock that remove_stale_locks holds for an instant
+                tries -= 1
+                time.sleep(0.05)
+                continue
             raise InputFileError(
                 f"{option} {path} is being written by another translucency process (pid {holder}); "
                 f"wait for it to end or choose another {option}"
             ) from None
+        if _same_file(fd, lock_path):
+            break
+        os.close(fd)  # its holder removed it between our open and our lock: take a fresh one
+    try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield
     finally:
+        with contextlib.suppress(FileNotFoundError):
+            lock_path.unlink()  # while still held: see the docstring
         os.close(fd)  # releases the lock

@@ -10,7 +10,9 @@ and :func:`translucency._io.check_output_folder_owner`, so no command writes ove
 into another command's folder, and its outputs are locked against a second writer. Warnings of
 NumPy, torch and the like are held until the command succeeds (a failure prints its one line
 alone). NaN and infinities print as JSON ``null``; a reader that closes the pipe early
-(``| head -c 600``) ends the command quietly.
+(``| head -c 600``) ends the command quietly. Ctrl-C and SIGTERM (``kill PID``) end a command
+through its ``finally`` blocks, so its locks are removed and what it wrote resumes, with one line
+and status 130 or 143.
 """
 
 from __future__ import annotations
@@ -21,7 +23,9 @@ import importlib
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import warnings
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
@@ -304,6 +308,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
+class _Terminated(BaseException):
+    """SIGTERM (``kill PID``) as an exception, so that the command ends through its ``finally``
+    blocks: its output locks are removed and what it wrote stays resumable."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise _Terminated(signum)
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
@@ -317,6 +342,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
     try:
         with contextlib.ExitStack() as stack:
+            stack.enter_context(_sigterm_raises())
             held = stack.enter_context(_third_party_warnings_held()) if getattr(args, "_hold_warnings", True) else []
             for option, path in _check_paths(args):
                 stack.enter_context(output_lock(option, path))
@@ -330,6 +356,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("translucency: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("translucency: terminated (SIGTERM); run the command again to resume", file=sys.stderr)
+        return 143
     if getattr(args, "json", False):
         public = {k: v for k, v in result.items() if not k.startswith("_")}
         print(json.dumps(_json_safe(public), default=_json_or_str, allow_nan=False))
