@@ -28,7 +28,9 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
             help_text,
             inputs=[("data", ("*",)), ("envmap", None), ("sessions", ("*",))],
             outputs=[("out", _REPORT_FILES), ("cache", ())],
-            same_kind=("report", "demo", "reproduce"),
+            # not reproduce's folder: a report would replace its index.md and index.html and leave its
+            # paper-count.json describing another run (issue 31)
+            same_kind=("report", "demo"),
         )
         _add_input_options(p, name)
         if name == "report":

@@ -42,7 +42,9 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "paper-count.json); --page writes docs/reproduction.md from a run's summary",
         inputs=[("data", ("*",)), ("envmap", None), ("summary", None), ("also", None)],
         outputs=[("out", (*_REPORT_FILES, *RUN_FILES)), ("page", None)],
-        same_kind=("report", "demo", "reproduce"),
+        # a report's or demo's folder is refused as report refuses this one: a reproduction written
+        # over it replaced index.md (with "Run failed", when stopped) and left the old index.html (issue 31)
+        same_kind=("reproduce",),
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="run folder (a killed run resumes in it)")
     p.add_argument("--data", type=Path, metavar="DIR", help="folder with meshes/lucy.obj, armadillo.obj, bunny.obj")

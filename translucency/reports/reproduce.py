@@ -27,7 +27,15 @@ from typing import Any, Sequence
 
 from .._io import atomic_write_json, ensure_writable_dir, mark_run_started
 from ..errors import TranslucencyError
-from .pipeline import PAPER_CONFIG, PAPER_MESHES, PipelineConfig, configure, run_pipeline, select_steps
+from .pipeline import (
+    PAPER_CONFIG,
+    PAPER_MESHES,
+    PipelineConfig,
+    check_config,
+    configure,
+    run_pipeline,
+    select_steps,
+)
 
 __all__ = [
     "REPRODUCE_DEFAULTS",
@@ -149,6 +157,8 @@ def run_reproduce(
     """
     import json
 
+    steps = select_steps(REPRODUCE_STEPS)
+    check_config(config, steps)  # before the marker and the runs file: a refused run writes nothing
     out = ensure_writable_dir(out_dir)
     runs = _runs(out)
     this = {
@@ -163,12 +173,15 @@ def run_reproduce(
     )  # before the runs file: a folder with it and no marker is not a reproduction's
     atomic_write_json(out / RUNS_NAME, runs)
     t0 = time.perf_counter()
-    # `kill PID` (SIGTERM) ends the run through the finally below, so its wall time is kept too.
+    # `kill PID` (SIGTERM) ends the run through the finally below, so its wall time is kept too; the
+    # command line has its own handler (one "terminated" line), a Python caller gets this one.
     previous = (
-        signal.signal(signal.SIGTERM, _terminate) if threading.current_thread() is threading.main_thread() else None
+        signal.signal(signal.SIGTERM, _terminate)
+        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+        else None
     )
     try:
-        result = run_pipeline(config, out, steps=select_steps(REPRODUCE_STEPS), show_progress=show_progress, log=log)
+        result = run_pipeline(config, out, steps=steps, show_progress=show_progress, log=log)
         this["finished"] = "ok"
     except BaseException as exc:  # Ctrl-C and SIGTERM-as-SystemExit too: the time spent is kept
         this["finished"] = f"stopped: {type(exc).__name__}"

@@ -128,6 +128,25 @@ class RenderPool:
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
 
+    def abandon(self) -> None:
+        """Drop the jobs not yet done and stop the workers now (a failed job, Ctrl-C, SIGTERM); the
+        process's next :func:`render_pool` starts a fresh pool.
+
+        The executor cancels its own pending futures: a future cancelled from outside while its
+        worker dies (a SIGTERM to the process group) made the executor's thread call
+        ``set_exception`` on it, a ``concurrent.futures.InvalidStateError`` traceback from a
+        thread (CPython 3.11's ``terminate_broken``; issue 31).
+        """
+        with _pools_lock:
+            for key, pool in list(_pools.items()):
+                if pool is self:
+                    del _pools[key]
+        processes = list(getattr(self._executor, "_processes", {}).values())
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:  # their renders are thrown away: a worker writes nothing
+            if process.is_alive():
+                process.terminate()
+
 
 def result_of(future: "Future[tuple[np.ndarray, float, str]]") -> tuple[np.ndarray, float, str]:
     """A pool future's result; a dead worker becomes one :class:`RenderError` line."""

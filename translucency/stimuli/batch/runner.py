@@ -96,7 +96,9 @@ class _Runner:
 
             pool = render_pool(self.workers, self.variant)
             futures = {pool.submit(jobs[i][0].scene, jobs[i][3], jobs[i][4]): i for i in missing}
-            self._gather(jobs, futures, as_completed, lambda future, job: result_of(future), results, ticks)
+            self._gather(
+                jobs, futures, as_completed, lambda future, job: result_of(future), results, ticks, stop=pool.abandon
+            )
         else:
             from distributed import as_completed
 
@@ -109,9 +111,11 @@ class _Runner:
         if close:
             close()
 
-    def _gather(self, jobs, futures, as_completed, result, results, ticks) -> None:
+    def _gather(self, jobs, futures, as_completed, result, results, ticks, stop=None) -> None:
         """Store each render as it arrives (in this process only: a worker that dies writes nothing);
-        the renders not yet started are cancelled when one fails."""
+        the renders not yet started are cancelled when one fails or the command is stopped (by
+        ``stop()``, the local pool's :meth:`~translucency.stimuli.workers.RenderPool.abandon`, which
+        cancels them itself; else each future)."""
         try:
             for future in as_completed(list(futures)):
                 i = futures[future]
@@ -119,9 +123,14 @@ class _Runner:
                 self._store(jobs[i], image, seconds)
                 results[i] = image
                 next(ticks, None)
+        except BaseException:
+            if stop is not None:
+                stop()
+            raise
         finally:
-            for future in futures:
-                future.cancel()
+            if stop is None:
+                for future in futures:
+                    future.cancel()
 
     def _dask_result(self, future, job) -> tuple[np.ndarray, float, str]:
         try:
