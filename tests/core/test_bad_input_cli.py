@@ -228,6 +228,12 @@ def _trials_with(w, t, func) -> Path:
     return _table_with(w.trials, t / "trials.csv", func)
 
 
+def _same_candidates(frame):
+    """The third answer's trial with candidate_b made candidate_a (a trial that asks nothing)."""
+    frame.loc[2, "candidate_b"] = frame.loc[2, "candidate_a"]
+    return frame
+
+
 def _set_cell(column, row, value):
     def f(frame):
         frame.loc[row, column] = value
@@ -277,6 +283,18 @@ def _embed(w, t, *extra, responses=None, out=None):
         out or t / "e",
         *extra,
     ]
+
+
+def _run_folder(t: Path, command: str, *, finished: bool = True) -> Path:
+    """A report-like folder written by ``translucency COMMAND`` (finished: its provenance.json;
+    else the marker a stopped run leaves)."""
+    root = t / "run"
+    root.mkdir()
+    (root / "index.md").write_text("# a report\n")
+    (root / "index.html").write_text("<h1>a report</h1>\n")
+    record = json.dumps({"command": ["translucency", command], "translucency_command": command})
+    (root / ("provenance.json" if finished else ".translucency-run.json")).write_text(record)
+    return root
 
 
 def _lagunas(t: Path, train: str) -> list:
@@ -1029,6 +1047,20 @@ CASES = [
     ),
     # study accuracy
     (
+        "accuracy-responses-same-candidates",
+        lambda w, t: [
+            "study",
+            "accuracy",
+            "--responses",
+            _responses_with(w, t, _same_candidates),
+            "--images",
+            w.set,
+            "--metric",
+            "cubic_root",
+        ],
+        r"responses\.csv row 3: candidate_a and candidate_b are both 'm\d+_\w+' \(trial '\w+'\)",
+    ),
+    (
         "accuracy-duplicate-response",
         lambda w, t: [
             "study",
@@ -1502,6 +1534,11 @@ CASES = [
         r"is not the lagunas2019 data set",
     ),
     # issue 31: tracebacks (a pandas ValueError, TypeErrors) and answers cut or dropped silently
+    (
+        "embed-responses-same-candidates",
+        lambda w, t: _embed(w, t, "--dims", "2", responses=_responses_with(w, t, _same_candidates)),
+        r"row 3: candidate_a and candidate_b are both",
+    ),
     ("embed-dims-above-materials", lambda w, t: _embed(w, t, "--dims", "9"), r"dims=9: 6 items span at most 5"),
     *(
         (f"embed-lagunas-{name}", lambda w, t, text=text: _lagunas(t, text), pattern)
@@ -1599,6 +1636,27 @@ CASES = [
         lambda w, t: ["reproduce", "--geometry", "sphere", "--judge-seeds", "1", "--out", t / "r"],
         r"at least two seeds",
     ),
+    # issue 31: a reproduction over a report's folder replaced its index.md and left its index.html
+    (
+        "reproduce-out-is-a-report",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--out", _run_folder(t, "report")],
+        r"--out .*run holds the provenance\.json of 'translucency report'; 'translucency reproduce' would replace",
+    ),
+    (
+        "reproduce-out-is-a-stopped-demo",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--out", _run_folder(t, "demo", finished=False)],
+        r"--out .*run holds an unfinished run of 'translucency demo'",
+    ),
+    (
+        "report-out-is-a-reproduction",
+        lambda w, t: ["report", "--out", _run_folder(t, "reproduce")],
+        r"--out .*run holds the provenance\.json of 'translucency reproduce'",
+    ),
+    (
+        "reproduce-envmap",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--envmap", _sky(t, 0.5), "--out", t / "r"],
+        r"--envmap .*sky\.exr: the manifold step's evaluation and inverse renders cannot use an environment map",
+    ),
     # argparse-level errors outside a subcommand
     ("unknown-subcommand", lambda w, t: ["rendr"], r"^translucency: argument COMMAND: invalid choice: 'rendr'"),
     (
@@ -1607,6 +1665,92 @@ CASES = [
         r"unrecognized arguments: --fast",
     ),
 ]
+
+
+def _locks_at(w, t: Path, make) -> list:
+    """A writing command whose lock folder (``$TMPDIR/translucency-locks-UID``, TMPDIR being
+    ``t.parent / "tmp"`` in the process table) is first given the form ``make(path)``."""
+    import os
+
+    make(t.parent / "tmp" / f"translucency-locks-{os.getuid()}")
+    return ["study", "design", "--stimuli", w.set, "--out", t / "study"]
+
+
+def _foreign(path: Path) -> None:
+    import os
+
+    if os.getuid() != 0:
+        pytest.skip("giving a folder to another user needs root (tests/core/test_output_locks.py checks the owner)")
+    path.mkdir(mode=0o700)
+    os.chown(path, 65534, 65534)
+
+
+def _read_only(path: Path) -> None:
+    path.mkdir(mode=0o700)
+    path.chmod(0o500)
+
+
+#: issue 31's cases, run as real processes (``python -m translucency``, ``$TMPDIR`` private to the
+#: case): those of the table above by name, and a lock folder that is not a private folder.
+PROCESS_CASES = [
+    *(
+        c
+        for c in CASES
+        if c[0].startswith(("render-envmap-", "embed-lagunas-", "embed-dims-above", "reproduce-out-", "reproduce-env"))
+        or c[0]
+        in ("report-out-is-a-reproduction", "accuracy-responses-same-candidates", "embed-responses-same-candidates")
+    ),
+    (
+        "lock-folder-is-a-file",
+        lambda w, t: _locks_at(w, t, lambda p: p.write_text("x")),
+        r"the lock folder .*translucency-locks-\d+ is a file, not a folder: remove it",
+    ),
+    (
+        "lock-folder-dangling-link",
+        lambda w, t: _locks_at(w, t, lambda p: p.symlink_to(p.parent / "gone")),
+        r"the lock folder .* is a symbolic link to nothing",
+    ),
+    (
+        "lock-folder-read-only",
+        lambda w, t: _locks_at(w, t, _read_only),
+        r"the lock folder .* is read-only \(mode 0500\)",
+    ),
+    (
+        "lock-folder-mode-0777",
+        lambda w, t: _locks_at(w, t, lambda p: p.mkdir(mode=0o700) or p.chmod(0o777)),
+        r"the lock folder .* has mode 0777: others may read or write it",
+    ),
+    (
+        "lock-folder-foreign",
+        lambda w, t: _locks_at(w, t, _foreign),
+        r"the lock folder .* belongs to uid 65534, not to you",
+    ),
+]
+
+
+@pytest.mark.parametrize("build, pattern", [c[1:] for c in PROCESS_CASES], ids=[c[0] for c in PROCESS_CASES])
+def test_bad_input_as_a_process_is_one_line_exit_1_and_leaves_no_lock(world, tmp_path, build, pattern):
+    import os
+    import subprocess
+    import sys
+
+    case, tmp = tmp_path / "case", tmp_path / "tmp"
+    case.mkdir()
+    tmp.mkdir()
+    argv = [str(a) for a in build(world, case)]
+    before = _snapshot(world.root, case)
+    env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(Path(cli.__file__).parents[2])}
+    done = subprocess.run(
+        [sys.executable, "-m", "translucency", *argv], capture_output=True, text=True, env=env, timeout=300
+    )
+    lines = done.stderr.splitlines()
+    assert done.returncode == 1, (done.returncode, done.stderr)
+    assert len(lines) == 1 and lines[0].startswith("translucency: "), done.stderr
+    assert re.search(pattern, lines[0]), lines[0]
+    assert _snapshot(world.root, case) == before
+    folder = tmp / f"translucency-locks-{os.getuid()}"
+    if folder.is_dir() and not folder.is_symlink() and os.access(folder, os.R_OK):
+        assert [p.name for p in folder.iterdir()] == []  # the command's lock is gone with it
 
 
 def _snapshot(*roots: Path) -> dict[str, str]:

@@ -232,8 +232,8 @@ def read_responses(path: str | os.PathLike) -> pd.DataFrame:
     Raises
     ------
     InputFileError
-        Missing file or column, an empty file, a bad value (row and column named), or a participant
-        answering one trial on two rows.
+        Missing file or column, an empty file, a bad value (row and column named), a row whose two
+        candidates are one stimulus, or a participant answering one trial on two rows.
     """
     p = Path(path)
     frame = read_csv_table(p, RESPONSE_COLUMNS, what="responses")
@@ -249,6 +249,14 @@ def read_responses(path: str | os.PathLike) -> pd.DataFrame:
     if missing_expected.any():
         i = int(np.flatnonzero(missing_expected.to_numpy())[0])
         raise InputFileError(f"{p} row {i + 1}: a control trial needs expected a or b")
+    same = frame["candidate_a"].astype(str).str.strip() == frame["candidate_b"].astype(str).str.strip()
+    if same.any():
+        # such a trial asks nothing: it was fitted and scored as a triplet (issue 31)
+        i = int(np.flatnonzero(same.to_numpy())[0])
+        raise InputFileError(
+            f"{p} row {i + 1}: candidate_a and candidate_b are both {frame['candidate_a'].iloc[i]!r} "
+            f"(trial {frame['trial_id'].iloc[i]!r}); a trial shows two different candidates: drop or fix the row"
+        )
     frame["rt_ms"] = pd.to_numeric(frame["rt_ms"].replace("", np.nan), errors="coerce")
     key = frame["participant_id"].astype(str).str.strip() + "\x00" + frame["trial_id"].astype(str).str.strip()
     repeated = key.duplicated()
