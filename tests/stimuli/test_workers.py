@@ -148,3 +148,35 @@ def test_material_renderer_in_two_processes_from_two_threads_gives_the_same_bits
         assert np.array_equal(image, inline.render(material, lighting))
     with pytest.raises(StimulusError, match="--workers"):
         MaterialRenderer("sphere", resolution=16, spp=4, workers=0)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("error::pytest.PytestUnhandledThreadExceptionWarning")
+def test_an_abandoned_pool_drops_its_jobs_without_a_thread_traceback(tmp_path):
+    # A SIGTERM to the process group stops the command while its workers die: pending futures
+    # cancelled from outside then made the executor's thread raise InvalidStateError (issue 31).
+    # abandon() leaves the cancelling to the executor and stops the workers at once.
+    from translucency.stimuli import build_scene, get_lighting
+    from translucency.stimuli.geometry import load_geometry
+
+    shutdown_pools()
+    scene = build_scene(
+        MATERIALS[0], load_geometry("sphere", cache_dir=tmp_path), get_lighting("front"), width=24, height=24, spp=4
+    )
+    pool = render_pool(2, "llvm_ad_rgb")
+    first = pool.submit(scene, 4, 0)
+    first.result(timeout=120)  # the workers run
+    futures = [pool.submit(scene, 1024, seed) for seed in range(1, 17)]
+    time.sleep(1.0)  # the executor fills its call queue: the workers are busy, the rest wait in it
+    pids = pool.pids()
+    pool.abandon()
+    time.sleep(1.0)  # the executor's thread settles the futures meanwhile (the traceback came from there)
+    assert all(f.done() for f in futures) and any(f.cancelled() for f in futures)
+    for pid in pids:  # the workers are gone, not left rendering thrown-away jobs
+        with pytest.raises(ProcessLookupError):
+            for _ in range(100):
+                os.kill(pid, 0)
+                time.sleep(0.05)
+    again = render_pool(2, "llvm_ad_rgb")
+    assert again is not pool and again.render(scene, 4, 0).shape == (24, 24, 3)
+    shutdown_pools()

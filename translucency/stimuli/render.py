@@ -191,6 +191,8 @@ def load_scene(scene: Mapping[str, Any] | Any, *, variant: str | None = None) ->
     try:
         with _OneThread(True):  # the acceleration structure built on one thread is the same every time
             return mi.load_dict(_to_mitsuba(scene, mi))
+    except TranslucencyError:  # an environment map refused by _envmap_bitmap: its own line
+        raise
     except Exception as exc:  # Mitsuba raises RuntimeError with a multi-line message
         first = next((line for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
         raise RenderError(f"Mitsuba cannot load the scene: {first.strip()}") from None

@@ -123,7 +123,7 @@ class RenderPool:
 
     def pids(self) -> list[int]:
         """Process ids of the workers started so far (they start with the first jobs)."""
-        return sorted(p.pid for p in list(getattr(self._executor, "_processes", {}).values()) if p.pid)
+        return sorted(p.pid for p in list((getattr(self._executor, "_processes", None) or {}).values()) if p.pid)
 
     def close(self) -> None:
         self._executor.shutdown(wait=True, cancel_futures=True)
@@ -141,7 +141,7 @@ class RenderPool:
             for key, pool in list(_pools.items()):
                 if pool is self:
                     del _pools[key]
-        processes = list(getattr(self._executor, "_processes", {}).values())
+        processes = list((getattr(self._executor, "_processes", None) or {}).values())  # None once broken
         self._executor.shutdown(wait=False, cancel_futures=True)
         for process in processes:  # their renders are thrown away: a worker writes nothing
             if process.is_alive():
