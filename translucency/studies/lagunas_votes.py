@@ -46,8 +46,9 @@ def lagunas2019_votes(folder: str | os.PathLike, split: str = "test") -> tuple[p
     ------
     InputFileError
         Missing files; an answers file that is not an object with the parallel lists ``answers``
-        and ``agreement`` of one length; an entry that is not 3 (2) integers (a NaN, a string, 1.5),
-        an index outside the image list, an image twice in one triplet or a negative count. The message names the entry.
+        and ``agreement`` of one length; an entry that is not 3 (2) integers (a NaN, a string,
+        1.5), an index outside the image list, an image twice in one triplet or a negative count.
+        The message names the entry.
     """
     root = Path(folder)
     if (root / "data").is_dir():
