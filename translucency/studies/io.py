@@ -133,8 +133,22 @@ class Study:
     def answers_per_triplet(self) -> int:
         return int(self.config["answers_per_triplet"])
 
+    def hit_for_seed(self, seed: int) -> str:
+        """The HIT of participant ``seed`` (0, 1, ...): the one the runner gives its ``seed``-th
+        participant (counting from 0, nobody having abandoned: it hands out the HIT with the fewest
+        participants, the first of equals), and the one the jsPsych export's ``?seed=`` picks.
+
+        >>> s = Study(Path("."), pd.DataFrame({"hit_id": ["h1", "h1", "h2"]}), {}, pd.DataFrame())
+        >>> [s.hit_for_seed(k) for k in range(3)]
+        ['h1', 'h2', 'h1']
+        """
+        if int(seed) != seed or seed < 0:
+            raise StudyError(f"participant seed {seed!r} must be a whole number >= 0")
+        hits = self.hit_ids
+        return hits[int(seed) % len(hits)]
+
     def hit(self, hit_id: str) -> pd.DataFrame:
-        """The trials of one HIT in page order."""
+        """The trials of one HIT in page order (the order the runner and the jsPsych export show them)."""
         rows = self.design[self.design["hit_id"] == hit_id]
         if rows.empty:
             raise StudyError(f"{self.root}: no HIT {hit_id!r} in design.csv")

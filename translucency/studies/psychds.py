@@ -64,6 +64,7 @@ __all__ = [
     "export_psychds",
     "psychds_problems",
     "pseudonymise",
+    "load_salt",
     "write_psychds",
 ]
 
@@ -202,7 +203,7 @@ def _device_class(user_agent: Any) -> Any:
     return "mobile" if "Mobi" in user_agent else "desktop"
 
 
-def _salt(path: Path) -> bytes:
+def load_salt(path: Path) -> bytes:
     """The secret salt in ``path``, created (32 random bytes, hex, owner-only) the first time."""
     try:
         text = path.read_text().strip()
@@ -497,7 +498,7 @@ def export_psychds(
     )
     check_new_dataset_folder(out, tables)  # before the salt file is created
     if salt_path is not None:
-        tables = pseudonymise(tables, _salt(salt_path))
+        tables = pseudonymise(tables, load_salt(salt_path))
     result = write_psychds(
         out,
         tables,

@@ -50,7 +50,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import re
 import secrets
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,8 +71,10 @@ from .runner_sessions import (
     CLIENT_FIELDS,
     PARTICIPANT_COLUMNS,
     PARTICIPANT_ID_PATTERN,
+    PROLIFIC_COMPLETION_URL,
     Participant,
     RunnerSessions,
+    completion_link,
     export_participants,
     export_responses,
 )
@@ -88,10 +89,6 @@ __all__ = [
     "export_participants",
 ]
 
-#: A study's completion code (Prolific's are upper-case letters and digits).
-COMPLETION_CODE_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
-#: Where Prolific expects a finished participant; ``{code}`` becomes the study's completion code.
-PROLIFIC_COMPLETION_URL = "https://app.prolific.com/submissions/complete?cc={code}"
 _STATIC = Path(__file__).with_name("static")
 _STATIC_FILES = {
     "study.css": "text/css",
@@ -259,15 +256,7 @@ def _runner(
     problem = admin_token_problem(admin_token)
     if problem:
         raise StudyError(problem)
-    if completion_url is not None and not re.match(r"^https?://", completion_url):
-        raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
-    if completion_code is not None:
-        if not COMPLETION_CODE_PATTERN.match(completion_code):
-            raise StudyError(
-                f"completion code {completion_code[:80]!r} must be 1 to 64 letters, digits, _ or - "
-                "(the code your Prolific study shows)"
-            )
-        completion_url = completion_url or PROLIFIC_COMPLETION_URL
+    completion_url = completion_link(completion_url, completion_code)
     study = read_study(study_dir)
     if image_display is None:
         image_display = study.config.get("image_display", "pixelated")

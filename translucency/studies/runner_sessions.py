@@ -32,6 +32,9 @@ __all__ = [
     "RunnerSessions",
     "Participant",
     "PARTICIPANT_ID_PATTERN",
+    "COMPLETION_CODE_PATTERN",
+    "PROLIFIC_COMPLETION_URL",
+    "completion_link",
     "CLIENT_FIELDS",
     "PARTICIPANT_COLUMNS",
     "ADDED_PARTICIPANT_COLUMNS",
@@ -41,6 +44,34 @@ __all__ = [
 ]
 
 PARTICIPANT_ID_PATTERN = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+#: A study's completion code (Prolific's are upper-case letters and digits).
+COMPLETION_CODE_PATTERN = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+#: Where Prolific expects a finished participant; ``{code}`` becomes the study's completion code.
+PROLIFIC_COMPLETION_URL = "https://app.prolific.com/submissions/complete?cc={code}"
+
+
+def completion_link(completion_url: str | None, completion_code: str | None) -> str | None:
+    """Where a finished participant is sent (``{code}`` still in it), checked: ``completion_url``,
+    or :data:`PROLIFIC_COMPLETION_URL` when the study has one ``completion_code`` (Prolific's).
+    Shared by the runner and the jsPsych export, so both finish a participant alike.
+
+    Raises
+    ------
+    StudyError
+        A URL that is not http(s), or a code that is not 1 to 64 letters, digits, _ or -.
+    """
+    if completion_url is not None and not re.match(r"^https?://", completion_url):
+        raise StudyError(f"completion URL {completion_url!r} must start with http:// or https://")
+    if completion_code is not None:
+        if not COMPLETION_CODE_PATTERN.match(completion_code):
+            raise StudyError(
+                f"completion code {completion_code[:80]!r} must be 1 to 64 letters, digits, _ or - "
+                "(the code your Prolific study shows)"
+            )
+        completion_url = completion_url or PROLIFIC_COMPLETION_URL
+    return completion_url
+
+
 #: What the consent form reports about the participant's display: (column, type, low, high).
 CLIENT_FIELDS = (
     ("viewport_w", int, 1, 100_000),
