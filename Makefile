@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.setup-stamp
+NODE_STAMP := node_modules/.setup-stamp
 DEMO_OUT ?= demo-out
 # `make reproduce`: the paper's count (hours); REPRODUCE_OUT keeps the renders' point files, so a killed run resumes.
 REPRODUCE_OUT ?= reproduce-out
@@ -13,7 +14,7 @@ SYSTEM_PACKAGES ?=
 
 .PHONY: setup system-packages demo reproduce lint test test-fast bench clean
 
-setup: $(STAMP)
+setup: $(STAMP) $(NODE_STAMP)
 
 # libllvm19, chromium, chromium-driver: silent when installed, apt-get as root, else the command to run.
 system-packages:
@@ -27,6 +28,12 @@ $(STAMP): pyproject.toml Makefile | system-packages
 	$(BIN)/pip install -q torch==2.14.1 torchvision==0.29.1
 	$(BIN)/pip install -q -e '.[perceptual,denoise,distributed,test]'
 	touch $(STAMP)
+
+# jsPsych and its plugins at package-lock.json's exact versions, for `study export --format jspsych`;
+# no install scripts run. Without npm, setup says so and goes on: only that export needs it.
+$(NODE_STAMP): package.json package-lock.json
+	@if command -v npm >/dev/null 2>&1; then npm ci --ignore-scripts --no-audit --no-fund --loglevel=error && touch $(NODE_STAMP); \
+	else echo "translucency setup: no npm here: 'study export --format jspsych' needs Node.js and npm (then make setup)" >&2; fi
 
 demo: setup
 	$(BIN)/translucency demo --out $(DEMO_OUT) $(if $(DATA),--data $(DATA))
