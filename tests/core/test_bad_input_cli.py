@@ -743,6 +743,33 @@ CASES = [
         ],
         r"'prolific'",
     ),
+    # study export --format jspsych
+    (
+        "export-jspsych-save-url-without-url",
+        lambda w, t: ["study", "export", "--format", "jspsych", "--study", w.study, "--save", "url", "--out", t / "e"],
+        r"--save url needs one URL",
+    ),
+    (
+        "export-jspsych-save-unknown",
+        lambda w, t: ["study", "export", "--format", "jspsych", "--study", w.study, "--save", "box", "--out", t / "e"],
+        r"--save 'box' is unknown",
+    ),
+    (
+        "export-jspsych-bad-completion-code",
+        lambda w, t: [
+            "study",
+            "export",
+            "--format",
+            "jspsych",
+            "--study",
+            w.study,
+            "--completion-code",
+            "a b",
+            "--out",
+            t / "e",
+        ],
+        r"completion code 'a b' must be",
+    ),
     # study export-data (Psych-DS)
     (
         "export-data-two-sources",
@@ -841,6 +868,31 @@ CASES = [
             t / "r.csv",
         ],
         r"AssignmentId '[^']+' appears 2 times \(WorkerId .*SOMEONE_ELSE",
+    ),
+    (
+        "import-jspsych-no-files",
+        lambda w, t: ["study", "import", "--format", "jspsych", "--study", w.study, "--out", t / "r.csv"],
+        r"give the jsPsych data files",
+    ),
+    (
+        "import-jspsych-file-missing",
+        lambda w, t: [
+            "study",
+            "import",
+            "--format",
+            "jspsych",
+            t / "none.json",
+            "--study",
+            w.study,
+            "--out",
+            t / "r.csv",
+        ],
+        r"none\.json: no such file",
+    ),
+    (
+        "import-files-without-format",
+        lambda w, t: ["study", "import", t / "x.json", "--study", w.study, "--out", t / "r.csv"],
+        r"need --format jspsych",
     ),
     (
         "import-batch-missing",

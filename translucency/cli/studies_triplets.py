@@ -31,6 +31,19 @@ def _design(args: argparse.Namespace) -> dict:
 
 
 def _export(args: argparse.Namespace) -> dict:
+    if args.format == "jspsych":
+        from translucency.studies.jspsych import export_jspsych, save_option
+
+        save, save_url = save_option(args.save)
+        return export_jspsych(
+            args.study,
+            args.out,
+            save=save,
+            save_url=save_url,
+            completion_url=args.completion_url,
+            completion_code=args.completion_code,
+            jspsych_dir=args.jspsych_dir,
+        )
     from translucency.studies.mturk import export_mturk
 
     return export_mturk(args.study, args.image_url, args.out)
@@ -54,7 +67,17 @@ def _export_data(args: argparse.Namespace) -> dict:
 def _import(args: argparse.Namespace) -> dict:
     from translucency.studies.importer import import_answers
 
-    return import_answers(args.study, args.out, batch_results=args.batch_results, runner_export=args.runner_export)
+    return import_answers(
+        args.study,
+        args.out,
+        batch_results=args.batch_results,
+        runner_export=args.runner_export,
+        answer_format=args.format,
+        files=args.files,
+        participants_out=args.participants_out,
+        keep_identifiers=args.keep_identifiers,
+        salt_file=args.salt_file,
+    )
 
 
 def _simulate(args: argparse.Namespace) -> dict:
@@ -131,22 +154,49 @@ def register_export(study: argparse._SubParsersAction) -> None:
 
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
 
+    # both formats' files: mturk's, then jspsych's (translucency.studies.jspsych.EXPORT_FILES)
+    files = ("layout.html", "batch_input.csv", "questions", "images", "hit_properties.json", "provenance.json")
+    files += ("index.html", "experiment.js", "study.js", "study.css", "favicon.svg", "jspsych", "README.md")
+
     p = add_command(
         study,
         "export",
         _export,
-        "export a study for Mechanical Turk (layout, batch CSV, HTMLQuestion XML, images)",
-        inputs=[("study", STUDY_FILES)],
-        outputs=[
-            ("out", ("layout.html", "batch_input.csv", "questions", "images", "hit_properties.json", "provenance.json"))
-        ],
+        "export a study for Mechanical Turk (layout, batch CSV, HTMLQuestion XML, images) or as a "
+        "jsPsych experiment (a folder for JATOS, Pavlovia or any web server)",
+        inputs=[("study", STUDY_FILES), ("jspsych_dir", None)],
+        outputs=[("out", files)],
     )
     p.add_argument("--study", type=Path, required=True, metavar="DIR", help="study folder (study design)")
-    p.add_argument("--format", choices=["mturk"], default="mturk", help="export layout (default: mturk)")
+    p.add_argument("--format", choices=["mturk", "jspsych"], default="mturk", help="export layout (default: mturk)")
     p.add_argument(
-        "--image-url", required=True, metavar="URL", help="URL prefix the exported images/ folder will be served from"
+        "--image-url", metavar="URL", help="mturk: URL prefix the exported images/ folder will be served from"
     )
-    p.add_argument("--out", type=Path, metavar="DIR", help="export folder (default STUDY/mturk)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="export folder (default STUDY/mturk or STUDY/jspsych)")
+    p.add_argument(
+        "--save",
+        nargs="+",
+        default=["local"],
+        metavar="MODE",
+        help="jspsych: where the data go: local (the browser downloads them), jatos (jatos.js) or "
+        "url URL (a POST of the JSON data) (default: local)",
+    )
+    p.add_argument(
+        "--completion-url",
+        metavar="URL",
+        help="jspsych: where a finished participant is sent, {code} replaced by their code (as serve's)",
+    )
+    p.add_argument(
+        "--completion-code",
+        metavar="CODE",
+        help="jspsych: the study's one completion code (Prolific's); participants are sent on to the completion URL",
+    )
+    p.add_argument(
+        "--jspsych-dir",
+        type=Path,
+        metavar="DIR",
+        help="jspsych: the node_modules to copy jsPsych from (default: the checkout's, made by make setup)",
+    )
 
 
 def register_import(study: argparse._SubParsersAction) -> None:
@@ -158,15 +208,41 @@ def register_import(study: argparse._SubParsersAction) -> None:
         study,
         "import",
         _import,
-        "import MTurk Batch results or a runner export into a responses CSV",
-        inputs=[("study", STUDY_FILES), ("batch_results", None), ("runner_export", None)],
-        outputs=[("out", None)],
+        "import MTurk Batch results, a runner export or jsPsych data into a responses CSV",
+        inputs=[("study", STUDY_FILES), ("batch_results", None), ("runner_export", None), ("salt_file", None)],
+        outputs=[("out", None), ("participants_out", None)],
     )
-    source = p.add_mutually_exclusive_group(required=True)
+    p.add_argument(
+        "files", nargs="*", type=Path, metavar="FILE", help="with --format jspsych: jsPsych data files (JSON or CSV)"
+    )
+    p.add_argument(
+        "--format",
+        choices=("mturk", "jspsych"),
+        help="the files' format: mturk (one Batch results CSV, as --batch-results) or jspsych",
+    )
+    source = p.add_mutually_exclusive_group()
     source.add_argument("--batch-results", type=Path, metavar="CSV", help="MTurk Batch results CSV")
     source.add_argument("--runner-export", type=Path, metavar="CSV", help="CSV from the runner's /admin/export")
     p.add_argument("--study", type=Path, required=True, metavar="DIR", help="study folder the answers belong to")
     p.add_argument("--out", type=Path, required=True, metavar="CSV", help="responses CSV to write")
+    p.add_argument(
+        "--participants-out",
+        type=Path,
+        metavar="CSV",
+        help="jspsych: the participants' browser and display CSV (default: OUT's stem + -participants.csv)",
+    )
+    privacy = p.add_mutually_exclusive_group()
+    privacy.add_argument(
+        "--keep-identifiers",
+        action="store_true",
+        help="jspsych: keep participant and session ids, completion codes and User-Agents (default: pseudonyms)",
+    )
+    privacy.add_argument(
+        "--salt-file",
+        type=Path,
+        metavar="FILE",
+        help="jspsych: secret salt of the pseudonyms, created the first time (default: FILE.salt beside the first file)",
+    )
 
 
 def register_export_data(study: argparse._SubParsersAction) -> None:

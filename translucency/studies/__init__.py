@@ -1,4 +1,4 @@
-"""Studies: 2AFC design, control trials, HIT packing, MTurk export/import, the self-hosted runner and the SQLite session store of the study servers, editing-study protocol and session logs.
+"""Studies: 2AFC design, control trials, HIT packing, MTurk and jsPsych export/import, the self-hosted runner and the SQLite session store of the study servers, editing-study protocol and session logs.
 
 The modules load on first use (``translucency._lazy``), so that ``translucency --help`` and
 the command-line parsers import none of them.
@@ -15,6 +15,7 @@ __getattr__, __dir__ = lazy_package(
         "io": None,
         "design": None,
         "mturk": None,
+        "jspsych": None,
         "importer": None,
         "filtering": None,
         "simulate": None,
@@ -26,5 +27,6 @@ __getattr__, __dir__ = lazy_package(
         "runner_sessions": None,
         "editing": None,
         "psychds": None,
+        "jspsych_import": None,
     },
 )

@@ -22,7 +22,7 @@ import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -296,16 +296,43 @@ def import_answers(
     *,
     batch_results: str | os.PathLike | None = None,
     runner_export: str | os.PathLike | None = None,
+    answer_format: str | None = None,
+    files: Sequence[str | os.PathLike] = (),
+    participants_out: str | os.PathLike | None = None,
+    keep_identifiers: bool = False,
+    salt_file: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
-    """Import one file (Batch results or runner export) and write the responses CSV ``out``.
+    """Import one file (Batch results or runner export) and write the responses CSV ``out``; or,
+    with ``answer_format="jspsych"``, the jsPsych data ``files``
+    (:func:`translucency.studies.jspsych_import.import_jspsych`, which takes the other options).
 
     Returns
     -------
     dict
-        ``out, responses, participants, assignments, rejected, duplicates, simulated``.
+        ``out, responses, participants, assignments, rejected, duplicates, simulated`` (jsPsych:
+        what :func:`~translucency.studies.jspsych_import.import_jspsych` returns).
     """
+    if answer_format == "jspsych":
+        if batch_results is not None or runner_export is not None:
+            raise StudyError("--format jspsych takes the data files as arguments, not --batch-results/--runner-export")
+        from .jspsych_import import import_jspsych
+
+        return import_jspsych(
+            files,
+            study_dir,
+            out,
+            participants_out=participants_out,
+            keep_identifiers=keep_identifiers,
+            salt_file=salt_file,
+        )
+    if participants_out is not None or keep_identifiers or salt_file is not None:
+        raise StudyError("--participants-out, --keep-identifiers and --salt-file go with --format jspsych")
+    if answer_format == "mturk" and len(files) == 1 and batch_results is None and runner_export is None:
+        batch_results = files[0]
+    elif files:
+        raise StudyError("data files as arguments need --format jspsych (or --format mturk with one Batch results CSV)")
     if (batch_results is None) == (runner_export is None):
-        raise StudyError("give exactly one of --batch-results or --runner-export")
+        raise StudyError("give exactly one of --batch-results or --runner-export (or --format jspsych FILE...)")
     study = read_study(study_dir)
     if batch_results is not None:
         result = import_batch_results(batch_results, study)

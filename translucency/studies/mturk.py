@@ -150,7 +150,7 @@ def html_question(content: str, frame_height: int = 0) -> str:
 
 
 def export_mturk(
-    study_dir: str | os.PathLike, image_url: str, out_dir: str | os.PathLike | None = None
+    study_dir: str | os.PathLike, image_url: str | None, out_dir: str | os.PathLike | None = None
 ) -> dict[str, Any]:
     """Write the MTurk export of a study (see the module docstring) into ``out_dir``
     (default ``STUDY/mturk``).
@@ -160,6 +160,10 @@ def export_mturk(
     dict
         ``out, hits, slots, variables, images, max_assignments`` and the written file paths.
     """
+    if image_url is None:
+        raise StudyError(
+            "--format mturk: an argument is required: --image-url (the URL prefix the images/ folder will be uploaded to)"
+        )
     study = read_study(study_dir)
     if not re.match(r"^https?://", image_url or ""):
         raise StudyError(
