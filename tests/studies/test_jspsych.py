@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import csv
 import http.server
+import io
 import json
 import re
 import threading
@@ -631,3 +632,91 @@ def test_browser_jatos_and_local_saves_and_the_prolific_completion(study_dir, tm
     assert dict(zip(jatos_rows["trial_id"], jatos_rows["choice"])) == clicks
     prolific = responses[responses["participant_id"] == "prolific01"]
     assert list(prolific["trial_id"]) == local_order and prolific["study_id"].eq("s1").all()
+
+
+# -- the runner as the --save url server ---------------------------------------------------------
+
+
+def test_runner_takes_the_exports_data_once_and_refuses_foreign_data(study_dir, tmp_path):
+    warnings.filterwarnings("ignore", message=".*httpx.*")
+    from fastapi.testclient import TestClient
+
+    from test_runner import TOKEN
+    from translucency.studies.importer import import_runner_export
+    from translucency.studies.runner import create_app
+
+    study = read_study(study_dir)
+    client = TestClient(create_app(study_dir, db_path=tmp_path / "r.sqlite", admin_token=TOKEN))
+    preflight = client.options(
+        "/jspsych", headers={"Origin": "http://elsewhere", "Access-Control-Request-Method": "POST"}
+    )
+    assert preflight.status_code == 204 and preflight.headers["access-control-allow-origin"] == "*"
+    rows = _jspsych_data(study, "jsp02", study.hit_ids[1], "ba")
+    r = client.post("/jspsych", json=rows)
+    assert r.status_code == 200 and r.json() == {"stored": len(study.hit(study.hit_ids[1]))}
+    again = client.post("/jspsych", json=rows)
+    assert again.status_code == 409 and "already taken part" in again.json()["error"]
+    foreign = copy.deepcopy(rows)
+    foreign[3]["candidate_b"] = "m999_back"
+    bad = client.post("/jspsych", json=[{**row, "participant_id": "jsp03"} for row in foreign])
+    assert bad.status_code == 422 and "data of another study" in bad.json()["error"]
+    cut = client.post("/jspsych", content=json.dumps(rows)[:-20], headers={"Content-Type": "application/json"})
+    assert cut.status_code == 422 and "not JSON" in cut.json()["error"]
+    status = client.get("/admin/status", params={"token": TOKEN}).json()
+    assert status["participants"] == 1 and status["completed"] == 1
+
+    export = tmp_path / "export.csv"
+    export.write_text(client.get("/admin/export", params={"token": TOKEN}).text)
+    from_runner = import_runner_export(export, study).responses
+    imported = import_jspsych_rows(rows, study_dir, tmp_path)
+    columns = ["participant_id", "trial_id", "choice", "is_control", "expected", "rt_ms"]
+    pd.testing.assert_frame_equal(from_runner[columns], imported[columns], check_dtype=False)
+    people = pd.read_csv(io.StringIO(client.get("/admin/participants", params={"token": TOKEN}).text))
+    assert people.loc[0, ["viewport_w", "viewport_h", "screen_w", "user_agent", "completion_code"]].tolist() == [
+        1280,
+        720,
+        1280,
+        "Mozilla/5.0 (test)",
+        "ABCD1234",
+    ]
+    # the stored participant holds no secret: the runner's pages are not theirs
+    page = client.get("/trial", params={"participant": "jsp02"})
+    assert "no session for that participant" in page.text
+
+
+def import_jspsych_rows(rows, study_dir, tmp_path):
+    path = tmp_path / "rows.json"
+    path.write_text(json.dumps(rows))
+    return read_responses(import_jspsych([path], study_dir, tmp_path / "rows.csv", keep_identifiers=True)["out"])
+
+
+@pytest.mark.slow
+@pytest.mark.browser
+def test_browser_export_saves_into_the_runner(study_dir, tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    warnings.filterwarnings("ignore", message=".*httpx.*")
+    from test_runner import TOKEN, _LiveRunner
+    from translucency.studies.runner import create_app
+    from translucency.studies.runner_sessions import export_participants, export_responses
+
+    study = read_study(study_dir)
+    db = tmp_path / "runner.sqlite"
+    with _LiveRunner(create_app(study_dir, db_path=db, admin_token=TOKEN)) as runner:
+        export = export_jspsych(
+            study_dir, tmp_path / "export", save="url", save_url=f"{runner}/jspsych", jspsych_dir=_installed_jspsych()
+        )
+        with _Serve(_static(export["out"])) as base, sync_playwright() as p:  # another origin than the runner's
+            browser = _chromium(p)
+            try:
+                page = browser.new_page()
+                order, clicks = _answer_export(page, f"{base}/index.html?PROLIFIC_PID=pro01&seed=2")
+                code = page.inner_text("#completion-code")
+            finally:
+                browser.close()
+    recorded = export_responses(db, study.design)
+    assert list(recorded["trial_id"]) == order == list(study.hit(study.hit_for_seed(2))["trial_id"])
+    assert dict(zip(recorded["trial_id"], recorded["choice"])) == clicks and (recorded["rt_ms"] > 0).all()
+    assert recorded["participant_id"].eq("pro01").all() and recorded["hit_id"].eq(study.hit_for_seed(2)).all()
+    people = export_participants(db)
+    assert people.loc[0, ["completion_code", "viewport_w", "viewport_h"]].tolist() == [code, 1280, 720]

@@ -179,7 +179,7 @@ def register_export(study: argparse._SubParsersAction) -> None:
         default=["local"],
         metavar="MODE",
         help="jspsych: where the data go: local (the browser downloads them), jatos (jatos.js) or "
-        "url URL (a POST of the JSON data) (default: local)",
+        "url URL (a POST of the JSON data, e.g. to a runner's /jspsych) (default: local)",
     )
     p.add_argument(
         "--completion-url",

@@ -262,7 +262,7 @@ def export_jspsych(
         Where the data go (:data:`SAVE_MODES`).
     save_url : str, optional
         With ``save="url"``: the URL the data are POSTed to (JSON; a server on another origin must
-        answer CORS).
+        answer CORS). The runner takes them at ``/jspsych`` (``https://RUNNER/jspsych``).
     completion_url, completion_code : str, optional
         As the runner's (``serve --completion-url/--completion-code``): with a code (Prolific's)
         every participant is shown it and sent on to the URL (default Prolific's).

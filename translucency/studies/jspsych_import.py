@@ -45,7 +45,14 @@ from .jspsych import DATA_FORMAT, JSPSYCH_TASK
 from .psychds import load_salt, pseudonymise
 from .runner_sessions import PARTICIPANT_ID_PATTERN
 
-__all__ = ["JSPSYCH_PARTICIPANT_COLUMNS", "JspsychData", "read_jspsych_rows", "jspsych_answers", "import_jspsych"]
+__all__ = [
+    "JSPSYCH_PARTICIPANT_COLUMNS",
+    "JspsychData",
+    "read_jspsych_rows",
+    "jspsych_answers",
+    "answers_of_rows",
+    "import_jspsych",
+]
 
 #: Columns of the participants table (the runner's participant columns the export records, then
 #: the browser check's own).
@@ -207,16 +214,30 @@ def jspsych_answers(paths: Sequence[str | os.PathLike], study: Study) -> Jspsych
     """
     if not paths:
         raise StudyError("give the jsPsych data files to import (JSON or CSV, one or more)")
+    return answers_of_rows([(str(p), read_jspsych_rows(p)) for p in paths], study)
+
+
+def answers_of_rows(sources: Sequence[tuple[str, Sequence[Any]]], study: Study) -> JspsychData:
+    """:func:`jspsych_answers` of data already read: (source name, its data rows) per source (the
+    runner's ``POST /jspsych`` checks a posted array with it).
+
+    Raises
+    ------
+    StudyError
+        Any of the refusals of the module docstring; messages name the source for the file.
+    """
     trials = {t["trial_id"]: t for t in study.design.to_dict("records")}
     hit_trials = {h: list(study.hit(h)["trial_id"]) for h in study.hit_ids}
     rows: list[dict[str, Any]] = []
     people: dict[str, dict[str, Any]] = {}
     where: dict[str, str] = {}  # participant -> the file they were first read from
     seen: dict[tuple[str, str], str] = {}
-    for path in map(Path, paths):
+    for path, data_rows in sources:
         found = 0
-        for number, row in enumerate(read_jspsych_rows(path), start=1):
+        for number, row in enumerate(data_rows, start=1):
             at = f"{path} row {number}"
+            if not isinstance(row, dict):
+                raise StudyError(f"{at}: holds a JSON {type(row).__name__} where jsPsych writes one object per trial")
             if _text(row.get("task")) == "browser-check":
                 pid = _text(row.get("participant_id"))
                 if pid:
@@ -273,7 +294,7 @@ def jspsych_answers(paths: Sequence[str | os.PathLike], study: Study) -> Jspsych
             problem = "rt is not a number" if np.isnan(rt) else rt_ms_problem(rt)
             if problem:
                 raise StudyError(f"{at}: trial {trial_id!r}: {problem}")
-            where.setdefault(pid, str(path))
+            where.setdefault(pid, path)
             for key in ("study_id", "session_id", "completion_code"):
                 person.setdefault(key, _text(row.get(key)))
             rows.append(

@@ -40,6 +40,12 @@ are preloaded. Images are scaled by a whole number with ``image-rendering: pixel
 at native size, ``image_display="native"``), never smoothed; a window too small for both
 candidates at native size gets a message instead of the trial.
 
+jsPsych: ``POST /jspsych`` takes one participant's data from the jsPsych export
+(``study export --format jspsych --save url RUNNER/jspsych``, hosted anywhere: the route answers
+CORS), checks them as ``study import --format jspsych`` checks a file, and stores the participant
+(HIT, display, completion code) and their answers as if answered here, so the exports below hold
+them. An id that has consented or been stored before is refused (409).
+
 Admin (``?token=``, ``Authorization: Bearer`` or ``X-Admin-Token``; at least 8 characters): ``/admin/export`` (the responses CSV of
 DESIGN.md plus ``hit_id, answered_at, study_id, session_id``), ``/admin/participants`` (one row per
 participant: ids, HIT, times, completion code and the recorded display) and ``/admin/status``.
@@ -69,6 +75,7 @@ from .design import IMAGE_DISPLAYS  # one list: the study's setting (study.json)
 from .io import Study, read_study, rt_ms_problem
 from .runner_sessions import (
     CLIENT_FIELDS,
+    COMPLETION_CODE_PATTERN,
     PARTICIPANT_COLUMNS,
     PARTICIPANT_ID_PATTERN,
     PROLIFIC_COMPLETION_URL,
@@ -344,7 +351,7 @@ def create_app(
         return runner.refuse(422, str(exc), request)
 
     app.add_exception_handler(_BadForm, bad_form)
-    for routes in (_consent_routes, _trial_routes, _file_routes, _admin_routes):
+    for routes in (_consent_routes, _trial_routes, _file_routes, _admin_routes, _jspsych_routes):
         app.include_router(routes(runner))
     return app
 
@@ -536,6 +543,70 @@ def _file_routes(r: _Runner) -> APIRouter:
         if name not in r.static_files:
             return PlainTextResponse("not found", status_code=404)
         return Response(r.static_files[name], media_type=_STATIC_FILES[name])
+
+    return router
+
+
+#: The jsPsych export is hosted elsewhere (JATOS, a lab's server): its POST comes from another origin.
+_CORS = {
+    "Access-Control-Allow-Origin": "*",
+    "Access-Control-Allow-Methods": "POST, OPTIONS",
+    "Access-Control-Allow-Headers": "Content-Type",
+}
+
+
+def _jspsych_routes(r: _Runner) -> APIRouter:
+    """``POST /jspsych``: one participant's data from the jsPsych export (``--save url
+    RUNNER/jspsych``), checked as ``study import --format jspsych`` checks a file and stored as
+    if answered here; refused with ``{"error": ...}`` (422, or 409 for an id already stored)."""
+    from .jspsych_import import answers_of_rows
+
+    router = APIRouter()
+
+    @router.options("/jspsych")
+    def preflight():
+        return Response(status_code=204, headers=_CORS)
+
+    @router.post("/jspsych")
+    async def jspsych_data(request: Request):
+        def refuse(status: int, message: str) -> JSONResponse:
+            return JSONResponse({"error": message}, status_code=status, headers=_CORS)
+
+        try:
+            rows = json.loads((await request.body()).decode("utf-8"))
+        except (UnicodeDecodeError, ValueError):
+            return refuse(422, "The body is not JSON: POST the jsPsych data array (jsPsych.data.get().json()).")
+        if not isinstance(rows, list):
+            return refuse(422, "The body must be the jsPsych data array of one participant.")
+        try:
+            data = answers_of_rows([("POST /jspsych", rows)], r.study)
+        except StudyError as exc:
+            return refuse(422, str(exc))
+        if len(data.participants) != 1:
+            return refuse(422, f"The data hold {len(data.participants)} participants: POST one participant's data.")
+        # missing values as '' and booleans as the consent form sends them, for the same checks
+        person = {k: "" if v is None or v is pd.NA or v != v else v for k, v in data.participants.iloc[0].items()}
+        text = {name: str(person[name]) for name, *_ in CLIENT_FIELDS}
+        text["fullscreen"] = text["fullscreen"].lower()
+        try:
+            details = _client_values(text)
+        except ValueError as exc:
+            return refuse(422, f"The browser check's data: {exc}")
+        details["user_agent"] = str(person["user_agent"])[:512] or None
+        for key in ("study_id", "session_id"):
+            value = str(person[key])
+            if value and not PARTICIPANT_ID_PATTERN.match(value):
+                return refuse(422, f"Invalid {key} (letters, digits, . _ - only).")
+            details[key] = value or None
+        code = str(person["completion_code"])
+        if not COMPLETION_CODE_PATTERN.match(code):
+            return refuse(422, "The completion code must be 1 to 64 letters, digits, _ or -.")
+        answers = [
+            (t, c, float(rt)) for t, c, rt in data.responses[["trial_id", "choice", "rt_ms"]].itertuples(index=False)
+        ]
+        if not r.sessions.add_finished(person["participant_id"], person["hit_id"], details, answers, code):
+            return refuse(409, f"Participant {person['participant_id']!r} has already taken part: nothing stored.")
+        return JSONResponse({"stored": len(answers)}, headers=_CORS)
 
     return router
 

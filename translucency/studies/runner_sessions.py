@@ -256,6 +256,42 @@ class RunnerSessions:
 
         return self.store.write(do)
 
+    def add_finished(
+        self,
+        participant_id: str,
+        hit_id: str,
+        details: Mapping[str, Any],
+        answers: Sequence[tuple[str, str, float | None]],
+        completion_code: str,
+    ) -> bool:
+        """Store a participant who answered elsewhere (the jsPsych export's ``--save url``): their
+        HIT, ``details`` (further participant columns), ``answers`` (trial id, choice, rt_ms) and
+        completion code, in one transaction. They hold no secret, so no runner page is theirs.
+        False, storing nothing, when the id has consented or been stored before."""
+
+        def do(db: sqlite3.Connection) -> bool:
+            if db.execute(_PARTICIPANT, (participant_id,)).fetchone() is not None:
+                return False
+            now = _now()
+            row = {
+                "participant_id": participant_id,
+                "hit_id": hit_id,
+                "consented_at": now,
+                "completed_at": now,
+                "completion_code": completion_code,
+                **details,
+            }
+            db.execute(
+                f"INSERT INTO participants ({', '.join(row)}) VALUES ({', '.join('?' * len(row))})", tuple(row.values())
+            )
+            db.executemany(
+                "INSERT INTO answers (participant_id, trial_id, choice, rt_ms, answered_at) VALUES (?, ?, ?, ?, ?)",
+                [(participant_id, trial_id, choice, rt, now) for trial_id, choice, rt in answers],
+            )
+            return True
+
+        return self.store.write(do)
+
     # -- answers ----------------------------------------------------------------------------
     def answered(self, participant_id: str) -> set[str]:
         """The trial ids the participant has answered."""

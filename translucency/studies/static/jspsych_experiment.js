@@ -274,6 +274,7 @@
         "), the size of your window and screen and your browser's name and version (so that we know how the images were shown). " +
         "We record nothing else about you. Taking part is voluntary and you may stop at any time by closing this page.</p></div>",
       choices: ["I have read the above and agree to take part"],
+      save_trial_parameters: {stimulus: false},  // the text is the export's, not data (and keeps the POST small)
       data: {task: "consent"},
     });
     timeline.push({
@@ -318,6 +319,7 @@
         "<p>Your answers are sent when you have answered every trial: please do not reload or close this page before the end.</p></div>",
       choices: ["Start"],
       button_html: function (choice) { return '<button class="jspsych-btn" id="start">' + choice + "</button>"; },
+      save_trial_parameters: {stimulus: false},
       data: {task: "instructions"},
     });
     trials.forEach(function (t, i) {
