@@ -445,9 +445,9 @@ def _answer_runner(base, page, pid, clicks):
     return order
 
 
-def _answer_export(page, url, artifacts_dir=None):
-    """Answer the exported experiment at ``url`` by clicking (a, b, b, b, a, b, ...) up to the
-    completion step; (trial order, {trial_id: choice})."""
+def _answer_export(page, url, artifacts_dir=None, keys=False):
+    """Answer the exported experiment at ``url`` by clicking (a, b, b, b, a, b, ...), or with the
+    keys F and J, up to the completion step; (trial order, {trial_id: choice})."""
     page.goto(url)
     page.click("text=I have read the above and agree to take part")
     page.click("#start")
@@ -460,7 +460,10 @@ def _answer_export(page, url, artifacts_dir=None):
         choice = "ab"[len(order) % 2] if len(order) != 2 else "b"
         if not order and artifacts_dir is not None:
             page.screenshot(path=str(artifacts_dir / "jspsych_trial.png"))
-        page.click(f"#choice-{choice}")
+        if keys:
+            page.keyboard.press({"a": "f", "b": "j"}[choice])
+        else:
+            page.click(f"#choice-{choice}")
         page.wait_for_function(f"document.querySelector('#trial-form')?.dataset.trial !== '{trial}'")
         clicks[trial] = choice
         order.append(trial)
@@ -609,7 +612,8 @@ def test_browser_jatos_and_local_saves_and_the_prolific_completion(study_dir, tm
         browser = _chromium(p)
         try:
             page = browser.new_page()
-            order, clicks = _answer_export(page, f"{base}/jatos/index.html")  # the link's parameters come from JATOS
+            # the link's parameters come from JATOS; the keys answer, as in the runner
+            order, clicks = _answer_export(page, f"{base}/jatos/index.html", keys=True)
             page.wait_for_function("window.jatosEnded === 'ajax'")
             submitted = page.evaluate("window.jatosSubmitted")
             (tmp_path / "jatos.json").write_text(submitted)
