@@ -83,37 +83,29 @@ def test_reproduce_config_is_the_papers_count_on_lucy(tmp_path):
         True,
         None,
     )
-    assert cfg.noise_target is not None and cfg.judge_spp > cfg.max_spp // 2 and cfg.judge_seeds >= 2 and cfg.known > 0
+    assert cfg.noise_target is not None and cfg.judge_spp > cfg.max_spp // 2 and cfg.judge_seeds >= 4 and cfg.known > 0
     small = reproduce_config(geometry="sphere", materials=8, method="paper")
     assert (small.geometry, small.materials, small.method, small.study_materials) == ("sphere", 8, "paper", 8)
 
 
-def test_judge_differences_ties_a_difference_inside_its_standard_error():
-    judgements = pd.DataFrame(
-        [
-            {"point": 0, "eq5": 5.0, "inverse": 4.0},
-            {"point": 0, "eq5": 5.2, "inverse": 4.1},  # clearly below
-            {"point": 1, "eq5": 5.0, "inverse": 5.1},
-            {"point": 1, "eq5": 5.0, "inverse": 4.8},  # -0.05 +- 0.15: tie
-            {"point": 2, "eq5": 3.0, "inverse": 3.5},
-            {"point": 2, "eq5": 3.0, "inverse": 3.6},  # clearly above
+def test_judge_differences_calls_a_point_by_its_paired_t_test():
+    rows = []
+    for seed, (a, b, c) in enumerate([(-1.0, 0.1, 0.5), (-1.1, -0.2, 0.6), (-0.9, 0.3, 0.55), (-1.05, -0.4, 0.52)]):
+        rows += [
+            {"point": 0, "eq5": 5.0 + seed, "inverse": 5.0 + seed + a},  # clearly below
+            {"point": 1, "eq5": 5.0, "inverse": 5.0 + b},  # -0.05 +- 0.15: tie
+            {"point": 2, "eq5": 3.0, "inverse": 3.0 + c},  # clearly above
         ]
-    )
+    judgements = pd.DataFrame(rows)
     verdicts = judge_differences(judgements).set_index("point")
     assert list(verdicts["verdict"]) == ["below", "tie", "above"]
     assert verdicts.loc[1, "difference"] == pytest.approx(-0.05)
-    assert verdicts.loc[1, "stderr"] == pytest.approx(0.15)
+    assert verdicts.loc[1, "stderr"] == pytest.approx(np.std([0.1, -0.2, 0.3, -0.4], ddof=1) / 2)
+    assert verdicts.loc[1, "p_value"] > 0.05 > verdicts.loc[0, "p_value"]
     counts = verdict_counts(verdicts.reset_index())
-    assert counts == {
-        "points": 3,
-        "below": 1,
-        "tie": 1,
-        "above": 1,
-        "mean_eq5": pytest.approx(4.3666667),
-        "mean_inverse": pytest.approx(4.1833333),
-    }
+    assert (counts["points"], counts["below"], counts["tie"], counts["above"]) == (3, 1, 1, 1)
     with pytest.raises(AnalysisError, match="point 0 has 1 judgement"):
-        judge_differences(judgements.iloc[[0, 2, 3]])
+        judge_differences(judgements.iloc[[0, 1, 2, 4, 5]])
 
 
 def test_reduced_parameter_trends_are_rank_correlations_with_the_axes():

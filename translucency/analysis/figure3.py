@@ -10,6 +10,8 @@ reduced parameters with the manifold's axes (the paper's Section 4.4.4 describes
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -19,34 +21,58 @@ from ..errors import AnalysisError
 from ..stimuli.materials import Material
 from ._tables import check_columns
 
-__all__ = ["VERDICTS", "judge_differences", "verdict_counts", "AXES", "reduced_parameter_trends"]
+__all__ = [
+    "VERDICTS",
+    "JUDGE_ALPHA",
+    "judge_differences",
+    "verdict_counts",
+    "GridTest",
+    "grid_wilcoxon",
+    "AcceptanceDecision",
+    "acceptance_test",
+    "AXES",
+    "reduced_parameter_trends",
+]
 
 #: The verdicts of a point, in the order the summaries list them.
 VERDICTS = ("below", "tie", "above")
 
+#: The judge's level: a point is below or above Eq. 5 where a two-sided paired t-test rejects at it.
+JUDGE_ALPHA = 0.05
 
-def judge_differences(judgements: pd.DataFrame) -> pd.DataFrame:
-    """One verdict per point from its paired noise-free judgements.
+
+def judge_differences(judgements: pd.DataFrame, *, alpha: float = JUDGE_ALPHA) -> pd.DataFrame:
+    """One verdict per point from its paired noise-free judgements, by a paired t-test.
 
     Parameters
     ----------
     judgements : DataFrame
         One row per point and seed: ``point``, ``eq5`` and ``inverse`` (debiased errors of the two
-        parameter sets under that seed).
+        parameter sets under that seed, the same seed for both).
+    alpha : float, default=JUDGE_ALPHA (0.05)
+        Level of the two-sided test. Where the two parameter sets render alike (an A/A case), a
+        point is called below or above at most this often (tests/analysis/test_figure3.py checks
+        it on simulated cases).
 
     Returns
     -------
     DataFrame
         Per point: ``eq5`` and ``inverse`` (means over the seeds), ``seeds``, ``difference``
-        (mean of inverse - eq5), ``stderr`` (its standard error, ddof 1) and ``verdict``: ``below``
-        when ``difference < -stderr``, ``above`` when ``difference > stderr``, else ``tie``.
+        (mean of inverse - eq5), ``stderr`` (its standard error, ddof 1), ``t`` and ``p_value``
+        (two-sided one-sample t-test of the differences against 0, ``seeds - 1`` degrees of
+        freedom: :func:`scipy.stats.ttest_1samp`) and ``verdict``: ``below`` where ``p_value <
+        alpha`` and the difference is negative, ``above`` where ``p_value < alpha`` and it is
+        positive, else ``tie``. A point whose differences are all exactly 0 (the recipe returned
+        the Eq. 5 parameters) is a tie with ``t`` NaN and ``p_value`` 1.
 
     Raises
     ------
     AnalysisError
-        A missing column, or a point judged with fewer than two seeds (no standard error).
+        A missing column, ``alpha`` outside (0, 1), or a point judged with fewer than two seeds.
     """
     check_columns(judgements, ("point", "eq5", "inverse"), "noise-free judgements")
+    if not (0.0 < float(alpha) < 1.0):
+        raise AnalysisError(f"judge alpha={alpha} must be in (0, 1)")
     frame = judgements.assign(difference=judgements["inverse"].astype(float) - judgements["eq5"].astype(float))
     grouped = frame.groupby("point", sort=True)
     out = pd.DataFrame(
@@ -61,13 +87,29 @@ def judge_differences(judgements: pd.DataFrame) -> pd.DataFrame:
     few = out[out["seeds"] < 2]
     if len(few):
         raise AnalysisError(
-            f"point {few['point'].iloc[0]} has {int(few['seeds'].iloc[0])} judgement: a standard error "
+            f"point {few['point'].iloc[0]} has {int(few['seeds'].iloc[0])} judgement: a paired test "
             "needs at least two seeds"
         )
+    tests = [_one_sample_t(group["difference"].to_numpy(float), "two-sided") for _, group in grouped]
+    out["t"] = [t for t, _ in tests]
+    out["p_value"] = [p for _, p in tests]
+    significant = out["p_value"] < float(alpha)
     out["verdict"] = np.where(
-        out["difference"] < -out["stderr"], "below", np.where(out["difference"] > out["stderr"], "above", "tie")
+        significant & (out["difference"] < 0), "below", np.where(significant & (out["difference"] > 0), "above", "tie")
     )
     return out
+
+
+def _one_sample_t(differences: np.ndarray, alternative: str) -> tuple[float, float]:
+    """``(t, p)`` of :func:`scipy.stats.ttest_1samp` against 0; ``(nan, 1)`` where every difference
+    is 0 (nothing differs) and ``(nan, nan)`` where they are equal but not 0 (no spread to test)."""
+    d = np.asarray(differences, dtype=float)
+    if np.all(d == 0):
+        return math.nan, 1.0
+    if np.ptp(d) == 0:
+        return math.nan, math.nan
+    result = stats.ttest_1samp(d, 0.0, alternative=alternative)
+    return float(result.statistic), float(result.pvalue)
 
 
 def verdict_counts(verdicts: pd.DataFrame) -> dict[str, float | int]:
@@ -81,6 +123,144 @@ def verdict_counts(verdicts: pd.DataFrame) -> dict[str, float | int]:
         "mean_eq5": float(verdicts["eq5"].mean()) if n else math.nan,
         "mean_inverse": float(verdicts["inverse"].mean()) if n else math.nan,
     }
+
+
+@dataclass(frozen=True)
+class GridTest:
+    """:func:`grid_wilcoxon`'s result: is inverse rendering's error lower than Eq. 5's over a grid?
+
+    ``points``: points tested; ``nonzero``: those whose difference is not 0 (where the recipe
+    returned Eq. 5 the difference is 0); ``statistic`` and ``p_value``: the two-sided Wilcoxon
+    signed-rank test (:func:`scipy.stats.wilcoxon`, ``zero_method="pratt"``: zeros are ranked,
+    then dropped, which is conservative where many points tie); ``p_value_less``: its one-sided
+    version ("inverse minus Eq. 5 is below 0"); ``median_difference`` over all points, and
+    ``median_low``, ``median_high``: its percentile bootstrap interval at ``confidence``.
+    """
+
+    points: int
+    nonzero: int
+    statistic: float
+    p_value: float
+    p_value_less: float
+    median_difference: float
+    median_low: float
+    median_high: float
+    confidence: float
+    zero_method: str = "pratt"
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+def grid_wilcoxon(verdicts: pd.DataFrame, *, confidence: float = 0.95, n_boot: int = 2000, seed: int = 0) -> GridTest:
+    """A Wilcoxon signed-rank test of the points' ``difference`` (inverse minus Eq. 5) against 0.
+
+    Parameters
+    ----------
+    verdicts : DataFrame
+        :func:`judge_differences`'s frame (one row per point, a ``difference`` column).
+    confidence : float, default=0.95
+        Of the bootstrap interval of the median difference.
+    n_boot : int, default=2000
+        Bootstrap resamples (:func:`scipy.stats.bootstrap`, percentile method, seeded).
+    seed : int, default=0
+
+    Returns
+    -------
+    GridTest
+        NaN statistic and p-values where no difference is non-zero (nothing to test), NaN
+        interval for fewer than two points.
+
+    Raises
+    ------
+    AnalysisError
+        No ``difference`` column.
+    """
+    check_columns(verdicts, ("difference",), "Figure 3 verdicts")
+    d = verdicts["difference"].to_numpy(dtype=float)
+    d = d[np.isfinite(d)]
+    nonzero = int(np.count_nonzero(d))
+    statistic = p_two = p_less = math.nan
+    if nonzero:
+        two = stats.wilcoxon(d, zero_method="pratt", alternative="two-sided")
+        less = stats.wilcoxon(d, zero_method="pratt", alternative="less")
+        statistic, p_two, p_less = float(two.statistic), float(two.pvalue), float(less.pvalue)
+    low = high = math.nan
+    if len(d) >= 2 and np.ptp(d) > 0:
+        interval = stats.bootstrap(
+            (d,),
+            np.median,
+            confidence_level=confidence,
+            n_resamples=int(n_boot),
+            method="percentile",
+            random_state=np.random.default_rng(seed),
+        ).confidence_interval
+        low, high = float(interval.low), float(interval.high)
+    elif len(d) >= 2:
+        low = high = float(d[0])
+    return GridTest(
+        points=int(len(d)),
+        nonzero=nonzero,
+        statistic=statistic,
+        p_value=p_two,
+        p_value_less=p_less,
+        median_difference=float(np.median(d)) if len(d) else math.nan,
+        median_low=low,
+        median_high=high,
+        confidence=float(confidence),
+    )
+
+
+@dataclass(frozen=True)
+class AcceptanceDecision:
+    """:func:`acceptance_test`'s result: ``replicates`` used, ``mean_difference`` (result minus
+    start), ``statistic`` (t) and ``p_value`` (one-sided: the result is closer), ``alpha``,
+    ``accepted`` and ``stopped_early`` (refused for futility before the last replicate)."""
+
+    replicates: int
+    mean_difference: float
+    statistic: float
+    p_value: float
+    alpha: float
+    accepted: bool
+    stopped_early: bool = False
+
+    def to_dict(self) -> dict[str, float | int | bool]:
+        return {name: getattr(self, name) for name in self.__dataclass_fields__}
+
+
+def acceptance_test(
+    differences: Sequence[float], *, alpha: float = 0.05, stopped_early: bool = False
+) -> AcceptanceDecision:
+    """Accept a result where its paired differences to the start (result minus start, one per
+    independent replicate) are below 0 by a one-sided t-test at level ``alpha``.
+
+    Under "the result is not closer" (mean difference >= 0) it accepts with probability at most
+    ``alpha`` when the differences are independent and close to normal (each is a sum over tens of
+    thousands of pixels). Differences that are all equal (no spread) are refused, as is a result
+    whose differences are all 0 (it renders as the start).
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than two differences, a non-finite one, or ``alpha`` outside (0, 0.5).
+    """
+    d = np.asarray(differences, dtype=float)
+    if d.ndim != 1 or len(d) < 2 or not np.isfinite(d).all():
+        raise AnalysisError(f"an acceptance test needs at least two finite paired differences, not {d.tolist()}")
+    if not (0.0 < float(alpha) < 0.5):
+        raise AnalysisError(f"acceptance alpha={alpha} must be in (0, 0.5)")
+    t, p = _one_sample_t(d, "less")
+    accepted = bool(np.isfinite(p) and p < float(alpha) and d.mean() < 0)
+    return AcceptanceDecision(
+        replicates=int(len(d)),
+        mean_difference=float(d.mean()),
+        statistic=t,
+        p_value=p,
+        alpha=float(alpha),
+        accepted=accepted,
+        stopped_early=bool(stopped_early),
+    )
 
 
 #: The directions the trends are measured along: the manifold's two axes and its diagonals
