@@ -46,8 +46,10 @@ def test_sigma_t_latent_is_scaled():
 
 def test_recipes_and_errors():
     assert RECIPES["paper"].levels[0].lr == 0.025 and RECIPES["paper"].iterations == 100
-    assert RECIPES["paper"].resolution == 128 and set(RECIPES) == {"paper", "polished"}
-    with pytest.raises(ManifoldError, match="unknown inverse-rendering recipe 'fast': choose from paper, polished"):
+    assert RECIPES["paper"].resolution == 128 and set(RECIPES) == {"paper", "polished", "verified"}
+    with pytest.raises(
+        ManifoldError, match="unknown inverse-rendering recipe 'fast': choose from paper, polished, verified"
+    ):
         get_recipe("fast")
     # the benchmarks' baselines are not shipped recipes
     with pytest.raises(ManifoldError, match="unknown inverse-rendering recipe 'plain'"):
@@ -56,7 +58,7 @@ def test_recipes_and_errors():
     from translucency.manifold.grid import compute_grid
     from translucency.manifold.inverse import DEFAULT_RECIPE, InverseRenderer
 
-    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "polished"
+    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "verified"
     assert RECIPES[DEFAULT_RECIPE].search and all(level.debiased for level in RECIPES[DEFAULT_RECIPE].levels)
     assert inspect.signature(InverseRenderer).parameters["recipe"].default == DEFAULT_RECIPE
     assert inspect.signature(compute_grid).parameters["recipe"].default == DEFAULT_RECIPE
@@ -133,7 +135,7 @@ def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
         require_ad_variant("scalar_rgb")
 
 
-@pytest.mark.parametrize("recipe", ["paper", "polished", "plain", "debiased"])
+@pytest.mark.parametrize("recipe", ["paper", "polished", "verified", "plain", "debiased"])
 def test_fit_seeds_are_distinct_and_never_an_evaluation_or_selection_seed(recipe):
     from translucency.manifold.inverse import evaluation_seeds, fit_seeds, selection_seeds
     from translucency.manifold.inverse.baselines import BASELINE_RECIPES
@@ -146,6 +148,7 @@ def test_fit_seeds_are_distinct_and_never_an_evaluation_or_selection_seed(recipe
         + (3 if rec.search else 0)
         + (3 if rec.polish_check else 0)
         + (3 if rec.final_check else 0)
+        + (2 * 3 * rec.accept.replicates if rec.accept else 0)  # four renders per lighting and replicate
     )
     for seed in range(40):
         rows = fit_seeds(seed, recipe, 3)

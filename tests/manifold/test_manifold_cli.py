@@ -151,14 +151,14 @@ def test_resolution_of_inverse_rendering(synthetic_stimuli, tmp_path, capsys):
     """--resolution PX: the recipe's resolution, in every point's key; above the stimuli's size it
     is one clear error (the targets are downsampled, never upsampled)."""
     from translucency.manifold.grid import plan_grid, recipe_at_resolution
-    from translucency.manifold.inverse import get_recipe
+    from translucency.manifold.inverse import DEFAULT_RECIPE, get_recipe
 
     mdir = tmp_path / "m"
     assert _run(capsys, "manifold", "build", "--stimuli", str(synthetic_stimuli), "--out", str(mdir))[0] == 0
     size = int(pd.read_csv(synthetic_stimuli / "stimuli.csv")["width"].max())
     default = plan_grid(mdir, size=3, method="both", max_points=2)
     lower = plan_grid(mdir, size=3, method="both", max_points=2, resolution=size // 2)
-    assert lower.recipe == get_recipe("polished", resolution=size // 2)
+    assert lower.recipe == get_recipe(DEFAULT_RECIPE, resolution=size // 2)
     by_method = lambda plan, m: {job.path for job in plan.jobs if job.method == m}
     assert by_method(default, "interp") == by_method(lower, "interp")  # Eq. 5 renders at the stimuli's size
     assert by_method(default, "invert").isdisjoint(by_method(lower, "invert"))

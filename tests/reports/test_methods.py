@@ -45,7 +45,7 @@ def test_paper_method_is_the_papers_and_the_inverse_recipe_matches_section_4_3()
         (),
     )
     assert recipe.keep_start is False
-    assert get_recipe(TOOLKIT_METHOD.recipe).name == "polished"
+    assert get_recipe(TOOLKIT_METHOD.recipe).name == "verified"
 
 
 def test_configure_picks_the_method_and_the_papers_meshes(tmp_path):

@@ -6,10 +6,11 @@ from pathlib import Path
 
 # manifold.inverse.RECIPES' names, spelled out so that building the parser does not import the
 # inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
-RECIPE_NAMES = ("polished", "paper")
+RECIPE_NAMES = ("verified", "polished", "paper")
 RECIPE_HELP = (
-    "inverse-rendering recipe: polished (the toolkit's, default: Adam on a noise-free loss, a line "
-    "search and a common-seed compass search) or paper (Section 4.3)"
+    "inverse-rendering recipe: verified (the toolkit's, default: coarse-to-fine, its result returned "
+    "only where a held-out acceptance test at alpha 0.05 says it renders closer than Eq. 5), polished "
+    "(the toolkit's before it: no acceptance test) or paper (Section 4.3)"
 )
 
 

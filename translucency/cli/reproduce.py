@@ -27,7 +27,7 @@ _DEFAULTS = {
     "noise_target": 0.5,
     "max_spp": 256,
     "judge_spp": 256,
-    "judge_seeds": 2,
+    "judge_seeds": 4,
 }
 
 

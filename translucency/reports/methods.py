@@ -28,7 +28,7 @@ class Method:
         Build the manifold from debiased cubic root distances (render noise removed, docs/noise.md).
     blend : {"linear", "log"}
         Eq. 5 parameter blend (:func:`translucency.manifold.interpolation.blend_parameter_rows`).
-    recipe : {"paper", "polished", "debiased", "plain"}
+    recipe : {"paper", "polished", "verified", "debiased", "plain"}
         Inverse-rendering recipe (:data:`translucency.manifold.inverse.RECIPES`).
     distribution : {"beckmann", "ggx"}
         Microfacet distribution of the rough dielectric.

@@ -32,13 +32,22 @@ DEPARTURES = {
     "the measured noise (docs/noise.md) gives the distances of noise-free renders at a fraction of the samples",
     "blend": "sigma_t spans six decades and appearance follows its order of magnitude: the linear mean is dominated "
     "by the densest neighbour (equal weights on 0.05 and 5000 give 2500), the log mean gives 15.8",
-    "recipe": f"{_TOOLKIT_RECIPE.iterations} Adam steps at {_TOOLKIT_RECIPE.resolution} px from Eq. 5 on a debiased loss "
+    "recipe": f"{_TOOLKIT_RECIPE.iterations} Adam steps at {_TOOLKIT_LEVEL.resolution or _TOOLKIT_RECIPE.resolution} px "
+    "from Eq. 5 on a debiased loss "
     f"(two independent {_TOOLKIT_LEVEL.spp // 2}-spp half renders, the product of their residuals, so that a "
     "material's own render noise does not lower its loss) with "
     f"{_TOOLKIT_LEVEL.spp_grad or _TOOLKIT_LEVEL.spp} adjoint samples per step, a decaying learning rate, the mean of the "
     "last iterates, a debiased line search between the start and that mean and a compass search on a common-seed "
-    f"loss ({_TOOLKIT_RECIPE.search_spp} spp, at most {_TOOLKIT_RECIPE.polish_evaluations} losses, kept only where "
-    "held-out renders agree); measured against the paper's recipe in docs/inverse-rendering.md, and judged on "
+    f"loss ({_TOOLKIT_RECIPE.search_resolution or _TOOLKIT_RECIPE.resolution} px, {_TOOLKIT_RECIPE.search_spp} spp, "
+    f"at most {_TOOLKIT_RECIPE.polish_evaluations} losses, kept only where held-out renders agree)"
+    + (
+        f", then a held-out acceptance test at {_TOOLKIT_RECIPE.resolution} px that returns Eq. 5 unless "
+        f"{_TOOLKIT_RECIPE.accept.replicates} common-seed replicates show the result closer to the target (a one-sided "
+        f"paired t-test at alpha = {_TOOLKIT_RECIPE.accept.alpha}, corrected for the cube root's Jensen bias)"
+        if _TOOLKIT_RECIPE.accept is not None
+        else ""
+    )
+    + "; measured against the paper's recipe in docs/inverse-rendering.md, and judged on "
     "this run's grid in the section 'Figure 3 judged without render noise'",
     "distribution": "the toolkit's default microfacet distribution (docs/reproduction-history.md has the measurement)",
     "match_thickness": "Table 2 geometries framed at size 1 instead of thickness-matched",

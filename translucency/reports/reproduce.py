@@ -68,7 +68,7 @@ REPRODUCE_DEFAULTS = {
     "max_spp": 256,
     # Figure 3's noise-free judge: two 128-spp halves per render, two fresh seeds per point
     "judge_spp": 256,
-    "judge_seeds": 2,
+    "judge_seeds": 4,
 }
 #: Why that noise target (printed in the summary and on the page).
 NOISE_TARGET_REASON = (

@@ -273,6 +273,16 @@ def _stability_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, 
     ]
 
 
+def _verdict_rule(s: dict[str, Any]) -> str:
+    """How the run's judge called a point: a paired t-test at the level its summary records, or (a
+    summary from before issue 29, which records none) the mean difference against its standard error."""
+    levels = sorted({c.get("alpha") for c in (s.get("figure3") or {}).values()} - {None})
+    if not levels:
+        return "a point is below or above Eq. 5 when the mean paired difference exceeds its standard error, else tied"
+    alpha = ", ".join(str(a) for a in levels)
+    return f"a point is below or above Eq. 5 where a two-sided paired t-test rejects at alpha = {alpha}, else tied"
+
+
 def _figure3_judged_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
     """Figure 3 judged with the debiased estimator under fresh seeds: below, tied, above Eq. 5."""
     judge = s.get("judge") or {}
@@ -286,9 +296,8 @@ def _figure3_judged_section(s: dict[str, Any], run: str, others: Sequence[tuple[
         "",
         f"Every inverse-rendered grid point's Eq. 5 and inverse-rendered parameters rendered again with the debiased "
         f"estimator ({judge.get('estimator', 'evaluate_error_debiased')}) at {judge.get('spp', '?')} spp under "
-        f"{judge.get('seeds', '?')} fresh seeds; a point is below or above Eq. 5 when the mean paired difference "
-        f"exceeds its standard error, else tied. Errors are cubic root distances (L2 over the {s['resolution']} x "
-        f"{s['resolution']} x 3 values, mean over the lightings); {run}.",
+        f"{judge.get('seeds', '?')} fresh seeds; {_verdict_rule(s)}. Errors are cubic root distances (L2 over the "
+        f"{s['resolution']} x {s['resolution']} x 3 values, mean over the lightings); {run}.",
         "",
         *_table(
             ["method", "points", "below", "tie", "above", "mean Eq. 5", "mean inverse"],
@@ -398,8 +407,9 @@ def _paper_values_section() -> list[str]:
     ]
 
 
-def _departures_section() -> list[str]:
-    """One line per field where the toolkit's method differs from the paper's."""
+def _departures_section(s: dict[str, Any] | None = None) -> list[str]:
+    """One line per field where the toolkit's method differs from the paper's, and the recipe the
+    run itself used where it is not today's."""
     lines = [
         "",
         "## The toolkit's departures",
@@ -412,6 +422,14 @@ def _departures_section() -> list[str]:
         a, b = getattr(PAPER_METHOD, field, None), getattr(TOOLKIT_METHOD, field, None)
         if a is not None and a != b:
             lines.append(f"- **{field}** ({a} -> {b}): {DEPARTURES[field]}.")
+    run_recipe = ((s or {}).get("by_method") or {}).get("toolkit", {}).get("recipe")
+    if s is not None and "toolkit" in (s.get("methods") or []) and run_recipe != TOOLKIT_METHOD.recipe:
+        lines.append(
+            f"- This run's toolkit recipe was `{run_recipe}`, not today's `{TOOLKIT_METHOD.recipe}`."
+            if run_recipe
+            else f"- This run's summary does not record its recipe: it predates issue 29, when the default was "
+            f"`polished`, not today's `{TOOLKIT_METHOD.recipe}` (docs/inverse-rendering.md, sections 6 and 9)."
+        )
     return lines
 
 
@@ -470,7 +488,7 @@ def reproduction_page(
         *_figure4_section(s, run, others),
         *_figures_section(run),
         *_paper_values_section(),
-        *_departures_section(),
+        *_departures_section(s),
         *_paper_silent_section(s),
         *_history_section(),
     ]

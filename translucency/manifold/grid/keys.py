@@ -28,18 +28,28 @@ _POINT_SCHEME = 2
 _REMOVED_RECIPE_FIELDS = {"start": "eq5", "patience": 0, "smoothing": 0.7, "min_size": 32}
 _REMOVED_LEVEL_FIELDS = {"scale": 1.0, "lightings_per_step": 0}
 
+#: Level fields added later, at the value every level had before them: left out of the key then.
+_LATER_LEVEL_FIELDS = {"resolution": 0}
+
 #: Recipe fields added after point files were first written: at their defaults (what every recipe
 #: had before them) they stay out of the key, so that existing point files stay valid.
 _LATER_RECIPE_FIELDS = {
     f.name: f.default
     for f in dataclass_fields(InverseRecipe)
-    if f.name in ("polish", "polish_evaluations", "polish_check", "final_check", "final_check_spp")
+    if f.name
+    in ("polish", "polish_evaluations", "polish_check", "final_check", "final_check_spp", "search_resolution", "accept")
 }
 
 
 def _recipe_key(recipe: str | InverseRecipe) -> dict[str, Any]:
     fields = asdict(get_recipe(recipe))
-    fields["levels"] = [{**_REMOVED_LEVEL_FIELDS, **level} for level in fields["levels"]]
+    fields["levels"] = [
+        {
+            **_REMOVED_LEVEL_FIELDS,
+            **{k: v for k, v in level.items() if not (k in _LATER_LEVEL_FIELDS and v == _LATER_LEVEL_FIELDS[k])},
+        }
+        for level in fields["levels"]
+    ]
     fields = {**_REMOVED_RECIPE_FIELDS, **fields}
     return {
         name: value

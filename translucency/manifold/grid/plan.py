@@ -195,8 +195,15 @@ def assemble_grid(plan: GridPlan) -> dict[str, Any]:
         row = json.loads(job.path.read_text())
         row.pop("loss_history", None)  # kept in the point file; too long for a CSV cell
         row.pop("unchecked", None)  # the final check's input: kept in the point file
+        row.pop("phase_seconds", None)  # where the fit's time went: kept in the point file
         for name, value in (row.pop("optimizer", None) or {}).items():
             row[f"opt_{name}"] = value
+        accept = row.pop("acceptance", None)  # the differences stay in the point file
+        if accept:
+            row.update(
+                accepted=accept["accepted"], accept_p_value=accept["p_value"], accept_statistic=accept["statistic"]
+            )
+            row["accept_replicates"] = accept["replicates"]
         row["point"] = job.index
         rows.append(row)
     frame = pd.DataFrame(rows)

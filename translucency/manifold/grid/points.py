@@ -72,9 +72,13 @@ def invert_at(
     -------
     dict
         ``x, y, roughness, sigma_t, albedo, g`` (the returned parameters), ``image_error`` (theirs),
-        ``eq5_error``, ``optimizer_error``, ``returned`` (``optimizer`` or ``eq5``),
-        ``optimizer`` (the optimiser's parameters), ``seconds``, ``iterations``, ``start``,
-        ``recipe``, ``eval_seed``, ``loss_first``, ``loss_last``, ``loss_history``.
+        ``eq5_error``, ``optimizer_error``, ``returned`` (``optimizer`` or ``eq5``, the start:
+        Eq. 5 where the recipe's acceptance test refused or ``keep_start`` picked it),
+        ``optimizer`` (the optimiser's parameters, whatever was returned), ``seconds``,
+        ``iterations``, ``start``, ``recipe``, ``eval_seed``, ``loss_first``, ``loss_last``,
+        ``loss_history``, and ``acceptance`` (the recipe's acceptance test: ``statistic``,
+        ``p_value``, ``alpha``, ``accepted``, ``replicates``, ``differences``,
+        ``mean_difference``, ``stopped_early``; None without one).
     """
     rec = get_recipe(recipe)
     keep = rec.keep_start if keep_start is None else bool(keep_start)
@@ -90,12 +94,19 @@ def invert_at(
     if interp_error is None:
         interp_error = error(init, eval_seed)
     fitted = context.inverse_renderer(rec).fit(targets, init, seed=seed)
-    optimum = fitted.material_
-    optimizer_error = error(optimum, eval_seed)
+    accept = fitted.acceptance_
+    # the optimiser's own result: with an acceptance test, the one it tested, whatever it returned
+    optimum = accept["result"] if accept else fitted.material_
+    # the same material under the same seed renders the same bits: no render for a fit that found nothing
+    optimizer_error = interp_error if optimum == init else error(optimum, eval_seed)
     material, image_error, returned = optimum, optimizer_error, "optimizer"
-    if keep and keep_start_pick(targets, optimum, init, context, seed=seed, spp=spp) == "eq5":
+    if accept and accept["returned"] == "start":
         material, image_error, returned = init, interp_error, "eq5"
-    return _invert_row(xy, material, image_error, interp_error, optimizer_error, returned, fitted, rec, eval_seed)
+    elif keep and keep_start_pick(targets, optimum, init, context, seed=seed, spp=spp) == "eq5":
+        material, image_error, returned = init, interp_error, "eq5"
+    return _invert_row(
+        xy, material, image_error, interp_error, optimum, optimizer_error, returned, fitted, rec, eval_seed
+    )
 
 
 def keep_start_pick(
@@ -118,6 +129,7 @@ def _invert_row(
     material: Material,
     image_error: float,
     interp_error: float,
+    optimum: Material,
     optimizer_error: float,
     returned: str,
     fitted: InverseRenderer,
@@ -126,7 +138,7 @@ def _invert_row(
 ) -> dict[str, Any]:
     """:func:`invert_at`'s row."""
     history = fitted.loss_history_
-    search, check = fitted.search_, fitted.final_check_
+    search, check, accept = fitted.search_, fitted.final_check_, fitted.acceptance_
     return {
         "x": float(xy[0]),
         "y": float(xy[1]),
@@ -135,8 +147,9 @@ def _invert_row(
         "eq5_error": float(interp_error),
         "optimizer_error": float(optimizer_error),
         "returned": returned,
-        "optimizer": fitted.material_.to_dict(),
+        "optimizer": optimum.to_dict(),
         "seconds": round(fitted.seconds_, 3),
+        "phase_seconds": dict(getattr(fitted, "phase_seconds_", {})),
         "iterations": fitted.iterations_,
         "start": "eq5",
         "recipe": recipe.name,
@@ -153,6 +166,9 @@ def _invert_row(
         # and its final check (if any): False where it returned the start; the result it checked
         "final_check_kept": bool(check["kept"]) if check else None,
         "unchecked": check["result"].to_dict() if check else None,
+        # and its acceptance test (if any): the statistic, p-value and decision; the optimiser's
+        # result is ``optimizer`` either way, the returned parameters those above
+        "acceptance": ({k: v for k, v in accept.items() if k not in ("result", "returned")} if accept else None),
     }
 
 

@@ -3,7 +3,7 @@
 ``min_pi  mean_lightings  d(i_target, Render(pi))`` with ``d`` the cubic root distance. The parts:
 
 * :mod:`.recipes`: what a fit runs (:class:`InverseRecipe`, :class:`InverseLevel`) and the shipped
-  recipes, ``paper`` and ``polished`` (:data:`DEFAULT_RECIPE`); :mod:`.baselines` holds the
+  recipes, ``paper``, ``polished`` and ``verified`` (:data:`DEFAULT_RECIPE`); :mod:`.baselines` holds the
   benchmarks' ``plain`` and ``debiased``;
 * :mod:`.seeds`: every render's seed (a fit never renders with an evaluation's or a selection's);
 * :mod:`.latents`: the sigmoid reparameterisation that bounds the parameters;
@@ -11,6 +11,8 @@
 * :mod:`.fit`: :class:`InverseRenderer` (``fit(targets, start, seed=...)``, results in
   trailing-underscore attributes) and the Adam levels on one :class:`~.fit.FitState`;
 * :mod:`.search`: the line search and the compass polish on a common-seed debiased loss;
+* :mod:`.acceptance`: the held-out acceptance test of the result against the start
+  (:class:`AcceptanceTest`);
 * :mod:`.evaluate`: the reported errors, on fresh forward renders with the stimuli's integrator.
 """
 
@@ -19,7 +21,7 @@ from __future__ import annotations
 from .evaluate import evaluate_error, evaluate_error_debiased
 from .fit import FitState, InverseRenderer
 from .latents import latent_from_material, material_from_latent, parameter_from_latent
-from .recipes import DEFAULT_RECIPE, RECIPES, InverseLevel, InverseRecipe, get_recipe
+from .recipes import DEFAULT_RECIPE, RECIPES, AcceptanceTest, InverseLevel, InverseRecipe, get_recipe
 from .scenes import CBRT_OFFSET, inverse_scene, inverse_scene_dict, require_ad_variant, resize_image
 from .search import CommonSeedLoss, CompassResult, compass_search
 from .seeds import DEBIASED_SEED_OFFSET, evaluation_seed, evaluation_seeds, fit_seeds, selection_seed, selection_seeds
@@ -27,6 +29,7 @@ from .seeds import DEBIASED_SEED_OFFSET, evaluation_seed, evaluation_seeds, fit_
 __all__ = [
     "InverseLevel",
     "InverseRecipe",
+    "AcceptanceTest",
     "RECIPES",
     "DEFAULT_RECIPE",
     "get_recipe",

@@ -21,6 +21,7 @@ from ...stimuli.scene import DEFAULT_DISTRIBUTION, TRAVERSAL_KEYS
 from .latents import latent_from_material, material_from_latent, parameter_from_latent
 from .recipes import DEFAULT_RECIPE, InverseLevel, InverseRecipe, get_recipe
 from .scenes import CBRT_OFFSET, cbrt_targets, inverse_scene, require_ad_variant
+from .acceptance import acceptance
 from .search import CommonSeedLoss, final_check, line_search, polish
 from .seeds import fit_seeds
 
@@ -49,8 +50,17 @@ class FitState:
     def names(self) -> list[str]:
         return list(self.targets)
 
-    def scene(self, light: str) -> tuple[Any, Any]:
-        h, w = self.size
+    def size_at(self, resolution: int = 0) -> tuple[int, int]:
+        """``(height, width)`` of renders at ``resolution`` px (longest side; 0: :attr:`size`, the
+        recipe's), never above the targets' own size."""
+        if not resolution:
+            return self.size
+        th, tw = np.asarray(next(iter(self.targets.values()))).shape[:2]
+        factor = min(1.0, resolution / max(th, tw))
+        return (max(4, round(th * factor)), max(4, round(tw * factor)))
+
+    def scene(self, light: str, size: tuple[int, int] | None = None) -> tuple[Any, Any]:
+        h, w = size or self.size
         return inverse_scene(
             self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **self.scene_options
         )
@@ -79,7 +89,7 @@ def _lighting_loss(
     import drjit as dr
 
     mi = fit.mi
-    scene, params = fit.scene(light)
+    scene, params = fit.scene(light, fit.size_at(level.resolution))
     for name, value in values.items():
         params[TRAVERSAL_KEYS[name]] = value
     params.update()
@@ -112,7 +122,7 @@ def run_level(fit: FitState, li: int, level: InverseLevel, latent: dict[str, flo
     fit.level_histories.append(history)
     if not level.iterations:
         return latent
-    targets = {light: mi.TensorXf(value) for light, value in fit.cbrt_targets(*fit.size).items()}
+    targets = {light: mi.TensorXf(value) for light, value in fit.cbrt_targets(*fit.size_at(level.resolution)).items()}
     opt = mi.ad.Adam(lr=level.lr)
     for name in fit.free:
         opt[name] = mi.Float(latent[name])
@@ -126,7 +136,7 @@ def run_level(fit: FitState, li: int, level: InverseLevel, latent: dict[str, flo
             name: (
                 parameter_from_latent(name, opt[name], dr)
                 if name in fit.free
-                else mi.Float(parameter_from_latent(name, latent[name]))
+                else dr.opaque(mi.Float, parameter_from_latent(name, latent[name]))
             )
             for name in PARAMETERS
         }
@@ -157,7 +167,7 @@ class InverseRenderer:
     ----------
     geometry : Geometry
         The object of the stimulus set (``translucency.stimuli.geometry.load_geometry``).
-    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("polished")
+    recipe : str or InverseRecipe, default=DEFAULT_RECIPE ("verified")
     variant : str, optional
         A differentiable Mitsuba variant (default ``llvm_ad_rgb``).
     distribution : {"beckmann", "ggx"}, default=DEFAULT_DISTRIBUTION
@@ -189,6 +199,15 @@ class InverseRenderer:
         The recipe's final check (None: the recipe has none): ``start_loss`` and ``result_loss``
         (None where the result was the start), ``kept`` (False: the start was returned) and
         ``result`` (the Material before the check).
+    acceptance_ : dict or None
+        The recipe's acceptance test (None: the recipe has none): ``differences`` (one per
+        replicate rendered: result minus start, debiased squared distances), ``statistic``,
+        ``p_value``, ``alpha``, ``accepted``, ``stopped_early``, ``replicates``,
+        ``mean_difference`` (:class:`~translucency.analysis.figure3.AcceptanceDecision`'s fields),
+        ``returned`` (``optimizer`` or ``start``) and ``result`` (the Material it tested).
+    phase_seconds_ : dict of str to float
+        Wall seconds of each part of the fit (``setup``, ``level 0`` ..., ``search and polish``,
+        ``final check``, ``acceptance``), for the benchmarks' accounts of where the time goes.
     seeds_ : list of int
         Every seed the fit rendered with (primal, adjoint), all listed by :func:`~.seeds.fit_seeds`.
 
@@ -232,15 +251,31 @@ class InverseRenderer:
         state = self._fit_state(targets, start, seed, free)
         start_latent = latent_from_material(start)
         latent = start_latent
+        phases: dict[str, float] = {}
+
+        def clock(name: str, since: float) -> float:
+            phases[name] = phases.get(name, 0.0) + time.perf_counter() - since
+            return time.perf_counter()
+
+        tick = clock("setup", t0)
         for li, level in enumerate(state.recipe.levels):
             latent = run_level(state, li, level, latent)
+            tick = clock(f"level {li}", tick)
         self.search_ = None
         if state.recipe.search:
             latent, self.search_ = self._search(state, start_latent, latent)
+            tick = clock("search and polish", tick)
         self.final_check_ = None
         if state.recipe.final_check:
             latent, self.final_check_ = final_check(state, start_latent, latent)
             self.final_check_["result"] = material_from_latent(self.final_check_["result"])
+            tick = clock("final check", tick)
+        self.acceptance_ = None
+        if state.recipe.accept is not None:
+            latent, self.acceptance_ = acceptance(state, start_latent, latent)
+            self.acceptance_["result"] = material_from_latent(self.acceptance_["result"])
+            tick = clock("acceptance", tick)
+        self.phase_seconds_ = {name: round(value, 3) for name, value in phases.items()}
         history = [value for level_history in state.level_histories for value in level_history]
         self.material_ = material_from_latent(latent)
         self.start_material_ = start
@@ -289,7 +324,7 @@ class InverseRenderer:
         state: FitState, start: dict[str, float], end: dict[str, float]
     ) -> tuple[dict[str, float], dict[str, Any]]:
         """The line search from ``start`` towards ``end`` and the polish from its best step."""
-        loss = CommonSeedLoss(state, row=0, spp=state.recipe.search_spp)
+        loss = CommonSeedLoss(state, row=0, spp=state.recipe.search_spp, resolution=state.recipe.search_resolution)
         searched, losses, best = line_search(state, start, end, loss)
         latent, polished = polish(state, searched, losses[best], start, end, loss)
         report = {

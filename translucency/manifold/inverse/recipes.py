@@ -3,7 +3,13 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
 
 * ``paper``: the paper's Section 4.3, lr 0.025, 100 iterations at 128 x 128 from the Eq. 5 start;
   the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint). Nothing else.
-* ``polished``, the toolkit's default (:data:`DEFAULT_RECIPE`): 8 Adam steps on the debiased loss
+* ``verified``, the toolkit's default (:data:`DEFAULT_RECIPE`): ``polished``'s steps coarse to
+  fine (8 Adam steps, the line search and the compass polish at 64 px, a quarter of the pixels,
+  with twice the samples in the search), then a held-out acceptance test at 128 px
+  (:class:`AcceptanceTest`: four common-seed replicates, a one-sided paired t-test at alpha = 0.05,
+  corrected for the cube root's Jensen bias) that returns the start unless the result renders
+  closer to the target; the optimiser's own result is reported either way.
+* ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
   and the mean of the last half of the iterates as their result, a debiased line search from the
   start towards it (:attr:`InverseRecipe.search`), then a compass search on its common-seed loss
@@ -22,7 +28,7 @@ from typing import Any
 
 from ...errors import ManifoldError
 
-__all__ = ["InverseLevel", "InverseRecipe", "RECIPES", "DEFAULT_RECIPE", "get_recipe"]
+__all__ = ["InverseLevel", "AcceptanceTest", "InverseRecipe", "RECIPES", "DEFAULT_RECIPE", "get_recipe"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,10 @@ class InverseLevel:
         render with less noise (measured on a 16-px sphere: a clear sphere scored 1.23 against the
         true milky material's 2.02 at 64 spp). The reported loss is the square root of the
         estimate (0 where it is negative).
+    resolution : int, default=0
+        This level's inverse-rendering size (longest side; the target is box-downsampled to it);
+        0: the recipe's. A coarse level first (64 px: a quarter of the pixels, so about a quarter
+        of a 128-px step's time) moves far for little where Eq. 5 is far off.
     """
 
     iterations: int
@@ -68,16 +78,85 @@ class InverseLevel:
     lr_final: float = 0.0
     average: float = 0.0
     debiased: bool = False
+    resolution: int = 0
 
     def __post_init__(self) -> None:
         if self.debiased and self.spp < 2:
             raise ManifoldError(f"a debiased level renders two halves: spp={self.spp} must be at least 2")
         if not (0.0 <= self.average < 1.0) or self.lr_final < 0:
             raise ManifoldError(f"level average={self.average} must be in [0, 1) and lr_final={self.lr_final} >= 0")
+        if self.resolution != 0 and self.resolution < 4:
+            raise ManifoldError(f"level resolution={self.resolution} must be 0 (the recipe's) or at least 4")
         if self.iterations < 0 or self.spp < 1 or not self.lr > 0 or self.spp_grad < 0:
             raise ManifoldError(
                 f"level iterations={self.iterations}, spp={self.spp}, lr={self.lr}, "
                 f"spp_grad={self.spp_grad}: need >= 0, >= 1, > 0, >= 0"
+            )
+
+
+@dataclass(frozen=True)
+class AcceptanceTest:
+    """A held-out test of a fit's result against its start: is the result closer to the target?
+
+    Both candidates are rendered ``replicates`` times at the recipe's resolution, each replicate
+    with its own four seeds per lighting that no other render of the fit uses, and the *same*
+    seeds for both candidates (common random numbers: most of the render noise is shared and
+    cancels in their difference). A replicate's value is the difference of the two candidates'
+    debiased squared distances D(n) = ``sum (cbrt(a) - t) (cbrt(b) - t)`` (two independent halves
+    a, b of n = ``spp // 2`` samples; over pixels, mean over lightings). D(n) has no term for a
+    render's noise variance, but the cube root's Jensen bias remains: E cbrt(a) is below
+    cbrt(E a), by more for a noisier material and less at more samples, so a noisier result can
+    look closer at few samples and farther at many (measured on the sphere benchmark's point 10:
+    the difference was -25.6, -6.8, +7.0 and +21.2 with halves of 8, 16, 32 and 64 samples, about
+    the same step per doubling). So each replicate also gives D(n/2) from the same renders (its
+    four quarters, :meth:`~.search.CommonSeedLoss.quartered`). The leading term of the bias is
+    proportional to 1 / n (the delta method: E cbrt(X_n) = cbrt(mu) - var / (9 mu^(5/3) n) + ...),
+    so ``2 D(n) - D(n/2)`` removes it (Richardson's extrapolation to infinitely many samples); with
+    ``jensen_correction`` a replicate's value is the difference ``diff(n) + max(drift, 0)``, the
+    drift being ``diff(n) - diff(n/2)``: corrected where the difference grows with the samples
+    (against the result), given no credit where it shrinks. The replicates are independent, so a
+    one-sided paired t-test of "the result is not closer"
+    (:func:`translucency.analysis.figure3.acceptance_test`) at level ``alpha`` decides: when the
+    result is not closer, it accepts with probability at most ``alpha`` (checked on A/A cases in
+    tests/manifold/test_acceptance.py); otherwise the start is
+    returned.
+
+    Parameters
+    ----------
+    alpha : float, default=0.05
+        The false-acceptance rate.
+    replicates : int, default=4
+        Independent common-seed replicates (at least 2: a t-test needs a spread).
+    spp : int, default=32
+        Samples per pixel of each candidate per replicate and lighting, as four independent
+        quarters of ``spp // 4`` (two halves of ``spp // 2``).
+    jensen_correction : bool, default=True
+        Correct each replicate's difference for the cube root's Jensen bias where it is against
+        the result (above); False: the plain difference of D(n).
+    futility_after : int, default=2
+        After this many replicates, stop and return the start when the result's mean is not below
+        the start's (0: never stop early). Stopping for futility can only refuse, so it keeps the
+        false-acceptance rate at or below ``alpha`` and saves the remaining renders where the fit
+        found nothing.
+    """
+
+    alpha: float = 0.05
+    replicates: int = 4
+    spp: int = 32
+    futility_after: int = 2
+    jensen_correction: bool = True
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.alpha < 0.5):
+            raise ManifoldError(f"acceptance alpha={self.alpha} must be in (0, 0.5)")
+        if self.replicates < 2 or self.spp < 4:
+            raise ManifoldError(
+                f"acceptance replicates={self.replicates} and spp={self.spp} must be at least 2 and 4 "
+                "(a t-test needs two replicates; the renders are four quarters)"
+            )
+        if not (0 <= self.futility_after <= self.replicates):
+            raise ManifoldError(
+                f"acceptance futility_after={self.futility_after} must be in 0..replicates ({self.replicates})"
             )
 
 
@@ -136,6 +215,12 @@ class InverseRecipe:
         there: a recipe whose result is worse than its start is resolved-worse only where this
         check was wrong, not where the fit's own (reused) seeds flattered it.
     final_check_spp : int, default=64
+    search_resolution : int, default=0
+        Size (longest side) of the line search's and the polish's renders; 0: the recipe's.
+    accept : AcceptanceTest, optional
+        A held-out acceptance test of the result against the start at the recipe's resolution,
+        after everything else: the start comes back unless the test accepts
+        (:class:`AcceptanceTest`). None: no test.
     """
 
     name: str
@@ -151,6 +236,8 @@ class InverseRecipe:
     min_improvement: float = 0.002
     final_check: bool = False
     final_check_spp: int = 64
+    search_resolution: int = 0
+    accept: AcceptanceTest | None = None
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -174,6 +261,10 @@ class InverseRecipe:
             )
         if self.resolution < 4:
             raise ManifoldError(f"recipe resolution={self.resolution} must be at least 4")
+        if self.search_resolution != 0 and self.search_resolution < 4:
+            raise ManifoldError(
+                f"recipe search_resolution={self.search_resolution} must be 0 (the recipe's) or at least 4"
+            )
 
     @property
     def iterations(self) -> int:
@@ -198,10 +289,26 @@ RECIPES: dict[str, InverseRecipe] = {
         polish_check=True,
         final_check=True,
     ),
+    # Coarse to fine and tested: Adam's steps, the line search and the polish at 64 px (a quarter
+    # of the pixels), then a held-out acceptance test at the recipe's 128 px that returns the start
+    # unless the result renders closer to the target at alpha = 0.05 (docs/inverse-rendering.md,
+    # section 9).
+    "verified": InverseRecipe(
+        "verified",
+        (InverseLevel(8, 32, 0.1, spp_grad=4, lr_final=0.02, average=0.5, debiased=True, resolution=64),),
+        resolution=128,
+        search=(0.0, 0.5, 1.0, 1.5),
+        search_spp=64,
+        search_resolution=64,
+        polish=(0.4, 0.2),
+        polish_evaluations=8,
+        polish_check=True,
+        accept=AcceptanceTest(alpha=0.05, replicates=4, spp=32, futility_after=2, jensen_correction=True),
+    ),
 }
 
 #: The recipe used wherever none is named (the CLI, the grid, the toolkit method, recovery).
-DEFAULT_RECIPE = "polished"
+DEFAULT_RECIPE = "verified"
 
 
 def get_recipe(name: str | InverseRecipe, /, **overrides: Any) -> InverseRecipe:

@@ -124,8 +124,11 @@ def inverse_scene(
 
 def set_latents(mi: Any, params: Any, latent: dict[str, float]) -> None:
     """Set a loaded scene's material to the parameters of ``latent`` (no gradient)."""
+    import drjit as dr
+
     for name in PARAMETERS:
-        params[TRAVERSAL_KEYS[name]] = mi.Float(parameter_from_latent(name, latent[name]))
+        # opaque: a literal would be compiled into the kernel, one new kernel per material
+        params[TRAVERSAL_KEYS[name]] = dr.opaque(mi.Float, parameter_from_latent(name, latent[name]))
     params.update()
 
 

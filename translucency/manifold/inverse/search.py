@@ -3,12 +3,12 @@ loss rendered with common seeds (:class:`CommonSeedLoss`)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ...metrics.debias import debiased_norm
 from ...stimuli.materials import PARAMETERS
 from .scenes import CBRT_OFFSET, set_latents
 
@@ -22,33 +22,79 @@ class CommonSeedLoss:
 
     ``fit`` is the fit's state (:class:`~translucency.manifold.inverse.fit.FitState`) and ``row``
     the step of the fit's seed listing whose seeds it renders with (0: the line search's, 1: the
-    polish's held-out check, 2: the final check); every call renders two ``spp // 2`` renders per lighting.
+    polish's held-out check, 2: the final check, 3 and on: the acceptance test's replicates);
+    every call renders two ``spp // 2`` renders per lighting at ``resolution`` (0: the recipe's).
+    :meth:`squared` is the mean over lightings of the debiased *squared* distance (unclamped: an
+    unbiased estimate of the noise-free squared distance, so that the difference of two latents'
+    is unbiased too); a call is the mean of the per-lighting distances.
     """
 
-    def __init__(self, fit: Any, row: int, spp: int) -> None:
+    def __init__(self, fit: Any, row: int, spp: int, resolution: int = 0) -> None:
         self.fit, self.row, self.spp = fit, row, spp
-        h, w = fit.size
-        self._cbrt_targets = fit.cbrt_targets(h, w)
+        self.size = fit.size_at(resolution)
+        self._cbrt_targets = fit.cbrt_targets(*self.size)
 
     def seeds(self) -> list[int]:
         level = len(self.fit.recipe.levels)
         return [s for k in range(len(self.fit.names)) for s in self.fit.seeds[(level, self.row, k)]]
 
-    def __call__(self, latent: Mapping[str, float]) -> float:
+    def _products(self, latent: Mapping[str, float]) -> list[float]:
+        """Per lighting, ``sum (cbrt(a) - t) (cbrt(b) - t)`` of the two renders of ``latent``."""
         fit = self.fit
         level = len(fit.recipe.levels)
-        total = 0.0
+        products = []
         for k, light in enumerate(fit.names):
-            scene, params = fit.scene(light)
+            scene, params = fit.scene(light, self.size)
             set_latents(fit.mi, params, latent)
             residuals = []
             for seed in fit.seeds[(level, self.row, k)]:
                 image = np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 2), seed=seed))[..., :3]
                 residuals.append(np.cbrt(np.maximum(image, 0.0) + CBRT_OFFSET) - self._cbrt_targets[light])
-            # the debiased distance (InverseLevel.debiased): a material's own noise would
-            # otherwise favour the latent that renders with less of it
-            total += debiased_norm(*residuals)
-        return total / len(fit.names)
+            products.append(float(np.sum(residuals[0] * residuals[1])))
+        return products
+
+    def squared(self, latent: Mapping[str, float]) -> float:
+        return float(np.mean(self._products(latent)))
+
+    def quartered(self, latent: Mapping[str, float]) -> tuple[float, float]:
+        """``(D(n), D(n/2))``: the mean over lightings of the debiased squared distance from two
+        halves of ``n = spp // 2`` samples, and from renders of ``n / 2``, all from the same four
+        independent renders of ``spp // 4`` per lighting (the seeds of this row's lightings k and
+        k + lightings): the halves are the means of two quarters each, and D(n/2) the mean of the
+        four products of a quarter of one half with a quarter of the other.
+
+        The cube root of a noisy pixel is below the cube root of its mean (Jensen), by more for a
+        noisier material and by less at more samples, so D depends on n; D(n) - D(n/2) says how
+        much (:func:`~translucency.manifold.inverse.acceptance.acceptance` corrects with it).
+        """
+        fit = self.fit
+        level = len(fit.recipe.levels)
+        n_lightings = len(fit.names)
+        full, half = [], []
+        for k, light in enumerate(fit.names):
+            scene, params = fit.scene(light, self.size)
+            set_latents(fit.mi, params, latent)
+            seeds = (*fit.seeds[(level, self.row, k)], *fit.seeds[(level, self.row, k + n_lightings)])
+            t = self._cbrt_targets[light]
+            quarters = [
+                np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 4), seed=seed))[..., :3]
+                for seed in seeds
+            ]
+            cube = [np.cbrt(np.maximum(q, 0.0) + CBRT_OFFSET) - t for q in quarters]
+            a = np.cbrt(np.maximum(0.5 * (quarters[0] + quarters[1]), 0.0) + CBRT_OFFSET) - t
+            b = np.cbrt(np.maximum(0.5 * (quarters[2] + quarters[3]), 0.0) + CBRT_OFFSET) - t
+            full.append(float(np.sum(a * b)))
+            half.append(float(np.mean([np.sum(cube[i] * cube[j]) for i in (0, 1) for j in (2, 3)])))
+        return float(np.mean(full)), float(np.mean(half))
+
+    def quartered_seeds(self) -> list[int]:
+        level, n = len(self.fit.recipe.levels), len(self.fit.names)
+        return [s for k in range(2 * n) for s in self.fit.seeds[(level, self.row, k)]]
+
+    def __call__(self, latent: Mapping[str, float]) -> float:
+        # the debiased distance (InverseLevel.debiased): a material's own noise would otherwise
+        # favour the latent that renders with less of it (debiased_norm's clamp, per lighting)
+        return float(np.mean([math.sqrt(max(p, 0.0)) for p in self._products(latent)]))
 
 
 @dataclass(frozen=True)

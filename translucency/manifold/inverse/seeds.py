@@ -71,7 +71,8 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     row ``k + n_lightings``. The recipe's line search (``search``) adds one row per lighting at
     level ``len(recipe.levels)``, step 0, whose two seeds are its two independent renders (the
     ``polish`` renders with them too); ``polish_check`` adds the rows of step 1, ``final_check``
-    those of step 2 (drawn last, so that they leave every other seed as it was without them).
+    those of step 2 and ``accept`` those of steps 3 .. 3 + replicates - 1 (drawn last, so that they
+    leave every other seed as it was without them).
     Hashes that land on an evaluation or selection seed of ``seed`` or on a seed already given out
     are re-drawn, so every seed is distinct and none is an evaluation's.
     """
@@ -102,4 +103,8 @@ def fit_seeds(seed: int, recipe: str | InverseRecipe, n_lightings: int) -> list[
     if recipe.final_check:  # the result against the start: two more per lighting
         for k in range(n_lightings):
             rows.append((len(recipe.levels), 2, k, draw("final", k, "a"), draw("final", k, "b")))
+    if recipe.accept is not None:  # the acceptance test: four per lighting and replicate, steps 3, 4, ...
+        for r in range(recipe.accept.replicates):
+            for k in range(2 * n_lightings):
+                rows.append((len(recipe.levels), 3 + r, k, draw("accept", r, k, "a"), draw("accept", r, k, "b")))
     return rows

@@ -6,8 +6,9 @@ the optimiser's are rendered with the debiased estimator
 (:func:`translucency.manifold.inverse.evaluate_error_debiased`: two independent halves of
 ``judge_spp`` samples) under ``config.judge_seeds`` fresh seeds (none a fit's, an evaluation's or a
 selection's seed of that point), and each point is below, tied with or above Eq. 5
-(:func:`translucency.analysis.figure3.judge_differences`: a difference inside its standard error
-is a tie). Every judgement is its own JSON file under ``MDIR/judge_points/`` (named by a hash of
+(:func:`translucency.analysis.figure3.judge_differences`: a two-sided paired t-test at
+:data:`~translucency.analysis.figure3.JUDGE_ALPHA`; across the grid a Wilcoxon signed-rank test,
+:func:`~translucency.analysis.figure3.grid_wilcoxon`). Every judgement is its own JSON file under ``MDIR/judge_points/`` (named by a hash of
 what decides it), so a killed run resumes and a second run renders nothing. The judgements render
 in this process, or with a ``--scheduler`` on its workers, a point each (the files are written
 here either way).
@@ -30,7 +31,14 @@ import pandas as pd
 
 from translucency._io import atomic_write_json, ensure_writable_dir, read_provenance
 from translucency._progress import progress
-from translucency.analysis.figure3 import VERDICTS, judge_differences, reduced_parameter_trends, verdict_counts
+from translucency.analysis.figure3 import (
+    JUDGE_ALPHA,
+    VERDICTS,
+    grid_wilcoxon,
+    judge_differences,
+    reduced_parameter_trends,
+    verdict_counts,
+)
 from translucency._dask import results_to_files
 from translucency.errors import ManifoldError, TranslucencyError
 from translucency.manifold.grid import (
@@ -110,6 +118,17 @@ def _judged(
 
     targets = point_targets(model, xy)
     geometry, scene = context.geometry, context.scene
+    if inverse == eq5:  # the start returned: the same parameters under the same seeds render the same bits
+        errors = [evaluate_error_debiased(targets, eq5, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
+        return {
+            "point": point,
+            "x": xy[0],
+            "y": xy[1],
+            "spp": int(spp),
+            "seeds": point_seeds,
+            "eq5": errors,
+            "inverse": list(errors),
+        }
     return {
         "point": point,
         "x": xy[0],
@@ -143,8 +162,11 @@ def judge_grid(
     of a method's grid, from ``MDIR/judge_points`` where already computed; the missing ones in this
     process, or a point each on the workers of the dask ``scheduler``.
 
-    The Eq. 5 parameters are the point's ``interp`` row; the inverse-rendered ones the optimiser's
-    (``opt_*`` columns of the ``invert`` row; its returned parameters for an older grid.csv).
+    The Eq. 5 parameters are the point's ``interp`` row; the inverse-rendered ones those the
+    ``invert`` row returned (its ``roughness`` ... ``g``: Figure 3's inverse rendering is what the
+    method returns; where a recipe's acceptance test refused, the start). Its ``opt_*`` columns,
+    the optimiser's own result, are what the recipes without a test returned, so their judgements
+    are the same files.
     """
     grid = manifold.grid
     invert = grid[grid["method"].astype(str) == "invert"]
@@ -160,7 +182,7 @@ def judge_grid(
         point = int(row["point"])
         where = f"{manifold.dir}/grid.csv point {point}"
         eq5 = _material(interp.loc[point].to_dict(), "", where)
-        inverse = _material(row, "opt_", where)
+        inverse = _material(row, "", where)
         xy = (float(row["x"]), float(row["y"]))
         point_seeds = judge_seeds(int(seed) + point, int(seeds), recipe, len(model.lightings))
         fields = {
@@ -301,6 +323,16 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
                 if len(differences[name])
                 else {"points": 0, **{v: 0 for v in VERDICTS}, "mean_eq5": math.nan, "mean_inverse": math.nan}
             )
+            invert = grid[grid["method"].astype(str) == "invert"]
+            returned = invert["returned"].astype(str) if "returned" in invert else pd.Series([], dtype=str)
+            summary["figure3"][name].update(
+                alpha=JUDGE_ALPHA,
+                # where the recipe returned its start (its acceptance test or final check refused)
+                # the difference is 0 by construction: counted apart from the ties the judge found
+                returned_start=int((returned == "eq5").sum()),
+                kept_result=int((returned == "optimizer").sum()),
+                wilcoxon=grid_wilcoxon(differences[name]).to_dict() if len(differences[name]) else None,
+            )
         rows = figure4_points(grid)
         returned = rows["returned"].astype(str) if "returned" in rows.columns else pd.Series(["eq5"] * len(rows))
         summary["figure4"][name] = {
@@ -310,6 +342,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "spearman": trends[name],
         }
         summary["by_method"][name] = {
+            "recipe": next(m.recipe for m in methods_of(config.method) if m.name == name),
             "d_p": art.d_p,
             "d_p_max": art.d_p_max,
             "table2": art.table2,
@@ -348,7 +381,8 @@ def run(ctx: PipelineContext) -> None:
                         differences[method.name],
                         f"Figure 3 judged without render noise ({method.name} method, recipe '{method.recipe}'): "
                         f"debiased errors at {config.judge_spp} spp, mean of {config.judge_seeds} fresh seeds; "
-                        "difference = inverse - eq5 and its standard error; a difference inside it is a tie",
+                        f"difference = inverse - eq5, its standard error and a two-sided paired t-test (t, p_value); "
+                        f"below or above where p < {JUDGE_ALPHA}, else a tie",
                     )
                 )
         trends[method.name] = reduced_parameter_trends(figure4_points(art.grid))
@@ -383,7 +417,17 @@ def run(ctx: PipelineContext) -> None:
                 for m, c in summary["figure3"].items()
             )
             + f", at {config.judge_spp} spp with {config.judge_seeds} fresh seeds "
-            "per point (a difference inside its standard error is a tie)."
+            f"per point (a two-sided paired t-test at alpha = {JUDGE_ALPHA}). Across the grid, a Wilcoxon signed-rank "
+            "test of inverse minus Eq. 5: "
+            + "; ".join(
+                f"{m}: p = {c['wilcoxon']['p_value']:.3g} (one-sided {c['wilcoxon']['p_value_less']:.3g}), median "
+                f"difference {c['wilcoxon']['median_difference']:+.4g} (95 % bootstrap interval "
+                f"{c['wilcoxon']['median_low']:+.4g} to {c['wilcoxon']['median_high']:+.4g}); "
+                f"{c['returned_start']} points returned Eq. 5 (a difference of 0 by construction)"
+                for m, c in summary["figure3"].items()
+                if c.get("wilcoxon")
+            )
+            + "."
         )
         if config.judge_spp
         else "Figure 3 is not judged without render noise in this run (judge_spp 0): its errors are single plain renders "

@@ -1,0 +1,101 @@
+"""One ``translucency manifold invert`` process per recipe, in units of a plain forward render (issue 29).
+
+For each recipe of ``--recipes`` (interleaved, ``--rounds`` times), runs ``translucency manifold
+invert MANIFOLD X Y --recipe R --json`` as its own process and takes its wall seconds (start-up,
+imports, scene loading, kernels from Dr.Jit's caches, the fit and its two evaluation renders: what
+a user waits for), then divides by the unit: one material's plain 3-rig 32-spp forward render at
+the stimuli's size, a 4-material plain Mitsuba loop's seconds / 4 (``invert_profile.py``'s
+``reference_loop``), measured in this process before and after the processes (their mean).
+
+    nice -n 5 .venv/bin/python benchmarks/invert_process.py MANIFOLD X Y [--recipes verified,polished]
+        [--rounds 1] [--json-out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("manifold", type=Path)
+    parser.add_argument("x", type=float)
+    parser.add_argument("y", type=float)
+    parser.add_argument("--recipes", default="verified,polished")
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--json-out", type=Path)
+    args = parser.parse_args(argv)
+
+    from invert_profile import reference_loop
+    from translucency.manifold.grid import render_context
+    from translucency.manifold.model import load_manifold
+
+    context = render_context(load_manifold(args.manifold))
+    size = max(context.width, context.height)
+    units = [reference_loop(context.geometry, size, spp=32)]
+    command = [str(Path(sys.executable).with_name("translucency")), "manifold", "invert", str(args.manifold)]
+    runs = []
+    for round_ in range(args.rounds):
+        for recipe in args.recipes.split(","):
+            t0 = time.perf_counter()
+            done = subprocess.run(
+                [*command, repr(args.x), repr(args.y), "--recipe", recipe, "--json"],
+                capture_output=True,
+                text=True,
+                env={**os.environ},
+            )
+            wall = time.perf_counter() - t0
+            if done.returncode:
+                print(done.stderr, file=sys.stderr)
+                return done.returncode
+            row = json.loads(done.stdout)
+            runs.append(
+                {
+                    "round": round_,
+                    "recipe": recipe,
+                    "wall_s": wall,
+                    "fit_s": row["seconds"],
+                    "returned": row["returned"],
+                    "eq5_error": row["eq5_error"],
+                    "optimizer_error": row["optimizer_error"],
+                    "acceptance": row.get("acceptance"),
+                }
+            )
+            print(
+                f"{recipe}: process {wall:.1f} s (fit {row['seconds']:.1f} s), returned {row['returned']}", flush=True
+            )
+    units.append(reference_loop(context.geometry, size, spp=32))
+    unit = sum(units) / len(units)
+    for run in runs:
+        run["units"] = run["wall_s"] / unit
+    summary = {
+        recipe: sum(r["units"] for r in runs if r["recipe"] == recipe)
+        / max(1, sum(r["recipe"] == recipe for r in runs))
+        for recipe in args.recipes.split(",")
+    }
+    print(f"unit {unit:.2f} s (before {units[0]:.2f}, after {units[1]:.2f}); units per process: {summary}")
+    if args.json_out:
+        payload = {
+            "command": "python benchmarks/invert_process.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "size": size,
+            "spp": context.spp,
+            "unit_s": units,
+            "runs": runs,
+            "units_per_process": summary,
+        }
+        tmp = args.json_out.with_suffix(".tmp")
+        tmp.write_text(json.dumps(payload, indent=1))
+        tmp.replace(args.json_out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

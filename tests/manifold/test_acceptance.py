@@ -1,0 +1,178 @@
+"""The inverse renderer's held-out acceptance test (issue 29): never worse than the start at a stated rate.
+
+The procedure (replicates one at a time, a futility stop, a one-sided paired t-test) is checked on
+simulated differences, where its false-acceptance rate can be counted over thousands of A/A
+cases; the renders are checked on a tiny sphere: an A/A case (the start against itself under other
+seeds), a result that is clearly closer, one that is clearly worse, and a fit that found nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from translucency.errors import ManifoldError
+from translucency.manifold.inverse import (
+    RECIPES,
+    AcceptanceTest,
+    InverseLevel,
+    InverseRecipe,
+    latent_from_material,
+    material_from_latent,
+)
+from translucency.manifold.inverse.acceptance import sequential_acceptance
+from translucency.stimuli.materials import Material
+
+CASES = 4000
+RATE_LIMIT = 0.0625  # 5 % plus 3.7 binomial standard errors of 4000 cases
+
+
+def test_an_acceptance_test_checks_its_settings():
+    with pytest.raises(ManifoldError, match="alpha=0.7"):
+        AcceptanceTest(alpha=0.7)
+    with pytest.raises(ManifoldError, match="replicates=1"):
+        AcceptanceTest(replicates=1)
+    with pytest.raises(ManifoldError, match="futility_after=5"):
+        AcceptanceTest(replicates=4, futility_after=5)
+    with pytest.raises(ManifoldError, match="level resolution=2"):
+        InverseLevel(1, 4, 0.1, resolution=2)
+    with pytest.raises(ManifoldError, match="search_resolution=3"):
+        InverseRecipe("x", (InverseLevel(1, 4, 0.1),), search_resolution=3)
+    assert RECIPES["verified"].accept is not None and RECIPES["polished"].accept is None
+
+
+@pytest.mark.parametrize("futility_after", [0, 2])
+def test_a_a_candidates_are_accepted_at_most_alpha_of_the_time(futility_after):
+    test = AcceptanceTest(alpha=0.05, replicates=4, futility_after=futility_after)
+    rng = np.random.default_rng(futility_after)
+    draws = rng.normal(0.0, 3.0, (CASES, test.replicates))
+    decisions = [sequential_acceptance(test, lambda r, d=d: d[r])[0] for d in draws]
+    rate = np.mean([d.accepted for d in decisions])
+    assert rate <= RATE_LIMIT
+    assert rate > 0.03  # at the level it states, not a test that accepts nothing
+    if futility_after:  # the early stop refuses about half of the A/A cases after two replicates
+        early = np.mean([d.stopped_early for d in decisions])
+        assert 0.4 < early < 0.6 and all(d.replicates == 2 for d in decisions if d.stopped_early)
+
+
+def test_a_clearly_closer_candidate_is_accepted_and_a_worse_one_stops_early():
+    test = AcceptanceTest(alpha=0.05, replicates=4, futility_after=2)
+    rng = np.random.default_rng(1)
+    closer = rng.normal(-3.0, 1.0, 4)
+    decision, drawn = sequential_acceptance(test, lambda r: closer[r])
+    assert decision.accepted and decision.replicates == 4 and drawn == pytest.approx(closer)
+    calls = []
+    decision, drawn = sequential_acceptance(test, lambda r: calls.append(r) or 2.0 + r)
+    assert not decision.accepted and decision.stopped_early and calls == [0, 1]
+
+
+def test_the_acceptance_seeds_are_listed_last_and_never_an_evaluation_seed():
+    from translucency.manifold.inverse import evaluation_seeds, fit_seeds, selection_seeds
+
+    recipe = RECIPES["verified"]
+    rows = fit_seeds(7, recipe, 3)
+    plain = fit_seeds(7, replace(recipe, accept=None), 3)
+    assert rows[: len(plain)] == plain  # drawn last: every other seed as without the test
+    extra = rows[len(plain) :]
+    assert len(extra) == 2 * 3 * recipe.accept.replicates  # four renders per lighting: two rows
+    assert {step for _, step, *_ in extra} == set(range(3, 3 + recipe.accept.replicates))
+    used = {s for *_, p, a in rows for s in (p, a)}
+    assert len(used) == 2 * len(rows) and not used & (evaluation_seeds(7, 3) | selection_seeds(7, 3))
+
+
+def _tiny_target():
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true = Material(0.2, 5.0, 0.9, 0.0)
+    image = render_image(build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=256), spp=256, seed=5)
+    return geom, true, {"side": image}
+
+
+@pytest.mark.slow
+def test_rendered_a_a_cases_are_rarely_accepted():
+    """The start against itself, each rendered with its own independent seeds (so that nothing
+    cancels), through the recipe's own correction and test: over 60 such cases it accepts at most
+    7 (the chance of 8 or more at a true rate of 5 % is 0.6 %)."""
+    from translucency.manifold.inverse import InverseRenderer
+    from translucency.manifold.inverse.acceptance import corrected_difference
+    from translucency.manifold.inverse.search import CommonSeedLoss
+
+    geom, true, target = _tiny_target()
+    start = Material(0.3, 2.0, 0.7, 0.2)
+    latent = latent_from_material(start)
+    test = AcceptanceTest(replicates=4, spp=16, futility_after=0)
+    recipe = InverseRecipe("aa", (InverseLevel(0, 4, 0.1),), resolution=16, accept=test)
+    renderer = InverseRenderer(geom, recipe=recipe)
+    accepted = 0
+    for case in range(60):
+        fits = [renderer._fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
+
+        def difference(r: int, fits=fits) -> float:
+            a, b = (CommonSeedLoss(f, 3 + r, test.spp).quartered(latent) for f in fits)
+            return corrected_difference(test, a, b)
+
+        accepted += sequential_acceptance(test, difference)[0].accepted
+    assert accepted <= 7
+
+
+@pytest.mark.slow
+def test_the_recipe_returns_the_start_where_the_test_refuses_and_the_result_where_it_accepts():
+    from translucency.manifold.inverse import InverseRenderer, fit_seeds
+
+    geom, true, target = _tiny_target()
+    test = AcceptanceTest(replicates=4, spp=32)
+    # wild Adam steps from the exact material end far off: refused, the start comes back
+    wild = InverseRecipe("wild", (InverseLevel(2, 8, 3.0, spp_grad=4),), resolution=16, accept=test)
+    fitted = InverseRenderer(geom, recipe=wild).fit(target, true, seed=2)
+    report = fitted.acceptance_
+    assert not report["accepted"] and report["returned"] == "start"
+    assert fitted.material_.as_array() == pytest.approx(true.as_array(), rel=1e-5)
+    assert report["result"].as_array() != pytest.approx(true.as_array(), rel=1e-3)
+    assert set(fitted.seeds_) <= {s for *_, p, a in fit_seeds(2, wild, 1) for s in (p, a)}
+
+    # from a start whose albedo is far off, a polish towards the truth is clearly closer: accepted
+    off = material_from_latent({**latent_from_material(true), "albedo": latent_from_material(true)["albedo"] - 1.5})
+    polish = InverseRecipe(
+        "polish",
+        (InverseLevel(1, 4, 1e-4, spp_grad=1, resolution=8),),
+        resolution=16,
+        search=(0.0,),
+        search_spp=64,
+        search_resolution=8,
+        polish=(0.5, 0.25),
+        polish_evaluations=8,
+        accept=test,
+    )
+    kept = InverseRenderer(geom, recipe=polish).fit(target, off, seed=2, free=("albedo",))
+    report = kept.acceptance_
+    assert report["accepted"] and report["returned"] == "optimizer" and report["p_value"] < 0.05
+    assert kept.material_ == report["result"] and abs(kept.material_.albedo - true.albedo) < abs(
+        off.albedo - true.albedo
+    )
+    assert len(report["differences"]) == 4 and max(report["differences"]) < 0
+    assert len(report["differences_n"]) == len(report["differences_half_n"]) == 4
+
+    # a fit that returns its start is not tested: nothing rendered for it
+    still = InverseRecipe("still", (InverseLevel(0, 4, 0.1),), resolution=16, accept=test)
+    same = InverseRenderer(geom, recipe=still).fit(target, off, seed=2)
+    assert same.acceptance_["replicates"] == 0 and not same.acceptance_["accepted"] and same.seeds_ == []
+    assert same.material_ == off
+
+
+def test_the_correction_removes_a_drift_against_the_result_and_gives_none_for_it():
+    from translucency.manifold.inverse.acceptance import corrected_difference
+
+    test = AcceptanceTest(spp=32)
+    # the result's difference grows with the samples (-25.6 at halves of 8, -6.8 at 16): Richardson's
+    # 2 D(n) - D(n/2) carries it past 0
+    assert corrected_difference(test, (100.0 - 6.8, 100.0 - 25.6), (100.0, 100.0)) == pytest.approx(-6.8 + 18.8)
+    # a drift in the result's favour earns nothing
+    assert corrected_difference(test, (90.0, 95.0), (100.0, 100.0)) == pytest.approx(-10.0)
+    plain = AcceptanceTest(spp=32, jensen_correction=False)
+    assert corrected_difference(plain, (93.2, 74.4), (100.0, 100.0)) == pytest.approx(-6.8)

@@ -1,0 +1,88 @@
+"""The held-out acceptance test of a fit's result against its start (:class:`~.recipes.AcceptanceTest`).
+
+:func:`sequential_acceptance` is the procedure (replicates drawn one at a time, a futility stop,
+then the one-sided paired t-test of :func:`translucency.analysis.figure3.acceptance_test`) on any
+source of paired differences, so that its error rates can be checked on simulated differences;
+:func:`acceptance` runs it on a fit, each replicate two common-seed renders of both candidates.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from ...analysis.figure3 import AcceptanceDecision, acceptance_test
+from ...stimuli.materials import PARAMETERS
+from .recipes import AcceptanceTest
+from .search import CommonSeedLoss
+
+__all__ = ["sequential_acceptance", "corrected_difference", "acceptance"]
+
+
+def sequential_acceptance(
+    test: AcceptanceTest, difference: Callable[[int], float]
+) -> tuple[AcceptanceDecision, list[float]]:
+    """Draw ``difference(r)`` (result minus start in replicate r) for r = 0, 1, ... up to
+    ``test.replicates``, stopping for futility after ``test.futility_after`` when their mean is
+    not below 0; then :func:`~translucency.analysis.figure3.acceptance_test` at ``test.alpha``.
+    Returns the decision and the differences drawn."""
+    differences: list[float] = []
+    stopped = False
+    for r in range(test.replicates):
+        differences.append(float(difference(r)))
+        if test.futility_after and len(differences) == test.futility_after < test.replicates:
+            if np.mean(differences) >= 0:  # not even below on average: refusing early keeps alpha
+                stopped = True
+                break
+    return acceptance_test(differences, alpha=test.alpha, stopped_early=stopped), differences
+
+
+def corrected_difference(test: AcceptanceTest, result: tuple[float, float], start: tuple[float, float]) -> float:
+    """One replicate's value: the result's minus the start's D(n), plus their drift
+    ``D(n) - D(n/2)`` where it is against the result and ``test.jensen_correction`` is on (each
+    argument is :meth:`~.search.CommonSeedLoss.quartered`'s pair): Richardson's first-order
+    extrapolation of the difference to infinitely many samples, with no credit for a drift in the
+    result's favour."""
+    diff_n, diff_half = result[0] - start[0], result[1] - start[1]
+    if not test.jensen_correction:
+        return diff_n
+    return diff_n + max(diff_n - diff_half, 0.0)
+
+
+def acceptance(
+    fit: Any, start: Mapping[str, float], result: dict[str, float]
+) -> tuple[dict[str, float], dict[str, Any]]:
+    """``recipe.accept`` on a fit: per replicate r, the result and the start rendered with the
+    seeds of the fit's seed row ``3 + r`` (four renders per lighting, the same for both: common
+    random numbers), their difference of debiased squared distances at n and n / 2 samples
+    (:meth:`~.search.CommonSeedLoss.quartered`), corrected for the cube root's Jensen bias where it
+    is against the result (:func:`corrected_difference`), then :func:`sequential_acceptance`.
+
+    Returns the latent to return (the start unless the test accepts) and what the test saw: the
+    decision's fields, ``differences`` (the corrected ones the test used), ``differences_n`` and
+    ``differences_half_n`` (before the correction), ``returned`` (``optimizer`` or ``start``) and
+    ``result`` (the latent tested). A result equal to the start is not tested (nothing rendered)."""
+    test = fit.recipe.accept
+    report: dict[str, Any] = {"differences": [], "returned": "start", "result": dict(result)}
+    if all(result[name] == start[name] for name in PARAMETERS):
+        report.update(replicates=0, mean_difference=0.0, statistic=math.nan, p_value=math.nan)
+        report.update(alpha=test.alpha, accepted=False, stopped_early=True)
+        return dict(start), report
+
+    raw: list[tuple[float, float]] = []
+
+    def difference(r: int) -> float:
+        loss = CommonSeedLoss(fit, row=3 + r, spp=test.spp)
+        result_d, start_d = loss.quartered(result), loss.quartered(start)
+        fit.used.extend(loss.quartered_seeds())
+        raw.append((result_d[0] - start_d[0], result_d[1] - start_d[1]))
+        return corrected_difference(test, result_d, start_d)
+
+    decision, differences = sequential_acceptance(test, difference)
+    report.update(decision.to_dict(), differences=differences)
+    report["differences_n"] = [d for d, _ in raw]
+    report["differences_half_n"] = [d for _, d in raw]
+    report["returned"] = "optimizer" if decision.accepted else "start"
+    return (dict(result) if decision.accepted else dict(start)), report
