@@ -61,8 +61,8 @@ def test_grayscale_and_list_input():
     assert d[0, 1] == pytest.approx(cubic_root_distance(imgs[0], imgs[1]))
 
 
-def test_registry_lists_the_five_metrics():
-    assert names() == ["cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips"]
+def test_registry_lists_the_five_metrics_then_the_learned_one():
+    assert names() == ["cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "learned"]
     with pytest.raises(MetricError, match="unknown metric 'l2'.*cubic_root, anisoshading"):
         get("l2")
     with pytest.raises(MetricError, match="bad option"):

@@ -14,7 +14,7 @@ def test_every_registered_metric_has_the_interface():
     for name in ("cubic_root", "anisoshading"):
         metric = get(name)
         assert metric.name == name and callable(metric.distance) and callable(metric.pairwise)
-    assert set(names()) == {"cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips"}
+    assert set(names()) == {"cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "learned"}
 
 
 @pytest.mark.parametrize("name", ["ms_ssim", "fovvideovdp", "lpips"])

@@ -44,6 +44,7 @@ _COMMAND_MODULES = (
     "translucency.cli.analysis",  # analyze user-study, study import-sessions
     "translucency.cli.manifold",  # manifold build|stability|compare|grid|invert
     "translucency.cli.human_space",  # study embed, manifold compare-human
+    "translucency.cli.learned_metric",  # study learn-metric
     "translucency.cli.editor",  # study export-sessions
     "translucency.cli.reports",  # report, demo
     "translucency.cli.reproduce",  # reproduce

@@ -24,6 +24,7 @@ def _build(args):
         distances=args.distances,
         debias=args.debias,
         blend=args.blend,
+        metric_weights=args.metric_weights,
     )
 
 
@@ -86,7 +87,7 @@ def register(top, groups) -> None:
         "build",
         _build,
         "build a manifold: distances (mean over lightings) -> Isomap -> hull",
-        inputs=[("stimuli", STIMULUS_SET_FILES), ("distances", None)],
+        inputs=[("stimuli", STIMULUS_SET_FILES), ("distances", None), ("metric_weights", None)],
         outputs=[("out", MANIFOLD_FILES)],
     )
     p.add_argument(
@@ -95,6 +96,12 @@ def register(top, groups) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="manifold folder to write")
     p.add_argument(
         "--metric", default="cubic_root", metavar="NAME", help="metric of the distance matrix (default cubic_root)"
+    )
+    p.add_argument(
+        "--metric-weights",
+        type=Path,
+        metavar="FILE",
+        help="with --metric learned: the weights.json of study learn-metric",
     )
     p.add_argument("--neighbors", type=int, default=5, metavar="K", help="Isomap neighbours (default 5, as the paper)")
     p.add_argument("--distances", type=Path, metavar="CSV", help="use this distances.csv instead of computing one")

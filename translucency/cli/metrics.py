@@ -16,7 +16,7 @@ def register(top, groups) -> None:
         "distances",
         _distances,
         "material x material distance matrix of a stimulus set",
-        inputs=[("stimuli", STIMULUS_SET_FILES), ("lpips_weights", None)],
+        inputs=[("stimuli", STIMULUS_SET_FILES), ("lpips_weights", None), ("metric_weights", None)],
         outputs=[("out", None)],
     )
     p.add_argument("--stimuli", required=True, metavar="DIR", help="stimulus-set folder (translucency render --out)")
@@ -36,6 +36,9 @@ def register(top, groups) -> None:
         metavar="PATH",
         help="LPIPS backbone weights file (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)",
     )
+    p.add_argument(
+        "--metric-weights", metavar="FILE", help="with --metric learned: the weights.json of study learn-metric"
+    )
     p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
 
 
@@ -51,6 +54,7 @@ def _distances(args: argparse.Namespace) -> dict[str, Any]:
         lpips_net=args.lpips_net,
         lpips_weights=args.lpips_weights,
         device=args.device,
+        metric_weights=args.metric_weights,
     )
     return {
         "metric": run.metric,

@@ -64,6 +64,8 @@ def _accuracy(args: argparse.Namespace) -> dict:
         n_boot=args.bootstrap,
         confidence=args.confidence,
         seed=args.seed,
+        metric_weights=args.metric_weights,
+        lpips_weights=args.lpips_weights,
     )
     result["_text"] = _format_accuracy(result)
     return result
@@ -167,6 +169,18 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
         help="image folder (by file stem) or a stimulus-set/study folder",
     )
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
+    p.add_argument(
+        "--metric-weights",
+        type=Path,
+        metavar="FILE",
+        help="with --metric learned: the weights.json of study learn-metric",
+    )
+    p.add_argument(
+        "--lpips-weights",
+        type=Path,
+        metavar="PATH",
+        help="backbone weights file of lpips or learned (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)",
+    )
     p.add_argument(
         "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates (0: no intervals; default 1000)"
     )

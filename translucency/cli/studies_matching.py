@@ -45,6 +45,7 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
         lpips_net=args.lpips_net,
         lpips_weights=args.lpips_weights,
         device=args.device,
+        metric_weights=args.metric_weights,
         downsample=args.downsample,
         n_boot=args.bootstrap,
         confidence=args.confidence,
@@ -65,7 +66,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
         "evaluate-matching",
         _evaluate_matching,
         "a metric's predicted matches against people's in an asymmetric matching study (r, MAE, bootstrap)",
-        inputs=[("dir", ("*",))],
+        inputs=[("dir", ("*",)), ("metric_weights", None)],
         outputs=[("out", None), ("cache", ("matching-distances",))],
     )
     p.add_argument("dir", metavar="DIR", help="the study folder (lanza2021_dynamic, or trials.csv + candidates.csv)")
@@ -79,6 +80,9 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
     p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
     p.add_argument("--lpips-weights", metavar="PATH", help="LPIPS backbone weights file")
+    p.add_argument(
+        "--metric-weights", metavar="FILE", help="with --metric learned: the weights.json of study learn-metric"
+    )
     p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
     p.add_argument(
         "--downsample",

@@ -12,6 +12,7 @@ import pandas as pd
 from .._io import hash_files
 from ..errors import ManifoldError
 from ..metrics.io import read_distances
+from ..metrics.matrix import metric_options
 from ..stimuli.distances import stimulus_set_distances
 from ..stimuli.io import read_stimulus_set
 from .embedding import IsomapManifold
@@ -38,6 +39,7 @@ def build_manifold(
     distances: str | os.PathLike | pd.DataFrame | None = None,
     debias: bool = False,
     blend: str = "log",
+    metric_weights: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Build a manifold folder from a stimulus set (the paper's Section 4.1).
 
@@ -62,6 +64,8 @@ def build_manifold(
     blend : {"log", "linear"}, default="log"
         The Eq. 5 parameter blend navigation uses (stored in ``provenance.json``): ``linear`` is
         the paper's formula, ``log`` the toolkit's (sigma_t in log space).
+    metric_weights : path, optional
+        With ``metric="learned"``: the weights file of ``study learn-metric`` (``--metric-weights``).
 
     Returns
     -------
@@ -78,7 +82,8 @@ def build_manifold(
     t0 = time.perf_counter()
     stimulus_set = read_stimulus_set(stimuli_dir)
     if distances is None:
-        frame = stimulus_set_distances(stimulus_set, metric, debias=debias)
+        options = metric_options(metric, metric_weights=metric_weights)
+        frame = stimulus_set_distances(stimulus_set, metric, debias=debias, **options)
         source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
     elif isinstance(distances, pd.DataFrame):
         frame, source = distances, "given matrix"
@@ -108,7 +113,14 @@ def build_manifold(
         metric=metric,
         n_neighbors=n_neighbors,
         lightings=stimulus_set.lightings,
-        config={"metric": metric, "n_neighbors": n_neighbors, "n_components": 2, "distances": source, "blend": blend},
+        config={
+            "metric": metric,
+            "n_neighbors": n_neighbors,
+            "n_components": 2,
+            "distances": source,
+            "blend": blend,
+            **({"metric_weights": str(metric_weights)} if metric_weights is not None else {}),
+        },
         inputs_hash=hash_files(inputs),
         extra={"reconstruction_error": fitted.reconstruction_error_, "blend": blend},
     )

@@ -1,4 +1,4 @@
-"""Image distances: cubic_root, anisoshading, ms_ssim, fovvideovdp, lpips; one registry, pairwise matrices.
+"""Image distances: cubic_root, anisoshading, ms_ssim, fovvideovdp, lpips, learned; one registry, pairwise matrices.
 
 ``get(name, **options)`` returns a :class:`Metric` with ``distance(a, b)`` and ``pairwise(images)``;
 ``names()`` lists the registry; ``distance_matrix`` is the matrix of N images with their ids
@@ -22,6 +22,7 @@ __getattr__, __dir__ = lazy_package(
         "ms_ssim": None,
         "fovvideovdp": None,
         "lpips": None,
+        "learned": None,
         "matrix": None,
         "io": None,
         "debias": None,

@@ -234,11 +234,13 @@ _REGISTRY: dict[str, MetricEntry] = {
     "ms_ssim": MetricEntry("translucency.metrics.ms_ssim:MsSsimMetric"),
     "fovvideovdp": MetricEntry("translucency.metrics.fovvideovdp:FovVideoVdpMetric"),
     "lpips": MetricEntry("translucency.metrics.lpips:LpipsMetric"),
+    # beyond the paper: channel weights over LPIPS's backbone fitted to triplets (study learn-metric)
+    "learned": MetricEntry("translucency.metrics.learned:LearnedMetric"),
 }
 
 
 def names() -> list[str]:
-    """The registered metric names, in the order of the paper's Table 1."""
+    """The registered metric names, in the order of the paper's Table 1 (then ``learned``)."""
     return list(_REGISTRY)
 
 

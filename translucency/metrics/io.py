@@ -6,16 +6,31 @@ same ids in the same order (DESIGN.md, "Distances").
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_text
-from ..errors import InputFileError
+from .._io import atomic_write_json, atomic_write_text
+from ..errors import InputFileError, MetricError
 
-__all__ = ["write_distances", "read_distances", "check_distance_frame"]
+if TYPE_CHECKING:
+    from .learned import ChannelWeights
+
+__all__ = [
+    "write_distances",
+    "read_distances",
+    "check_distance_frame",
+    "LEARNED_WEIGHTS_FORMAT",
+    "write_channel_weights",
+    "read_channel_weights",
+]
+
+#: The ``format`` field of a learned metric's weights file.
+LEARNED_WEIGHTS_FORMAT = "translucency-learned-metric/1"
 
 #: Relative tolerance of the symmetry check on read (distances written as CSV round-trip exactly;
 #: this only forgives hand-edited or third-party files with rounded entries).
@@ -119,3 +134,56 @@ def read_distances(path: str | os.PathLike) -> pd.DataFrame:
         raise InputFileError(f"{p} cannot be read as CSV: {exc}") from None
     frame = frame.replace("", np.nan)
     return check_distance_frame(frame, source=str(p))
+
+
+def write_channel_weights(path: str | os.PathLike, learned: "ChannelWeights") -> Path:
+    """Write a learned metric's weights and provenance as one JSON file, atomically.
+
+    The file holds ``format``, ``net``, ``layer_channels``, ``weights`` (one list per layer),
+    ``backbone_sha256``, ``exposure`` and ``provenance`` (training data hash, split, seed, fit).
+    """
+    record = {
+        "format": LEARNED_WEIGHTS_FORMAT,
+        "net": learned.net,
+        "layer_channels": list(learned.layer_channels),
+        "backbone_sha256": learned.backbone_sha256,
+        "exposure": learned.exposure,
+        "provenance": learned.provenance,
+        "weights": [w.tolist() for w in learned.per_layer()],
+    }
+    return atomic_write_json(path, record)
+
+
+def read_channel_weights(path: str | os.PathLike) -> "ChannelWeights":
+    """Read a file of :func:`write_channel_weights`.
+
+    Raises
+    ------
+    MetricError
+        A missing or unreadable file, another format, or weights that do not fit their layers.
+    """
+    from .learned import ChannelWeights
+
+    p = Path(path)
+    try:
+        record = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise MetricError(
+            f"learned metric weights {p} not found (write them with translucency study learn-metric)"
+        ) from None
+    except (OSError, ValueError) as exc:
+        raise MetricError(f"learned metric weights {p} cannot be read as JSON ({exc})") from None
+    if not isinstance(record, dict) or record.get("format") != LEARNED_WEIGHTS_FORMAT:
+        raise MetricError(f"{p} is not a learned metric's weights file (format {LEARNED_WEIGHTS_FORMAT!r})")
+    try:
+        weights = np.concatenate([np.asarray(w, dtype=np.float64) for w in record["weights"]])
+        return ChannelWeights(
+            net=str(record["net"]),
+            layer_channels=tuple(int(c) for c in record["layer_channels"]),
+            weights=weights,
+            backbone_sha256=str(record.get("backbone_sha256", "")),
+            exposure=float(record.get("exposure", 0.0)),
+            provenance=dict(record.get("provenance", {})),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise MetricError(f"{p}: a field of the learned weights is missing or malformed ({exc})") from None

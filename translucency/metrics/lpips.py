@@ -205,8 +205,9 @@ class LpipsMetric(Metric):
             value = self.model(self._encode(a[None]), self._encode(b[None]))
         return float(value.flatten()[0].item())
 
-    def _features(self, batch: np.ndarray, show_progress: bool | None) -> list[Any]:
-        """Per layer: N x (C*h*w) unit-normalised features (float64), with each layer's channel weights and 1/(h*w)."""
+    def features(self, batch: np.ndarray, show_progress: bool | None = False) -> list[Any]:
+        """Per layer, the N x C x h x w backbone features of a linear N x H x W x C batch, unit-normalised
+        along the channels (float32 tensors on the CPU): what the channel weights weigh."""
         import lpips
         import torch
 
@@ -236,7 +237,7 @@ class LpipsMetric(Metric):
         n = len(batch)
         squared = torch.zeros((n, n), dtype=torch.float64)
         with torch.no_grad():
-            for k, feats in enumerate(self._features(batch, show_progress)):
+            for k, feats in enumerate(self.features(batch, show_progress)):
                 # d_ij += mean_hw sum_c w_c (f_i - f_j)^2 = (s_i + s_j - 2 g_ij) with g = (f w) . f / (h w)
                 w = self.model.lins[k].model[-1].weight.detach().cpu().reshape(1, -1, 1, 1).double()
                 f = feats.double()

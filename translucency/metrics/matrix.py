@@ -137,19 +137,33 @@ def metric_options(
     lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
+    metric_weights: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
-    """The metric options of the command line's ``--lpips-net``, ``--lpips-weights`` and ``--device``.
+    """The metric options of the command line's ``--lpips-net``, ``--lpips-weights``, ``--device``
+    and ``--metric-weights``.
 
     ``--device`` is dropped for the NumPy metrics (registry entries with ``cpu_only``: ``cubic_root``,
-    ``anisoshading``); the LPIPS options with another metric are an error rather than silently ignored.
+    ``anisoshading``). ``--metric-weights`` is the ``learned`` metric's weights file; with it,
+    ``--lpips-weights`` names the backbone file (its ``backbone_weights``) and the backbone itself
+    comes from the weights file. Options that do not apply are an error rather than silently ignored.
 
     Raises
     ------
     MetricError
-        ``--lpips-net`` or ``--lpips-weights`` with a metric other than ``lpips``.
+        ``--lpips-net`` or ``--lpips-weights`` with a metric other than ``lpips`` (or ``learned`` for
+        ``--lpips-weights``), ``--metric-weights`` with a metric other than ``learned``.
     """
     options: dict[str, Any] = {}
-    if lpips_net is not None or lpips_weights is not None:
+    if metric_weights is not None and metric_name != "learned":
+        raise MetricError(f"--metric-weights applies to --metric learned only, not {metric_name!r}; drop it")
+    if metric_name == "learned":
+        if lpips_net is not None:
+            raise MetricError("--lpips-net does not apply to --metric learned: its weights file names the backbone")
+        if metric_weights is not None:
+            options["weights"] = metric_weights
+        if lpips_weights is not None:
+            options["backbone_weights"] = lpips_weights
+    elif lpips_net is not None or lpips_weights is not None:
         if metric_name != "lpips":
             flag = "--lpips-net" if lpips_net is not None else "--lpips-weights"
             raise MetricError(f"{flag} applies to --metric lpips only, not {metric_name!r}; drop it")

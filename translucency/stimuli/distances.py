@@ -219,13 +219,14 @@ def compute_distances(
     lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
+    metric_weights: str | os.PathLike | None = None,
     show_progress: bool | None = None,
     **options: Any,
 ) -> DistancesRun:
     """Compute a stimulus set's distance matrix, write ``out`` (``distances.csv``) and ``<out>.provenance.json``.
 
     Nothing is written unless the whole matrix was computed; both files are written atomically.
-    ``lpips_net``, ``lpips_weights`` and ``device`` are the command line's options (see
+    ``lpips_net``, ``lpips_weights``, ``device`` and ``metric_weights`` are the command line's options (see
     :func:`translucency.metrics.matrix.metric_options`); ``options`` go to the metric as they are.
 
     Returns
@@ -238,7 +239,9 @@ def compute_distances(
         As :func:`stimulus_set_distances`; an unwritable output path.
     """
     options = {
-        **metric_options(metric_name, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device),
+        **metric_options(
+            metric_name, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device, metric_weights=metric_weights
+        ),
         **options,
     }
     out_path = Path(out)

@@ -21,6 +21,7 @@ __getattr__, __dir__ = lazy_package(
         "evaluate": None,
         "lagunas_votes": None,
         "embedding": None,
+        "learned_metric": None,
         "matching": None,
         "session_store": None,
         "runner_sessions": None,

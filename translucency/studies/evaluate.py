@@ -27,6 +27,7 @@ from ..analysis.accuracy import (
 from ..analysis.agreement import fleiss_kappa_votes, triplet_agreement
 from ..errors import MetricError, StudyError
 from ..metrics import get as get_metric, names as registered_metrics
+from ..metrics.matrix import metric_options
 from .io import load_images, load_masks, read_responses, read_votes
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]
@@ -51,8 +52,10 @@ def read_answers(votes: str | os.PathLike | None, responses: str | os.PathLike |
     return "responses", frame
 
 
-def _with_distances(frame: pd.DataFrame, images: dict, metric_name: str, masks: dict | None) -> pd.DataFrame:
-    return triplet_distances(frame, images, get_metric(metric_name), masks=masks or None)
+def _with_distances(
+    frame: pd.DataFrame, images: dict, metric_name: str, masks: dict | None, options: dict | None = None
+) -> pd.DataFrame:
+    return triplet_distances(frame, images, get_metric(metric_name, **(options or {})), masks=masks or None)
 
 
 def _accuracy(
@@ -65,10 +68,11 @@ def _accuracy(
     confidence: float,
     seed: int,
     masks: dict | None = None,
+    options: dict | None = None,
 ):
     if kind == "responses":
         frame = frame[~frame["is_control"]]
-    scored = _with_distances(frame, images, metric_name, masks)
+    scored = _with_distances(frame, images, metric_name, masks, options)
     run = responses_accuracy if kind == "responses" else votes_accuracy
     return run(scored, metric=metric_name, n_boot=n_boot, confidence=confidence, seed=seed)
 
@@ -90,17 +94,26 @@ def study_accuracy(
     n_boot: int = 1000,
     confidence: float = 0.95,
     seed: int = 0,
+    metric_weights: str | os.PathLike | None = None,
+    lpips_weights: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Accuracy of ``metric`` on a votes or responses file (see :mod:`translucency.analysis.accuracy`).
+
+    ``metric_weights`` and ``lpips_weights`` are the command line's ``--metric-weights`` (the
+    ``learned`` metric's file) and ``--lpips-weights`` (see
+    :func:`translucency.metrics.matrix.metric_options`).
 
     Returns
     -------
     dict
         :meth:`AccuracyResult.to_dict` plus ``simulated`` and ``input``.
     """
+    options = metric_options(metric, lpips_weights=lpips_weights, metric_weights=metric_weights)
     kind, frame = read_answers(votes, responses)
     arrays, masks = _images_for(frame, images, kind)
-    result = _accuracy(kind, frame, arrays, metric, n_boot=n_boot, confidence=confidence, seed=seed, masks=masks)
+    result = _accuracy(
+        kind, frame, arrays, metric, n_boot=n_boot, confidence=confidence, seed=seed, masks=masks, options=options
+    )
     out = result.to_dict()
     out["simulated"] = is_simulated(frame)
     out["input"] = kind

@@ -374,6 +374,7 @@ def evaluate_matching_study(
     lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
+    metric_weights: str | os.PathLike | None = None,
     downsample: int = 1,
     n_boot: int = 1000,
     confidence: float = 0.95,
@@ -401,7 +402,9 @@ def evaluate_matching_study(
     ------
     StudyError, MetricError, InputFileError, AnalysisError
     """
-    options = metric_options(metric, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device)
+    options = metric_options(
+        metric, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device, metric_weights=metric_weights
+    )
     mset = matching_set if matching_set is not None else read_matching(source, format)
     scored, timing = candidate_distances(
         mset.candidates,

@@ -1,0 +1,100 @@
+"""``translucency study learn-metric``: channel weights over LPIPS's backbone fitted to a study's triplets.
+
+Its weights file is then a metric like the others: ``--metric learned --metric-weights FILE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _format(result: dict) -> str:
+    label = " (SIMULATED answers)" if result.get("simulated") else ""
+    ci = result["test_accuracy_ci"]
+    interval = f" [{ci[0]:.3f}, {ci[1]:.3f}]" if result["n_boot"] else ""
+    return (
+        f"learned metric{label}: {result['nonzero_channels']} of {result['channels']} channels of {result['net']}"
+        f" weighted, {result['images']} images\n"
+        f"train_accuracy {result['train_accuracy']:.3f} on {result['train_triplets']} triplets "
+        f"({result['train_ties']} ties left out), {result['train_votes']} votes\n"
+        f"test_accuracy {result['test_accuracy']:.3f}{interval} on {result['test_triplets']} held-out triplets "
+        f"({result['test_ties']} ties left out), {result['test_votes']} votes\n"
+        f"features {result['feature_seconds']:.1f} s  fit {result['fit_seconds']:.1f} s\n"
+        f"wrote {result['weights']} (use: --metric learned --metric-weights {result['weights']})"
+    )
+
+
+def _learn(args: argparse.Namespace) -> dict:
+    from translucency.studies.learned_metric import learn_metric
+
+    result = learn_metric(
+        out=args.out,
+        format=args.format,
+        responses=args.responses,
+        study=args.study,
+        data=args.data,
+        test_fraction=args.test_fraction,
+        seed=args.seed,
+        l2=args.l2,
+        n_boot=args.bootstrap,
+        net=args.lpips_net,
+        lpips_weights=args.lpips_weights,
+        device=args.device,
+    )
+    result["_text"] = _format(result)
+    return result
+
+
+def register(top: argparse._SubParsersAction, groups: dict) -> None:
+    from translucency.cli import add_command, deferred
+
+    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    LEARNED_FILES = deferred("translucency.studies.learned_metric", "LEARNED_FILES")
+
+    p = add_command(
+        groups["study"],
+        "learn-metric",
+        _learn,
+        "an image metric learned from the triplet answers: non-negative channel weights over LPIPS's backbone",
+        inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",)), ("lpips_weights", None)],
+        outputs=[("out", LEARNED_FILES)],
+    )
+    p.add_argument(
+        "data",
+        nargs="?",
+        type=Path,
+        metavar="DIR",
+        help="with --format lagunas2019: the data set's folder (train split fitted, test split scored)",
+    )
+    p.add_argument(
+        "--format",
+        choices=("study", "lagunas2019"),
+        default="study",
+        help="study (--responses and --study, default) or lagunas2019 (DIR)",
+    )
+    p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
+    p.add_argument("--study", type=Path, metavar="DIR", help="the study folder (its images and stimuli.csv)")
+    p.add_argument(
+        "--test-fraction",
+        type=float,
+        metavar="X",
+        help="share of the material triplets held out, as study embed holds them out (format study; default 0.2)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the split and the start (default 0)")
+    p.add_argument("--l2", type=float, default=1e-3, metavar="X", help="penalty on the scaled weights (default 1e-3)")
+    p.add_argument(
+        "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates of test_accuracy (default 1000)"
+    )
+    p.add_argument("--lpips-net", default="squeeze", metavar="NAME", help="backbone: squeeze (default), alex or vgg")
+    p.add_argument(
+        "--lpips-weights",
+        type=Path,
+        metavar="PATH",
+        help="backbone weights file (e.g. ../shared/data/lpips/squeezenet1_1_features.pth; default:"
+        " $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache; never downloaded)",
+    )
+    p.add_argument("--device", metavar="DEV", help="torch device of the backbone (default cpu)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for weights.json and learned.json")
