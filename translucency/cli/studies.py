@@ -65,6 +65,7 @@ def _accuracy(args: argparse.Namespace) -> dict:
         confidence=args.confidence,
         seed=args.seed,
         metric_weights=args.metric_weights,
+        lpips_net=args.lpips_net,
         lpips_weights=args.lpips_weights,
     )
     result["_text"] = _format_accuracy(result)
@@ -175,6 +176,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="with --metric learned: the weights.json of study learn-metric",
     )
+    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
     p.add_argument(
         "--lpips-weights",
         type=Path,

@@ -95,12 +95,13 @@ def study_accuracy(
     confidence: float = 0.95,
     seed: int = 0,
     metric_weights: str | os.PathLike | None = None,
+    lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Accuracy of ``metric`` on a votes or responses file (see :mod:`translucency.analysis.accuracy`).
 
-    ``metric_weights`` and ``lpips_weights`` are the command line's ``--metric-weights`` (the
-    ``learned`` metric's file) and ``--lpips-weights`` (see
+    ``metric_weights``, ``lpips_net`` and ``lpips_weights`` are the command line's
+    ``--metric-weights`` (the ``learned`` metric's file), ``--lpips-net`` and ``--lpips-weights`` (see
     :func:`translucency.metrics.matrix.metric_options`).
 
     Returns
@@ -108,7 +109,7 @@ def study_accuracy(
     dict
         :meth:`AccuracyResult.to_dict` plus ``simulated`` and ``input``.
     """
-    options = metric_options(metric, lpips_weights=lpips_weights, metric_weights=metric_weights)
+    options = metric_options(metric, lpips_net=lpips_net, lpips_weights=lpips_weights, metric_weights=metric_weights)
     kind, frame = read_answers(votes, responses)
     arrays, masks = _images_for(frame, images, kind)
     result = _accuracy(
