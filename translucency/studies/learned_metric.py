@@ -146,6 +146,16 @@ def _answered(votes: pd.DataFrame) -> pd.DataFrame:
     return votes[(votes["votes_a"] + votes["votes_b"]) > 0]
 
 
+def _enough(train: pd.DataFrame) -> pd.DataFrame:
+    answered = _answered(train)
+    if len(answered) < MIN_TRAIN_TRIPLETS:
+        raise StudyError(
+            f"only {len(answered)} training triplet(s) with an answer; learn-metric needs at least"
+            f" {MIN_TRAIN_TRIPLETS} (collect more answers or lower --test-fraction)"
+        )
+    return answered
+
+
 def fit_votes(terms: PairTerms, train: pd.DataFrame, *, l2: float = 1e-3, seed: int = 0) -> ChannelFit:
     """Channel weights fitted to every answer of ``train`` (votes per triplet).
 
@@ -154,12 +164,7 @@ def fit_votes(terms: PairTerms, train: pd.DataFrame, *, l2: float = 1e-3, seed: 
     StudyError
         Fewer than :data:`MIN_TRAIN_TRIPLETS` answered training triplets.
     """
-    answered = _answered(train)
-    if len(answered) < MIN_TRAIN_TRIPLETS:
-        raise StudyError(
-            f"only {len(answered)} training triplet(s) with an answer; learn-metric needs at least"
-            f" {MIN_TRAIN_TRIPLETS} (collect more answers or lower --test-fraction)"
-        )
+    answered = _enough(train)
     near, far = terms.triplet_terms(answered)
     return fit_channel_weights(
         near, far, answered["votes_a"].to_numpy(), answered["votes_b"].to_numpy(), l2=l2, seed=seed
@@ -228,8 +233,7 @@ def learn_votes(
     StudyError
         Too few training triplets, an unknown image, an empty test split.
     """
-    if _answered(test).empty:
-        raise StudyError("the test split holds no answered triplet; raise --test-fraction or collect more answers")
+    _check_sides(train, test)
     t0 = time.perf_counter()
     terms = pair_terms([train, test], images, backbone)
     fit = fit_votes(terms, train, l2=l2, seed=seed)
@@ -281,6 +285,12 @@ def learn_votes(
         provenance=record,
     )
     return learned, summary
+
+
+def _check_sides(train: pd.DataFrame, test: pd.DataFrame) -> None:
+    _enough(train)
+    if _answered(test).empty:
+        raise StudyError("the test split holds no answered triplet; raise --test-fraction or collect more answers")
 
 
 def _lpips_backbone(net: str, lpips_weights: str | os.PathLike | None, device: str | None) -> tuple[Backbone, dict]:
@@ -358,6 +368,7 @@ def learn_metric(
         image_source = study
         split = {"format": "study", "test_fraction": fraction, "split_seed": seed, "by": "material triplet"}
         simulated = is_simulated(frame)
+    _check_sides(train, test)  # before the images and the backbone are loaded
     ids = pd.unique(pd.concat([train, test])[list(_ID_COLUMNS)].astype(str).to_numpy().ravel())
     images = load_images(image_source, ids)
     if backbone is None:
