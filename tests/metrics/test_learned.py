@@ -112,3 +112,11 @@ def test_options_of_the_command_line():
         metric_options("lpips", metric_weights="w.json")
     with pytest.raises(MetricError, match="--lpips-net does not apply to --metric learned"):
         metric_options("learned", lpips_net="alex", metric_weights="w.json")
+
+
+def test_the_report_lists_the_learned_metric_as_not_built():
+    from translucency.metrics.matrix import available_metrics
+
+    usable, reasons = available_metrics()
+    assert "learned" not in usable
+    assert "--metric-weights" in reasons["learned"] and "not built" in reasons["learned"]

@@ -195,6 +195,13 @@ def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[s
     reasons: dict[str, str] = {}
     for name in names():
         options: dict[str, Any] = {}
+        if name == "learned":
+            # a weights file is an input of its own, which the pipeline does not take (yet)
+            reasons[name] = (
+                "needs --metric-weights FILE (study learn-metric); the report and its pipeline do not take one"
+                " (not built): use distances, study accuracy, study evaluate-matching or manifold build"
+            )
+            continue
         if name == "lpips" and data_dir is not None:
             squeeze = Path(data_dir) / "lpips" / "squeezenet1_1_features.pth"
             if squeeze.is_file():
