@@ -96,7 +96,7 @@ def _human_rows(train, test, n_boot: int) -> list[dict]:
     return rows
 
 
-def _curve(data: Path, lpips_weights: Path, sizes: list[int], repeats: int) -> tuple[list[dict], dict]:
+def _curve(data: Path, lpips_weights: Path, sizes: list[int], repeats: int) -> tuple[list[dict], dict, object]:
     import torch
 
     from translucency.metrics.learned import lpips_backbone
@@ -131,7 +131,54 @@ def _curve(data: Path, lpips_weights: Path, sizes: list[int], repeats: int) -> t
             )
             print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     timing = {"feature_seconds": round(terms.feature_seconds, 1), "pair_seconds": round(terms.pair_seconds, 1)}
-    return rows, timing
+    return rows, timing, (terms, train, test)
+
+
+def _matching(lanza: Path, metric: str, extra: list[str], downsample: int) -> dict:
+    result, wall, cpu = _cli(
+        ["study", "evaluate-matching", "--format", "lanza2021", str(lanza), "--metric", metric, *extra,
+         "--downsample", str(downsample), "--bootstrap", "1000"]
+    )  # fmt: skip
+    keys = ("metric", "r_human", "r_human_ci", "mae_human", "mae_human_ci", "r_truth", "mae_truth")
+    return {**{k: result[k] for k in keys}, "downsample": downsample, "wall_seconds": wall, "cpu_seconds": cpu}
+
+
+def _penalties(fitted, squeeze: Path, lanza: Path, work: Path, penalties: list[float]) -> list[dict]:
+    """Each penalty: Lagunas test accuracy, channels kept, each layer's share of the mean distance
+    over the Lagunas pairs, and the transfer to Lanza (128 px; the first penalty also at 512 px)."""
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+    from translucency.studies.learned_metric import fit_votes, score_votes
+
+    terms, train, test = fitted
+    mean_terms = terms.terms.mean(axis=0)
+    bounds = np.cumsum(terms.layer_channels)[:-1]
+    rows = []
+    for l2 in penalties:
+        fit = fit_votes(terms, train, l2=l2)
+        share = [float(x.sum()) for x in np.split(fit.weights * mean_terms, bounds)]
+        path = write_channel_weights(
+            work / f"weights_l2_{l2:g}.json",
+            ChannelWeights(
+                net="squeeze",
+                layer_channels=terms.layer_channels,
+                weights=fit.weights,
+                backbone_sha256=file_sha256(squeeze),
+                provenance={"backbone_weights": str(squeeze), "l2": l2},
+            ),
+        )
+        row = {
+            "l2": l2,
+            "test_accuracy": score_votes(terms, fit.weights, test).majority,
+            "nonzero_channels": int(np.count_nonzero(fit.weights)),
+            "layer_share": [round(x / sum(share), 3) for x in share],
+            "matching": [_matching(lanza, "learned", ["--metric-weights", str(path)], 4)],
+        }
+        if l2 == penalties[0]:
+            row["matching"].append(_matching(lanza, "learned", ["--metric-weights", str(path)], 1))
+        rows.append(row)
+        print(json.dumps(row), file=sys.stderr, flush=True)
+    return rows
 
 
 def measure(args: argparse.Namespace) -> dict:
@@ -174,38 +221,34 @@ def measure(args: argparse.Namespace) -> dict:
         print(json.dumps(table[-1]), file=sys.stderr, flush=True)
     table.extend(_human_rows(train, test, 1000))
     sizes = [int(s) for s in args.sizes.split(",")]
-    curve, curve_timing = _curve(lagunas, squeeze, sizes, args.repeats)
-    matching = []
+    curve, curve_timing, fitted = _curve(lagunas, squeeze, sizes, args.repeats)
+    matching, penalties = [], []
     if not args.skip_matching:
         lanza = args.data / "lanza2021_dynamic"
+        extra = {
+            "learned": ["--metric-weights", weights],
+            "lpips": ["--lpips-net", "squeeze", "--lpips-weights", str(squeeze)],
+        }
         for metric in MATCHING_METRICS:
-            extra = {
-                "learned": ["--metric-weights", weights],
-                "lpips": ["--lpips-net", "squeeze", "--lpips-weights", str(squeeze)],
-            }
-            result, wall, cpu = _cli(
-                ["study", "evaluate-matching", "--format", "lanza2021", str(lanza), "--metric", metric,
-                 *extra.get(metric, []), "--downsample", "4", "--bootstrap", "1000"]
-            )  # fmt: skip
-            row = {
-                k: result[k]
-                for k in ("metric", "r_human", "r_human_ci", "mae_human", "mae_human_ci", "r_truth", "mae_truth")
-            }
-            matching.append({**row, "wall_seconds": wall, "cpu_seconds": cpu})
+            matching.append(_matching(lanza, metric, extra.get(metric, []), 4))
             print(json.dumps(matching[-1]), file=sys.stderr, flush=True)
         matching.sort(key=lambda r: -r["r_human"])
+        penalties = _penalties(fitted, squeeze, lanza, work, [float(x) for x in args.penalties.split(",")])
     human_json = json.loads((REPO / "docs" / "human-space.json").read_text())
     return {
         "data": "lagunas2019: train split fitted (22,801 triplets), test split scored (3,000 triplets, 262 ties)",
         "command": "python benchmarks/learned_metric.py " + " ".join(sys.argv[1:]),
-        "threads": "one torch/BLAS thread (OMP_NUM_THREADS=1), nice -n 15",
+        "threads": "one torch/BLAS thread: OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (its commands too)",
         "cpus": os.cpu_count(),
         "fit": fit,
         "accuracy": table,
         "curve": curve,
         "curve_features": curve_timing,
-        "human_space_curve": [r for r in human_json["curve"] if r["method"] == "tste"],
+        "human_space_curve": [
+            r for r in human_json["curve"] + human_json["whole_train_split"] if r["method"] == "tste" and r["dims"] == 2
+        ],
         "matching": matching,
+        "penalties": penalties,
         "matching_setting": "evaluate-matching --format lanza2021 --downsample 4 --bootstrap 1000 (128 x 128)",
         "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
     }
@@ -250,8 +293,8 @@ def section(result: dict) -> str:
         "",
         "### Measured: Lagunas et al. 2019 test split",
         "",
-        f"Source: `nice -n 15 {result['command']}` ({result['threads']}; {result['cpus']} cores shared",
-        f"with other jobs, load average {result['load_average_at_end'][0]} at the end), kept as",
+        f"Source: `OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 nice -n 15 {result['command'].strip()}`",
+        f"({result['cpus']} cores shared with other jobs, load average {result['load_average_at_end'][0]} at the end), kept as",
         "`docs/learned-metric.json`. Majority accuracy on the 3,000 test triplets (262 ties left out),",
         "95% bootstrap intervals over triplets (1000 replicates):",
         "",
@@ -266,7 +309,7 @@ def section(result: dict) -> str:
         f"- The fit, start to finish (`study learn-metric`, one process): {fit['command_wall_seconds']} s wall,",
         f"  {fit['command_cpu_seconds']} s CPU; of it the backbone features and pair terms of the 100 images",
         f"  {fit['feature_seconds']:.1f} s, the L-BFGS-B fit {fit['fit_seconds']:.1f} s ({fit['iterations']} iterations,",
-        f"  converged: {fit['converged']}). Target: 10 minutes on 2 cores.",
+        f"  {'converged' if fit['converged'] else 'NOT converged'}). Target: 10 minutes on 2 cores.",
         f"- `learn-metric` itself printed test_accuracy {fit['test_accuracy']:.3f} [{fit['test_accuracy_ci'][0]:.3f},",
         f"  {fit['test_accuracy_ci'][1]:.3f}] (train {fit['train_accuracy']:.3f}); `study accuracy` with the written",
         "  weights scores the same split through the registered metric.",
@@ -317,7 +360,58 @@ def section(result: dict) -> str:
                 f"| {rank} | {row['metric']} | {_ci(row, 'r_human')} | {_ci(row, 'mae_human')} | {row['r_truth']:.3f}"
                 f" | {row['mae_truth']:.3f} | {row['wall_seconds']} |"
             )
-        lines.append("")
+        rank = [r["metric"] for r in result["matching"]].index("learned") + 1
+        learned = result["matching"][rank - 1]
+        lines += [
+            "",
+            f"The learned metric ranks {rank} of {len(result['matching'])} here (r_human {learned['r_human']:.3f}):",
+            "what it learned on Lagunas does not carry over to judging density on translucent renders.",
+            "",
+        ]
+    if result.get("penalties"):
+        lines += [
+            "### Why: the penalty sweep",
+            "",
+            "The same Lagunas fit with other `--l2` values (features computed once; each layer's share of",
+            "the mean learned distance over the Lagunas pairs; layers 1-7 of SqueezeNet, shallow to deep),",
+            "and each one's transfer to Lanza (`evaluate-matching --downsample 4`; the default also at the",
+            "data's own 512 px, `--downsample 1`). The sweep is a diagnosis: choosing `--l2` by the Lanza",
+            "figures would tune on the transfer set, so the default stays 1e-3 (in a first probe, 1e-5 to",
+            "1e-2 gave Lagunas test accuracies within 0.001 of each other).",
+            "",
+            "| --l2 | Lagunas majority | channels kept | layer shares 1..7 | Lanza r_human [95% CI] |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for row in result["penalties"]:
+            transfer = "; ".join(
+                f"{_ci(m, 'r_human')} ({'128' if m['downsample'] == 4 else '512'} px)" for m in row["matching"]
+            )
+            shares = " ".join(f"{s:.2f}" for s in row["layer_share"])
+            lines.append(
+                f"| {row['l2']:g} | {row['test_accuracy']:.3f} | {row['nonzero_channels']} | {shares} | {transfer} |"
+            )
+        first, last = result["penalties"][0], result["penalties"][-1]
+        lines += [
+            "",
+            f"- From --l2 {first['l2']:g} to {last['l2']:g} the Lagunas accuracy moves from"
+            f" {first['test_accuracy']:.3f} to {last['test_accuracy']:.3f}, the channels kept from"
+            f" {first['nonzero_channels']} to {last['nonzero_channels']}, and the Lanza r_human at 128 px from"
+            f" {first['matching'][0]['r_human']:.3f} to {last['matching'][0]['r_human']:.3f}.",
+            "- The Lagunas triplets compare opaque MERL materials, which differ in colour and gloss. The",
+            f"  default fit keeps {first['nonzero_channels']} channels; a weighting that sparse presumably misses much of what",
+            "  varies between the Lanza images (one shape and lighting, density only). A heavier penalty",
+            f"  spreads the weight: at --l2 {last['l2']:g} it costs {first['test_accuracy'] - last['test_accuracy']:.3f} of"
+            f" Lagunas accuracy and changes Lanza's r_human by {last['matching'][0]['r_human'] - first['matching'][0]['r_human']:+.3f}.",
+            f"- The image scale: fitted at 298 px, the default weights give r_human {first['matching'][0]['r_human']:.3f}"
+            + (
+                f" at 128 px and {first['matching'][1]['r_human']:.3f} at 512 px."
+                if len(first["matching"]) > 1
+                else " at 128 px."
+            ),
+            "- A metric for translucency would need triplets on translucent stimuli: `study learn-metric",
+            "  --responses` on a study of them is the tool; no such crowd data is public (docs/human-space.md).",
+            "",
+        ]
     lines.append(END)
     return "\n".join(lines)
 
@@ -340,7 +434,8 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=REPO.parent / "shared" / "data")
     parser.add_argument("--sizes", default="250,500,1000,2000,4000,8000,16000")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--skip-matching", action="store_true")
+    parser.add_argument("--skip-matching", action="store_true", help="no Lanza transfer and no penalty sweep")
+    parser.add_argument("--penalties", default="0.001,0.1,10", help="--l2 values of the sweep (the first: the default)")
     parser.add_argument("--docs-only", action="store_true", help="regenerate the docs section from --json-out")
     parser.add_argument("--json-out", type=Path, default=REPO / "docs" / "learned-metric.json")
     args = parser.parse_args()
