@@ -7,11 +7,11 @@ import pytest
 
 
 @pytest.mark.parametrize(
-    "module", ["base", "cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "matrix", "io"]
+    "module", ["base", "cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "learned", "matrix", "io"]
 )
 def test_docstring_examples(module):
     mod = importlib.import_module(f"translucency.metrics.{module}")
     result = doctest.testmod(mod, optionflags=doctest.ELLIPSIS)
     assert result.failed == 0
-    if module in ("base", "cubic_root", "anisoshading"):  # the modules with examples: they must have run
+    if module in ("base", "cubic_root", "anisoshading", "learned"):  # the modules with examples: they must have run
         assert result.attempted > 0

@@ -219,6 +219,20 @@ def fit_channel_weights(
     ------
     MetricError
         Mismatched shapes, no answers, or a non-positive penalty.
+
+    Examples
+    --------
+    Observers whose distance is channel 0 minus half of channel 1: the negative weight is out of
+    bounds, so channel 1 gets none:
+
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> near, far = rng.uniform(0, 1, (200, 2)), rng.uniform(0, 1, (200, 2))
+    >>> diff = far - near
+    >>> votes_near = 4.0 * (diff[:, 0] - 0.5 * diff[:, 1] > 0)
+    >>> fit = fit_channel_weights(near, far, votes_near, 4 - votes_near)
+    >>> bool(fit.weights[0] > 0), float(fit.weights[1])
+    (True, 0.0)
     """
     from scipy.optimize import minimize
     from scipy.special import expit
