@@ -121,3 +121,14 @@ def test_a_missing_or_misplaced_weights_option_is_one_line(setup, capsys, argv, 
         err = capsys.readouterr().err.strip().splitlines()
         assert code != 0 and len(err) == 1 and message in err[0], err
     assert not (root / "never.csv").exists()
+
+
+def test_the_matching_cache_is_keyed_by_the_weights_not_their_path(tmp_path):
+    from translucency.studies.matching import _cache_file
+
+    weights = tmp_path / "weights.json"
+    weights.write_text('{"a": 1}')
+    first = _cache_file(tmp_path, "learned", {"weights": weights}, 1)
+    assert _cache_file(tmp_path, "learned", {"weights": weights}, 1) == first
+    weights.write_text('{"a": 2}')  # learn-metric run again into the same folder
+    assert _cache_file(tmp_path, "learned", {"weights": weights}, 1) != first

@@ -256,6 +256,8 @@ def compute_distances(
     write_distances(out_path, frame)
     rows = sset.stimuli[sset.stimuli["lighting"].astype(str).isin(lightings)]
     inputs = [sset.root / "materials.csv", sset.root / "stimuli.csv", *(sset.root / str(p) for p in rows["image"])]
+    if metric_name == "learned" and options.get("weights") is not None:
+        inputs.append(Path(options["weights"]))  # the learned weights are an input of the matrix
     prov_file = provenance_path(out_path)
     prov = write_provenance(
         prov_file.parent,

@@ -265,10 +265,14 @@ def _file_hash(path: Path) -> str:
 
 
 def _cache_file(cache_dir: Path, metric: str, options: Mapping[str, Any], downsample: int) -> Path:
+    described = {k: str(v) for k, v in sorted(options.items())}
+    if metric == "learned" and options.get("weights") is not None and Path(options["weights"]).is_file():
+        # study learn-metric rewrites weights.json in place: key the cache by the weights, not the path
+        described["weights_sha256"] = _file_hash(Path(options["weights"]))
     spec = json.dumps(
         {
             "metric": metric,
-            "options": {k: str(v) for k, v in sorted(options.items())},
+            "options": described,
             "downsample": downsample,
             "version": __version__,
             "cache": _CACHE_VERSION,
