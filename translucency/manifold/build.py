@@ -104,6 +104,8 @@ def build_manifold(
     inputs = [stimulus_set.root / "materials.csv", stimulus_set.root / "stimuli.csv"]
     if distances is not None and not isinstance(distances, pd.DataFrame):
         inputs.append(Path(distances))
+    elif metric_weights is not None:
+        inputs.append(Path(metric_weights))  # the learned metric's weights made the distances
     out = write_manifold_folder(
         out_dir,
         coords=fitted.coords_,
