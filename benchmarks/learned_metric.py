@@ -399,7 +399,8 @@ def section(result: dict) -> str:
             f" {first['matching'][0]['r_human']:.3f} to {last['matching'][0]['r_human']:.3f}.",
             "- The Lagunas triplets compare opaque MERL materials, which differ in colour and gloss. The",
             f"  default fit keeps {first['nonzero_channels']} channels; a weighting that sparse presumably misses much of what",
-            "  varies between the Lanza images (one shape and lighting, density only). A heavier penalty",
+            "  varies between the Lanza images (one object, Lucy; density and phase function vary, the match",
+            "  lit from another side than the target). A heavier penalty",
             f"  spreads the weight: at --l2 {last['l2']:g} it costs {first['test_accuracy'] - last['test_accuracy']:.3f} of"
             f" Lagunas accuracy and changes Lanza's r_human by {last['matching'][0]['r_human'] - first['matching'][0]['r_human']:+.3f}.",
             f"- The image scale: fitted at 298 px, the default weights give r_human {first['matching'][0]['r_human']:.3f}"
