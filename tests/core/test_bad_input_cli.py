@@ -1624,6 +1624,80 @@ CASES = [
             ("negative-votes", '{"answers": [[0, 1, 2]], "agreement": [[-1, 1]]}', r"vote counts cannot be negative"),
         )
     ),
+    # the learned metric: study learn-metric, --metric learned
+    (
+        "learn-metric-no-study",
+        lambda w, t: ["study", "learn-metric", "--responses", w.responses, "--out", t / "l"],
+        r"needs --responses CSV and --study DIR",
+    ),
+    (
+        "learn-metric-unknown-stimulus",
+        lambda w, t: [
+            "study",
+            "learn-metric",
+            "--responses",
+            _responses_with(
+                w, t, lambda f: f.assign(reference=f["reference"].where(f["is_control"].astype(str) == "True", "zzz"))
+            ),
+            "--study",
+            w.study,
+            "--out",
+            t / "l",
+        ],
+        r"stimulus 'zzz' \(reference\) is not in the study's stimuli\.csv",
+    ),
+    (
+        "learn-metric-too-few-triplets",
+        lambda w, t: [
+            "study",
+            "learn-metric",
+            "--responses",
+            w.responses,
+            "--study",
+            w.study,
+            "--test-fraction",
+            "0.95",
+            "--out",
+            t / "l",
+        ],
+        r"only \d+ training triplet\(s\) with an answer; learn-metric needs at least 20",
+    ),
+    (
+        "learn-metric-lagunas-test-fraction",
+        lambda w, t: [
+            "study",
+            "learn-metric",
+            "--format",
+            "lagunas2019",
+            _empty_dir(t),
+            "--test-fraction",
+            "0.3",
+            "--out",
+            t / "l",
+        ],
+        r"drop --test-fraction",
+    ),
+    (
+        "learn-metric-lagunas-not-data",
+        lambda w, t: ["study", "learn-metric", "--format", "lagunas2019", _empty_dir(t), "--out", t / "l"],
+        r"is not the lagunas2019 data set",
+    ),
+    (
+        "learned-metric-weights-missing",
+        lambda w, t: [
+            "study",
+            "accuracy",
+            "--votes",
+            w.votes,
+            "--images",
+            w.set,
+            "--metric",
+            "learned",
+            "--metric-weights",
+            t / "none.json",
+        ],
+        r"learned metric weights .*none\.json not found",
+    ),
     (
         "compare-human-missing",
         lambda w, t: ["manifold", "compare-human", "--manifold", w.manifold, "--human", t / "none.csv"],

@@ -265,10 +265,14 @@ def _file_hash(path: Path) -> str:
 
 
 def _cache_file(cache_dir: Path, metric: str, options: Mapping[str, Any], downsample: int) -> Path:
+    described = {k: str(v) for k, v in sorted(options.items())}
+    if metric == "learned" and options.get("weights") is not None and Path(options["weights"]).is_file():
+        # study learn-metric rewrites weights.json in place: key the cache by the weights, not the path
+        described["weights_sha256"] = _file_hash(Path(options["weights"]))
     spec = json.dumps(
         {
             "metric": metric,
-            "options": {k: str(v) for k, v in sorted(options.items())},
+            "options": described,
             "downsample": downsample,
             "version": __version__,
             "cache": _CACHE_VERSION,
@@ -374,6 +378,7 @@ def evaluate_matching_study(
     lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
+    metric_weights: str | os.PathLike | None = None,
     downsample: int = 1,
     n_boot: int = 1000,
     confidence: float = 0.95,
@@ -401,7 +406,9 @@ def evaluate_matching_study(
     ------
     StudyError, MetricError, InputFileError, AnalysisError
     """
-    options = metric_options(metric, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device)
+    options = metric_options(
+        metric, lpips_net=lpips_net, lpips_weights=lpips_weights, device=device, metric_weights=metric_weights
+    )
     mset = matching_set if matching_set is not None else read_matching(source, format)
     scored, timing = candidate_distances(
         mset.candidates,
