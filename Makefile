@@ -60,7 +60,7 @@ test-fast: lint
 
 # These read another run's output or write into a folder they are given: each docstring has its command.
 BENCH_WITH_ARGUMENTS := distribution final_check_audit grid_scheduler invert_diagnosis invert_evaluate \
-	invert_figure reproduction_probe resolution
+	invert_figure invert_jensen invert_process invert_tested reproduction_probe resolution
 
 bench: setup
 	for b in benchmarks/[!_]*.py; do \

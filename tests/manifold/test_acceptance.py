@@ -111,7 +111,7 @@ def test_rendered_a_a_cases_are_rarely_accepted():
     renderer = InverseRenderer(geom, recipe=recipe)
     accepted = 0
     for case in range(60):
-        fits = [renderer._fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
+        fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
 
         def difference(r: int, fits=fits) -> float:
             a, b = (CommonSeedLoss(f, 3 + r, test.spp).quartered(latent) for f in fits)

@@ -85,7 +85,9 @@ def test_method_section_lists_the_departures_with_reasons_and_what_the_paper_lea
 
     assert set(DEPARTURES) == {f.name for f in fields(Method)} - {"name"}  # one reason per choice, no stale ones
     toolkit = get_recipe(TOOLKIT_METHOD.recipe)
-    assert DEPARTURES["recipe"].startswith(f"{toolkit.iterations} Adam steps at {toolkit.resolution} px")
+    first = toolkit.levels[0].resolution or toolkit.resolution
+    assert DEPARTURES["recipe"].startswith(f"{toolkit.iterations} Adam steps at {first} px")
+    assert (f"acceptance test at {toolkit.resolution} px" in DEPARTURES["recipe"]) == (toolkit.accept is not None)
     for field in differing:
         assert (
             f"**{field}** ({getattr(PAPER_METHOD, field)} -> {getattr(TOOLKIT_METHOD, field)}): {DEPARTURES[field]}"

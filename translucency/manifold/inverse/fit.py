@@ -248,7 +248,7 @@ class InverseRenderer:
             Parameters to optimise; the others stay at the start's values.
         """
         t0 = time.perf_counter()
-        state = self._fit_state(targets, start, seed, free)
+        state = self.fit_state(targets, start, seed, free)
         start_latent = latent_from_material(start)
         latent = start_latent
         phases: dict[str, float] = {}
@@ -288,10 +288,18 @@ class InverseRenderer:
         self.seconds_ = time.perf_counter() - t0
         return self
 
-    def _fit_state(
+    def fit_state(
         self, targets: Mapping[str, np.ndarray], start: Material, seed: int, free: Sequence[str]
     ) -> FitState:
-        """The checked inputs of a fit, as one :class:`FitState`."""
+        """The checked inputs of a fit, as one :class:`FitState` (what :meth:`fit` runs on; the
+        acceptance test's A/A checks and ``benchmarks/invert_jensen.py`` render with it directly).
+
+        Raises
+        ------
+        ManifoldError
+            No targets, targets of different sizes, unknown free parameters, or no differentiable
+            Mitsuba variant.
+        """
         recipe = get_recipe(self.recipe)
         distribution, medium_scale = check_scene_options(self.distribution, self.medium_scale)
         if not targets:

@@ -1,0 +1,116 @@
+"""How the debiased loss's comparison of two materials moves with the sample count (the cube root's Jensen bias).
+
+For the two materials of a kept point (``docs/inverse-rendering/verified-draft-point10.json``: the
+Eq. 5 parameters of the sphere benchmark's point 10 and the first draft of ``verified``'s result
+there), renders both at 128 px under the three rigs with common seeds, as four quarters of
+``q`` samples per lighting for q = 8, 16, 32 (so halves of 16, 32, 64), ``--replicates`` times, and
+prints the difference (result minus Eq. 5) of the debiased squared distances D(2q) (two halves)
+and D(q) (quarter pairs), and Richardson's ``2 D(2q) - D(q)``. Without the Jensen bias the
+differences would not depend on the samples; the debiased estimator takes out the renders' noise
+variance but not ``E cbrt(x) < cbrt(E x)``.
+
+    python benchmarks/invert_jensen.py --work DIR [--replicates 2] [--json-out FILE]
+
+``--work`` holds (or gets) the 16-material sphere benchmark set of ``invert_tested.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+KEPT = Path(__file__).resolve().parents[1] / "docs" / "inverse-rendering" / "verified-draft-point10.json"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, required=True)
+    parser.add_argument("--point", type=Path, default=KEPT)
+    parser.add_argument("--replicates", type=int, default=2)
+    parser.add_argument("--json-out", type=Path)
+    args = parser.parse_args(argv)
+
+    from translucency.manifold.build import build_manifold
+    from translucency.manifold.grid import point_targets, render_context
+    from translucency.manifold.inverse import InverseRenderer, get_recipe, latent_from_material
+    from translucency.manifold.inverse.scenes import CBRT_OFFSET, set_latents
+    from translucency.manifold.model import load_manifold
+    from translucency.stimuli.batch import render_set
+    from translucency.stimuli.materials import Material
+
+    if not (args.work / "manifold" / "coords.csv").is_file():
+        render_set(
+            out=args.work / "stimuli",
+            count=16,
+            geometry="sphere",
+            lightings=("front", "side", "back"),
+            resolution=128,
+            spp=32,
+            seed=1,
+            show_progress=False,
+        )
+        build_manifold(args.work / "stimuli", args.work / "manifold")
+    kept = json.loads(args.point.read_text())
+    model = load_manifold(args.work / "manifold")
+    context = render_context(model)
+    xy = np.array(kept["xy"])
+    targets = point_targets(model, xy)
+    eq5 = model.parameters_at(xy, method="samples")
+    result = Material.from_mapping(kept["optimizer"])
+    fit = InverseRenderer(context.geometry, recipe=get_recipe("verified"), **context.scene).fit_state(
+        targets, eq5, int(kept["point"]), ("roughness", "sigma_t", "albedo", "g")
+    )
+    cbrt_targets = fit.cbrt_targets(*fit.size)
+
+    def cube(x):
+        return np.cbrt(np.maximum(x, 0.0) + CBRT_OFFSET)
+
+    def distances(material: Material, q: int, base: int) -> tuple[float, float]:
+        full, half = [], []
+        for light in fit.names:
+            scene, params = fit.scene(light)
+            set_latents(fit.mi, params, latent_from_material(material))
+            qs = [np.asarray(fit.mi.render(scene, params, spp=q, seed=base + i))[..., :3] for i in range(4)]
+            t = cbrt_targets[light]
+            full.append(float(np.sum((cube((qs[0] + qs[1]) / 2) - t) * (cube((qs[2] + qs[3]) / 2) - t))))
+            half.append(float(np.mean([np.sum((cube(qs[i]) - t) * (cube(qs[j]) - t)) for i in (0, 1) for j in (2, 3)])))
+        return float(np.mean(full)), float(np.mean(half))
+
+    rows = []
+    for q in (8, 16, 32):
+        for rep in range(args.replicates):
+            base = 5000 + 100 * rep + q
+            (r_full, r_half), (e_full, e_half) = distances(result, q, base), distances(eq5, q, base)
+            row = {
+                "quarter_spp": q,
+                "replicate": rep,
+                "diff_halves": r_full - e_full,
+                "halves_spp": 2 * q,
+                "diff_quarters": r_half - e_half,
+                "richardson": 2 * (r_full - e_full) - (r_half - e_half),
+                "eq5_d_halves": e_full,
+            }
+            rows.append(row)
+            print(
+                f"halves of {2 * q:3d} spp: difference {row['diff_halves']:+8.2f}; quarters of {q:3d}: "
+                f"{row['diff_quarters']:+8.2f}; Richardson {row['richardson']:+8.2f} (Eq. 5's D {e_full:.1f})",
+                flush=True,
+            )
+    if args.json_out:
+        payload = {
+            "command": "python benchmarks/invert_jensen.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+            "point": str(args.point.name),
+            "rows": rows,
+        }
+        tmp = args.json_out.with_suffix(".tmp")
+        tmp.write_text(json.dumps(payload, indent=1))
+        tmp.replace(args.json_out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
