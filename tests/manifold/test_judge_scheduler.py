@@ -24,9 +24,11 @@ def _artifacts(synthetic_stimuli, folder):
     rows = []
     for i, (x, y) in enumerate(grid_points(model, 3)[:3]):
         eq5 = model.parameters_at((x, y), method="samples").to_dict()
-        moved = {f"opt_{k}": v for k, v in eq5.items()} | {"opt_albedo": min(1.0, eq5["albedo"] * 1.2 + 0.05)}
+        # the returned parameters (what Figure 3 judges) and the optimiser's own, here the same
+        returned = eq5 | {"albedo": min(1.0, eq5["albedo"] * 1.2 + 0.05)}
+        moved = {f"opt_{k}": v for k, v in returned.items()}
         rows.append({"method": "interp", "point": i, "x": x, "y": y, **eq5})
-        rows.append({"method": "invert", "point": i, "x": x, "y": y, **eq5, **moved})
+        rows.append({"method": "invert", "point": i, "x": x, "y": y, **returned, **moved})
     return ManifoldArtifacts(method="toolkit", dir=folder, grid=pd.DataFrame(rows), d_p=0.0, d_p_max=0.0, table2={})
 
 
@@ -84,12 +86,13 @@ def test_a_worker_loads_the_manifold_and_its_mesh_once_for_all_its_points(synthe
     monkeypatch.setattr(points, "render_context", lambda *a, **k: built.append(a) or real(*a, **k))
     points._clear_caches()
     invert = art.grid[art.grid["method"] == "invert"]
+    interp = art.grid[art.grid["method"] == "interp"].set_index("point")
     records = [
         _judged_on_worker(
             str(art.dir),
             int(row["point"]),
             (row["x"], row["y"]),
-            Material.from_mapping({p: row[p] for p in ("roughness", "sigma_t", "albedo", "g")}),
+            Material.from_mapping({p: interp.loc[row["point"], p] for p in ("roughness", "sigma_t", "albedo", "g")}),
             Material.from_mapping({p: row[f"opt_{p}"] for p in ("roughness", "sigma_t", "albedo", "g")}),
             2,
             [11],

@@ -288,9 +288,7 @@ class InverseRenderer:
         self.seconds_ = time.perf_counter() - t0
         return self
 
-    def fit_state(
-        self, targets: Mapping[str, np.ndarray], start: Material, seed: int, free: Sequence[str]
-    ) -> FitState:
+    def fit_state(self, targets: Mapping[str, np.ndarray], start: Material, seed: int, free: Sequence[str]) -> FitState:
         """The checked inputs of a fit, as one :class:`FitState` (what :meth:`fit` runs on; the
         acceptance test's A/A checks and ``benchmarks/invert_jensen.py`` render with it directly).
 
