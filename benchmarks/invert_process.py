@@ -41,13 +41,19 @@ def main(argv=None) -> int:
     context = render_context(load_manifold(args.manifold))
     size = max(context.width, context.height)
     units = [reference_loop(context.geometry, size, spp=32)]
-    command = [str(Path(sys.executable).with_name("translucency")), "manifold", "invert", str(args.manifold)]
+    command = [
+        str(Path(sys.executable).with_name("translucency")),
+        "manifold",
+        "invert",
+        "--manifold",
+        str(args.manifold),
+    ]
     runs = []
     for round_ in range(args.rounds):
         for recipe in args.recipes.split(","):
             t0 = time.perf_counter()
             done = subprocess.run(
-                [*command, repr(args.x), repr(args.y), "--recipe", recipe, "--json"],
+                [*command, "--x", repr(args.x), "--y", repr(args.y), "--recipe", recipe, "--json"],
                 capture_output=True,
                 text=True,
                 env={**os.environ},

@@ -88,7 +88,7 @@ def markdown(data: dict) -> str:
         f"{scale['judge_seeds']} common seeds per point, debiased at {scale['judge_spp']} spp (two halves); "
         f"{scale['cores']} cores. Unit (one material's plain 3-rig 32-spp forward render): {units}.",
         "",
-        f"Command: `{data['command']}`",
+        "Commands, in order: " + "; ".join(f"`{c}`" for c in data.get("commands", [data["command"]])),
         "",
         "| recipe | points | units per point (mean / median) | returned the start | judged below / tie / above "
         "Eq. 5 (alpha) | Wilcoxon p (two-sided / one-sided) | median difference [95 % interval] | "
@@ -208,6 +208,7 @@ def main(argv=None) -> int:
     from translucency.manifold.inverse.baselines import BASELINE_RECIPES
     from translucency.manifold.model import load_manifold
     from translucency.reports.steps.reproduction import judge_seeds
+    from translucency.stimuli.io import read_stimulus_set
     from translucency.stimuli.materials import Material
 
     mdir = args.manifold or args.work / "manifold"
@@ -240,7 +241,7 @@ def main(argv=None) -> int:
         recipes=recipes,
         scale={
             "manifold": str(mdir),
-            "materials": int(len(model.samples)) if hasattr(model, "samples") else None,
+            "materials": int(read_stimulus_set(context.stimuli).stimuli["material_id"].nunique()),
             "size": [context.width, context.height],
             "spp": context.spp,
             "grid": args.grid,
@@ -249,8 +250,12 @@ def main(argv=None) -> int:
             "judge_spp": args.judge_spp,
             "cores": os.cpu_count(),
         },
-        command="python benchmarks/invert_tested.py " + " ".join(argv if argv is not None else sys.argv[1:]),
     )
+    # every invocation, in order (a resumed or re-summarised run adds one); the first made the JSON
+    data.setdefault("commands", []).append(
+        "python benchmarks/invert_tested.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    )
+    data.setdefault("command", data["commands"][0])
 
     def save() -> None:
         data["summary"] = _summaries(data, args.alpha)
