@@ -37,7 +37,8 @@ def main(argv=None) -> int:
     from translucency.manifold.build import build_manifold
     from translucency.manifold.grid import point_targets, render_context
     from translucency.manifold.inverse import InverseRenderer, get_recipe, latent_from_material
-    from translucency.manifold.inverse.scenes import CBRT_OFFSET, set_latents
+    from translucency.manifold.inverse.scenes import set_latents
+    from translucency.manifold.inverse.search import quartered_distances
     from translucency.manifold.model import load_manifold
     from translucency.stimuli.batch import render_set
     from translucency.stimuli.materials import Material
@@ -66,19 +67,14 @@ def main(argv=None) -> int:
     )
     cbrt_targets = fit.cbrt_targets(*fit.size)
 
-    def cube(x):
-        return np.cbrt(np.maximum(x, 0.0) + CBRT_OFFSET)
-
     def distances(material: Material, q: int, base: int) -> tuple[float, float]:
-        full, half = [], []
+        pairs = []
         for light in fit.names:
             scene, params = fit.scene(light)
             set_latents(fit.mi, params, latent_from_material(material))
             qs = [np.asarray(fit.mi.render(scene, params, spp=q, seed=base + i))[..., :3] for i in range(4)]
-            t = cbrt_targets[light]
-            full.append(float(np.sum((cube((qs[0] + qs[1]) / 2) - t) * (cube((qs[2] + qs[3]) / 2) - t))))
-            half.append(float(np.mean([np.sum((cube(qs[i]) - t) * (cube(qs[j]) - t)) for i in (0, 1) for j in (2, 3)])))
-        return float(np.mean(full)), float(np.mean(half))
+            pairs.append(quartered_distances(qs, cbrt_targets[light]))
+        return float(np.mean([p[0] for p in pairs])), float(np.mean([p[1] for p in pairs]))
 
     rows = []
     for q in (8, 16, 32):

@@ -67,8 +67,8 @@ def acceptance(
     test = fit.recipe.accept
     report: dict[str, Any] = {"differences": [], "returned": "start", "result": dict(result)}
     if all(result[name] == start[name] for name in PARAMETERS):
-        report.update(replicates=0, mean_difference=0.0, statistic=math.nan, p_value=math.nan)
-        report.update(alpha=test.alpha, accepted=False, stopped_early=True)
+        untested = AcceptanceDecision(0, 0.0, math.nan, math.nan, test.alpha, accepted=False, stopped_early=True)
+        report.update(untested.to_dict())
         return dict(start), report
 
     raw: list[tuple[float, float]] = []

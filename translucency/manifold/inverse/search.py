@@ -12,7 +12,31 @@ import numpy as np
 from ...stimuli.materials import PARAMETERS
 from .scenes import CBRT_OFFSET, set_latents
 
-__all__ = ["CommonSeedLoss", "CompassResult", "compass_search", "line_search", "polish", "final_check"]
+__all__ = [
+    "CommonSeedLoss",
+    "quartered_distances",
+    "CompassResult",
+    "compass_search",
+    "line_search",
+    "polish",
+    "final_check",
+]
+
+
+def _residual(image: np.ndarray, cbrt_target: np.ndarray) -> np.ndarray:
+    """``cbrt(max(image, 0) + CBRT_OFFSET) - cbrt_target``: one render's cube-root residual."""
+    return np.cbrt(np.maximum(image, 0.0) + CBRT_OFFSET) - cbrt_target
+
+
+def quartered_distances(quarters: Sequence[np.ndarray], cbrt_target: np.ndarray) -> tuple[float, float]:
+    """``(D(n), D(n/2))`` of four independent renders of n / 2 samples each: the debiased squared
+    distance of the two halves (the means of quarters 0, 1 and of 2, 3) and the mean of the four
+    products of a quarter of one half with a quarter of the other (:meth:`CommonSeedLoss.quartered`)."""
+    a = _residual(0.5 * (quarters[0] + quarters[1]), cbrt_target)
+    b = _residual(0.5 * (quarters[2] + quarters[3]), cbrt_target)
+    cube = [_residual(q, cbrt_target) for q in quarters]
+    half = np.mean([np.sum(cube[i] * cube[j]) for i in (0, 1) for j in (2, 3)])
+    return float(np.sum(a * b)), float(half)
 
 
 class CommonSeedLoss:
@@ -49,7 +73,7 @@ class CommonSeedLoss:
             residuals = []
             for seed in fit.seeds[(level, self.row, k)]:
                 image = np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 2), seed=seed))[..., :3]
-                residuals.append(np.cbrt(np.maximum(image, 0.0) + CBRT_OFFSET) - self._cbrt_targets[light])
+                residuals.append(_residual(image, self._cbrt_targets[light]))
             products.append(float(np.sum(residuals[0] * residuals[1])))
         return products
 
@@ -75,16 +99,13 @@ class CommonSeedLoss:
             scene, params = fit.scene(light, self.size)
             set_latents(fit.mi, params, latent)
             seeds = (*fit.seeds[(level, self.row, k)], *fit.seeds[(level, self.row, k + n_lightings)])
-            t = self._cbrt_targets[light]
             quarters = [
                 np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 4), seed=seed))[..., :3]
                 for seed in seeds
             ]
-            cube = [np.cbrt(np.maximum(q, 0.0) + CBRT_OFFSET) - t for q in quarters]
-            a = np.cbrt(np.maximum(0.5 * (quarters[0] + quarters[1]), 0.0) + CBRT_OFFSET) - t
-            b = np.cbrt(np.maximum(0.5 * (quarters[2] + quarters[3]), 0.0) + CBRT_OFFSET) - t
-            full.append(float(np.sum(a * b)))
-            half.append(float(np.mean([np.sum(cube[i] * cube[j]) for i in (0, 1) for j in (2, 3)])))
+            d_n, d_half = quartered_distances(quarters, self._cbrt_targets[light])
+            full.append(d_n)
+            half.append(d_half)
         return float(np.mean(full)), float(np.mean(half))
 
     def quartered_seeds(self) -> list[int]:

@@ -118,27 +118,20 @@ def _judged(
 
     targets = point_targets(model, xy)
     geometry, scene = context.geometry, context.scene
-    if inverse == eq5:  # the start returned: the same parameters under the same seeds render the same bits
-        errors = [evaluate_error_debiased(targets, eq5, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
-        return {
-            "point": point,
-            "x": xy[0],
-            "y": xy[1],
-            "spp": int(spp),
-            "seeds": point_seeds,
-            "eq5": errors,
-            "inverse": list(errors),
-        }
+    errors = {
+        name: [evaluate_error_debiased(targets, m, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
+        for name, m in (("eq5", eq5), ("inverse", inverse))
+        # the start returned: the same parameters under the same seeds render the same bits
+        if not (name == "inverse" and inverse == eq5)
+    }
     return {
         "point": point,
         "x": xy[0],
         "y": xy[1],
         "spp": int(spp),
         "seeds": point_seeds,
-        "eq5": [evaluate_error_debiased(targets, eq5, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds],
-        "inverse": [
-            evaluate_error_debiased(targets, inverse, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds
-        ],
+        "eq5": errors["eq5"],
+        "inverse": errors.get("inverse", list(errors["eq5"])),
     }
 
 
