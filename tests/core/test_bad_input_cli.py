@@ -1780,8 +1780,8 @@ CASES = [
     ),
     (
         "reproduce-envmap",
-        lambda w, t: ["reproduce", "--geometry", "sphere", "--envmap", _sky(t, 0.5), "--out", t / "r"],
-        r"--envmap .*sky\.exr: the manifold step's evaluation and inverse renders cannot use an environment map",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--envmap", t / "sky.exr", "--out", t / "r"],
+        r"--envmap .*sky\.exr: no such file",
     ),
     # argparse-level errors outside a subcommand
     ("unknown-subcommand", lambda w, t: ["rendr"], r"^translucency: argument COMMAND: invalid choice: 'rendr'"),

@@ -113,8 +113,9 @@ class PipelineConfig:
     :func:`translucency.manifold.recovery.recover_known`).
     ``invert_points`` caps the grid points that are inverse-rendered per method (spread evenly
     over the grid, :func:`translucency.manifold.grid.spread_indices`; None: all); Eq. 5 is
-    evaluated at every point. ``envmap`` is a lat-long HDR map lighting the stimuli and Table 2's
-    renders instead of the procedural sky. ``noise_target`` (with ``max_spp``) adds samples to every
+    evaluated at every point. ``envmap`` is a lat-long HDR map lighting the stimuli, Table 2's
+    renders and the manifold step's (evaluations, inversions, the judge) instead of the procedural
+    sky. ``noise_target`` (with ``max_spp``) adds samples to every
     stimulus above that noise ratio (:mod:`translucency.stimuli.noise_target`; ``spp`` is then the
     first batch). ``judge_spp`` > 0 judges Figure 3 again without render noise (the reproduction
     step: the debiased estimator at that spp, ``judge_seeds`` fresh seeds per point). ``sessions``
@@ -357,20 +358,10 @@ def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
     TranslucencyError
         Fewer materials than the manifold and its leave-one-out stability check need (neighbours + 2,
         and at least 4 for a hull), more study materials than materials, a bad count, or an
-        ``envmap`` with the manifold step (whose evaluation and inverse renders take no map yet).
+        ``envmap`` that is not a file.
     """
-    if config.envmap is not None:
-        if not Path(config.envmap).is_file():
-            raise TranslucencyError(f"--envmap {config.envmap}: no such file")
-        if any(step.rpartition(".")[2] == "manifold" for step in steps):
-            # Figure 3's Eq. 5 evaluations, inverse rendering and recovery render through MaterialRenderer and
-            # InverseRenderer, which light the scene with the procedural sky: their errors against targets lit
-            # by the map would be wrong, so the step is refused rather than run inconsistently.
-            raise TranslucencyError(
-                f"--envmap {config.envmap}: the manifold step's evaluation and inverse renders cannot use an environment "
-                "map yet (MaterialRenderer and InverseRenderer light with the procedural sky); leave manifold out of "
-                "--steps or drop --envmap"
-            )
+    if config.envmap is not None and not Path(config.envmap).is_file():
+        raise TranslucencyError(f"--envmap {config.envmap}: no such file")
     k, m = int(config.neighbors), int(config.materials)
     if k < 1:
         raise TranslucencyError(f"--neighbors {k} must be at least 1")

@@ -63,6 +63,7 @@ __all__ = [
     "procedural_envmap",
     "look_at_matrix",
     "check_envmap_values",
+    "file_sha256",
 ]
 
 CAMERA_ORIGIN = (0.0, 0.6, 3.6)
@@ -141,7 +142,8 @@ def check_envmap_values(pixels: np.ndarray, path: str | os.PathLike) -> None:
         raise InputFileError(f"environment map {path} is black (every value is 0): give a map with some light")
 
 
-def _file_sha256(path: Path) -> str:
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes (an environment map's part of a rig's key)."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -226,7 +228,7 @@ class LightingRig:
                     )
                 check_envmap_values(env, p)
             object.__setattr__(self, "envmap", p)
-            object.__setattr__(self, "envmap_hash", _file_sha256(p))
+            object.__setattr__(self, "envmap_hash", file_sha256(p))
         else:
             object.__setattr__(self, "envmap_hash", "procedural-v1")
 

@@ -89,12 +89,15 @@ def recorded_stimulus_set(folder: str | os.PathLike, provenance: Mapping[str, An
 def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
     """``distribution`` and ``medium_scale`` a stimulus set was rendered with: its provenance's
     ``distribution`` and ``geometry.thickness_match.scale``; a set without them (hand-made, no
-    provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults.
+    provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults. A set
+    rendered with ``--envmap`` adds ``envmap``, the map's path (a set lit by the procedural sky has
+    no such key, so that every caller's options stay as they were).
 
     Raises
     ------
     StimulusError
-        A recorded distribution or scale that is not valid (the message names provenance.json).
+        A recorded distribution or scale that is not valid, or a recorded environment map that is
+        missing or no longer the file the set was rendered with (the message names provenance.json).
     """
     root = Path(stimulus_root)
     config = _provenance_config(root)
@@ -108,7 +111,28 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
         )
     except StimulusError as exc:
         raise StimulusError(f"{root / 'provenance.json'}: {exc}") from None
-    return {"distribution": distribution, "medium_scale": scale}
+    options: dict[str, Any] = {"distribution": distribution, "medium_scale": scale}
+    if config.get("envmap"):
+        options["envmap"] = _recorded_envmap(root, config)
+    return options
+
+
+def _recorded_envmap(root: Path, config: Mapping[str, Any]) -> str:
+    """The set's ``envmap`` path, checked against the hash its lightings recorded: renders under
+    another map would be compared with targets lit by this one."""
+    from .lighting import file_sha256
+
+    where = root / "provenance.json"
+    path = Path(str(config["envmap"]))
+    if not path.is_file():
+        raise StimulusError(
+            f"{where}: the set was rendered with the environment map {path}, which is missing; "
+            "put it back (the renders that compare with these stimuli must use it)"
+        )
+    recorded = {str(rig.get("env")) for rig in (config.get("lightings") or {}).values() if isinstance(rig, dict)}
+    if recorded and recorded != {file_sha256(path)}:
+        raise StimulusError(f"{where}: the environment map {path} has changed since the set was rendered with it")
+    return str(path)
 
 
 def scene_options_for_geometry(stimulus_root: str | os.PathLike, geometry: str | os.PathLike) -> dict[str, Any]:
@@ -190,6 +214,8 @@ class MaterialRenderer:
         1 renders in this process (one render at a time, under the render module's lock); more
         renders in a pool of that many one-thread processes (:mod:`~.workers`), so that calls from
         several threads render at once. The same bits either way.
+    envmap : path, optional
+        The stimulus set's lat-long fill map (``render --envmap``); None: the procedural sky.
 
     Examples
     --------
@@ -210,6 +236,7 @@ class MaterialRenderer:
     medium_scale: float = 1.0
     integrator: str = "volpath"
     workers: int = 1
+    envmap: Path | None = None
     _state: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
@@ -221,7 +248,7 @@ class MaterialRenderer:
         distribution, scale = check_scene_options(self.distribution, self.medium_scale)
         object.__setattr__(self, "distribution", distribution)
         object.__setattr__(self, "medium_scale", scale)
-        for name in ("cache_dir", "geometry_cache_dir"):
+        for name in ("cache_dir", "geometry_cache_dir", "envmap"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, Path(value))
@@ -281,7 +308,7 @@ class MaterialRenderer:
             if lighting not in rigs:
                 from .lighting import get_lighting
 
-                rigs[lighting] = get_lighting(lighting)
+                rigs[lighting] = get_lighting(lighting, envmap=self.envmap)
             return rigs[lighting]
 
     def scene(self, material: Material, lighting: str, *, spp: int | None = None) -> dict[str, Any]:

@@ -36,8 +36,8 @@ def stimulus_geometry(stimulus_root: str | os.PathLike, override: str | os.PathL
 
 def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
     """``distribution`` and ``medium_scale`` a stimulus set was rendered with (its provenance's
-    ``distribution`` and ``geometry.thickness_match.scale``), which every render of an inversion
-    and of its evaluation must use too
+    ``distribution`` and ``geometry.thickness_match.scale``), and its ``envmap`` if it was lit by
+    one, which every render of an inversion and of its evaluation must use too
     (:func:`~translucency.stimuli.material_renderer.stimulus_set_scene_options`).
 
     A set without them (hand-made, no provenance) was rendered as :func:`build_scene` defaults:
@@ -69,11 +69,16 @@ class RenderContext:
     geometry: Any
     distribution: str = DEFAULT_DISTRIBUTION
     medium_scale: float = 1.0
+    envmap: str | None = None
 
     @property
     def scene(self) -> dict[str, Any]:
-        """``distribution`` and ``medium_scale``, as keyword arguments of the renders."""
-        return {"distribution": self.distribution, "medium_scale": self.medium_scale}
+        """``distribution``, ``medium_scale`` and (for a set lit by a map) ``envmap``, as keyword
+        arguments of the renders."""
+        options: dict[str, Any] = {"distribution": self.distribution, "medium_scale": self.medium_scale}
+        if self.envmap is not None:
+            options["envmap"] = self.envmap
+        return options
 
     def inverse_renderer(self, recipe: str | InverseRecipe = DEFAULT_RECIPE) -> InverseRenderer:
         """An :class:`~translucency.manifold.inverse.InverseRenderer` of this context's scene."""
@@ -92,12 +97,13 @@ def render_context(model: Any, geometry: str | os.PathLike | None = None) -> Ren
         geometry=stimulus_geometry(settings["stimuli"], geometry),
         distribution=settings["distribution"],
         medium_scale=settings["medium_scale"],
+        envmap=settings.get("envmap"),
     )
 
 
 def render_settings(model: Any) -> dict[str, Any]:
     """Size and sample count of the stimuli (the target images and the evaluation renders), and the
-    set's ``distribution`` and ``medium_scale`` (:func:`stimulus_scene_options`)."""
+    set's ``distribution``, ``medium_scale`` and any ``envmap`` (:func:`stimulus_scene_options`)."""
     root = manifold_stimuli_dir(model.root)
     stim = read_stimulus_set(root).stimuli
     return {

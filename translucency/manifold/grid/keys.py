@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ...stimuli.lighting import file_sha256
 from ..inverse import InverseRecipe, get_recipe
 
 __all__: list[str] = []  # private to the grid: plan_grid names the point files with it
@@ -66,6 +67,7 @@ def _point_key(
     stamp: str,
     distribution: str = "beckmann",
     medium_scale: float = 1.0,
+    envmap: str | None = None,
 ) -> str:
     fields = {
         "x": repr(float(xy[0])),
@@ -81,5 +83,8 @@ def _point_key(
     # keeps the old key (those point files are right); any other scene gets its own.
     if (distribution, float(medium_scale)) != ("beckmann", 1.0):
         fields.update(distribution=distribution, medium_scale=repr(float(medium_scale)))
+    if envmap is not None:
+        # the map's bytes, not its path: the fill light of every render (the procedural sky: no field)
+        fields["envmap"] = file_sha256(envmap)
     payload = json.dumps(fields, sort_keys=True, default=str)
     return hashlib.sha256(payload.encode()).hexdigest()[:20]

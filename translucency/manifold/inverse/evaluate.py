@@ -6,6 +6,7 @@ render), never the optimiser's differentiable surrogate.
 
 from __future__ import annotations
 
+import os
 from typing import Any, Mapping
 
 import numpy as np
@@ -31,12 +32,13 @@ def evaluate_error(
     variant: str | None = None,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
+    envmap: str | os.PathLike | None = None,
 ) -> float:
     """Cubic root distance, mean over lightings, between ``targets`` and forward renders of ``material``.
 
     Renders at the targets' size with the stimuli's integrator (``volpath``, unbounded depth), so
-    the error is comparable with the distances between stimuli; ``distribution`` and
-    ``medium_scale`` must be the stimulus set's (:func:`translucency.manifold.grid.render_context`).
+    the error is comparable with the distances between stimuli; ``distribution``,
+    ``medium_scale`` and ``envmap`` must be the stimulus set's (:func:`translucency.manifold.grid.render_context`).
     Lighting k renders with ``seed + k``; each error is
     :func:`~translucency.stimuli.material_renderer.error_to_target`.
     """
@@ -53,6 +55,7 @@ def evaluate_error(
             integrator=integrator,
             distribution=distribution,
             medium_scale=medium_scale,
+            envmap=envmap,
         )
         errors.append(error_to_target(renderer, material, target, light))
     return float(np.mean(errors))
@@ -68,6 +71,7 @@ def evaluate_error_debiased(
     variant: str | None = None,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
+    envmap: str | os.PathLike | None = None,
 ) -> float:
     """The cubic root error with the render's own noise taken out, mean over lightings.
 
@@ -94,6 +98,7 @@ def evaluate_error_debiased(
             variant=variant,
             distribution=distribution,
             medium_scale=medium_scale,
+            envmap=envmap,
         )
         cbrt_target = cube_root_transform(target)
         residuals = [

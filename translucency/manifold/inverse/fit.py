@@ -8,6 +8,7 @@ from ``prbvolpath`` (:mod:`.scenes`) and Adam (:class:`mitsuba.ad.Adam`) on the 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
@@ -175,6 +176,9 @@ class InverseRenderer:
     medium_scale : float, default=1.0
         Factor on sigma_t the targets were rendered with (a thickness-matched set's ``scale``);
         the recovered sigma_t is the material's, before the factor, as in materials.csv.
+    envmap : path, optional
+        The lat-long fill map the targets were rendered with (the stimulus set's ``--envmap``);
+        None: the procedural sky.
 
     Attributes
     ----------
@@ -225,12 +229,14 @@ class InverseRenderer:
         variant: str | None = None,
         distribution: str = DEFAULT_DISTRIBUTION,
         medium_scale: float = 1.0,
+        envmap: str | os.PathLike | None = None,
     ) -> None:
         self.geometry = geometry
         self.recipe = recipe
         self.variant = variant
         self.distribution = distribution
         self.medium_scale = medium_scale
+        self.envmap = envmap
 
     def fit(
         self, targets: Mapping[str, np.ndarray], start: Material, *, seed: int = 0, free: Sequence[str] = PARAMETERS
@@ -317,7 +323,7 @@ class InverseRenderer:
             mi=mi,
             recipe=recipe,
             geometry=self.geometry,
-            scene_options={"distribution": distribution, "medium_scale": medium_scale},
+            scene_options={"distribution": distribution, "medium_scale": medium_scale, "envmap": self.envmap},
             targets=targets,
             size=size,
             seeds=seeds,

@@ -9,6 +9,8 @@ the cube root, ``cbrt(x + CBRT_OFFSET)``, because the cube root's derivative is 
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -66,9 +68,10 @@ def inverse_scene_dict(
     *,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
+    envmap: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """The scene dict the optimiser renders: the stimuli's :func:`~translucency.stimuli.scene.build_scene`
-    with the set's distribution and medium scale, and ``prbvolpath`` for gradients."""
+    with the set's distribution, medium scale and fill map, and ``prbvolpath`` for gradients."""
     from ...stimuli.lighting import get_lighting
     from ...stimuli.scene import build_scene
 
@@ -76,7 +79,7 @@ def inverse_scene_dict(
     return build_scene(
         material,
         geometry,
-        get_lighting(lighting),
+        get_lighting(lighting, envmap=envmap),
         width=width,
         height=height,
         spp=4,
@@ -98,6 +101,7 @@ def inverse_scene(
     *,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
+    envmap: str | os.PathLike | None = None,
 ) -> tuple[Any, Any]:
     """``(scene, traversal map)`` of :func:`inverse_scene_dict`, loaded once per process and key;
     ``material`` is only the first load's (set the parameters through the map: :func:`set_latents`)."""
@@ -112,10 +116,19 @@ def inverse_scene(
         mi.variant(),
         distribution,
         float(medium_scale),
+        None if envmap is None else str(Path(envmap).resolve()),
     )
     if key not in _SCENES:
         scene_dict = inverse_scene_dict(
-            material, geometry, lighting, width, height, max_depth, distribution=distribution, medium_scale=medium_scale
+            material,
+            geometry,
+            lighting,
+            width,
+            height,
+            max_depth,
+            distribution=distribution,
+            medium_scale=medium_scale,
+            envmap=envmap,
         )
         scene = load_scene(scene_dict, variant=mi.variant())
         _SCENES[key] = (scene, mi.traverse(scene))

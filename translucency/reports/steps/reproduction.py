@@ -55,6 +55,7 @@ from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_TABL
 from translucency.reports.pipeline import ManifoldArtifacts, PipelineContext, methods_of
 from translucency.reports.prose import lighting_fill
 from translucency.stimuli.io import read_stimulus_set
+from translucency.stimuli.lighting import file_sha256
 from translucency.stimuli.materials import PARAMETERS, Material
 
 __all__ = ["run", "judge_seeds", "judge_grid", "figure4_points", "run_summary", "SUMMARY_FILE", "JUDGE_DIR"]
@@ -189,6 +190,8 @@ def judge_grid(
             "stamp": stamp,
             **scene,
         }
+        if "envmap" in scene:  # the map's bytes decide the renders, not where it lies
+            fields["envmap"] = file_sha256(scene["envmap"])
         jobs.append((folder / f"{_judge_key(fields)}.json", (point, xy, eq5, inverse, int(spp), point_seeds)))
     todo = [(path, args) for path, args in jobs if not path.is_file()]
     if scheduler and todo:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from ..cache import description_key
@@ -82,6 +83,9 @@ def _provenance(request: StimulusSetRequest, setting: _Setting, counts: dict[str
         "preview_exposure": PREVIEW_EXPOSURE,
         "scheduler": str(request.scheduler) if request.scheduler is not None else None,
     }
+    if request.envmap is not None:
+        # the map's path, so that renders compared with these stimuli (the manifold step's) use it
+        record["envmap"] = str(Path(request.envmap).resolve())
     record.update(request.config or {})
     inputs = {
         "materials": [m.to_dict() for m in request.materials],
