@@ -158,16 +158,15 @@ def test_page_refuses_a_summary_without_the_fields(tmp_path):
     )
 
 
-def test_envmap_is_refused_where_the_renders_cannot_use_it(tmp_path):
-    from translucency.reports.pipeline import STEPS, check_config, configure, select_steps
+def test_envmap_is_checked_before_any_step_and_taken_by_every_step(tmp_path):
+    from translucency.reports.pipeline import STEPS, check_config, configure
 
     exr = tmp_path / "sky.exr"
     with pytest.raises(TranslucencyError, match="no such file"):
         check_config(configure("demo", envmap=exr))
     exr.write_bytes(b"")
-    with pytest.raises(TranslucencyError, match="manifold step's evaluation and inverse renders"):
-        check_config(configure("demo", envmap=exr), STEPS)
-    check_config(configure("demo", envmap=exr), select_steps(["stimuli", "metrics"]))
+    # the manifold step renders under the set's map (tests/manifold/test_envmap_scenes.py)
+    check_config(configure("demo", envmap=exr), STEPS)
 
 
 def _cell(page: str, row_label: str, column: str) -> str:
@@ -270,6 +269,14 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     work = out / "work"
     stability = leave_one_out_stability(read_manifold_distances(work / "manifold"), n_neighbors=5)
     assert summary["d_p"] == pytest.approx(stability.procrustes_mean)
+    # both ways on the same renders: the toolkit's (debiased) manifold and one from raw distances
+    (raw_dir,) = work.glob("manifold_raw_*")
+    raw = leave_one_out_stability(read_manifold_distances(raw_dir), n_neighbors=5)
+    assert summary["d_p_raw"] == pytest.approx(raw.procrustes_mean) != pytest.approx(summary["d_p"])
+    assert summary["d_p_both"]["debiased"]["mean"] == pytest.approx(summary["d_p"])
+    values = raw.per_material["procrustes"].dropna()
+    assert summary["d_p_both"]["raw"]["median"] == pytest.approx(float(values.median()))
+    assert summary["d_p_both"]["raw"]["above"] == pytest.approx(float((values > 0.05).mean()))
     (cube_dir,) = (work / "generality").glob("cube_matched_manifold_*")
     t2 = generality_table(
         {"sphere": read_manifold_distances(work / "manifold"), "cube": read_manifold_distances(cube_dir)},
@@ -296,6 +303,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     page = page_path.read_text()
     assert _cell(page, "this run", "cube") == fmt(float(t2["mantel_r"].iloc[0]))
     assert _cell(page, "this run", "d_P (mean)") == fmt(stability.procrustes_mean)
+    assert _cell(page, "raw distances (the paper's method)", "median") == fmt(float(values.median()))
     for verdict in ("below", "tie", "above"):
         assert _cell(page, "toolkit", verdict) == str(int(verdicts.get(verdict, 0)))
     assert _cell(page, "toolkit", "mean Eq. 5") == fmt(float(frame.groupby("point")["eq5"].mean().mean()), 4)

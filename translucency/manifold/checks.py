@@ -40,6 +40,20 @@ class StabilityResult:
     def to_dict(self) -> dict[str, float | int]:
         return {"procrustes_mean": self.procrustes_mean, "procrustes_max": self.procrustes_max, "n": self.n}
 
+    def figures(self, threshold: float = 0.05) -> dict[str, float | int]:
+        """``mean``, ``median``, ``max``, ``n`` and ``above`` (the share of leave-one-out values
+        above ``threshold``, recorded as ``threshold``): a mean alone hides whether a few left-out
+        materials move the whole embedding or every one moves it a little."""
+        values = self.per_material["procrustes"].dropna()
+        return {
+            "mean": self.procrustes_mean,
+            "median": float(values.median()),
+            "max": self.procrustes_max,
+            "n": self.n,
+            "above": float((values > threshold).mean()),
+            "threshold": float(threshold),
+        }
+
 
 def leave_one_out_stability(distances: pd.DataFrame, *, n_neighbors: int = 5) -> StabilityResult:
     """M leave-one-out Isomaps, each aligned to the full one by Procrustes (the paper's d_P).

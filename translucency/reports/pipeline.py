@@ -296,6 +296,9 @@ class ManifoldArtifacts:
     table2: dict[str, float]
     #: Known-material recovery rows of this method (None without ``known``).
     recovery: pd.DataFrame | None = None
+    #: d_P of the manifold from raw (the paper's) and from debiased distances, on the same renders:
+    #: ``{"raw": StabilityResult.figures(), "debiased": ...}`` (no ``debiased`` without noise estimates).
+    d_p_both: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass

@@ -270,6 +270,28 @@ def _stability_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, 
                 lambda o: [fmt(o["d_p"]), fmt(o.get("d_p_max"))],
             ),
         ),
+        *_stability_both_ways(s),
+    ]
+
+
+def _stability_both_ways(s: dict[str, Any]) -> list[str]:
+    """d_P of the manifold from raw and from debiased distances on the run's renders, with the median
+    and the share of leave-one-out values above the threshold (a summary from before they were
+    recorded says so instead of showing a table)."""
+    both = s.get("d_p_both")
+    if not both:
+        return ["", "This run's summary does not record d_P from raw and debiased distances (recorded since issue 30)."]
+    labels = {"raw": "raw distances (the paper's method)", "debiased": "debiased distances (the toolkit's)"}
+    threshold = next(iter(both.values()))["threshold"]
+    rows = [
+        [labels.get(kind, kind), fmt(f["mean"]), fmt(f["median"]), fmt(f["max"]), fmt(f["above"]), f["n"]]
+        for kind, f in both.items()
+    ]
+    return [
+        "",
+        f"The same renders' manifold from raw and from debiased cubic root distances (paper {fmt(PAPER_D_P)}, a mean):",
+        "",
+        *_table(["distances", "mean", "median", "max", f"share above {fmt(threshold)}", "leave-one-outs"], rows),
     ]
 
 

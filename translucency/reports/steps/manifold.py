@@ -143,6 +143,15 @@ class _Shared:
             )
         return self.stability[key]
 
+    def stability_both_ways(self, method: Any) -> dict[str, dict[str, float]]:
+        """:meth:`stability_of` the method's manifold built from raw and from debiased distances
+        (the other one built on the same renders for the comparison), by the kind actually used."""
+        out = {}
+        for debias in (False, True):
+            variant = replace(method, debias=debias)
+            out[self.manifold(variant)["kind"]] = self.stability_of(variant).figures()
+        return out
+
     def grid(self, method: Any) -> tuple[dict, pd.DataFrame]:
         # Looked up at call time: tests stand in for them.
         from translucency.manifold.grid import compute_grid
@@ -484,6 +493,7 @@ def _record_manifolds(ctx: PipelineContext, shared: _Shared, methods: tuple, rec
             grid=shared.grid(method)[1],
             d_p=float(stab.procrustes_mean),
             d_p_max=float(stab.procrustes_max),
+            d_p_both=shared.stability_both_ways(method),
             table2={} if t2m is None else {str(g): float(r) for g, r in zip(t2m["geometry"], t2m["mantel_r"])},
             recovery=None if recovery is None else recovery[recovery["method"] == method.name].reset_index(drop=True),
         )

@@ -292,6 +292,9 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "table2": primary.table2,
         "d_p": primary.d_p,
         "d_p_max": primary.d_p_max,
+        # both ways on the same renders: raw distances (the paper's method) and debiased ones
+        "d_p_raw": primary.d_p_both.get("raw", {}).get("mean"),
+        "d_p_both": primary.d_p_both,
         "known": _known(primary.recovery),
         "figure3": {},
         "figure3_plain": {},
@@ -341,6 +344,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "recipe": next(m.recipe for m in methods_of(config.method) if m.name == name),
             "d_p": art.d_p,
             "d_p_max": art.d_p_max,
+            "d_p_both": art.d_p_both,
             "table2": art.table2,
             "known": _known(art.recovery),
             "manifold": str(Path(art.dir).name),
