@@ -128,3 +128,46 @@ def test_the_acceptance_test_accepts_a_clearly_closer_candidate_and_refuses_a_wo
         acceptance_test([-1.0])
     with pytest.raises(AnalysisError, match="at least two finite"):
         acceptance_test([-1.0, float("nan")])
+
+
+def _figure4_points(rng, n=60):
+    """Grid points whose parameters follow the paper's Section 4.4.4 description: sigma_t* and albedo*
+    rise along x - y (towards the diffuse end), brightness rises with x and follows the albedo."""
+    x, y = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    diagonal = (x - y) / 2
+    albedo = np.clip(0.5 + 0.45 * x + 0.02 * rng.normal(size=n), 0.01, 0.99)
+    sigma_t = 10 ** (1.5 + diagonal + 0.05 * rng.normal(size=n))
+    return pd.DataFrame(
+        {
+            "x": x,
+            "y": y,
+            "roughness": rng.uniform(0.05, 0.5, n),
+            "sigma_t": sigma_t,
+            "albedo": albedo,
+            "g": rng.uniform(-0.5, 0.5, n),
+            "brightness": albedo**2 + 0.01 * rng.normal(size=n),
+        }
+    )
+
+
+def test_figure4_claims_hold_where_the_parameters_follow_the_paper_and_fail_where_they_do_not():
+    from translucency.analysis.figure3 import FIGURE4_CLAIMS, figure4_claims
+
+    rng = np.random.default_rng(4)
+    points = _figure4_points(rng)
+    claims = figure4_claims(points)
+    assert set(claims) == set(FIGURE4_CLAIMS) and all(claims[k]["supported"] for k in FIGURE4_CLAIMS)
+    assert claims["glass_diagonal"]["diagonal"] == "x-y"
+    reduced = [float(r.albedo * (1 - r.g)) / (1 - r.albedo * r.g) for r in points.itertuples()]
+    assert claims["brightness_albedo"]["rho_albedo_reduced"] == pytest.approx(
+        stats.spearmanr(reduced, points["brightness"]).statistic
+    )
+    # the same parameters at shuffled positions: no trend along any direction
+    shuffled = points.assign(x=rng.permutation(points["x"].to_numpy()), y=rng.permutation(points["y"].to_numpy()))
+    claims = figure4_claims(shuffled)
+    assert not claims["glass_diagonal"]["supported"] and not claims["brightness_horizontal"]["supported"]
+    # brightness that follows the extinction instead of the albedo
+    by_sigma = points.assign(brightness=-np.log10(points["sigma_t"]))
+    assert not figure4_claims(by_sigma)["brightness_albedo"]["supported"]
+    with pytest.raises(AnalysisError, match="at least 3 points"):
+        figure4_claims(points.head(2))

@@ -304,6 +304,14 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert _cell(page, "this run", "cube") == fmt(float(t2["mantel_r"].iloc[0]))
     assert _cell(page, "this run", "d_P (mean)") == fmt(stability.procrustes_mean)
     assert _cell(page, "raw distances (the paper's method)", "median") == fmt(float(values.median()))
+    # Section 4.4.4's sentences, each a test with its verdict on the page; brightness over the object's pixels
+    claims = summary["figure4_claims"]["toolkit"]
+    assert "(object pixels)" in claims["brightness"]
+    rows = [line for line in page.splitlines() if line.startswith("| toolkit | ") and line.count("|") == 6]
+    assert [r.rsplit("|", 2)[1].strip() for r in rows] == [
+        "yes" if claims[k]["supported"] else "no"
+        for k in ("glass_diagonal", "brightness_horizontal", "brightness_albedo")
+    ]
     for verdict in ("below", "tie", "above"):
         assert _cell(page, "toolkit", verdict) == str(int(verdicts.get(verdict, 0)))
     assert _cell(page, "toolkit", "mean Eq. 5") == fmt(float(frame.groupby("point")["eq5"].mean().mean()), 4)

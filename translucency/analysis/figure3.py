@@ -2,9 +2,10 @@
 
 :func:`judge_differences` turns repeated noise-free judgements of a grid point (the debiased error
 of the Eq. 5 parameters and of the inverse-rendered ones, one pair per fresh seed) into a verdict:
-``below`` or ``above`` Eq. 5 when the mean paired difference is larger than its standard error,
-``tie`` when it lies inside it. :func:`reduced_parameter_trends` gives the rank correlations of the
-reduced parameters with the manifold's axes (the paper's Section 4.4.4 describes them in words).
+``below`` or ``above`` Eq. 5 where a two-sided paired t-test rejects at :data:`JUDGE_ALPHA`, ``tie``
+otherwise; :func:`grid_wilcoxon` tests the grid as a whole. :func:`reduced_parameter_trends` gives the
+rank correlations of the reduced parameters with the manifold's axes, and :func:`figure4_claims`
+tests each of the paper's Section 4.4.4 sentences about them.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ __all__ = [
     "acceptance_test",
     "AXES",
     "reduced_parameter_trends",
+    "FIGURE4_CLAIMS",
+    "figure4_claims",
 ]
 
 #: The verdicts of a point, in the order the summaries list them.
@@ -299,4 +302,108 @@ def reduced_parameter_trends(points: pd.DataFrame) -> dict[str, dict[str, float]
                 out[name][axis] = math.nan
             else:
                 out[name][axis] = float(stats.spearmanr(along, v).statistic)
+    return out
+
+
+#: Section 4.4.4's sentences about Figure 4, by the key of the test :func:`figure4_claims` gives each.
+FIGURE4_CLAIMS = {
+    "glass_diagonal": (
+        "a trend relates sigma_t* and albedo* with the glass-like appearance along a diagonal of the manifold: "
+        "lower values, more glass-like; higher values, more diffuse"
+    ),
+    "brightness_horizontal": "the horizontal axis of the manifold is brightness",
+    "brightness_albedo": "brightness is mostly related with the single scattering albedo",
+}
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return math.nan, math.nan
+    result = stats.spearmanr(a, b)
+    return float(result.statistic), float(result.pvalue)
+
+
+def figure4_claims(points: pd.DataFrame, *, alpha: float = JUDGE_ALPHA) -> dict[str, dict]:
+    """Each of the paper's Section 4.4.4 sentences (:data:`FIGURE4_CLAIMS`) as a rank-correlation test.
+
+    Parameters
+    ----------
+    points : DataFrame
+        ``x, y, roughness, sigma_t, albedo, g`` and ``brightness`` (e.g. the mean linear luminance of
+        the object in the manifold's image at the point) per grid point.
+    alpha : float, default=JUDGE_ALPHA (0.05)
+        Level of each Spearman test.
+
+    Returns
+    -------
+    dict
+        Per claim: ``claim`` (the sentence), ``test`` (what supports it), its correlations and
+        p-values, and ``supported`` (bool).
+
+        - ``glass_diagonal``: log10 sigma_t* and albedo* both correlate with the same diagonal
+          (``x+y`` or ``x-y``) at ``alpha / 2`` each (Bonferroni: the diagonal is the one with the
+          larger summed correlation, so two were tried), with the same sign. Isomap's axes have no
+          fixed sign, so which end is glass-like is not tested.
+        - ``brightness_horizontal``: brightness correlates with ``x`` at ``alpha``, and more
+          strongly than with ``y``.
+        - ``brightness_albedo``: brightness correlates with albedo* at ``alpha``, and more strongly
+          than with log10 sigma_t*, roughness or g.
+    """
+    check_columns(points, ("x", "y", "roughness", "sigma_t", "albedo", "g", "brightness"), "Figure 4 points")
+    if len(points) < 3:
+        raise AnalysisError(f"Figure 4's claims need at least 3 points, got {len(points)}")
+    mats = [Material.from_mapping(r, where=f"Figure 4 point {i}") for i, r in enumerate(points.to_dict("records"), 1)]
+    sigma = np.log10(np.maximum([m.sigma_t_reduced for m in mats], 1e-12))
+    albedo = np.array([m.albedo_reduced for m in mats])
+    x, y = points["x"].to_numpy(float), points["y"].to_numpy(float)
+    brightness = points["brightness"].to_numpy(float)
+    out: dict[str, dict] = {}
+
+    diagonals = {}
+    for name in ("x+y", "x-y"):
+        a, b = AXES[name]
+        along = x * a + y * b
+        diagonals[name] = {"sigma_t_reduced": _spearman(along, sigma), "albedo_reduced": _spearman(along, albedo)}
+    chosen = max(diagonals, key=lambda d: np.nansum([abs(r) for r, _ in diagonals[d].values()]))
+    (rs, ps), (ra, pa) = diagonals[chosen]["sigma_t_reduced"], diagonals[chosen]["albedo_reduced"]
+    out["glass_diagonal"] = {
+        "claim": FIGURE4_CLAIMS["glass_diagonal"],
+        "test": f"both rank correlations with one diagonal at alpha/2 = {alpha / 2:g} each, of the same sign",
+        "diagonal": chosen,
+        "rho_sigma_t_reduced": rs,
+        "p_sigma_t_reduced": ps,
+        "rho_albedo_reduced": ra,
+        "p_albedo_reduced": pa,
+        "supported": bool(ps < alpha / 2 and pa < alpha / 2 and np.sign(rs) == np.sign(ra)),
+    }
+
+    (rx, px), (ry, py) = _spearman(x, brightness), _spearman(y, brightness)
+    out["brightness_horizontal"] = {
+        "claim": FIGURE4_CLAIMS["brightness_horizontal"],
+        "test": f"brightness correlates with x at alpha = {alpha:g}, and more strongly than with y",
+        "rho_x": rx,
+        "p_x": px,
+        "rho_y": ry,
+        "p_y": py,
+        "supported": bool(px < alpha and abs(rx) > abs(ry)),
+    }
+
+    others = {
+        "sigma_t_reduced": sigma,
+        "roughness": np.array([m.roughness for m in mats]),
+        "g": np.array([m.g for m in mats]),
+    }
+    ralb, palb = _spearman(albedo, brightness)
+    rho_others = {name: _spearman(v, brightness)[0] for name, v in others.items()}
+    out["brightness_albedo"] = {
+        "claim": FIGURE4_CLAIMS["brightness_albedo"],
+        "test": (
+            f"brightness correlates with albedo* at alpha = {alpha:g}, and more strongly than with "
+            "log10 sigma_t*, roughness or g"
+        ),
+        "rho_albedo_reduced": ralb,
+        "p_albedo_reduced": palb,
+        **{f"rho_{name}": r for name, r in rho_others.items()},
+        "supported": bool(palb < alpha and all(abs(ralb) > abs(r) for r in rho_others.values() if not math.isnan(r))),
+    }
     return out

@@ -407,7 +407,57 @@ def _figure4_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, di
         f"have no fixed sign: compare magnitudes); {run}:",
         "",
         *_table(["method", "points", "quantity", "x", "y", "x+y", "x-y"], rows),
+        *_figure4_claims(s, others),
     ]
+
+
+def _claim_numbers(key: str, c: dict[str, Any]) -> str:
+    """The correlations and p-values that decide one claim, as the page writes them."""
+    if key == "glass_diagonal":
+        return (
+            f"along {c['diagonal']}: rho(sigma_t*) {fmt(c['rho_sigma_t_reduced'])} (p {fmt(c['p_sigma_t_reduced'])}), "
+            f"rho(albedo*) {fmt(c['rho_albedo_reduced'])} (p {fmt(c['p_albedo_reduced'])})"
+        )
+    if key == "brightness_horizontal":
+        return f"rho(x) {fmt(c['rho_x'])} (p {fmt(c['p_x'])}), rho(y) {fmt(c['rho_y'])}"
+    return (
+        f"rho(albedo*) {fmt(c['rho_albedo_reduced'])} (p {fmt(c['p_albedo_reduced'])}); rho(sigma_t*) "
+        f"{fmt(c['rho_sigma_t_reduced'])}, rho(roughness) {fmt(c['rho_roughness'])}, rho(g) {fmt(c['rho_g'])}"
+    )
+
+
+def _claims_of(claims: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(key, test) of each claim a method's ``figure4_claims`` records, in its order (``brightness``
+    says how brightness was measured and is not a claim)."""
+    return [(k, c) for k, c in claims.items() if isinstance(c, dict)]
+
+
+def _figure4_claims(s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
+    """Each Section 4.4.4 sentence with the test of it and whether the run supports it (a summary from
+    before they were recorded says so)."""
+    per = _per_method(s, others, lambda r: r.get("figure4_claims") or {})
+    if not per:
+        return ["", "This run's summary does not test Section 4.4.4's sentences (recorded since issue 30)."]
+    lines = ["", "Section 4.4.4's sentences, each as a test (Spearman rank correlations over Figure 4's points):", ""]
+    rows = []
+    for method, claims in per:
+        for key, c in _claims_of(claims):
+            rows.append([method, c["claim"], c["test"], _claim_numbers(key, c), "yes" if c["supported"] else "no"])
+    lines += _table(["method", "the paper says", "test", "measured", "supported"], rows)
+    for method, claims in per:
+        if "untested" in claims:
+            lines += ["", f"{method}: not tested ({claims['untested']})."]
+            continue
+        held = [k for k, c in _claims_of(claims) if c["supported"]]
+        lines += [
+            "",
+            f"{method}: brightness is {claims['brightness']}; the run supports "
+            + (", ".join(held) if held else "none of the three")
+            + "; it does not support "
+            + (", ".join(k for k, _ in _claims_of(claims) if k not in held) or "none")
+            + ".",
+        ]
+    return lines
 
 
 def _figures_section(run: str) -> list[str]:

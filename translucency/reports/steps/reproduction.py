@@ -27,6 +27,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from translucency._io import atomic_write_json, ensure_writable_dir, read_provenance
@@ -34,6 +35,7 @@ from translucency._progress import progress
 from translucency.analysis.figure3 import (
     JUDGE_ALPHA,
     VERDICTS,
+    figure4_claims,
     grid_wilcoxon,
     judge_differences,
     reduced_parameter_trends,
@@ -56,7 +58,7 @@ from translucency.reports.pipeline import ManifoldArtifacts, PipelineContext, me
 from translucency.reports.prose import lighting_fill
 from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.lighting import file_sha256
-from translucency.stimuli.materials import PARAMETERS, Material
+from translucency.stimuli.materials import PARAMETERS, Material, luminance
 
 __all__ = ["run", "judge_seeds", "judge_grid", "figure4_points", "run_summary", "SUMMARY_FILE", "JUDGE_DIR"]
 
@@ -216,6 +218,32 @@ def judge_grid(
     return pd.DataFrame(rows)
 
 
+def point_brightness(mdir: str | Path, points: pd.DataFrame) -> tuple[np.ndarray, str]:
+    """The mean linear luminance (Rec. 709 Y) of each point's Eq. 3 images, mean over lightings, over
+    the object's pixels (the stimulus set's mask), and where it was measured (``object``, or
+    ``image`` for a set without a mask of the images' size)."""
+    from translucency.images import read_mask
+
+    model = load_manifold(mdir)
+    root = manifold_stimuli_dir(model.root)
+    stimuli = read_stimulus_set(root).stimuli
+    size = model.images(model.lightings[0]).shape[1:3]
+    mask = None
+    if "mask" in stimuli.columns and isinstance(stimuli["mask"].iloc[0], str):
+        path = root / str(stimuli["mask"].iloc[0])
+        mask = read_mask(path) if path.is_file() else None
+    if mask is None or mask.shape != size or not mask.any():
+        mask = np.ones(size, dtype=bool)
+        where = "image"
+    else:
+        where = "object"
+    values = [
+        np.mean([luminance(model.image_at(xy, light)[..., :3])[mask].mean() for light in model.lightings])
+        for xy in points[["x", "y"]].to_numpy(dtype=float)
+    ]
+    return np.asarray(values, dtype=float), where
+
+
 def figure4_points(grid: pd.DataFrame) -> pd.DataFrame:
     """The rows Figure 4 draws: the inverse-rendered points (their returned parameters), else Eq. 5's."""
     invert = grid[grid["method"].astype(str) == "invert"]
@@ -360,6 +388,7 @@ def run(ctx: PipelineContext) -> None:
     methods = methods_of(config.method)
     differences: dict[str, pd.DataFrame] = {}
     trends: dict[str, dict] = {}
+    claims: dict[str, dict] = {}
     tables = []
     for method in methods:
         art = ctx.artifacts.manifolds[method.name]
@@ -385,8 +414,18 @@ def run(ctx: PipelineContext) -> None:
                         f"below or above where p < {JUDGE_ALPHA}, else a tie",
                     )
                 )
-        trends[method.name] = reduced_parameter_trends(figure4_points(art.grid))
+        points = figure4_points(art.grid)
+        trends[method.name] = reduced_parameter_trends(points)
+        if len(points) < 3:  # a rank correlation needs three points (a run that inverted one or two)
+            claims[method.name] = {"untested": f"{len(points)} Figure 4 point(s); a rank correlation needs 3"}
+        else:
+            brightness, where = point_brightness(art.dir, points)
+            claims[method.name] = {
+                "brightness": f"mean linear luminance of the Eq. 3 images ({where} pixels), mean over lightings",
+                **figure4_claims(points.assign(brightness=brightness)),
+            }
     summary = run_summary(ctx, differences, trends)
+    summary["figure4_claims"] = claims
     atomic_write_json(Path(ctx.work_dir) / SUMMARY_FILE, summary)
     ctx.artifacts.reproduction = summary
     counts = pd.DataFrame([{"method": m, **c} for m, c in summary["figure3"].items()])
