@@ -114,9 +114,23 @@ def test_options_of_the_command_line():
         metric_options("learned", lpips_net="alex", metric_weights="w.json")
 
 
-def test_the_report_lists_the_learned_metric_as_not_built():
+def test_the_report_takes_the_learned_metric_only_with_its_weights(squeeze, tmp_path, shared_data):
     from translucency.metrics.matrix import available_metrics
 
     usable, reasons = available_metrics()
-    assert "learned" not in usable
-    assert "--metric-weights" in reasons["learned"] and "not built" in reasons["learned"]
+    assert "learned" not in usable and "pass --metric-weights FILE" in reasons["learned"]
+    path, lpips_metric = squeeze
+    weights = _write(tmp_path, _shipped(lpips_metric).astype(np.float64), path)
+    usable, reasons = available_metrics(metric_weights=weights)
+    assert usable["learned"] == {"weights": weights} and "learned" not in reasons
+    # weights whose recorded backbone file is gone take the data folder's SqueezeNet (the SHA-256 still checked)
+    moved = ChannelWeights(
+        net="squeeze",
+        layer_channels=(64, 128, 256, 384, 384, 512, 512),
+        weights=np.ones(2240),
+        backbone_sha256=file_sha256(path),
+        provenance={"backbone_weights": str(tmp_path / "gone.pth")},
+    )
+    moved_file = write_channel_weights(tmp_path / "moved.json", moved)
+    usable, _ = available_metrics(shared_data, metric_weights=moved_file)
+    assert usable["learned"]["backbone_weights"] == path

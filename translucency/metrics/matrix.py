@@ -177,13 +177,17 @@ def metric_options(
     return options
 
 
-def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+def available_metrics(
+    data_dir: str | os.PathLike | None = None, *, metric_weights: str | os.PathLike | None = None
+) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
     """Which registered metrics can run here, with the options they need, and why the others cannot.
 
     Every metric is built once to find out (nothing is downloaded). LPIPS uses, in order, the
     SqueezeNet 1.1 features in ``data_dir/lpips/squeezenet1_1_features.pth`` (``net='squeeze'``)
     when ``data_dir`` has them, else its default AlexNet backbone from ``$TRANSLUCENCY_LPIPS_WEIGHTS``
-    or torch's cache.
+    or torch's cache. ``learned`` runs only with ``metric_weights`` (``--metric-weights``, the
+    weights.json of ``study learn-metric``); its backbone is the file the weights record, else, for
+    SqueezeNet weights, ``data_dir``'s (the SHA-256 the weights record is checked either way).
 
     Returns
     -------
@@ -193,19 +197,18 @@ def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[s
     """
     usable: dict[str, dict[str, Any]] = {}
     reasons: dict[str, str] = {}
+    squeeze = Path(data_dir) / "lpips" / "squeezenet1_1_features.pth" if data_dir is not None else None
     for name in names():
         options: dict[str, Any] = {}
         if name == "learned":
-            # a weights file is an input of its own, which the pipeline does not take (yet)
-            reasons[name] = (
-                "needs --metric-weights FILE (study learn-metric); the report and its pipeline do not take one"
-                " (not built): use distances, study accuracy, study evaluate-matching or manifold build"
-            )
-            continue
-        if name == "lpips" and data_dir is not None:
-            squeeze = Path(data_dir) / "lpips" / "squeezenet1_1_features.pth"
-            if squeeze.is_file():
-                options = {"net": "squeeze", "weights": squeeze}
+            if metric_weights is None:
+                reasons[name] = (
+                    "needs its weights: pass --metric-weights FILE (the weights.json of translucency study learn-metric)"
+                )
+                continue
+            options = {"weights": Path(metric_weights), **_learned_backbone(Path(metric_weights), squeeze)}
+        elif name == "lpips" and squeeze is not None and squeeze.is_file():
+            options = {"net": "squeeze", "weights": squeeze}
         try:
             get(name, **options)
         except MetricError as exc:
@@ -213,3 +216,18 @@ def available_metrics(data_dir: str | os.PathLike | None = None) -> tuple[dict[s
             continue
         usable[name] = options
     return usable, reasons
+
+
+def _learned_backbone(weights: Path, squeeze: Path | None) -> dict[str, Any]:
+    """``{"backbone_weights": squeeze}`` when SqueezeNet weights record no backbone file that is
+    still there and ``squeeze`` is one (the weights' SHA-256 check then says whether it is theirs)."""
+    from .io import read_channel_weights
+
+    try:
+        learned = read_channel_weights(weights)
+    except MetricError:
+        return {}  # building the metric names the problem
+    recorded = learned.provenance.get("backbone_weights")
+    if learned.net != "squeeze" or (recorded and Path(recorded).is_file()) or squeeze is None or not squeeze.is_file():
+        return {}
+    return {"backbone_weights": squeeze}

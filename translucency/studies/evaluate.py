@@ -11,7 +11,7 @@ Responses whose participants are all simulated (worker ids ``SIMW...`` from
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
@@ -133,7 +133,7 @@ def _markdown(table: pd.DataFrame, lightings: Sequence[str], title: str) -> str:
 def study_table(
     *,
     images: str | os.PathLike,
-    metrics: Sequence[str] | None,
+    metrics: Sequence[str] | Mapping[str, Mapping[str, Any]] | None,
     out_dir: str | os.PathLike,
     votes: str | os.PathLike | None = None,
     responses: str | os.PathLike | None = None,
@@ -144,8 +144,10 @@ def study_table(
 ) -> dict[str, Any]:
     """Table 1 (metrics x majority/raw per lighting) as ``table1.csv`` and ``table1.md`` in ``out_dir``.
 
-    Metrics that cannot be computed (missing optional dependency or weights, unsuited images) are
-    left out and listed with the reason under ``skipped``.
+    ``metrics`` are registry names (built with their defaults), or names mapped to the options each
+    is built with (the report's ``available_metrics`` options: ``learned``'s weights file, LPIPS's
+    backbone). Metrics that cannot be computed (missing optional dependency or weights, unsuited
+    images) are left out and listed with the reason under ``skipped``.
 
     Returns
     -------
@@ -155,11 +157,22 @@ def study_table(
     kind, frame = read_answers(votes, responses)
     image_arrays, masks = _images_for(frame, images, kind)
     metric_names = list(metrics) if metrics else registered_metrics()
+    built_with = dict(metrics) if isinstance(metrics, Mapping) else {}
     results, skipped = [], {}
     for name in metric_names:
         try:
             results.append(
-                _accuracy(kind, frame, image_arrays, name, n_boot=n_boot, confidence=0.95, seed=seed, masks=masks)
+                _accuracy(
+                    kind,
+                    frame,
+                    image_arrays,
+                    name,
+                    n_boot=n_boot,
+                    confidence=0.95,
+                    seed=seed,
+                    masks=masks,
+                    options=dict(built_with.get(name) or {}),
+                )
             )
         except (MetricError, ImportError, RuntimeError, ValueError) as exc:
             if isinstance(exc, MetricError) and "unknown metric" in str(exc):
@@ -184,6 +197,7 @@ def study_table(
             "input": str(votes or responses),
             "images": str(images),
             "metrics": metric_names,
+            "options": {k: {o: str(v) for o, v in (opts or {}).items()} for k, opts in built_with.items() if opts},
             "n_boot": n_boot,
             "simulated": simulated,
         },
