@@ -266,6 +266,14 @@ def _link(t: Path, name: str, target: Path) -> Path:
     return t / name
 
 
+def _weights(t: Path) -> Path:
+    """A readable learned-metric weights file (study learn-metric's format; one layer of two channels)."""
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights
+
+    return write_channel_weights(t / "w.json", ChannelWeights(net="squeeze", layer_channels=(2,), weights=np.ones(2)))
+
+
 def _empty_dir(t: Path, name: str = "not-data") -> Path:
     (t / name).mkdir(exist_ok=True)
     return t / name
@@ -1750,12 +1758,43 @@ CASES = [
         r"--count: invalid int value: 'many'",
     ),
     ("demo-out-is-data", lambda w, t: ["demo", "--data", w.sessions, "--out", w.sessions], r"is also the input --data"),
+    # the learned metric's weights are checked before anything renders (issue 34)
+    (
+        "report-metric-weights-missing",
+        lambda w, t: ["report", "--metric-weights", t / "none.json", "--out", t / "r"],
+        r"learned metric weights .*none\.json not found",
+    ),
+    (
+        "demo-metric-weights-missing",
+        lambda w, t: ["demo", "--metric-weights", t / "none.json", "--out", t / "r"],
+        r"learned metric weights .*none\.json not found",
+    ),
+    (
+        "report-metric-weights-not-weights",
+        lambda w, t: ["report", "--metric-weights", _text(t, "w.json", '{"format": "other"}'), "--out", t / "r"],
+        r"w\.json is not a learned metric's weights file",
+    ),
+    (
+        "report-metric-weights-no-metric-step",
+        lambda w, t: ["report", "--steps", "stimuli,manifold", "--metric-weights", _weights(t), "--out", t / "r"],
+        r"--metric-weights .*w\.json: none of the steps stimuli,manifold computes image metrics; add metrics",
+    ),
     ("reproduce-no-lucy", lambda w, t: ["reproduce", "--data", _empty_dir(t), "--out", t / "r"], r"meshes/lucy.obj"),
     ("reproduce-no-out", lambda w, t: ["reproduce", "--geometry", "sphere"], r"reproduce needs --out DIR"),
     (
         "reproduce-summary-missing",
         lambda w, t: ["reproduce", "--page", t / "p.md", "--summary", t / "none.json"],
         r"no such summary",
+    ),
+    (
+        "reproduce-metric-weights-missing",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--metric-weights", t / "none.json", "--out", t / "r"],
+        r"learned metric weights .*none\.json not found",
+    ),
+    (
+        "reproduce-page-metric-weights",
+        lambda w, t: ["reproduce", "--page", t / "p.md", "--summary", t / "s.json", "--metric-weights", _weights(t)],
+        r"--metric-weights .*w\.json applies to a run, not to --page",
     ),
     (
         "reproduce-judge-one-seed",

@@ -70,3 +70,56 @@ def test_seconds_table_summarises_the_written_matrices(tmp_path):
         assert table.loc[name, "max_distance"] == pytest.approx(float(off.max()), rel=1e-12)
     assert table.loc["cubic_root (debiased)", "options"] == "debias=True"
     assert table.loc["cubic_root (debiased)", "median_distance"] < table.loc["cubic_root", "median_distance"]
+
+
+def _learned_weights(tmp_path, shared_data):
+    """A weights file as study learn-metric writes it (uniform weights over the shared SqueezeNet backbone)."""
+    import numpy as np
+
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+
+    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
+    learned = ChannelWeights(
+        net="squeeze",
+        layer_channels=(64, 128, 256, 384, 384, 512, 512),
+        weights=np.full(2240, 0.01),
+        backbone_sha256=file_sha256(backbone),
+        provenance={"backbone_weights": str(backbone)},
+    )
+    return write_channel_weights(tmp_path / "weights.json", learned)
+
+
+def test_learned_with_metric_weights_is_computed_and_its_hash_recorded(tmp_path, shared_data):
+    from translucency.metrics.learned import file_sha256
+    from translucency.reports.pipeline import PipelineConfig
+
+    weights = _learned_weights(tmp_path, shared_data)
+    ctx, ids = _context(tmp_path, None)
+    ctx.config = PipelineConfig(metric_weights=weights)
+    _report.run(ctx)
+    assert "learned" in ctx.artifacts.distances
+    assert list(read_distances(ctx.artifacts.distances["learned"]).index) == ids
+    assert ctx.artifacts.metric_options["learned"]["weights"] == weights  # what Table 1 builds it with
+    (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
+    assert "learned" in list(section.tables[0][1]["metric"])
+    sha = file_sha256(weights)
+    assert any(sha in p for p in section.paragraphs)
+    assert not any("**learned**" in p for p in section.paragraphs if p.startswith("Not computed"))
+    prov = json.loads((tmp_path / "work" / "distances" / "provenance.json").read_text())
+    assert prov["metric_weights_sha256"] == sha
+    # the matrix's own record hashes the weights among its inputs: other weights, another hash
+    first = json.loads(ctx.artifacts.distances["learned"].with_name("learned.csv.provenance.json").read_text())
+    weights.write_text(weights.read_text().replace("0.01", "0.02"))
+    ctx.config = PipelineConfig(metric_weights=weights)
+    _report.run(ctx)
+    second = json.loads(ctx.artifacts.distances["learned"].with_name("learned.csv.provenance.json").read_text())
+    assert first["inputs_hash"] != second["inputs_hash"]
+
+
+def test_learned_without_metric_weights_says_to_pass_them(tmp_path):
+    ctx, _ = _context(tmp_path, None)
+    _report.run(ctx)
+    assert "learned" not in ctx.artifacts.distances
+    (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
+    assert any("**learned**" in p and "pass --metric-weights FILE" in p for p in section.paragraphs)

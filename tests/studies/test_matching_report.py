@@ -42,7 +42,10 @@ def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
     monkeypatch.setattr(
         matrix,
         "available_metrics",
-        lambda data_dir=None: ({"cubic_root": {}, "anisoshading": {}}, {"lpips": "no weights here"}),
+        lambda data_dir=None, metric_weights=None: (
+            {"cubic_root": {}, "anisoshading": {}},
+            {"lpips": "no weights here"},
+        ),
     )
     cache = tmp_path / "cache"
     config = PipelineConfig(data_dir=shared_data, cache_dir=cache)
@@ -80,7 +83,9 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
 
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")
-    monkeypatch.setattr(matrix, "available_metrics", lambda data_dir=None: ({"cubic_root": {}}, {}))
+    monkeypatch.setattr(
+        matrix, "available_metrics", lambda data_dir=None, metric_weights=None: ({"cubic_root": {}}, {})
+    )
     config = PipelineConfig(data_dir=shared_data)
     for _ in range(2):
         ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))

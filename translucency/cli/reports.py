@@ -26,7 +26,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
             name,
             func,
             help_text,
-            inputs=[("data", ("*",)), ("envmap", None), ("sessions", ("*",))],
+            inputs=[("data", ("*",)), ("envmap", None), ("sessions", ("*",)), ("metric_weights", None)],
             outputs=[("out", _REPORT_FILES), ("cache", ())],
             # not reproduce's folder: a report would replace its index.md and index.html and leave its
             # paper-count.json describing another run (issue 31)
@@ -39,7 +39,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
 
 def _add_input_options(p: argparse.ArgumentParser, name: str) -> None:
-    """The options report and demo share: output, data, cache, variant, scheduler, sessions, envmap."""
+    """The options report and demo share: output, data, cache, variant, scheduler, sessions, envmap,
+    metric weights."""
     p.add_argument(
         "--out",
         type=Path,
@@ -73,6 +74,13 @@ def _add_input_options(p: argparse.ArgumentParser, name: str) -> None:
         type=Path,
         metavar="FILE",
         help="lat-long HDR fill map instead of the procedural sky (the report says which was used)",
+    )
+    p.add_argument(
+        "--metric-weights",
+        type=Path,
+        metavar="FILE",
+        help="the weights.json of study learn-metric: the metric 'learned' joins the metrics, Table 1 and the "
+        "matching ranking (its SHA-256 goes into provenance.json)",
     )
 
 
@@ -165,6 +173,7 @@ def _config(args: argparse.Namespace, scale: str):
         scheduler=args.scheduler,
         envmap=args.envmap,
         sessions=args.sessions,
+        metric_weights=args.metric_weights,
         generality_geometries=tuple(g.strip() for g in generality.split(",") if g.strip()) if generality else None,
         **{
             k: getattr(args, k, None)

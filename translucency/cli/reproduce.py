@@ -40,7 +40,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         _reproduce,
         "the paper at its count in one folder (renders, manifold, inverse rendering, checks, report, "
         "paper-count.json); --page writes docs/reproduction.md from a run's summary",
-        inputs=[("data", ("*",)), ("envmap", None), ("summary", None), ("also", None)],
+        inputs=[("data", ("*",)), ("envmap", None), ("summary", None), ("also", None), ("metric_weights", None)],
         outputs=[("out", (*_REPORT_FILES, *RUN_FILES)), ("page", None)],
         # a report's or demo's folder is refused as report refuses this one: a reproduction written
         # over it replaced index.md (with "Run failed", when stopped) and left the old index.html (issue 31)
@@ -89,6 +89,13 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--generality", metavar="G,G", help="Table 2 geometries (default: Armadillo, Bunny, sphere, cube)")
     p.add_argument("--neighbors", type=int, metavar="K", help="Isomap neighbours (default 5, the paper's)")
     p.add_argument("--envmap", type=Path, metavar="FILE", help="lat-long HDR fill map instead of the procedural sky")
+    p.add_argument(
+        "--metric-weights",
+        type=Path,
+        metavar="FILE",
+        help="the weights.json of study learn-metric: adds the metrics step, every metric's distances with "
+        "'learned' among them (its SHA-256 goes into paper-count.json)",
+    )
     p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: llvm_ad_rgb, else scalar_rgb)")
     p.add_argument(
         "--scheduler",
@@ -118,6 +125,12 @@ def _reproduce(args: argparse.Namespace) -> dict:
     if args.page is not None:
         from translucency.reports.reproduction_page import write_reproduction_page
 
+        if args.metric_weights is not None:
+            raise TranslucencyError(
+                f"--metric-weights {args.metric_weights} applies to a run, not to --page (which only writes the page "
+                "from a summary): drop it"
+            )
+
         summary = args.summary or (args.out / "paper-count.json" if args.out is not None else None)
         if summary is None:
             raise TranslucencyError("reproduce --page needs --summary JSON (or --out DIR of a finished run)")
@@ -135,6 +148,7 @@ def _reproduce(args: argparse.Namespace) -> dict:
         scheduler=args.scheduler,
         generality_geometries=generality,
         envmap=args.envmap,
+        metric_weights=args.metric_weights,
         **{
             k: getattr(args, k)
             for k in (

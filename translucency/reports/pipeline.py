@@ -41,6 +41,7 @@ __all__ = [
     "PAPER_CONFIG",
     "configure",
     "check_config",
+    "metric_weights_record",
     "run_pipeline",
     "Method",
     "METHODS",
@@ -77,6 +78,8 @@ STEPS = (
 )
 #: The steps' short names (``report --steps``), in order.
 STEP_NAMES = tuple(step.rpartition(".")[2] for step in STEPS)
+#: The steps that compute every usable metric (the ``learned`` one with ``metric_weights``).
+METRIC_STEPS = ("metrics", "studies", "matching")
 
 
 def select_steps(names: Sequence[str]) -> tuple[str, ...]:
@@ -119,6 +122,9 @@ class PipelineConfig:
     first batch). ``judge_spp`` > 0 judges Figure 3 again without render noise (the reproduction
     step: the debiased estimator at that spp, ``judge_seeds`` fresh seeds per point). ``sessions``
     is a ``study export-sessions`` folder whose logs the analysis step reads (fine-tuning share).
+    ``metric_weights`` is the ``learned`` metric's weights file (``study learn-metric``'s
+    weights.json): with it the metrics, studies and matching steps compute ``learned`` beside the
+    other metrics; without it they name it as not computed.
     """
 
     materials: int = 16
@@ -147,6 +153,7 @@ class PipelineConfig:
     judge_spp: int = 0
     judge_seeds: int = 2
     sessions: Path | None = None
+    metric_weights: Path | None = None
 
     def __post_init__(self) -> None:
         methods_of(self.method)
@@ -311,6 +318,9 @@ class PipelineArtifacts:
     variant: str | None = None
     #: metrics step: metric name -> its distances CSV (mean over lightings).
     distances: dict[str, Path] = field(default_factory=dict)
+    #: metrics step: metric name -> the options it was computed with (``available_metrics``'s), for
+    #: the studies step's Table 1.
+    metric_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     #: metrics step: ``{"cubic_root": CSV}`` debiased by the set's noise estimates (empty without them).
     distances_debiased: dict[str, Path] = field(default_factory=dict)
     #: manifold step: the first method's manifold folder.
@@ -357,8 +367,19 @@ def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
     TranslucencyError
         Fewer materials than the manifold and its leave-one-out stability check need (neighbours + 2,
         and at least 4 for a hull), more study materials than materials, a bad count, or an
-        ``envmap`` with the manifold step (whose evaluation and inverse renders take no map yet).
+        ``envmap`` with the manifold step (whose evaluation and inverse renders take no map yet),
+        ``metric_weights`` that is not a readable weights file or that no step would use.
     """
+    if config.metric_weights is not None:
+        from ..metrics.io import read_channel_weights
+
+        names = [step.rpartition(".")[2] for step in steps]
+        if not set(names) & set(METRIC_STEPS):
+            raise TranslucencyError(
+                f"--metric-weights {config.metric_weights}: none of the steps {','.join(names)} computes image metrics; "
+                f"add {' or '.join(METRIC_STEPS)} to --steps, or drop --metric-weights"
+            )
+        read_channel_weights(config.metric_weights)  # one line naming the file when it is missing or damaged
     if config.envmap is not None:
         if not Path(config.envmap).is_file():
             raise TranslucencyError(f"--envmap {config.envmap}: no such file")
@@ -386,6 +407,16 @@ def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
             f"the 2AFC study uses {config.study_materials} materials but only {m} are rendered: "
             f"use --count {config.study_materials} or more"
         )
+
+
+def metric_weights_record(config: PipelineConfig) -> dict[str, Any]:
+    """``{"metric_weights": path, "metric_weights_sha256": hex}`` of the run's learned weights ({} without):
+    the path can be rewritten in place (``study learn-metric`` does), the hash says which weights were used."""
+    if config.metric_weights is None:
+        return {}
+    from ..metrics.learned import file_sha256
+
+    return {"metric_weights": str(config.metric_weights), "metric_weights_sha256": file_sha256(config.metric_weights)}
 
 
 def run_pipeline(
@@ -446,7 +477,13 @@ def run_pipeline(
     )
     index = report.write()
     config_record = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(config).items()}
-    write_provenance(out, config=config_record, seeds={"seed": config.seed}, variant=ctx.artifacts.variant)
+    write_provenance(
+        out,
+        config=config_record,
+        seeds={"seed": config.seed},
+        variant=ctx.artifacts.variant,
+        extra=metric_weights_record(config),
+    )
     (out / RUN_MARKER).unlink(missing_ok=True)
     result = {
         "out": str(out),

@@ -4,7 +4,8 @@ A preset over :func:`translucency.reports.pipeline.run_pipeline`: 100 materials 
 ``--data``), Table 2 against the Armadillo, the Bunny, the sphere and the cube (thickness-matched),
 128 px stimuli whose samples are chosen by a noise target, a 12 x 12 grid inverse-rendered at every
 point inside the hull, known-material recovery, and Figure 3 judged again without render noise. It
-runs the stimuli, manifold and reproduction steps and writes, beside the report, the run's summary
+runs the stimuli, manifold and reproduction steps (and, given ``metric_weights``, the metrics step:
+every metric's matrix, the ``learned`` one's among them) and writes, beside the report, the run's summary
 ``DIR/paper-count.json`` (:data:`SUMMARY_NAME`), from which
 :func:`translucency.reports.reproduction_page.write_reproduction_page` makes docs/reproduction.md.
 
@@ -157,7 +158,8 @@ def run_reproduce(
     """
     import json
 
-    steps = select_steps(REPRODUCE_STEPS)
+    # with the learned metric's weights, the metrics step computes every metric's matrix (learned's too)
+    steps = select_steps(REPRODUCE_STEPS + (("metrics",) if config.metric_weights is not None else ()))
     check_config(config, steps)  # before the marker and the runs file: a refused run writes nothing
     out = ensure_writable_dir(out_dir)
     runs = _runs(out)

@@ -141,7 +141,12 @@ def _evaluate_metrics(
     config = ctx.config
     results: dict[str, dict] = {}
     for metric, options in usable.items():
-        lpips = {"lpips_net": options.get("net"), "lpips_weights": options.get("weights")} if metric == "lpips" else {}
+        if metric == "lpips":
+            flags = {"lpips_net": options.get("net"), "lpips_weights": options.get("weights")}
+        elif metric == "learned":  # its backbone file is --lpips-weights beside --metric-weights
+            flags = {"metric_weights": options.get("weights"), "lpips_weights": options.get("backbone_weights")}
+        else:
+            flags = {}
         result = evaluate_matching_study(
             None,
             metric=metric,
@@ -151,7 +156,7 @@ def _evaluate_metrics(
             seed=config.seed,
             cache_dir=cache_dir,
             show_progress=getattr(ctx, "show_progress", None),
-            **lpips,
+            **flags,
         )
         atomic_write_csv(work / f"{metric}_cells.csv", result["_result"].table)
         results[metric] = result
@@ -216,7 +221,7 @@ def run(ctx: PipelineContext) -> None:
         return
     downsample = DOWNSAMPLE.get(config.label, 4)
     mset = read_lanza2021_matching(data_dir / "lanza2021_dynamic")
-    usable, reasons = available_metrics(data_dir)
+    usable, reasons = available_metrics(data_dir, metric_weights=config.metric_weights)
     work = ctx.work_dir / "matching"
     # the render cache when given (shared between reports), else the report's own work folder
     cache_dir = Path(config.cache_dir) if config.cache_dir else work / "cache"

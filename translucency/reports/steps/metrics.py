@@ -6,8 +6,10 @@ Reads the stimulus set of the stimuli step (``ctx.artifacts.stimuli``), writes
 when the set has noise estimates, ``ctx.artifacts.distances_debiased = {"cubic_root": path}``
 for ``cubic_root_debiased.csv``) and adds
 a section with each metric's seconds and the rank correlations between the metrics' distances.
-Metrics that cannot run here (no torch; no LPIPS backbone weights) are named in the report with the
-reason, never skipped silently.
+Metrics that cannot run here (no torch; no LPIPS backbone weights; ``learned`` without
+``config.metric_weights``) are named in the report with the reason, never skipped silently. It also
+records ``ctx.artifacts.metric_options = {metric: options}`` of the metrics it computed, which the
+studies step scores Table 1 with.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import pandas as pd
 from translucency._io import write_provenance
 from translucency.errors import MetricError, TranslucencyError
 from translucency.metrics.matrix import available_metrics
-from translucency.reports.pipeline import PipelineContext
+from translucency.reports.pipeline import PipelineContext, metric_weights_record
 from translucency.reports.report import save_figure
 from translucency.stimuli.distances import NOISE_COLUMN, compute_distances
 
@@ -90,7 +92,7 @@ def run(ctx: PipelineContext) -> None:
     if stimuli is None:
         raise TranslucencyError("the metrics step needs the stimuli step's set: run the stimuli step first")
     out_dir = Path(ctx.work_dir) / "distances"
-    usable, skipped = available_metrics(ctx.config.data_dir)
+    usable, skipped = available_metrics(ctx.config.data_dir, metric_weights=ctx.config.metric_weights)
     paths: dict[str, Path] = {}
     frames: dict[str, pd.DataFrame] = {}
     summary = []
@@ -128,9 +130,11 @@ def run(ctx: PipelineContext) -> None:
         extra={
             "files": {k: v.name for k, v in paths.items()},
             "debiased_files": {k: v.name for k, v in debiased.items()},
+            **metric_weights_record(ctx.config),
         },
     )
     ctx.artifacts.distances = paths
+    ctx.artifacts.metric_options = {k: usable[k] for k in paths}
     ctx.artifacts.distances_debiased = debiased
 
     tables = [
@@ -167,6 +171,12 @@ def run(ctx: PipelineContext) -> None:
             "cubic_root (debiased): the same matrix with each stimulus's render-noise variance (`noise_cubic_root` of "
             "stimuli.csv) taken out of the squared distances per lighting, `sqrt(max(d^2 - v_i - v_j, 0))` "
             "(`--debias`); the difference of the medians is what render noise adds to a typical distance."
+        )
+    if "learned" in paths:
+        record = metric_weights_record(ctx.config)
+        paragraphs.append(
+            f"learned: the channel weights of `{record['metric_weights']}` (`--metric-weights`, SHA-256 "
+            f"{record['metric_weights_sha256']}; fitted by `translucency study learn-metric`) over LPIPS's frozen backbone."
         )
     if skipped:
         paragraphs.append("Not computed: " + "; ".join(f"**{k}**: {v}" for k, v in skipped.items()))

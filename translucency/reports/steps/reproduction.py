@@ -52,7 +52,7 @@ from translucency.manifold.io import manifold_stimuli_dir
 from translucency.manifold.inverse import DEBIASED_SEED_OFFSET, evaluation_seeds, fit_seeds, selection_seeds
 from translucency.manifold.model import load_manifold
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_TABLE2
-from translucency.reports.pipeline import ManifoldArtifacts, PipelineContext, methods_of
+from translucency.reports.pipeline import ManifoldArtifacts, PipelineContext, methods_of, metric_weights_record
 from translucency.reports.prose import lighting_fill
 from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.materials import PARAMETERS, Material
@@ -283,6 +283,8 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "generality_geometries": [Path(str(g)).stem for g in config.generality_geometries],
         "lighting": lighting_fill(config.envmap),
         "envmap": None if config.envmap is None else str(config.envmap),
+        # the learned metric's weights of the metrics step (--metric-weights), by content
+        "metric_weights": metric_weights_record(config) or None,
         "grid_size": int(config.grid_size),
         "invert_points": config.invert_points,
         "seed": int(config.seed),

@@ -3,7 +3,8 @@
 From the stimulus set of the stimuli step it designs a study on ``config.study_materials``
 materials, exports it for MTurk, lets ``config.simulated_participants`` simulated observers answer
 (cubic root psychometric function, 20% random clickers), imports and filters their answers and
-tabulates every registered metric's accuracy (Table 1's shape), labelled SIMULATED. With
+tabulates every registered metric's accuracy (Table 1's shape; each metric built with the metrics
+step's options, so ``learned`` is in it with ``config.metric_weights``), labelled SIMULATED. With
 ``config.data_dir`` holding ``lagunas2019``, it adds cubic-root accuracy on that real data set's
 test split.
 """
@@ -18,6 +19,7 @@ import pandas as pd
 from translucency.analysis.accuracy import triplet_distances, votes_accuracy
 from translucency.analysis.agreement import fleiss_kappa_votes
 from translucency.metrics import get as get_metric, names as metric_names
+from translucency.metrics.matrix import available_metrics
 from translucency.reports.pipeline import PipelineContext, StudyArtifacts
 from translucency.studies.design import DesignSpec, create_study
 from translucency.studies.evaluate import study_agreement, study_table
@@ -66,6 +68,16 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
     ]
 
 
+def _table1_metrics(ctx: PipelineContext) -> dict[str, dict[str, Any]]:
+    """Every registered metric, each with the options the metrics step computed it with (that step's,
+    or ``available_metrics``'s when it did not run): ``learned`` gets ``config.metric_weights``."""
+    usable = ctx.artifacts.metric_options
+    if not usable:
+        usable, _ = available_metrics(ctx.config.data_dir, metric_weights=ctx.config.metric_weights)
+    # a metric the metrics step could not build is tried with its defaults: it is skipped with its reason
+    return {name: dict(usable.get(name, {})) for name in metric_names()}
+
+
 def run(ctx: PipelineContext) -> None:
     """Design, export, simulate, import, filter and tabulate; add the report section."""
     config = ctx.config
@@ -98,7 +110,7 @@ def run(ctx: PipelineContext) -> None:
     filtered = filter_responses_file(work / "responses_SIMULATED.csv", work / "responses_filtered_SIMULATED.csv")
     table = study_table(
         images=stimuli_dir,
-        metrics=metric_names(),
+        metrics=_table1_metrics(ctx),
         out_dir=work / "table1",
         responses=work / "responses_filtered_SIMULATED.csv",
         n_boot=200,
