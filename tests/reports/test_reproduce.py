@@ -88,6 +88,30 @@ def test_reproduce_config_is_the_papers_count_on_lucy(tmp_path):
     assert (small.geometry, small.materials, small.method, small.study_materials) == ("sphere", 8, "paper", 8)
 
 
+def test_metric_weights_add_the_metrics_step_and_their_hash_to_the_summary(tmp_path):
+    from translucency.metrics.learned import file_sha256
+    from translucency.reports.pipeline import metric_weights_record
+    from translucency.reports.reproduce import reproduce_config, reproduce_steps
+
+    plain = reproduce_config(geometry="sphere")
+    assert [s.rpartition(".")[2] for s in reproduce_steps(plain)] == ["stimuli", "manifold", "reproduction"]
+    assert metric_weights_record(plain) == {}
+    weights = tmp_path / "weights.json"
+    weights.write_text("{}")
+    learned = reproduce_config(geometry="sphere", metric_weights=weights)
+    # in pipeline order: the manifold step then reuses the metrics step's cubic root matrices
+    assert [s.rpartition(".")[2] for s in reproduce_steps(learned)] == [
+        "stimuli",
+        "metrics",
+        "manifold",
+        "reproduction",
+    ]
+    assert metric_weights_record(learned) == {
+        "metric_weights": str(weights),
+        "metric_weights_sha256": file_sha256(weights),
+    }
+
+
 def test_judge_differences_calls_a_point_by_its_paired_t_test():
     rows = []
     for seed, (a, b, c) in enumerate([(-1.0, 0.1, 0.5), (-1.1, -0.2, 0.6), (-0.9, 0.3, 0.55), (-1.05, -0.4, 0.52)]):

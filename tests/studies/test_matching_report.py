@@ -92,3 +92,40 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
         run(ctx)
     assert list((tmp_path / "work" / "matching" / "cache" / "matching-distances").glob("cubic_root-*.json"))
     assert ctx.artifacts.matching.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
+
+
+def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path):
+    import numpy as np
+
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+    from translucency.reports.steps.matching import _evaluate_metrics
+    from translucency.studies.matching import read_lanza2021_matching
+
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("lpips")
+    if not (shared_data / "lanza2021_dynamic").is_dir():
+        pytest.fail("lanza2021_dynamic missing from the shared data")
+    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
+    learned = ChannelWeights(
+        net="squeeze",
+        layer_channels=(64, 128, 256, 384, 384, 512, 512),
+        weights=np.full(2240, 0.01),
+        backbone_sha256=file_sha256(backbone),
+        provenance={"backbone_weights": str(backbone)},
+    )
+    weights = write_channel_weights(tmp_path / "weights.json", learned)
+    mset = read_lanza2021_matching(shared_data / "lanza2021_dynamic")
+    ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
+    (tmp_path / "work").mkdir()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # small forward passes on a shared machine: one thread (tests/metrics/conftest.py)
+    try:
+        # the weights go in as evaluate-matching's --metric-weights; the cache is keyed by their SHA-256
+        # (tests/studies/test_learned_metric_commands.py)
+        result = _evaluate_metrics(ctx, {"learned": {"weights": weights}}, mset, 16, tmp_path / "work", tmp_path / "c")
+    finally:
+        torch.set_num_threads(threads)
+    assert result["learned"]["options"]["weights"] == str(weights)
+    assert result["learned"]["distances"]["computed"] == 216
+    assert (tmp_path / "work" / "learned_cells.csv").is_file()

@@ -46,3 +46,40 @@ def test_report_step_without_stimuli(tmp_path):
     ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
     run(ctx)
     assert "Skipped" in ctx.report.sections[0].paragraphs[0]
+
+
+def test_table1_has_the_learned_metric_given_its_weights(tmp_path, shared_data, monkeypatch):
+    import numpy as np
+
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+    from translucency.reports.steps.studies import run
+
+    pytest.importorskip("lpips")
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))  # no LPIPS backbone but the shared one
+    monkeypatch.delenv("TRANSLUCENCY_LPIPS_WEIGHTS", raising=False)
+    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
+    weights = write_channel_weights(
+        tmp_path / "weights.json",
+        ChannelWeights(
+            net="squeeze",
+            layer_channels=(64, 128, 256, 384, 384, 512, 512),
+            weights=np.full(2240, 0.01),
+            backbone_sha256=file_sha256(backbone),
+            provenance={"backbone_weights": str(backbone)},
+        ),
+    )
+    stimuli = make_stimulus_set(tmp_path / "set", n_materials=4, size=32)
+    ctx = PipelineContext(
+        config=PipelineConfig(study_materials=4, simulated_participants=5, metric_weights=weights),
+        work_dir=tmp_path / "work",
+        report=Report(tmp_path / "report"),
+    )
+    ctx.artifacts.stimuli = stimuli
+    # as the metrics step leaves them (tests/metrics/test_metrics_report.py runs that step with weights)
+    ctx.artifacts.metric_options = {"cubic_root": {}, "learned": {"weights": weights}}
+    run(ctx)
+    (section,) = ctx.report.sections
+    table = section.tables[0][1].set_index("metric")
+    assert "learned" in table.index and 0.0 <= table.loc["learned", "majority_all"] <= 1.0
+    assert 0.0 <= table.loc["learned", "raw_all"] <= table.loc["learned", "ceiling_all"] + 1e-12

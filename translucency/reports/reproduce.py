@@ -45,6 +45,7 @@ __all__ = [
     "RUNS_NAME",
     "REPRODUCE_STEPS",
     "reproduce_config",
+    "reproduce_steps",
     "run_reproduce",
 ]
 
@@ -140,6 +141,12 @@ def _terminate(signum: int, frame: Any) -> None:
     raise SystemExit(128 + signum)
 
 
+def reproduce_steps(config: PipelineConfig) -> tuple[str, ...]:
+    """The step modules a reproduction runs: :data:`REPRODUCE_STEPS`, and with ``metric_weights`` the
+    metrics step too (every metric's matrix, the ``learned`` one's among them), in pipeline order."""
+    return select_steps(REPRODUCE_STEPS + (("metrics",) if config.metric_weights is not None else ()))
+
+
 def run_reproduce(
     config: PipelineConfig,
     out_dir: str | os.PathLike,
@@ -158,8 +165,7 @@ def run_reproduce(
     """
     import json
 
-    # with the learned metric's weights, the metrics step computes every metric's matrix (learned's too)
-    steps = select_steps(REPRODUCE_STEPS + (("metrics",) if config.metric_weights is not None else ()))
+    steps = reproduce_steps(config)
     check_config(config, steps)  # before the marker and the runs file: a refused run writes nothing
     out = ensure_writable_dir(out_dir)
     runs = _runs(out)
