@@ -204,3 +204,44 @@ def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, mon
     assert len(err) == 1 and "unknown step(s) figures" in err[0] and "matching" in err[0]
     assert main(["report", "--steps", ",", "--out", str(tmp_path / "r")]) == 1
     assert "(none given)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_run_given_learned_weights_has_learned_in_its_metric_tables(tmp_path, shared_data, monkeypatch):
+    """A tiny real run (6 materials at 32 px, 4 spp): the metrics section and Table 1 list `learned`,
+    and provenance.json records the weights' SHA-256 (issue 34)."""
+    import io
+    import json
+
+    import numpy as np
+
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+    from translucency.reports.pipeline import configure, run_pipeline, select_steps
+
+    pytest.importorskip("lpips")
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))  # lpips itself is left out: quicker
+    monkeypatch.delenv("TRANSLUCENCY_LPIPS_WEIGHTS", raising=False)
+    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
+    weights = write_channel_weights(
+        tmp_path / "weights.json",
+        ChannelWeights(
+            net="squeeze",
+            layer_channels=(64, 128, 256, 384, 384, 512, 512),
+            weights=np.full(2240, 0.01),
+            backbone_sha256=file_sha256(backbone),
+            provenance={"backbone_weights": str(backbone)},
+        ),
+    )
+    config = configure(
+        materials=6, neighbors=2, resolution=32, spp=4, cache_dir=tmp_path / "cache", metric_weights=weights
+    )
+    out = tmp_path / "out"
+    run_pipeline(config, out, steps=select_steps(["stimuli", "metrics", "studies"]), log=io.StringIO())
+    seconds = pd.read_csv(out / "tables" / "metrics_seconds.csv")
+    assert "learned" in set(seconds["metric"])
+    table1 = pd.read_csv(out / "tables" / "table1_simulated.csv").set_index("metric")
+    assert "learned" in table1.index and 0.0 <= table1.loc["learned", "majority_all"] <= 1.0
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["metric_weights_sha256"] == file_sha256(weights)
+    assert provenance["config"]["metric_weights"] == str(weights)
