@@ -92,6 +92,7 @@ def test_metric_weights_add_the_metrics_step_and_their_hash_to_the_summary(tmp_p
     from translucency.metrics.learned import file_sha256
     from translucency.reports.pipeline import metric_weights_record
     from translucency.reports.reproduce import reproduce_config, reproduce_steps
+    from translucency.reports.reproduction_page import command_line
 
     plain = reproduce_config(geometry="sphere")
     assert [s.rpartition(".")[2] for s in reproduce_steps(plain)] == ["stimuli", "manifold", "reproduction"]
@@ -110,6 +111,10 @@ def test_metric_weights_add_the_metrics_step_and_their_hash_to_the_summary(tmp_p
         "metric_weights": str(weights),
         "metric_weights_sha256": file_sha256(weights),
     }
+    # the page shows the machine's file as a placeholder, as it does the other paths
+    assert command_line(["translucency", "reproduce", "--metric-weights", str(weights)]).endswith(
+        "--metric-weights WEIGHTS"
+    )
 
 
 def test_judge_differences_calls_a_point_by_its_paired_t_test():

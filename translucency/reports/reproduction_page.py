@@ -106,13 +106,14 @@ _PLACEHOLDERS = {
     "--cache": "CACHE",
     "--data": "DATA",
     "--envmap": "EXR",
+    "--metric-weights": "WEIGHTS",
     "--summary": "JSON",
     "--page": "MD",
 }
 
 
 def command_line(command: list[str] | None) -> str:
-    """The run's command with its folders as placeholders (OUT, CACHE, DATA, EXR)."""
+    """The run's command with its folders as placeholders (OUT, CACHE, DATA, EXR, WEIGHTS)."""
     words = list(command or ["translucency", "reproduce", "..."])
     for i, word in enumerate(words[:-1]):
         if word in _PLACEHOLDERS:

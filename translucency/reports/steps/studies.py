@@ -74,8 +74,10 @@ def _table1_metrics(ctx: PipelineContext) -> dict[str, dict[str, Any]]:
     usable = ctx.artifacts.metric_options
     if not usable:
         usable, _ = available_metrics(ctx.config.data_dir, metric_weights=ctx.config.metric_weights)
-    # a metric the metrics step could not build is tried with its defaults: it is skipped with its reason
-    return {name: dict(usable.get(name, {})) for name in metric_names()}
+    given = {"learned": {"weights": ctx.config.metric_weights}} if ctx.config.metric_weights is not None else {}
+    # a metric the metrics step could not compute is tried again (with the run's weights for learned):
+    # Table 1 then leaves it out with its own reason
+    return {name: dict(usable.get(name) or given.get(name, {})) for name in metric_names()}
 
 
 def run(ctx: PipelineContext) -> None:
