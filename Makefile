@@ -59,7 +59,7 @@ test-fast: lint
 	$(BIN)/python -m pytest -q -m "not slow"
 
 # These read another run's output or write into a folder they are given: each docstring has its command.
-BENCH_WITH_ARGUMENTS := distribution final_check_audit grid_scheduler invert_diagnosis invert_evaluate \
+BENCH_WITH_ARGUMENTS := distribution figure4_claims final_check_audit grid_scheduler invert_diagnosis invert_evaluate \
 	invert_figure invert_jensen invert_process invert_tested reproduction_probe resolution
 
 bench: setup
