@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from translucency.errors import ManifoldError
@@ -39,6 +40,14 @@ def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, t
     from translucency.manifold.recovery import known_targets
     from translucency.metrics import get as get_metric
 
+    from translucency.images import write_png
+
+    # an object mask, as rendered sets have: the image error is also scored over its pixels only
+    mask = np.zeros((8, 8), bool)
+    mask[2:6, 1:6] = True
+    write_png(synthetic_stimuli / "masks" / "mask.png", mask.astype(np.uint8) * 255, linear=False)
+    table = pd.read_csv(synthetic_stimuli / "stimuli.csv")
+    table.assign(mask="masks/mask.png").to_csv(synthetic_stimuli / "stimuli.csv", index=False)
     build_manifold(synthetic_stimuli, tmp_path / "m")
     model = load_manifold(tmp_path / "m")
     truths = [Material(0.3, 2.0, 0.7, 0.2), Material(0.1, 50.0, 0.95, -0.3)]
@@ -79,6 +88,11 @@ def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, t
         assert (row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g) == tuple(fit["found"].as_array())
         fresh = evaluate_error(targets, fit["found"], geometry, spp=settings["spp"], seed=evaluation_seed(7 + j))
         assert row.image_error == pytest.approx(fresh, rel=1e-5)
+        on_object = evaluate_error(
+            targets, fit["found"], geometry, spp=settings["spp"], seed=evaluation_seed(7 + j), mask=mask
+        )
+        assert row.rms_error_object == pytest.approx(on_object / math.sqrt(3 * 20), rel=1e-5)
+        assert on_object < fresh  # 20 of the 64 pixels
     assert list(frame["known"]) == [0, 1] and set(RECOVERY_COLUMNS) <= set(frame.columns)
     for row, truth in zip(frame.itertuples(), truths):
         found = Material(row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g)

@@ -123,6 +123,13 @@ def test_error_to_target_is_the_plain_cube_root_distance(scenes):
     target = np.full((4, 6, 4), 0.9, np.float32)  # an alpha channel is ignored
     error = error_to_target(renderer, MATERIAL, target, "side")
     assert error == pytest.approx(cubic_root_distance(np.full((4, 6, 3), 0.9), np.full((4, 6, 3), 0.1)))
+    # over a mask: the 6 pixels inside it, whatever the target is outside
+    mask = np.zeros((4, 6), bool)
+    mask[1:3, 2:5] = True
+    target[0, 0, :3] = 50.0
+    inside = error_to_target(renderer, MATERIAL, target, "side", mask=mask)
+    assert inside == pytest.approx(cubic_root_distance(np.full((6, 3), 0.9), np.full((6, 3), 0.1)))
+    assert error_to_target(renderer, MATERIAL, target, "side") > error
     with pytest.raises(StimulusError, match="target image is 8x8 but the renders are 6x4"):
         error_to_target(renderer, MATERIAL, np.zeros((8, 8, 3)), "side")
 

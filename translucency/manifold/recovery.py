@@ -26,6 +26,7 @@ import pandas as pd
 
 from ..errors import ManifoldError
 from ..metrics import get as get_metric
+from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
 from .grid import grid_points, point_targets, render_context, render_settings
@@ -45,6 +46,7 @@ RECOVERY_COLUMNS = (
     "image_error",
     "eq5_error",
     "rms_error",
+    "rms_error_object",
     "seconds",
 )
 
@@ -117,7 +119,9 @@ def recover_known(
         One row per known material: :data:`RECOVERY_COLUMNS` and ``truth_*``, ``eq5_*``, ``opt_*``.
         ``image_error`` and ``eq5_error`` are cubic root errors (mean over the lightings) under one
         fresh evaluation seed; ``rms_error`` is ``image_error`` per RGB value, i.e. divided by
-        sqrt(3 H W) (the paper's 0.048 is per value).
+        sqrt(3 H W) (the paper's 0.048 is per value); ``rms_error_object`` the same over the
+        object's pixels only (the set's mask; NaN for a set without one): the background, where
+        every material renders alike, dilutes ``rms_error``.
     """
     if not truths:
         raise ManifoldError("recover_known needs at least one known material")
@@ -129,6 +133,9 @@ def recover_known(
     renderer = context.inverse_renderer(rec)
     # one target renderer for every known material: the set read and its geometry loaded once, the render cache
     target_renderer = MaterialRenderer.for_stimulus_set(context.stimuli, cache_dir=cache_dir)
+    mask = read_stimulus_set(context.stimuli).object_mask() if context.stimuli is not None else None
+    if mask is not None and (mask.shape != (context.height, context.width) or not mask.any()):
+        mask = None
     rows = []
     for j, truth in enumerate(truths):
         point_seed = seed + j
@@ -143,6 +150,10 @@ def recover_known(
         renderer.fit(targets, eq5, seed=point_seed)
         found = renderer.material_
         error = evaluate_error(targets, found, context.geometry, spp=context.spp, seed=eval_seed, **context.scene)
+        if mask is not None:  # the same seed: the object's pixels of the same renders
+            error_object = evaluate_error(
+                targets, found, context.geometry, spp=context.spp, seed=eval_seed, mask=mask, **context.scene
+            )
         row: dict[str, Any] = {
             "known": j,
             "recipe": rec.name,
@@ -153,6 +164,7 @@ def recover_known(
             "image_error": float(error),
             "eq5_error": float(eq5_error),
             "rms_error": float(error) / math.sqrt(3 * np.prod(next(iter(targets.values())).shape[:2])),
+            "rms_error_object": math.nan if mask is None else float(error_object) / math.sqrt(3 * int(mask.sum())),
             "seconds": round(time.perf_counter() - t0, 3),
         }
         for prefix, material in (("truth", truth), ("eq5", eq5), ("opt", found)):

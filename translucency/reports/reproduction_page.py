@@ -365,23 +365,36 @@ def _known_materials_section(s: dict[str, Any], run: str, others: Sequence[tuple
         "",
         f"Known materials (another Halton seed than the set's) rendered like the stimuli and inverted from Eq. 5 at "
         f"the closest grid point; parameter MAE in normalised units (docs/inverse-rendering.md, section 4), image "
-        f"error per RGB value; {run}:",
+        f"error per RGB value over the whole image and over the object's pixels only (the set's mask); {run}:",
         "",
         *_table(
-            ["", "materials", "parameter MAE", "image error per value"],
+            ["", "materials", "parameter MAE", "image error per value", "per object value"],
             _against_paper(
                 [
                     "paper (Sec. 4.3, 128 px)",
                     "not given",
                     fmt(PAPER_KNOWN["mae_128"]),
                     fmt(PAPER_KNOWN["image_error_128"]),
+                    "not given",
                 ],
-                ["this run", known.get("materials", "?"), fmt(known["mae"]), fmt(known["image_error"])],
+                ["this run", known.get("materials", "?"), *_known_cells(known)],
                 others,
-                lambda o: [o["known"].get("materials", "?"), fmt(o["known"]["mae"]), fmt(o["known"]["image_error"])],
+                lambda o: [o["known"].get("materials", "?"), *_known_cells(o["known"])],
             ),
         ),
+        "",
+        "The paper gives its image error as a cubic root metric value without its normalisation; the whole-image "
+        "value per RGB value is the one compared with it (the paper's metric is defined over the image). Over the "
+        "whole image the background, which renders alike for every material, dilutes the error: the object-only "
+        "value is the error of the material itself"
+        + ("" if "image_error_object" in known else " (this run's summary predates it: n/a)")
+        + ".",
     ]
+
+
+def _known_cells(known: dict[str, Any]) -> list[str]:
+    """Parameter MAE, image error per value, and per object value (n/a in a summary from before it)."""
+    return [fmt(known["mae"]), fmt(known["image_error"]), fmt(known.get("image_error_object"))]
 
 
 def _figure4_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:

@@ -169,6 +169,18 @@ class StimulusSet:
             .drop(columns="_o")
         )
 
+    def object_mask(self) -> np.ndarray | None:
+        """The set's object mask (H x W bool, every stimulus shares the first row's), or None for a
+        set without one (hand-made, or its ``mask`` file missing)."""
+        from ..images import read_mask
+
+        if "mask" not in self.stimuli.columns or self.stimuli.empty:
+            return None
+        rel = self.stimuli["mask"].iloc[0]
+        if not isinstance(rel, str) or not (self.root / rel).is_file():
+            return None
+        return read_mask(self.root / rel)
+
     def image_path(self, row: pd.Series | dict, column: str = "image") -> Path:
         return self.root / str(row[column])
 

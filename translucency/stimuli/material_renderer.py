@@ -399,7 +399,12 @@ class MaterialRenderer:
 
 
 def error_to_target(
-    renderer: MaterialRenderer, material: Material, target_image: np.ndarray | Any, lighting: str
+    renderer: MaterialRenderer,
+    material: Material,
+    target_image: np.ndarray | Any,
+    lighting: str,
+    *,
+    mask: np.ndarray | None = None,
 ) -> float:
     """The cube-root error of ``material`` to ``target_image`` under ``lighting``.
 
@@ -407,7 +412,8 @@ def error_to_target(
     the target by :func:`translucency.metrics.cubic_root.cubic_root_distance`: the plain L2 norm of
     the cube-root difference over all pixels and channels (not the per-value rms), the distance
     the stimuli's noise estimates, the manifold's evaluation and the editing study use. Means over
-    lightings are the caller's (e.g. :func:`translucency.manifold.inverse.evaluate_error`).
+    lightings are the caller's (e.g. :func:`translucency.manifold.inverse.evaluate_error`). With
+    ``mask`` (H x W bool) the norm is over those pixels only (e.g. the object's).
 
     Raises
     ------
@@ -421,4 +427,6 @@ def error_to_target(
             f"target image is {target.shape[1]}x{target.shape[0]} but the renders are "
             f"{image.shape[1]}x{image.shape[0]}; render at the target's size (resolution={target.shape[1]}x{target.shape[0]})"
         )
+    if mask is not None:
+        return float(cubic_root_distance(target[..., :3][mask], image[..., :3][mask]))
     return float(cubic_root_distance(target[..., :3], image[..., :3]))

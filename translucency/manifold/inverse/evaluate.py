@@ -33,6 +33,7 @@ def evaluate_error(
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
     envmap: str | os.PathLike | None = None,
+    mask: np.ndarray | None = None,
 ) -> float:
     """Cubic root distance, mean over lightings, between ``targets`` and forward renders of ``material``.
 
@@ -40,7 +41,8 @@ def evaluate_error(
     the error is comparable with the distances between stimuli; ``distribution``,
     ``medium_scale`` and ``envmap`` must be the stimulus set's (:func:`translucency.manifold.grid.render_context`).
     Lighting k renders with ``seed + k``; each error is
-    :func:`~translucency.stimuli.material_renderer.error_to_target`.
+    :func:`~translucency.stimuli.material_renderer.error_to_target` (over ``mask``'s pixels only
+    where one is given, e.g. the stimulus set's object mask).
     """
     distribution, medium_scale = check_scene_options(distribution, medium_scale)
     errors = []
@@ -57,7 +59,7 @@ def evaluate_error(
             medium_scale=medium_scale,
             envmap=envmap,
         )
-        errors.append(error_to_target(renderer, material, target, light))
+        errors.append(error_to_target(renderer, material, target, light, mask=mask))
     return float(np.mean(errors))
 
 

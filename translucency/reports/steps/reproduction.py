@@ -222,16 +222,9 @@ def point_brightness(mdir: str | Path, points: pd.DataFrame) -> tuple[np.ndarray
     """The mean linear luminance (Rec. 709 Y) of each point's Eq. 3 images, mean over lightings, over
     the object's pixels (the stimulus set's mask), and where it was measured (``object``, or
     ``image`` for a set without a mask of the images' size)."""
-    from translucency.images import read_mask
-
     model = load_manifold(mdir)
-    root = manifold_stimuli_dir(model.root)
-    stimuli = read_stimulus_set(root).stimuli
     size = model.images(model.lightings[0]).shape[1:3]
-    mask = None
-    if "mask" in stimuli.columns and isinstance(stimuli["mask"].iloc[0], str):
-        path = root / str(stimuli["mask"].iloc[0])
-        mask = read_mask(path) if path.is_file() else None
+    mask = read_stimulus_set(manifold_stimuli_dir(model.root)).object_mask()
     if mask is None or mask.shape != size or not mask.any():
         mask = np.ones(size, dtype=bool)
         where = "image"
@@ -276,6 +269,10 @@ def _known(recovery: pd.DataFrame | None) -> dict[str, Any]:
         # per RGB value, as the paper's 0.048 appears to be (docs/inverse-rendering.md, section 4)
         "image_error": float(recovery["rms_error"].mean()),
         "image_error_l2": float(recovery["image_error"].mean()),
+        # per RGB value over the object's pixels only (NaN without a mask): the background dilutes the above
+        "image_error_object": float(recovery["rms_error_object"].mean())
+        if "rms_error_object" in recovery.columns
+        else math.nan,
         "optimizer_below_eq5": int((recovery["image_error"] < recovery["eq5_error"]).sum()),
     }
 
