@@ -347,6 +347,8 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert _cell(page, "this run", "parameter MAE") == fmt(0.15)
     assert str(out) not in page and "--out OUT" in page  # a placeholder, not the machine's folder
     assert "procedural sky" in page and "## Where the paper is silent" in page
+    above = int((stimuli["noise_ratio"] > 0.5).sum())
+    assert f"this run: {above} of {len(stimuli)} stimuli stayed above the target 0.5 at 16 spp" in page
     assert set(written["figures"]) >= {"manifold_fig3.png", "manifold_fig4.png"}
     assert json.loads((tmp_path / "docs" / "reproduction" / "paper-count.json").read_text())["d_p"] == summary["d_p"]
     # Figure 4 is drawn from the inverse-rendered points, and the report says so

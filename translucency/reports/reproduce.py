@@ -79,7 +79,7 @@ NOISE_TARGET_REASON = (
     "median ratio was 0.64-1.35 by lighting (docs/reproduction-history.md), so the Eq. 3 targets carried as much noise "
     "as the differences Figure 3 compares; distances are debiased under the toolkit method, and Figure 3 is judged again "
     "by the debiased estimator, so the target only has to keep the targets' own noise well below a material step; "
-    "256 spp bounds the cost of the few caustic-heavy stimuli that would need more"
+    "256 spp bounds the cost of the stimuli that would need more (how many: the summary's spp_detail.above_target)"
 )
 
 

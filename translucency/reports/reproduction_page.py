@@ -198,7 +198,9 @@ def _run_facts_section(s: dict[str, Any]) -> list[str]:
         f"{s.get('geometry', '?')}, Table 2 against {', '.join(s.get('generality_geometries') or [])} "
         "(thickness-matched); fill light: " + _fill(s) + ";",
         f"- {_scale(s)};",
-        f"- samples per pixel: the paper gives none; {s.get('noise_target_reason', 'see the summary')};",
+        f"- samples per pixel: the paper gives none; {s.get('noise_target_reason', 'see the summary')}"
+        + _above_target(s.get("spp_detail") or {})
+        + ";",
         f"- wall time {fmt(s['wall_s'], 6)} s ({hours:.2f} h) over {s.get('invocations', 1)} invocation(s)"
         + killed
         + f"; host: {(s.get('host') or {}).get('cpus', '?')} CPUs; finished {s.get('finished', '?')}.",
@@ -294,6 +296,17 @@ def _stability_both_ways(s: dict[str, Any]) -> list[str]:
         "",
         *_table(["distances", "mean", "median", "max", f"share above {fmt(threshold)}", "leave-one-outs"], rows),
     ]
+
+
+def _above_target(detail: dict[str, Any]) -> str:
+    """How many stimuli stayed above the noise target at the most samples (the run's count, not a word)."""
+    if detail.get("above_target") is None:
+        return ""
+    of = f" of {detail['stimuli']}" if detail.get("stimuli") else ""
+    return (
+        f"; this run: {detail['above_target']}{of} stimuli stayed above the target {fmt(detail.get('noise_target'))} "
+        f"at {detail.get('max_spp')} spp"
+    )
 
 
 def _verdict_rule(s: dict[str, Any]) -> str:

@@ -298,6 +298,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "max_spp": config.max_spp,
             "noise_ratio_median": float(stimuli["noise_ratio"].median()) if "noise_ratio" in stimuli else None,
             "noise_ratio_max": float(stimuli["noise_ratio"].max()) if "noise_ratio" in stimuli else None,
+            "stimuli": int(len(stimuli)),
             # stimuli left above the target at max_spp (render_stimulus_set warns about them)
             "above_target": (
                 int((stimuli["noise_ratio"] > config.noise_target).sum())
