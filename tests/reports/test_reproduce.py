@@ -349,6 +349,11 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert "procedural sky" in page and "## Where the paper is silent" in page
     above = int((stimuli["noise_ratio"] > 0.5).sum())
     assert f"this run: {above} of {len(stimuli)} stimuli stayed above the target 0.5 at 16 spp" in page
+    # where the time went: every timed part of this run, inside its steps
+    phases = summary["phase_seconds"]
+    assert {"manifolds", "stability", "grid Eq. 5", "Table 2 renders", "known materials", "judging"} <= set(phases)
+    assert sum(phases.values()) <= sum(summary["step_seconds"].values()) <= summary["wall_s"] + 0.1
+    assert _cell(page, "judging", "seconds") == fmt(phases["judging"], 6)
     assert set(written["figures"]) >= {"manifold_fig3.png", "manifold_fig4.png"}
     assert json.loads((tmp_path / "docs" / "reproduction" / "paper-count.json").read_text())["d_p"] == summary["d_p"]
     # Figure 4 is drawn from the inverse-rendered points, and the report says so
@@ -363,6 +368,24 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert judged_before == {p.name: p.stat().st_mtime_ns for p in (work / "manifold" / "judge_points").glob("*.json")}
     runs = json.loads((out / "reproduce-runs.json").read_text())
     assert len(runs) == 2 and again["wall_s"] == pytest.approx(sum(r["wall_s"] for r in runs), abs=0.2)
+    summed = json.loads((out / "paper-count.json").read_text())
+    assert summed["timed_invocations"] == 2
+    assert summed["phase_seconds"]["judging"] == pytest.approx(
+        sum(r["phase_seconds"]["judging"] for r in runs), abs=0.01
+    )
+
+
+def test_the_phase_clock_counts_a_nested_part_once():
+    from translucency.reports.pipeline import PhaseClock
+
+    ticks = iter([0.0, 1.0, 4.0, 10.0, 10.0, 12.0])  # outer 0-10 holding inner 1-4; then inner again 10-12
+    clock = PhaseClock(clock=lambda: next(ticks))
+    with clock("outer"):
+        with clock("inner"):
+            pass
+    with clock("inner"):
+        pass
+    assert clock.totals == {"inner": 5.0, "outer": 7.0}
 
 
 def test_the_committed_page_is_what_the_generator_writes_from_its_summary():

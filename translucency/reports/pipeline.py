@@ -13,9 +13,10 @@ import importlib
 import os
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
 
 from .._io import RUN_MARKER, mark_run_started, write_provenance
 from ..errors import TranslucencyError
@@ -350,6 +351,31 @@ class PipelineArtifacts:
     user_study: dict[str, Any] | None = None
 
 
+class PhaseClock:
+    """Wall seconds of the named parts of the steps (``clock("Table 2 renders")`` as a context
+    manager), exclusive: a part entered inside another is counted once, in the inner part, so the
+    totals add up to at most the steps' wall time. Parts that only read what an earlier invocation
+    computed cost next to nothing, so a resumed run's totals are what it computed."""
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self.totals: dict[str, float] = {}
+        self._clock = clock
+        self._inner: list[float] = []
+
+    @contextmanager
+    def __call__(self, phase: str) -> Iterator[None]:
+        t0 = self._clock()
+        self._inner.append(0.0)
+        try:
+            yield
+        finally:
+            elapsed = self._clock() - t0
+            inner = self._inner.pop()
+            self.totals[phase] = round(self.totals.get(phase, 0.0) + elapsed - inner, 3)
+            if self._inner:
+                self._inner[-1] += elapsed
+
+
 @dataclass
 class PipelineContext:
     """What the steps share: the config, the work folder, the report and the artifacts so far."""
@@ -359,6 +385,8 @@ class PipelineContext:
     report: Report
     artifacts: PipelineArtifacts = field(default_factory=PipelineArtifacts)
     timings: dict[str, float] = field(default_factory=dict)
+    #: Seconds of the parts of the steps that time theirs (the manifold and reproduction steps).
+    phases: PhaseClock = field(default_factory=PhaseClock)
     #: Progress bars of the long work (renders, distances, grid points): None = when stderr is a terminal.
     show_progress: bool | None = None
 
@@ -483,6 +511,7 @@ def run_pipeline(
         "out": str(out),
         "report": str(index),
         "seconds": ctx.timings,
+        "phase_seconds": dict(ctx.phases.totals),
         "sections": len(report.sections),
         "method": config.method,
     }

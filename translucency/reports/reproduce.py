@@ -124,6 +124,15 @@ def _runs(out: Path) -> list[dict[str, Any]]:
     return runs if isinstance(runs, list) else []
 
 
+def _summed(runs: Sequence[dict[str, Any]], field: str) -> dict[str, float]:
+    """``field`` (a name -> seconds mapping) summed over the invocations that recorded it."""
+    totals: dict[str, float] = {}
+    for run in runs:
+        for name, seconds in (run.get(field) or {}).items():
+            totals[name] = round(totals.get(name, 0.0) + float(seconds), 2)
+    return totals
+
+
 def _noise_reason(config: PipelineConfig) -> str:
     """Why the run has the samples it has (the defaults' reason, or what the command line changed)."""
     if config.noise_target is None:
@@ -191,6 +200,7 @@ def run_reproduce(
     try:
         result = run_pipeline(config, out, steps=steps, show_progress=show_progress, log=log)
         this["finished"] = "ok"
+        this["step_seconds"], this["phase_seconds"] = result["seconds"], result["phase_seconds"]
     except BaseException as exc:  # Ctrl-C and SIGTERM-as-SystemExit too: the time spent is kept
         this["finished"] = f"stopped: {type(exc).__name__}"
         raise
@@ -212,6 +222,10 @@ def run_reproduce(
         "invocations": len(runs),
         "unrecorded_invocations": sum(1 for r in runs if r.get("wall_s") is None),
         "seconds_last_invocation": result["seconds"],
+        # what the time went to, summed over the invocations that finished (a killed one is in wall_s only)
+        "step_seconds": _summed(runs, "step_seconds"),
+        "phase_seconds": _summed(runs, "phase_seconds"),
+        "timed_invocations": sum(1 for r in runs if r.get("phase_seconds") is not None),
         "command": list(command) if command is not None else None,
         "finished": this["ended"],
         "host": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},

@@ -309,6 +309,32 @@ def _above_target(detail: dict[str, Any]) -> str:
     )
 
 
+def _time_section(s: dict[str, Any]) -> list[str]:
+    """Where the run's time went: seconds per step and per timed part, summed over the invocations
+    that finished (an older summary, which records only the last invocation's steps, says so)."""
+    phases = s.get("phase_seconds")
+    if not phases:
+        return [
+            "",
+            "This run's summary does not record where its time went beyond the last invocation's steps "
+            f"({', '.join(f'{k} {fmt(v, 6)} s' for k, v in (s.get('seconds_last_invocation') or {}).items())}; "
+            "parts recorded since issue 30).",
+        ]
+    steps = s.get("step_seconds") or {}
+    rows = [[f"step {name}", fmt(seconds, 6)] for name, seconds in steps.items()]
+    rows += [[name, fmt(seconds, 6)] for name, seconds in sorted(phases.items(), key=lambda kv: -kv[1])]
+    return [
+        "",
+        "## Where the time went",
+        "",
+        f"Wall seconds, summed over the {s.get('timed_invocations', '?')} of {s.get('invocations', '?')} "
+        "invocation(s) that finished (a killed one counts in the wall time only); the parts are exclusive "
+        "and lie inside their steps:",
+        "",
+        *_table(["", "seconds"], rows),
+    ]
+
+
 def _verdict_rule(s: dict[str, Any]) -> str:
     """How the run's judge called a point: a paired t-test at the level its summary records, or (a
     summary from before issue 29, which records none) the mean difference against its standard error."""
@@ -577,6 +603,7 @@ def reproduction_page(
     lines = [
         *_header_section(s, summary_name),
         *_run_facts_section(s),
+        *_time_section(s),
         *_other_runs_section(others),
         *_regenerate_section(),
         *_table2_section(s, run, others),

@@ -122,15 +122,16 @@ class _Shared:
         primary_key = (self.primary.debias, self.primary.blend, self.primary.n_neighbors)
         name = "manifold" if key == primary_key else f"manifold_{'debiased' if method.debias else 'raw'}_{method.blend}"
         mdir = self.work / name
-        built = build_manifold(
-            self.stim_dir,
-            mdir,
-            metric="cubic_root",
-            n_neighbors=method.n_neighbors,
-            distances=distances,
-            debias=debias,
-            blend=method.blend,
-        )
+        with self.ctx.phases("manifolds"):
+            built = build_manifold(
+                self.stim_dir,
+                mdir,
+                metric="cubic_root",
+                n_neighbors=method.n_neighbors,
+                distances=distances,
+                debias=debias,
+                blend=method.blend,
+            )
         self.folders[key] = {"dir": mdir, "built": built, "kind": kind}
         return self.folders[key]
 
@@ -138,9 +139,10 @@ class _Shared:
         folder = self.manifold(method)
         key = (folder["kind"], method.n_neighbors)  # the blend does not move the samples
         if key not in self.stability:
-            self.stability[key] = leave_one_out_stability(
-                read_manifold_distances(folder["dir"]), n_neighbors=method.n_neighbors
-            )
+            with self.ctx.phases("stability"):
+                self.stability[key] = leave_one_out_stability(
+                    read_manifold_distances(folder["dir"]), n_neighbors=method.n_neighbors
+                )
         return self.stability[key]
 
     def stability_both_ways(self, method: Any) -> dict[str, dict[str, float]]:
@@ -168,11 +170,13 @@ class _Shared:
                 scheduler=config.scheduler,
                 show_progress=self.ctx.show_progress,
             )
-            summary = compute_grid(folder["dir"], method="interp", **options)
+            with self.ctx.phases("grid Eq. 5"):
+                summary = compute_grid(folder["dir"], method="interp", **options)
             frame = read_grid(folder["dir"])
             if config.invert:
                 # Inversions at invert_points points spread over the grid (all by default); Eq. 5 at every point.
-                compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
+                with self.ctx.phases("grid inversions"):
+                    compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
                 inv_frame = read_grid(folder["dir"])
                 frame = pd.concat([frame, inv_frame[inv_frame["method"].astype(str) == "invert"]], ignore_index=True)
                 summary = {**summary, "mean_error": frame.groupby("method")["image_error"].mean().to_dict()}
@@ -198,36 +202,39 @@ class _Shared:
             label = _geometry_label(str(spec))
             if label not in sets:
                 out = self.work / "generality" / (f"{label}_matched" if method.match_thickness else label)
-                summary = render_stimulus_set(
-                    [stim.material(m) for m in stim.material_ids],
-                    material_ids=stim.material_ids,
-                    out=out,
-                    geometry=str(spec),
-                    lightings=list(config.lightings),
-                    resolution=int(config.resolution),
-                    spp=int(config.spp),
-                    seed=int(config.seed),
-                    cache_dir=config.cache_dir,
-                    variant=config.variant,
-                    show_progress=self.ctx.show_progress,
-                    distribution=method.distribution,
-                    match_thickness=config.geometry if method.match_thickness else None,
-                    scheduler=config.scheduler,
-                    envmap=config.envmap,
-                    **render_noise_options(config),
-                )
+                with self.ctx.phases("Table 2 renders"):
+                    summary = render_stimulus_set(
+                        [stim.material(m) for m in stim.material_ids],
+                        material_ids=stim.material_ids,
+                        out=out,
+                        geometry=str(spec),
+                        lightings=list(config.lightings),
+                        resolution=int(config.resolution),
+                        spp=int(config.spp),
+                        seed=int(config.seed),
+                        cache_dir=config.cache_dir,
+                        variant=config.variant,
+                        show_progress=self.ctx.show_progress,
+                        distribution=method.distribution,
+                        match_thickness=config.geometry if method.match_thickness else None,
+                        scheduler=config.scheduler,
+                        envmap=config.envmap,
+                        **render_noise_options(config),
+                    )
                 self.ctx.artifacts.thickness_match[label] = summary.get("thickness_match")
                 sets[label] = out
             gm = sets[label].parent / f"{sets[label].name}_manifold_{folder['kind']}"
-            build_manifold(
-                sets[label],
-                gm,
-                metric="cubic_root",
-                n_neighbors=method.n_neighbors,
-                debias=folder["kind"] == "debiased",
-            )
+            with self.ctx.phases("Table 2 manifolds and Mantel tests"):
+                build_manifold(
+                    sets[label],
+                    gm,
+                    metric="cubic_root",
+                    n_neighbors=method.n_neighbors,
+                    debias=folder["kind"] == "debiased",
+                )
             matrices[label] = read_manifold_distances(gm)
-        self.table2[key] = generality_table(matrices, reference=reference, permutations=999, seed=int(config.seed))
+        with self.ctx.phases("Table 2 manifolds and Mantel tests"):
+            self.table2[key] = generality_table(matrices, reference=reference, permutations=999, seed=int(config.seed))
         return self.table2[key]
 
 
@@ -567,12 +574,14 @@ def run(ctx: PipelineContext) -> None:
     # Variants sharing the primary's folder (same distances and blend) wrote their grid.csv after it.
     write_grid(mdir, grid_frame)
     model = load_manifold(mdir)
-    figures = _figures(ctx, shared, methods, model, grid_frame, stability)
+    with ctx.phases("figures"):
+        figures = _figures(ctx, shared, methods, model, grid_frame, stability)
 
     t2 = shared.generality(primary)
     tables = _table2_tables(ctx, primary, t2)
     table2_note = "" if t2 is not None else " Table 2 is skipped: no geometry besides the reference was configured."
-    recovery = _recovery(ctx, shared, methods)
+    with ctx.phases("known materials"):
+        recovery = _recovery(ctx, shared, methods)
     if recovery is not None:
         tables.append(_recovery_table(recovery))
     _record_manifolds(ctx, shared, methods, recovery)

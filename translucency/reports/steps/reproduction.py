@@ -393,15 +393,16 @@ def run(ctx: PipelineContext) -> None:
     for method in methods:
         art = ctx.artifacts.manifolds[method.name]
         if config.judge_spp:
-            judged = judge_grid(
-                art,
-                spp=int(config.judge_spp),
-                seeds=int(config.judge_seeds),
-                seed=int(config.seed),
-                recipe=method.recipe,
-                scheduler=config.scheduler,
-                show_progress=ctx.show_progress,
-            )
+            with ctx.phases("judging"):
+                judged = judge_grid(
+                    art,
+                    spp=int(config.judge_spp),
+                    seeds=int(config.judge_seeds),
+                    seed=int(config.seed),
+                    recipe=method.recipe,
+                    scheduler=config.scheduler,
+                    show_progress=ctx.show_progress,
+                )
             differences[method.name] = judge_differences(judged) if len(judged) else judged
             if len(judged):
                 tables.append(
