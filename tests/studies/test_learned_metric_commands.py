@@ -103,6 +103,26 @@ def test_study_accuracy_takes_the_learned_metric(setup, capsys):
     assert learned["majority"] == lpips["majority"] and learned["raw"] == pytest.approx(lpips["raw"])
 
 
+def test_study_table_takes_the_learned_metric(setup, capsys):
+    root, stimuli = setup["root"], setup["stimuli"]
+    common = ("study", "table", "--votes", root / "votes.csv", "--images", stimuli, "--bootstrap", 0)
+    table = _run(
+        capsys, *common, "--metrics", "learned,cubic_root", "--metric-weights", setup["weights"], "--out", root / "t1"
+    )
+    rows = pd.read_csv(table["csv"]).set_index("metric")
+    assert set(rows.index) == {"learned", "cubic_root"} and not table["skipped"]
+    lpips = _run(capsys, "study", "accuracy", "--votes", root / "votes.csv", "--images", stimuli, "--bootstrap", 0,
+                 "--metric", "lpips", "--lpips-net", "squeeze", "--lpips-weights", setup["squeeze"])  # fmt: skip
+    assert rows.loc["learned", "majority_all"] == pytest.approx(lpips["majority"])
+    # without the file learned is skipped with its reason; with it but not listed, one line
+    without = _run(capsys, *common, "--metrics", "learned,cubic_root", "--out", root / "t2")
+    assert "learned" in without["skipped"]
+    code = main([*map(str, common), "--metrics", "cubic_root", "--metric-weights", str(setup["weights"]), "--out",
+                 str(root / "t3")])  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code != 0 and len(err) == 1 and "add learned to --metrics" in err[0]
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [

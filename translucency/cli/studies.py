@@ -75,7 +75,17 @@ def _accuracy(args: argparse.Namespace) -> dict:
 def _table(args: argparse.Namespace) -> dict:
     from translucency.studies.evaluate import study_table
 
-    metrics = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
+    names = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
+    metrics: list[str] | dict[str, dict] | None = names
+    if args.metric_weights is not None:
+        from translucency.errors import StudyError
+        from translucency.metrics import names as registered
+
+        chosen = names or list(registered())
+        if "learned" not in chosen:
+            raise StudyError(f"--metric-weights applies to the learned metric: add learned to --metrics {args.metrics}")
+        # the learned metric built with the weights file; every other metric with its defaults
+        metrics = {name: ({"weights": args.metric_weights} if name == "learned" else {}) for name in chosen}
     result = study_table(
         images=args.images,
         metrics=metrics,
@@ -202,7 +212,7 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         "table",
         _table,
         "Table 1: metrics x majority/raw accuracy per lighting (CSV and Markdown)",
-        inputs=[*_ANSWERS, ("images", STIMULUS_SET_FILES)],
+        inputs=[*_ANSWERS, ("images", STIMULUS_SET_FILES), ("metric_weights", None)],
         outputs=[("out", ("table1.csv", "table1.md", "provenance.json"))],
     )
     _answers_source(p)
@@ -214,6 +224,12 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         help="image folder (by file stem) or a stimulus-set/study folder",
     )
     p.add_argument("--metrics", metavar="NAME,NAME", help="comma-separated metrics (default: every registered one)")
+    p.add_argument(
+        "--metric-weights",
+        type=Path,
+        metavar="FILE",
+        help="the learned metric's weights.json (study learn-metric); without it learned is skipped with its reason",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for table1.csv and table1.md")
     p.add_argument(
         "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates (0: no intervals; default 1000)"
