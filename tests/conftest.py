@@ -57,3 +57,23 @@ def fake_renderer():
     from editor_helpers import fake_render
 
     return lambda geometry: fake_render
+
+
+@pytest.fixture
+def uniform_learned_weights(tmp_path, shared_data) -> Path:
+    """A weights file as ``study learn-metric`` writes it: uniform weights over the shared SqueezeNet
+    backbone (what the report and command tests of the learned metric read)."""
+    import numpy as np
+
+    from translucency.metrics.io import write_channel_weights
+    from translucency.metrics.learned import ChannelWeights, file_sha256
+
+    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
+    learned = ChannelWeights(
+        net="squeeze",
+        layer_channels=(64, 128, 256, 384, 384, 512, 512),
+        weights=np.full(2240, 0.01),
+        backbone_sha256=file_sha256(backbone),
+        provenance={"backbone_weights": str(backbone)},
+    )
+    return write_channel_weights(tmp_path / "weights.json", learned)

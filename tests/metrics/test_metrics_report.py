@@ -72,29 +72,11 @@ def test_seconds_table_summarises_the_written_matrices(tmp_path):
     assert table.loc["cubic_root (debiased)", "median_distance"] < table.loc["cubic_root", "median_distance"]
 
 
-def _learned_weights(tmp_path, shared_data):
-    """A weights file as study learn-metric writes it (uniform weights over the shared SqueezeNet backbone)."""
-    import numpy as np
-
-    from translucency.metrics.io import write_channel_weights
-    from translucency.metrics.learned import ChannelWeights, file_sha256
-
-    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
-    learned = ChannelWeights(
-        net="squeeze",
-        layer_channels=(64, 128, 256, 384, 384, 512, 512),
-        weights=np.full(2240, 0.01),
-        backbone_sha256=file_sha256(backbone),
-        provenance={"backbone_weights": str(backbone)},
-    )
-    return write_channel_weights(tmp_path / "weights.json", learned)
-
-
-def test_learned_with_metric_weights_is_computed_and_its_hash_recorded(tmp_path, shared_data):
+def test_learned_with_metric_weights_is_computed_and_its_hash_recorded(tmp_path, uniform_learned_weights):
     from translucency.metrics.learned import file_sha256
     from translucency.reports.pipeline import PipelineConfig
 
-    weights = _learned_weights(tmp_path, shared_data)
+    weights = uniform_learned_weights
     ctx, ids = _context(tmp_path, None)
     ctx.config = PipelineConfig(metric_weights=weights)
     _report.run(ctx)

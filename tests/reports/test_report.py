@@ -207,32 +207,19 @@ def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, mon
 
 
 @pytest.mark.slow
-def test_a_run_given_learned_weights_has_learned_in_its_metric_tables(tmp_path, shared_data, monkeypatch):
+def test_a_run_given_learned_weights_has_learned_in_its_metric_tables(tmp_path, uniform_learned_weights, monkeypatch):
     """A tiny real run (6 materials at 32 px, 4 spp): the metrics section and Table 1 list `learned`,
     and provenance.json records the weights' SHA-256 (issue 34)."""
     import io
     import json
 
-    import numpy as np
-
-    from translucency.metrics.io import write_channel_weights
-    from translucency.metrics.learned import ChannelWeights, file_sha256
+    from translucency.metrics.learned import file_sha256
     from translucency.reports.pipeline import configure, run_pipeline, select_steps
 
     pytest.importorskip("lpips")
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))  # lpips itself is left out: quicker
     monkeypatch.delenv("TRANSLUCENCY_LPIPS_WEIGHTS", raising=False)
-    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
-    weights = write_channel_weights(
-        tmp_path / "weights.json",
-        ChannelWeights(
-            net="squeeze",
-            layer_channels=(64, 128, 256, 384, 384, 512, 512),
-            weights=np.full(2240, 0.01),
-            backbone_sha256=file_sha256(backbone),
-            provenance={"backbone_weights": str(backbone)},
-        ),
-    )
+    weights = uniform_learned_weights
     config = configure(
         materials=6, neighbors=2, resolution=32, spp=4, cache_dir=tmp_path / "cache", metric_weights=weights
     )

@@ -94,11 +94,7 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
     assert ctx.artifacts.matching.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
 
 
-def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path):
-    import numpy as np
-
-    from translucency.metrics.io import write_channel_weights
-    from translucency.metrics.learned import ChannelWeights, file_sha256
+def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path, uniform_learned_weights):
     from translucency.reports.steps.matching import _evaluate_metrics
     from translucency.studies.matching import read_lanza2021_matching
 
@@ -106,15 +102,7 @@ def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path)
     pytest.importorskip("lpips")
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")
-    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
-    learned = ChannelWeights(
-        net="squeeze",
-        layer_channels=(64, 128, 256, 384, 384, 512, 512),
-        weights=np.full(2240, 0.01),
-        backbone_sha256=file_sha256(backbone),
-        provenance={"backbone_weights": str(backbone)},
-    )
-    weights = write_channel_weights(tmp_path / "weights.json", learned)
+    weights = uniform_learned_weights
     mset = read_lanza2021_matching(shared_data / "lanza2021_dynamic")
     ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
     (tmp_path / "work").mkdir()

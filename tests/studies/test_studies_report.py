@@ -48,27 +48,13 @@ def test_report_step_without_stimuli(tmp_path):
     assert "Skipped" in ctx.report.sections[0].paragraphs[0]
 
 
-def test_table1_has_the_learned_metric_given_its_weights(tmp_path, shared_data, monkeypatch):
-    import numpy as np
-
-    from translucency.metrics.io import write_channel_weights
-    from translucency.metrics.learned import ChannelWeights, file_sha256
+def test_table1_has_the_learned_metric_given_its_weights(tmp_path, uniform_learned_weights, monkeypatch):
     from translucency.reports.steps.studies import run
 
     pytest.importorskip("lpips")
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "empty-torch-home"))  # no LPIPS backbone but the shared one
     monkeypatch.delenv("TRANSLUCENCY_LPIPS_WEIGHTS", raising=False)
-    backbone = shared_data / "lpips" / "squeezenet1_1_features.pth"
-    weights = write_channel_weights(
-        tmp_path / "weights.json",
-        ChannelWeights(
-            net="squeeze",
-            layer_channels=(64, 128, 256, 384, 384, 512, 512),
-            weights=np.full(2240, 0.01),
-            backbone_sha256=file_sha256(backbone),
-            provenance={"backbone_weights": str(backbone)},
-        ),
-    )
+    weights = uniform_learned_weights
     stimuli = make_stimulus_set(tmp_path / "set", n_materials=4, size=32)
     ctx = PipelineContext(
         config=PipelineConfig(study_materials=4, simulated_participants=5, metric_weights=weights),
