@@ -323,7 +323,12 @@ class InverseRenderer:
             mi=mi,
             recipe=recipe,
             geometry=self.geometry,
-            scene_options={"distribution": distribution, "medium_scale": medium_scale, "envmap": self.envmap},
+            scene_options={
+                "distribution": distribution,
+                "medium_scale": medium_scale,
+                # a map only where the targets had one: the procedural sky's scenes are asked for as before
+                **({"envmap": self.envmap} if self.envmap is not None else {}),
+            },
             targets=targets,
             size=size,
             seeds=seeds,
