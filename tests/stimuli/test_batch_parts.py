@@ -105,6 +105,12 @@ def test_render_description_is_the_cache_key_of_before_derived_from_the_scene():
         other, MATS[0], geometry_key="ball-key", lighting_key=rig.key(), variant="scalar_rgb", versions=versions
     )
     assert changed["rr_depth"] == 7 and description_key(changed) != description_key(before)
+    # so does a film filter other than the default (the default is named nowhere: keys as before)
+    boxed = build_scene(MATS[0], _Ball(), rig, width=16, height=16, spp=8, rfilter="box")
+    box_key = render_description(
+        boxed, MATS[0], geometry_key="ball-key", lighting_key=rig.key(), variant="scalar_rgb", versions=versions
+    )
+    assert box_key["rfilter"] == "box" and description_key(box_key) != description_key(before)
 
 
 def test_next_part_spp_follows_the_one_over_spp_law_within_max():

@@ -145,3 +145,25 @@ def test_distribution_and_medium_scale_reach_the_scene():
 def test_bad_distribution_or_scale_is_refused(kw, match):
     with pytest.raises(StimulusError, match=match):
         _scene(**kw)
+
+
+def test_film_filter_is_a_named_choice_and_the_default_description_is_as_before():
+    from translucency.stimuli.scene import DEFAULT_RFILTER, RFILTERS, scene_description
+
+    assert DEFAULT_RFILTER == "gaussian" and RFILTERS == ("gaussian", "box")
+    default, box = _scene(), _scene(rfilter="box")
+    assert default["sensor"]["film"]["rfilter"] == {"type": "gaussian"}
+    assert box["sensor"]["film"]["rfilter"] == {"type": "box"}
+    # the default scene's description (so its cache key) names no filter, exactly as before issue 35
+    assert scene_description(default) == {
+        "width": 16,
+        "height": 12,
+        "integrator": "volpath",
+        "max_depth": -1,
+        "rr_depth": 5,
+        "sampler": "independent",
+        "distribution": "beckmann",
+    }
+    assert scene_description(box) == {**scene_description(default), "rfilter": "box"}
+    with pytest.raises(StimulusError, match="unknown film filter 'tent': choose from gaussian, box"):
+        _scene(rfilter="tent")

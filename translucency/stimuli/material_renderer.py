@@ -31,7 +31,15 @@ from ..metrics.cubic_root import cubic_root_distance
 from . import render as _render
 from .cache import RenderCache, description_key, software_versions
 from .materials import Material
-from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene, scene_description
+from .scene import (
+    DEFAULT_DISTRIBUTION,
+    DEFAULT_RFILTER,
+    DISTRIBUTIONS,
+    RFILTERS,
+    SCENE_VERSION,
+    build_scene,
+    scene_description,
+)
 from .workers import check_workers, render_pool
 
 __all__ = [
@@ -216,6 +224,9 @@ class MaterialRenderer:
         several threads render at once. The same bits either way.
     envmap : path, optional
         The stimulus set's lat-long fill map (``render --envmap``); None: the procedural sky.
+    rfilter : {"gaussian", "box"}, default=DEFAULT_RFILTER
+        The film's reconstruction filter (:func:`~.scene.build_scene`); the editor's denoised
+        preview renders with ``box``.
 
     Examples
     --------
@@ -237,6 +248,7 @@ class MaterialRenderer:
     integrator: str = "volpath"
     workers: int = 1
     envmap: Path | None = None
+    rfilter: str = DEFAULT_RFILTER
     _state: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
@@ -248,6 +260,8 @@ class MaterialRenderer:
         distribution, scale = check_scene_options(self.distribution, self.medium_scale)
         object.__setattr__(self, "distribution", distribution)
         object.__setattr__(self, "medium_scale", scale)
+        if self.rfilter not in RFILTERS:
+            raise StimulusError(f"unknown film filter {self.rfilter!r}: choose from {', '.join(RFILTERS)}")
         for name in ("cache_dir", "geometry_cache_dir", "envmap"):
             value = getattr(self, name)
             if value is not None:
@@ -323,6 +337,7 @@ class MaterialRenderer:
             integrator=self.integrator,
             distribution=self.distribution,
             medium_scale=self.medium_scale,
+            rfilter=self.rfilter,
         )
 
     def description(

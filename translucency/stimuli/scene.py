@@ -42,6 +42,8 @@ __all__ = [
     "SCENE_VERSION",
     "DISTRIBUTIONS",
     "DEFAULT_DISTRIBUTION",
+    "RFILTERS",
+    "DEFAULT_RFILTER",
     "INTEGRATORS",
     "SAMPLERS",
     "TRAVERSAL_KEYS",
@@ -59,6 +61,12 @@ DISTRIBUTIONS = ("beckmann", "ggx")
 #: The toolkit's distribution (the paper's is Beckmann; see the module docstring).
 DEFAULT_DISTRIBUTION = "beckmann"
 SAMPLERS = ("independent", "stratified", "multijitter", "ldsampler", "orthogonal")
+#: Reconstruction filters of the film (Mitsuba 3 names). ``gaussian`` spreads each sample over
+#: neighbouring pixels, so its noise is correlated across pixels; ``box`` keeps each sample in its
+#: pixel (per-pixel noise, what OIDN is trained on: the editor's denoised preview uses it).
+RFILTERS = ("gaussian", "box")
+#: The stimuli's filter (Mitsuba's default). Unchanged, so that existing cache keys stay as they were.
+DEFAULT_RFILTER = "gaussian"
 
 #: Material field -> traversal key of a loaded scene.
 TRAVERSAL_KEYS = {
@@ -99,6 +107,7 @@ def _check_render_options(
     medium_scale: float,
     max_depth: int,
     rr_depth: int,
+    rfilter: str = DEFAULT_RFILTER,
 ) -> None:
     """Raise a :class:`StimulusError` naming the first bad size, count, plugin name or depth."""
     for name, value in (("width", width), ("height", height)):
@@ -112,6 +121,8 @@ def _check_render_options(
         raise StimulusError(f"unknown sampler {sampler!r}: choose from {', '.join(SAMPLERS)}")
     if distribution not in DISTRIBUTIONS:
         raise StimulusError(f"unknown microfacet distribution {distribution!r}: choose from {', '.join(DISTRIBUTIONS)}")
+    if rfilter not in RFILTERS:
+        raise StimulusError(f"unknown film filter {rfilter!r}: choose from {', '.join(RFILTERS)}")
     if isinstance(medium_scale, bool) or not (
         isinstance(medium_scale, (int, float, np.floating)) and np.isfinite(medium_scale) and medium_scale > 0
     ):
@@ -148,7 +159,7 @@ def _object_shape(
     return shape
 
 
-def _sensor(width: int, height: int, spp: int, sampler: str) -> dict[str, Any]:
+def _sensor(width: int, height: int, spp: int, sampler: str, rfilter: str) -> dict[str, Any]:
     """The perspective camera with its film and sampler."""
     return {
         "type": "perspective",
@@ -161,7 +172,7 @@ def _sensor(width: int, height: int, spp: int, sampler: str) -> dict[str, Any]:
             "height": int(height),
             "pixel_format": "rgb",
             "component_format": "float32",
-            "rfilter": {"type": "gaussian"},
+            "rfilter": {"type": rfilter},
         },
         "sampler": {"type": sampler, "sample_count": int(spp)},
     }
@@ -181,6 +192,7 @@ def build_scene(
     rr_depth: int = 5,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
+    rfilter: str = DEFAULT_RFILTER,
 ) -> dict[str, Any]:
     """The Mitsuba scene dict of one stimulus.
 
@@ -208,6 +220,9 @@ def build_scene(
     medium_scale : float, default=1.0
         Factor on the medium's sigma_t (Mitsuba's ``scale``): the same image as the object scaled by
         it with camera and lights scaled alike (thickness matching, the paper's Sec. 4.4.3).
+    rfilter : {"gaussian", "box"}, default=DEFAULT_RFILTER
+        The film's reconstruction filter. ``box`` gives per-pixel noise, which OIDN can remove
+        (the editor's preview); the stimuli keep Mitsuba's ``gaussian``.
 
     Returns
     -------
@@ -218,7 +233,7 @@ def build_scene(
     Raises
     ------
     StimulusError
-        A bad size, sample count, integrator, sampler or distribution name.
+        A bad size, sample count, integrator, sampler, distribution or film filter name.
 
     Examples
     --------
@@ -241,12 +256,13 @@ def build_scene(
         medium_scale=medium_scale,
         max_depth=max_depth,
         rr_depth=rr_depth,
+        rfilter=rfilter,
     )
     shape = _object_shape(material, geometry, distribution, medium_scale)
     scene: dict[str, Any] = {
         "type": "scene",
         "integrator": {"type": integrator, "max_depth": int(max_depth), "rr_depth": int(rr_depth)},
-        "sensor": _sensor(width, height, spp, sampler),
+        "sensor": _sensor(width, height, spp, sampler, rfilter),
         "obj": shape,
     }
     scene.update(lighting.scene_entries())
@@ -260,10 +276,12 @@ def scene_description(scene: Mapping[str, Any]) -> dict[str, Any]:
     (``max_depth``, ``rr_depth``), ``sampler`` and ``distribution``: a changed default of
     :func:`build_scene` changes them, and so the keys. What the dict holds in other forms (the
     material, the mesh, the rig) enters a key through its own key, the rest through
-    :data:`SCENE_VERSION`.
+    :data:`SCENE_VERSION`. ``rfilter`` is named only when it is not :data:`DEFAULT_RFILTER`, so the
+    description (and the key) of a default scene is what it was before the filter was a choice.
     """
     integrator = dict(scene["integrator"])
     film = scene["sensor"]["film"]
+    rfilter = film.get("rfilter", {}).get("type", DEFAULT_RFILTER)
     return {
         "width": film["width"],
         "height": film["height"],
@@ -271,4 +289,5 @@ def scene_description(scene: Mapping[str, Any]) -> dict[str, Any]:
         **integrator,
         "sampler": scene["sensor"]["sampler"]["type"],
         "distribution": scene["obj"]["bsdf"]["distribution"],
+        **({} if rfilter == DEFAULT_RFILTER else {"rfilter": rfilter}),
     }
