@@ -186,3 +186,110 @@ def test_threads_render_clients_at_once_and_one_clients_batches_in_order(threads
 def test_bad_thread_count():
     with pytest.raises(EditorError, match="threads"):
         PreviewWorker(lambda *a: None, threads=0)
+
+
+# -- denoising (issue 35) -----------------------------------------------------------------------
+
+
+def test_frames_show_the_denoised_mean_while_the_raw_mean_refines_underneath():
+    calls, denoised = [], []
+
+    def denoise(image):
+        denoised.append(float(image.mean()))
+        return np.full_like(image, -1.0)  # unmistakable: never a mean of renders
+
+    worker = PreviewWorker(constant_render(calls), first_spp=4, max_spp=64, denoise=denoise).start()
+    try:
+        worker.request("c1", A, "front")
+        frame = wait_done(worker, "c1")
+    finally:
+        worker.close()
+    expected = sum(s * seed for s, seed in zip([4, 4, 8, 16, 32], range(5))) / 64.0
+    np.testing.assert_allclose(frame.raw, expected, rtol=1e-6)  # the batches' mean, not of denoised frames
+    np.testing.assert_allclose(frame.image, -1.0)
+    # each batch's new raw mean was denoised, the last one being the 64-spp mean
+    assert len(denoised) == 5 and denoised[-1] == pytest.approx(expected)
+
+
+def test_without_pyoidn_the_preview_is_raw_with_one_warning():
+    from translucency.editor.preview import oidn_preview_denoiser
+    from translucency.errors import RenderError
+
+    def missing():
+        raise RenderError("denoising needs Intel Open Image Denoise: run 'pip install pyoidn'")
+
+    with pytest.warns(UserWarning, match="not denoised.*pip install pyoidn") as caught:
+        denoise = oidn_preview_denoiser(load=missing)
+    assert denoise is None and len(caught) == 1
+    calls = []
+    worker = PreviewWorker(constant_render(calls), first_spp=2, max_spp=4, denoise=denoise).start()
+    try:
+        worker.request("c1", A, "front")
+        frame = wait_done(worker, "c1")
+    finally:
+        worker.close()
+    assert frame.error is None and frame.image is frame.raw
+    np.testing.assert_allclose(frame.image, 0.5)  # seeds 0 and 1, 2 spp each
+
+
+def test_a_failing_denoiser_warns_once_and_the_frames_stay_raw():
+    def broken(image):
+        raise RuntimeError("no OIDN device")
+
+    calls = []
+    worker = PreviewWorker(constant_render(calls), first_spp=4, max_spp=64, denoise=broken)
+    with pytest.warns(UserWarning, match="no OIDN device") as caught:
+        worker.start()
+        try:
+            worker.request("c1", A, "front")
+            frame = wait_done(worker, "c1")
+        finally:
+            worker.close()
+    assert len(caught) == 1 and worker.denoise is None
+    assert frame.error is None and frame.spp == 64
+    np.testing.assert_allclose(frame.image, frame.raw)
+
+
+def test_preview_scenes_are_box_filtered_and_the_stimuli_keep_the_default():
+    from translucency.editor.preview import PREVIEW_RFILTER, preview_material_renderer
+    from translucency.stimuli.material_renderer import MaterialRenderer
+    from translucency.stimuli.scene import DEFAULT_RFILTER
+
+    preview = preview_material_renderer("sphere", width=16, height=16).scene(A, "front", spp=4)
+    stimuli = MaterialRenderer("sphere", resolution=16, spp=4).scene(A, "front")
+    assert PREVIEW_RFILTER == "box" and preview["sensor"]["film"]["rfilter"] == {"type": "box"}
+    assert DEFAULT_RFILTER == "gaussian" and stimuli["sensor"]["film"]["rfilter"] == {"type": "gaussian"}
+    # nothing else differs
+    preview["sensor"]["film"].pop("rfilter"), stimuli["sensor"]["film"].pop("rfilter")
+    assert repr(preview) == repr(stimuli)
+
+
+@pytest.mark.slow
+def test_a_denoised_box_filtered_frame_is_closer_to_the_reference_than_the_raw_frame(tmp_path):
+    """32 px sphere, 4 spp, front and back, against a 512-spp reference (cube-root distance).
+    Measured here: the denoised frame's error is about half the raw one's (docs/editor.md)."""
+    pytest.importorskip("pyoidn")
+    from translucency.editor.preview import oidn_preview_denoiser, preview_material_renderer
+    from translucency.metrics.cubic_root import cubic_root_distance
+
+    renderer = preview_material_renderer("sphere", width=32, height=32)
+    denoise = oidn_preview_denoiser()
+    assert denoise is not None
+    for lighting in ("front", "back"):
+        reference = np.mean([renderer.render(B, lighting, spp=256, seed=100 + k) for k in range(2)], axis=0)
+        worker = PreviewWorker(
+            lambda m, l, spp, seed: renderer.render(m, l, spp=spp, seed=seed), first_spp=4, max_spp=4, denoise=denoise
+        ).start()
+        try:
+            worker.request("c1", B, lighting)
+            frame = wait_done(worker, "c1", timeout=60)
+        finally:
+            worker.close()
+        raw_error = cubic_root_distance(frame.raw, reference)
+        denoised_error = cubic_root_distance(frame.image, reference)
+        if not denoised_error < 0.8 * raw_error:
+            from translucency.images import write_exr
+
+            write_exr(tmp_path / f"denoised-{lighting}.exr", frame.image)
+            write_exr(tmp_path / f"raw-{lighting}.exr", frame.raw)
+        assert denoised_error < 0.8 * raw_error, (lighting, raw_error, denoised_error)

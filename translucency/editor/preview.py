@@ -10,6 +10,13 @@ refines while the selection rests. A batch whose generation is stale when it fin
 away and the newest request is rendered next: moving the selection cancels the old render at the
 next batch boundary (a running Mitsuba render cannot be interrupted, which is why batches start
 small).
+
+With a ``denoise`` function (the server's: :func:`oidn_preview_denoiser`, OIDN on the colour) each
+frame shown is the denoised accumulation, while the raw accumulation (:attr:`PreviewFrame.raw`)
+keeps refining underneath: the next batch adds to the raw mean, never to a denoised frame, so the
+frames converge as the unbiased render does. The Mitsuba previews render with a ``box`` film filter
+(:data:`PREVIEW_RFILTER`): the stimuli's ``gaussian`` correlates the noise across pixels and OIDN,
+trained on per-pixel noise, leaves it alone (docs/editor.md has the measurement).
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from __future__ import annotations
 import io
 import threading
 import time
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,15 +32,46 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import EditorError
+from ..errors import EditorError, TranslucencyError
 from ..images import preview_8bit
+from ..stimuli.denoise import denoise_image, require_pyoidn
 from ..stimuli.material_renderer import MaterialRenderer, scene_options_for_geometry
 from ..stimuli.materials import Material
 
-__all__ = ["RenderFunction", "PreviewFrame", "PreviewWorker", "mitsuba_preview_renderer", "encode_png"]
+__all__ = [
+    "RenderFunction",
+    "Denoiser",
+    "PREVIEW_RFILTER",
+    "PreviewFrame",
+    "PreviewWorker",
+    "mitsuba_preview_renderer",
+    "preview_material_renderer",
+    "oidn_preview_denoiser",
+    "encode_png",
+]
 
 #: ``render(material, lighting, spp, seed) -> H x W x 3 float32`` (linear).
 RenderFunction = Callable[[Material, str, int, int], np.ndarray]
+#: ``denoise(image) -> image``: H x W x 3 linear float32 in and out.
+Denoiser = Callable[[np.ndarray], np.ndarray]
+#: The previews' film filter: per-pixel noise, which OIDN removes.
+PREVIEW_RFILTER = "box"
+
+
+def oidn_preview_denoiser(*, load: Callable[[], object] = require_pyoidn) -> Denoiser | None:
+    """OIDN on the colour of a preview frame, or None (with one warning) when ``pyoidn`` is missing.
+
+    ``load`` imports pyoidn (:func:`~translucency.stimuli.denoise.require_pyoidn`) or raises a
+    :class:`~translucency.errors.TranslucencyError`; without it the preview shows the raw frames.
+    Colour only: the albedo and normal guides did not bring a clean frame sooner for their render
+    time (docs/editor.md).
+    """
+    try:
+        load()
+    except TranslucencyError as exc:
+        warnings.warn(f"preview frames are not denoised: {exc}", stacklevel=2)
+        return None
+    return denoise_image
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -57,11 +96,14 @@ class PreviewFrame:
     target_spp : int
         Samples per pixel at which refinement stops.
     image : ndarray or None
-        H x W x 3 linear float32 mean of the batches so far.
+        H x W x 3 linear float32: the frame to show, the mean of the batches so far, denoised when
+        the worker has a denoiser.
     seconds : float
-        Time from the request to this frame.
+        Time from the request to this frame (its denoising included).
     error : str or None
         Why rendering failed, if it did.
+    raw : ndarray or None
+        The mean of the batches so far, never denoised (``image`` itself without a denoiser).
     """
 
     generation: int
@@ -70,6 +112,7 @@ class PreviewFrame:
     image: np.ndarray | None
     seconds: float
     error: str | None = None
+    raw: np.ndarray | None = None
 
     @property
     def done(self) -> bool:
@@ -85,6 +128,7 @@ class _Job:
     spp: int = 0
     batches: int = 0
     accum: np.ndarray | None = None
+    shown: np.ndarray | None = None  # accum, denoised when the worker denoises
     seconds: float = 0.0
     error: str | None = None
     png: tuple[int, bytes] | None = None  # (spp, bytes) cache of the last encoded frame
@@ -109,6 +153,10 @@ class PreviewWorker:
     threads : int, default=1
         Render threads: batches of up to this many clients render at once (give ``render`` as
         many processes, e.g. ``mitsuba_preview_renderer(workers=threads)``).
+    denoise : Denoiser, optional
+        Applied to the accumulated mean after each batch to make the frame shown
+        (:func:`oidn_preview_denoiser`); None shows the raw mean. A denoiser that fails is
+        dropped with one warning and the frames are shown raw from then on.
 
     Examples
     --------
@@ -126,6 +174,7 @@ class PreviewWorker:
     max_spp: int = 64
     max_clients: int = 256
     threads: int = 1
+    denoise: Denoiser | None = None
     _jobs: "OrderedDict[str, _Job]" = field(default_factory=OrderedDict, init=False, repr=False)
     _generation: int = field(default=0, init=False, repr=False)
     _cond: threading.Condition = field(default_factory=threading.Condition, init=False, repr=False)
@@ -239,7 +288,9 @@ class PreviewWorker:
         job = self._jobs.get(client)
         if job is None:
             return None
-        return PreviewFrame(job.generation, job.spp, job.max_spp or self.max_spp, job.accum, job.seconds, job.error)
+        return PreviewFrame(
+            job.generation, job.spp, job.max_spp or self.max_spp, job.shown, job.seconds, job.error, job.accum
+        )
 
     # -- the worker -------------------------------------------------------------------------
     def _pick(self) -> tuple[str, _Job] | None:
@@ -272,6 +323,12 @@ class PreviewWorker:
                 error = None
             except Exception as exc:  # a failed render is reported to the client, not fatal to the server
                 image, error = None, f"{type(exc).__name__}: {exc}"
+            shown = accum = None
+            if error is None:
+                # Only the thread holding job.busy writes job.accum and job.spp, so they can be read
+                # here; the new frame is published below, denoised, in one step (no raw flash).
+                accum = image if job.accum is None else (job.accum * job.spp + image * spp) / (job.spp + spp)
+                shown = self._denoised(accum)
             with self._cond:
                 job.busy = False
                 self._cond.notify_all()  # the job may be picked again by any thread
@@ -282,15 +339,68 @@ class PreviewWorker:
                 if error is not None:
                     current.error = error
                 else:
-                    if current.accum is None:
-                        current.accum = image
-                    else:
-                        current.accum = (current.accum * current.spp + image * spp) / (current.spp + spp)
+                    current.accum, current.shown = accum, shown
                     current.spp += spp
                     current.batches += 1
                     self.rendered_batches += 1
                 current.seconds = time.perf_counter() - current.requested
                 self._cond.notify_all()
+
+    def _denoised(self, accum: np.ndarray) -> np.ndarray:
+        denoise = self.denoise
+        if denoise is None:
+            return accum
+        try:
+            return np.asarray(denoise(accum), dtype=np.float32)
+        except Exception as exc:  # a broken denoiser must not take the preview down: raw frames from now on
+            with self._cond:
+                dropped, self.denoise = self.denoise is not None, None
+            if dropped:
+                warnings.warn(
+                    f"preview denoising failed, showing raw frames: {type(exc).__name__}: {exc}", stacklevel=2
+                )
+            return accum
+
+
+def preview_material_renderer(
+    geometry: str | Path,
+    *,
+    width: int = 128,
+    height: int = 128,
+    cache_dir: Path | None = None,
+    variant: str | None = None,
+    stimuli: str | Path | None = None,
+    workers: int = 1,
+    rfilter: str = PREVIEW_RFILTER,
+) -> MaterialRenderer:
+    """The :class:`~translucency.stimuli.material_renderer.MaterialRenderer` of the previews of
+    ``geometry``: like the stimuli but for the film filter.
+
+    With ``stimuli`` (the manifold's stimulus set) the previews have that set's microfacet
+    distribution, and its medium scale when ``geometry`` is the set's own
+    (:func:`~translucency.stimuli.material_renderer.scene_options_for_geometry`), so a preview
+    looks like the set's images; without it build_scene's defaults. ``cache_dir`` is the folder of
+    normalised meshes. Previews are not written to the render cache: every slider move is a new
+    material, rendered in small batches, which would fill the disk with images never asked for
+    again (the renderer keeps its last few in memory). ``workers`` > 1 renders in that many
+    processes (:class:`~translucency.stimuli.material_renderer.MaterialRenderer`'s ``workers``), so
+    that as many preview threads can render at once. ``rfilter`` is the film's filter: ``box``
+    (per-pixel noise, for :func:`oidn_preview_denoiser`), not the stimuli's ``gaussian``.
+    """
+    if width < 8 or height < 8 or width > 2048 or height > 2048:
+        raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
+    settings = {
+        "geometry": geometry,
+        "resolution": (width, height),
+        "spp": 1,
+        "variant": variant,
+        "geometry_cache_dir": cache_dir,
+        "workers": workers,
+        "rfilter": rfilter,
+    }
+    if stimuli is not None:
+        settings.update(scene_options_for_geometry(stimuli, geometry))
+    return MaterialRenderer(**settings)
 
 
 def mitsuba_preview_renderer(
@@ -302,33 +412,19 @@ def mitsuba_preview_renderer(
     variant: str | None = None,
     stimuli: str | Path | None = None,
     workers: int = 1,
+    rfilter: str = PREVIEW_RFILTER,
 ) -> RenderFunction:
-    """A :data:`RenderFunction` that renders ``geometry`` like the stimuli: a
-    :class:`~translucency.stimuli.material_renderer.MaterialRenderer`.
-
-    With ``stimuli`` (the manifold's stimulus set) the previews have that set's microfacet
-    distribution, and its medium scale when ``geometry`` is the set's own
-    (:func:`~translucency.stimuli.material_renderer.scene_options_for_geometry`), so a preview
-    looks like the set's images; without it build_scene's defaults. ``cache_dir`` is the folder of
-    normalised meshes. Previews are not written to the render cache: every slider move is a new
-    material, rendered in small batches, which would fill the disk with images never asked for
-    again (the renderer keeps its last few in memory). ``workers`` > 1 renders in that many
-    processes (:class:`~translucency.stimuli.material_renderer.MaterialRenderer`'s ``workers``), so
-    that as many preview threads can render at once.
-    """
-    if width < 8 or height < 8 or width > 2048 or height > 2048:
-        raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
-    settings = {
-        "geometry": geometry,
-        "resolution": (width, height),
-        "spp": 1,
-        "variant": variant,
-        "geometry_cache_dir": cache_dir,
-        "workers": workers,
-    }
-    if stimuli is not None:
-        settings.update(scene_options_for_geometry(stimuli, geometry))
-    renderer = MaterialRenderer(**settings)
+    """A :data:`RenderFunction` that renders with :func:`preview_material_renderer` (same arguments)."""
+    renderer = preview_material_renderer(
+        geometry,
+        width=width,
+        height=height,
+        cache_dir=cache_dir,
+        variant=variant,
+        stimuli=stimuli,
+        workers=workers,
+        rfilter=rfilter,
+    )
 
     def render(material: Material, lighting: str, spp: int, seed: int) -> np.ndarray:
         return renderer.render(material, lighting, spp=spp, seed=seed)

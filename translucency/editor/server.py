@@ -33,13 +33,21 @@ from ..manifold.model import load_manifold
 from ..stimuli.lighting import LIGHTINGS
 from ..stimuli.material_renderer import scene_options_for_geometry
 from ..stimuli.materials import Material
+from ..stimuli.scene import DEFAULT_RFILTER
 from ..stimuli.workers import check_workers
 from ..studies.editing import EditingStudyConfig, SessionLog, load_editing_study
 from ..studies.editing.service import EditingStudyService, start_point
 from . import routes_common, routes_editor, routes_study
 from .arguments import SESSION_COOKIE
 from .colour import ColourPreviews
-from .preview import PreviewWorker, RenderFunction, encode_png, mitsuba_preview_renderer
+from .preview import (
+    PREVIEW_RFILTER,
+    PreviewWorker,
+    RenderFunction,
+    encode_png,
+    mitsuba_preview_renderer,
+    oidn_preview_denoiser,
+)
 from .settings import EditorSettings
 from .views import STATIC_DIR, ManifoldImages, ManifoldView, field_png, sample_thumbnails
 
@@ -159,13 +167,24 @@ def create_app(
         model = _load_model(manifold_dir)
     lightings = offered_lightings(model.lightings)
     stimuli = _stimulus_set_of(manifold_dir)
+    # The editor's Mitsuba previews are box-filtered and denoised; a study keeps the film its
+    # targets and protocol were made with, and a caller's renderer is shown as it renders.
+    denoised = renderer is None and study is None
+    rfilter = PREVIEW_RFILTER if denoised else DEFAULT_RFILTER
     renderers = _Renderers(
-        renderer or _mitsuba_renderers(preview_size, preview_height, cache_dir, stimuli, workers), slots=workers
+        renderer or _mitsuba_renderers(preview_size, preview_height, cache_dir, stimuli, workers, rfilter),
+        slots=workers,
     )
     service, target_pngs = None, {}
     if study is not None:
         service, target_pngs = _open_study(study, db, model, lightings, renderers, cache_dir, stimuli)
-    worker = PreviewWorker(renderers.dispatch, first_spp=first_spp, max_spp=preview_spp, threads=workers)
+    worker = PreviewWorker(
+        renderers.dispatch,
+        first_spp=first_spp,
+        max_spp=preview_spp,
+        threads=workers,
+        denoise=oidn_preview_denoiser() if denoised else None,
+    )
     s = EditorSettings(
         model=model,
         manifold_dir=manifold_dir,
@@ -216,11 +235,11 @@ def _load_model(manifold_dir: Path) -> ManifoldView:
 
 
 def _mitsuba_renderers(
-    width: int, height: int, cache_dir: Path | None, stimuli: Path | None, workers: int
+    width: int, height: int, cache_dir: Path | None, stimuli: Path | None, workers: int, rfilter: str
 ) -> Callable[[str], RenderFunction]:
     """The default ``renderer(geometry)``: Mitsuba previews through the stimuli pipeline."""
     return lambda geom: mitsuba_preview_renderer(
-        geom, width=width, height=height, cache_dir=cache_dir, stimuli=stimuli, workers=workers
+        geom, width=width, height=height, cache_dir=cache_dir, stimuli=stimuli, workers=workers, rfilter=rfilter
     )
 
 
