@@ -60,6 +60,24 @@ def test_acceptance_command(accepted, capsys, cache_dir):
     assert read_stimulus_set(accepted).stimuli.equals(frame)  # the same table after an identical run
 
 
+def test_the_film_filter_is_recorded_only_when_not_the_default(accepted, tmp_path, capsys, cache_dir):
+    from translucency.stimuli.material_renderer import MaterialRenderer, stimulus_set_scene_options
+
+    provenance = json.loads((accepted / "provenance.json").read_text())["config"]
+    assert "rfilter" not in provenance and "rfilter" not in stimulus_set_scene_options(accepted)
+    out = tmp_path / "B"
+    code, summary, err = _run(
+        capsys, "render --count 2 --geometry sphere --lightings front --resolution 8 --spp 4 --rfilter box",
+        "--out", str(out), "--cache", str(cache_dir), "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    assert summary["rendered"] == 2 and summary["rfilter"] == "box"
+    assert json.loads((out / "provenance.json").read_text())["config"]["rfilter"] == "box"
+    assert MaterialRenderer.for_stimulus_set(out).rfilter == "box"  # its renders (the manifold's) take the set's film
+    code, _, err = _run(capsys, f"render --count 1 --rfilter tent --out {tmp_path / 'T'}")
+    assert code != 0 and "tent" in err
+
+
 def test_materials_file(tmp_path, capsys, cache_dir):
     csv = tmp_path / "mats.csv"
     pd.DataFrame(

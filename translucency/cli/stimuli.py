@@ -19,6 +19,7 @@ def register(top, groups) -> None:
     STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
     SAMPLERS = deferred("translucency.stimuli.scene", "SAMPLERS")  # the choices stay the ones build_scene accepts
     DISTRIBUTIONS = deferred("translucency.stimuli.scene", "DISTRIBUTIONS")
+    RFILTERS = deferred("translucency.stimuli.scene", "RFILTERS")
 
     p = add_command(
         top,
@@ -71,6 +72,13 @@ def register(top, groups) -> None:
         help="microfacet distribution of the rough dielectric: %(choices)s (default beckmann, the paper's)",
     )
     p.add_argument(
+        "--rfilter",
+        choices=RFILTERS,
+        metavar="NAME",
+        help="the film's reconstruction filter: %(choices)s (default gaussian; box gives per-pixel noise, "
+        "which a denoiser can remove; recorded in provenance.json when not the default)",
+    )
+    p.add_argument(
         "--match-thickness",
         metavar="REFERENCE",
         help="scale the geometry to the p95 thickness of REFERENCE (a geometry spec, e.g. lucy.obj), as the "
@@ -115,4 +123,5 @@ def _render(args: argparse.Namespace) -> dict[str, Any]:
         noise_scale=args.noise_scale,
         distribution=args.distribution,
         match_thickness=args.match_thickness,
+        rfilter=args.rfilter,
     )

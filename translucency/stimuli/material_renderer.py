@@ -99,7 +99,8 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     ``distribution`` and ``geometry.thickness_match.scale``; a set without them (hand-made, no
     provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults. A set
     rendered with ``--envmap`` adds ``envmap``, the map's path (a set lit by the procedural sky has
-    no such key, so that every caller's options stay as they were).
+    no such key, so that every caller's options stay as they were), and a set rendered with a film
+    filter other than the default adds ``rfilter`` (likewise).
 
     Raises
     ------
@@ -120,6 +121,13 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     except StimulusError as exc:
         raise StimulusError(f"{root / 'provenance.json'}: {exc}") from None
     options: dict[str, Any] = {"distribution": distribution, "medium_scale": scale}
+    rfilter = config.get("rfilter")
+    if rfilter is not None and rfilter != DEFAULT_RFILTER:
+        if rfilter not in RFILTERS:
+            raise StimulusError(
+                f"{root / 'provenance.json'} records film filter {rfilter!r}; expected one of {', '.join(RFILTERS)}"
+            )
+        options["rfilter"] = str(rfilter)
     if config.get("envmap"):
         options["envmap"] = _recorded_envmap(root, config)
     return options

@@ -15,7 +15,7 @@ from ...errors import StimulusError
 from ..lighting import LIGHTINGS
 from ..materials import Material
 from ..parts import PARTS
-from ..scene import DEFAULT_DISTRIBUTION
+from ..scene import DEFAULT_DISTRIBUTION, DEFAULT_RFILTER, RFILTERS
 from ..workers import check_workers
 
 __all__ = [
@@ -106,6 +106,9 @@ class StimulusSetRequest:
     distribution : {"beckmann", "ggx"}, optional
         Microfacet distribution of the rough dielectric (default
         :data:`~.scene.DEFAULT_DISTRIBUTION`; the paper's is Beckmann); after construction always set.
+    rfilter : {"gaussian", "box"}, default=DEFAULT_RFILTER
+        The film's reconstruction filter (:func:`~.scene.build_scene`); provenance and the summary
+        record it when it is not the default.
     match_thickness : str or path, optional
         A reference geometry spec (e.g. a path to lucy.obj): ``geometry`` is scaled to be as thick
         as it (:func:`~.geometry.thickness_matched_size` on the p95 thickness, the paper's Sec.
@@ -142,6 +145,7 @@ class StimulusSetRequest:
     config: dict | None = None
     distribution: str | None = None
     match_thickness: str | os.PathLike | None = None
+    rfilter: str = DEFAULT_RFILTER
 
     def __post_init__(self) -> None:
         def normalise(name: str, value: Any) -> None:
@@ -188,6 +192,8 @@ class StimulusSetRequest:
             raise StimulusError(f"noise scale {self.noise_scale!r} must be a positive cubic root distance")
         if self.distribution is None:
             normalise("distribution", DEFAULT_DISTRIBUTION)
+        if self.rfilter not in RFILTERS:
+            raise StimulusError(f"unknown film filter {self.rfilter!r}: choose from {', '.join(RFILTERS)}")
         # A GPU variant renders one image across the whole device: more processes would only share it.
         gpu = self.workers is None and str(self.variant or "").startswith("cuda")
         normalise("workers", 1 if gpu else check_workers(self.workers))

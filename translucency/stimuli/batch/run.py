@@ -15,6 +15,7 @@ from ..lighting import LIGHTINGS
 from ..materials import Material
 from ..noise_target import refine_to_noise_target
 from ..parts import PARTS
+from ..scene import DEFAULT_RFILTER
 from .request import (
     DEFAULT_MAX_SPP,
     DEFAULT_RESOLUTION,
@@ -81,6 +82,8 @@ def _render(request: StimulusSetRequest) -> dict[str, Any]:
         },
         "distribution": request.distribution,
     }
+    if request.rfilter != DEFAULT_RFILTER:
+        summary["rfilter"] = request.rfilter
     if setting.thickness is not None:
         summary["thickness_match"] = setting.thickness
     if request.noise_target is not None:
@@ -114,6 +117,7 @@ def render_stimulus_set(
     config: dict | None = None,
     distribution: str | None = None,
     match_thickness: str | os.PathLike | None = None,
+    rfilter: str = DEFAULT_RFILTER,
 ) -> dict[str, Any]:
     """Render ``materials`` under ``lightings`` on ``geometry`` into the stimulus-set folder ``out``.
 
@@ -128,8 +132,8 @@ def render_stimulus_set(
         (stimuli entirely from the cache), ``parts_rendered``, ``seconds`` (wall time),
         ``render_seconds`` (inside Mitsuba's render calls), ``write_seconds``, ``out``, ``variant``,
         ``spp`` (total samples per pixel per stimulus: min, max, mean), ``noise_scale``
-        (description and value per lighting), ``distribution``, ``thickness_match`` (with
-        ``match_thickness``), and with ``noise_target``: ``noise_target``, ``max_spp``,
+        (description and value per lighting), ``distribution``, ``rfilter`` (when not the default),
+        ``thickness_match`` (with ``match_thickness``), and with ``noise_target``: ``noise_target``, ``max_spp``,
         ``unreached`` (stimulus ids above the target at ``max_spp``).
 
     Raises
@@ -162,6 +166,7 @@ def render_stimulus_set(
             config=config,
             distribution=distribution,
             match_thickness=match_thickness,
+            rfilter=rfilter,
         )
     )
 

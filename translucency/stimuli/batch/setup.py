@@ -105,6 +105,7 @@ def _set_up(request: StimulusSetRequest) -> _Setting:
                 sampler=request.sampler,
                 distribution=request.distribution,
                 medium_scale=medium_scale,
+                rfilter=request.rfilter,
             )
             base = render_description(
                 scene, material, geometry_key=geom.key, lighting_key=rig.key(), variant=variant, versions=versions

@@ -8,6 +8,7 @@ from typing import Any
 from ..cache import description_key
 from ..io import PREVIEW_EXPOSURE, STIMULUS_COLUMNS, write_stimulus_set
 from ..materials import RGB_COLUMNS
+from ..scene import DEFAULT_RFILTER
 from .request import STIMULUS_EXTRA_COLUMNS, StimulusSetRequest
 from .setup import _Setting
 
@@ -83,6 +84,8 @@ def _provenance(request: StimulusSetRequest, setting: _Setting, counts: dict[str
         "preview_exposure": PREVIEW_EXPOSURE,
         "scheduler": str(request.scheduler) if request.scheduler is not None else None,
     }
+    if request.rfilter != DEFAULT_RFILTER:  # only then: a default set's provenance stays as it was
+        record["rfilter"] = request.rfilter
     if request.envmap is not None:
         # the map's path, so that renders compared with these stimuli (the manifold step's) use it
         record["envmap"] = str(Path(request.envmap).resolve())
