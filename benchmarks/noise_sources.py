@@ -18,11 +18,19 @@ Sections: ``samplers`` (independent, stratified, multijitter, ldsampler, orthogo
 counts each accepts), ``lights`` (key-light size at constant power, key-light strength),
 ``environment`` (the procedural envmap, importance sampled; a constant environment of the same mean;
 none), ``pixels`` (which pixels the squared noise comes from: object / ground / rest, and luminance
-bands of the image).
+bands of the image), ``denoise`` (issue 35: OIDN on the film's ``gaussian`` filter, the stimuli's,
+against ``box``; at each of ``--denoise-spp`` one render per stimulus and filter, raw and denoised
+(colour only), against that filter's reference of 2 x ``--denoise-reference-spp / 2`` spp: ``img err``
+the median over stimuli of the cubic root distance to the reference over ``D`` (the median distance
+between the references of different materials under one lighting), ``dist err`` / ``dist bias`` the
+RMS and mean of ``(d - d_ref) / D`` over material pairs and lightings (plain distances: a denoised
+image has no noise estimate to debias with), ``s/img`` render plus denoise seconds).
 
 Run (under contention from other users of the machine; timings are relative within one run):
 
     nice -n 10 .venv/bin/python benchmarks/noise_sources.py --resolution 128 --materials 4 --spp 64
+    nice -n 10 .venv/bin/python benchmarks/noise_sources.py --sections denoise --geometry sphere \
+        --resolution 96 --lightings front,back --materials 4 --json docs/stimuli/denoise-rfilter.json
 """
 
 from __future__ import annotations
@@ -47,7 +55,7 @@ from translucency.stimuli.geometry import load_geometry  # noqa: E402
 from translucency.stimuli.lighting import LIGHTINGS, LightingRig, get_lighting, procedural_envmap  # noqa: E402
 from translucency.stimuli.materials import sample_materials  # noqa: E402
 from translucency.stimuli.render import object_mask  # noqa: E402
-from translucency.stimuli.scene import build_scene  # noqa: E402
+from translucency.stimuli.scene import DEFAULT_RFILTER, build_scene  # noqa: E402
 
 #: Sample counts each sampler accepts near 64 and 256 (Mitsuba 3.9 rounds others, with a warning):
 #: stratified and ldsampler want a power of 4, orthogonal the square of a prime.
@@ -122,6 +130,74 @@ def run_config(
     return rows
 
 
+def denoise_section(store, geometry, materials, lightings, *, resolution, levels, reference_spp):
+    """Rows of the ``denoise`` section: per film filter and spp, raw and OIDN-denoised frames."""
+    from translucency.metrics.cubic_root import cubic_root_distance
+    from translucency.stimuli.denoise import denoise_image
+
+    table = []
+    for rfilter in ("gaussian", "box"):
+        extra = {} if rfilter == DEFAULT_RFILTER else {"rfilter": rfilter}
+        scenes, refs = {}, {}
+        for lname in lightings:
+            rig = get_lighting(lname)
+            for mi_, material in enumerate(materials):
+                scene = build_scene(
+                    material, geometry, rig, width=resolution, height=resolution, spp=4, rfilter=rfilter
+                )
+                desc = describe(material, rig, resolution=resolution, geometry=geometry.key, **extra)
+                parts = [
+                    store.render(scene, spp=reference_spp // 2, seed=90_000 + k, description=desc)[0] for k in (0, 1)
+                ]
+                scenes[(lname, mi_)] = (scene, desc)
+                refs[(lname, mi_)] = np.mean(parts, axis=0)
+        n = len(materials)
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        ref_d = {
+            (lname, i, j): cubic_root_distance(refs[(lname, i)], refs[(lname, j)])
+            for lname in lightings
+            for i, j in pairs
+        }
+        scale = {lname: float(np.median([ref_d[(lname, i, j)] for i, j in pairs])) for lname in lightings}
+        denoise_image(refs[(lightings[0], 0)])  # OIDN's first call loads its model: not timed
+        for spp in levels:
+            frames, seconds = {"raw": {}, "oidn": {}}, {"raw": [], "oidn": []}
+            for key, (scene, desc) in scenes.items():
+                image, t = store.render(
+                    scene, spp=spp, seed=1000 + 10 * key[1] + lightings.index(key[0]), description=desc
+                )
+                t0 = time.perf_counter()
+                frames["oidn"][key] = denoise_image(image)
+                seconds["oidn"].append(t + time.perf_counter() - t0)
+                frames["raw"][key] = image
+                seconds["raw"].append(t)
+            for way in ("raw", "oidn"):
+                img = [cubic_root_distance(frames[way][k], refs[k]) / scale[k[0]] for k in scenes]
+                dist = [
+                    (cubic_root_distance(frames[way][(lname, i)], frames[way][(lname, j)]) - ref_d[(lname, i, j)])
+                    / scale[lname]
+                    for lname in lightings
+                    for i, j in pairs
+                ]
+                table.append(
+                    {
+                        "config": f"{rfilter} {way}",
+                        "rfilter": rfilter,
+                        "way": way,
+                        "spp": spp,
+                        "img err": float(np.median(img)),
+                        "img err by lighting": {
+                            lname: float(np.median([e for k, e in zip(scenes, img) if k[0] == lname]))
+                            for lname in lightings
+                        },
+                        "dist err": float(np.sqrt(np.mean(np.square(dist)))),
+                        "dist bias": float(np.mean(dist)),
+                        "s/img": float(np.mean(seconds[way])),
+                    }
+                )
+    return table
+
+
 def summarize(name, rows, baseline_rows=None, spp=None):
     # Noise relative to each configuration's own D, so that configurations with different images
     # (light strength, environment) compare fairly.
@@ -189,6 +265,8 @@ def main(argv=None) -> int:
     parser.add_argument("--geometry", default="statue")
     parser.add_argument("--lightings", default=",".join(LIGHTINGS))
     parser.add_argument("--sections", default="samplers,lights,environment,pixels")
+    parser.add_argument("--denoise-spp", default="4,16,64", help="spp levels of the denoise section")
+    parser.add_argument("--denoise-reference-spp", type=int, default=1024)
     parser.add_argument("--work", type=Path, default=DEFAULT_WORK)
     parser.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = parser.parse_args(argv)
@@ -281,11 +359,35 @@ def main(argv=None) -> int:
         print()
         print(fmt_table(lighting_rows, ["lighting", "object noise share"]))
 
+    if "denoise" in sections:
+        levels = [int(x) for x in args.denoise_spp.split(",") if x.strip()]
+        table = denoise_section(
+            store,
+            geometry,
+            materials,
+            lightings,
+            resolution=args.resolution,
+            levels=levels,
+            reference_spp=args.denoise_reference_spp,
+        )
+        results["denoise"] = table
+        print(f"\n## OIDN (colour) on the gaussian film against box, {args.denoise_reference_spp}-spp references")
+        print(fmt_table(table, ["config", "spp", "img err", "dist err", "dist bias", "s/img"]))
+
     print(
         f"\n# {store.rendered} renders made, {store.reused} reused from {args.work}; "
         f"{time.perf_counter() - t_start:.0f} s wall"
     )
     if args.json:
+        results = {
+            "command": "python benchmarks/noise_sources.py " + " ".join(sys.argv[1:] if argv is None else argv),
+            "materials": len(materials),
+            "lightings": lightings,
+            "geometry": args.geometry,
+            "resolution": args.resolution,
+            "wall_s": round(time.perf_counter() - t_start, 1),
+            **results,
+        }
         atomic_write_text(args.json, json.dumps(results, indent=2) + "\n")
     return 0
 

@@ -6,10 +6,13 @@ the first-hit albedo and the shading normal. Mitsuba's ``aov`` integrator render
 light transport. The feature buffers are themselves rendered with few samples, so they are noisy at
 rough and transmissive surfaces; the filter is told so (``cleanAux`` off) and prefilters them.
 
-Denoising is *off* by default in the toolkit: it lowers the error of one image to a high-spp
-reference, but a learned filter is biased (it blurs caustics and fine subsurface gradients
-differently for different materials), so distances between denoised images are not distances
-between clean images. ``docs/noise.md`` has the measurements that decided this.
+OIDN is trained on per-pixel noise: it removes the noise of a render with a ``box`` film filter
+(``build_scene(..., rfilter="box")``) and leaves that of the stimuli's default ``gaussian`` film,
+which correlates the noise across neighbouring pixels, almost untouched. The editor's preview
+renders box-filtered frames and denoises them (``docs/editor.md``). The stimuli are *not* denoised:
+a learned filter is biased (it blurs caustics and fine subsurface gradients differently for
+different materials), so distances between denoised images are not distances between clean images,
+and a denoised image has no noise estimate to debias with. ``docs/noise.md`` has the measurements.
 """
 
 from __future__ import annotations
