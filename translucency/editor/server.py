@@ -296,7 +296,8 @@ def _lifespan(s: EditorSettings, warm_up: bool) -> Callable[[Any], contextlib.Ab
         s.worker.start()
         if warm_up:
             # Mitsuba's first render of a scene pays for loading and kernel compilation (seconds on
-            # the statue): do it now, once per lighting, so that a user's first frame is quick.
+            # the statue), and OIDN's first call loads its model (about 3 s here): do both now,
+            # once per lighting, so that a user's first frame is quick.
             material = s.model.parameters_at(start_point(s.model))
             for lighting in s.lightings:
                 s.worker.request(
