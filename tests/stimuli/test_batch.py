@@ -61,10 +61,20 @@ def test_acceptance_command(accepted, capsys, cache_dir):
 
 
 def test_the_film_filter_is_recorded_only_when_not_the_default(accepted, tmp_path, capsys, cache_dir):
-    from translucency.stimuli.material_renderer import MaterialRenderer, stimulus_set_scene_options
+    from translucency.errors import ManifoldError
+    from translucency.manifold.grid import stimulus_scene_options
+    from translucency.stimuli.material_renderer import (
+        MaterialRenderer,
+        stimulus_set_rfilter,
+        stimulus_set_scene_options,
+    )
 
     provenance = json.loads((accepted / "provenance.json").read_text())["config"]
     assert "rfilter" not in provenance and "rfilter" not in stimulus_set_scene_options(accepted)
+    assert (
+        stimulus_set_rfilter(accepted) == "gaussian"
+        and MaterialRenderer.for_stimulus_set(accepted).rfilter == "gaussian"
+    )
     out = tmp_path / "B"
     code, summary, err = _run(
         capsys, "render --count 2 --geometry sphere --lightings front --resolution 8 --spp 4 --rfilter box",
@@ -73,7 +83,10 @@ def test_the_film_filter_is_recorded_only_when_not_the_default(accepted, tmp_pat
     assert code == 0, err
     assert summary["rendered"] == 2 and summary["rfilter"] == "box"
     assert json.loads((out / "provenance.json").read_text())["config"]["rfilter"] == "box"
-    assert MaterialRenderer.for_stimulus_set(out).rfilter == "box"  # its renders (the manifold's) take the set's film
+    assert MaterialRenderer.for_stimulus_set(out).rfilter == "box"  # its renders take the set's film
+    assert stimulus_set_rfilter(out) == "box" and "rfilter" not in stimulus_set_scene_options(out)
+    with pytest.raises(ManifoldError, match="rendered with --rfilter box.*re-render the set without --rfilter"):
+        stimulus_scene_options(out)  # inverse rendering renders the default film only
     code, _, err = _run(capsys, f"render --count 1 --rfilter tent --out {tmp_path / 'T'}")
     assert code != 0 and "tent" in err
 

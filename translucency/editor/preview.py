@@ -399,9 +399,7 @@ def preview_material_renderer(
         "rfilter": rfilter,
     }
     if stimuli is not None:
-        options = scene_options_for_geometry(stimuli, geometry)
-        options.pop("rfilter", None)  # the previews' filter is theirs (a set's is recorded for its renders)
-        settings.update(options)
+        settings.update(scene_options_for_geometry(stimuli, geometry))
     return MaterialRenderer(**settings)
 
 

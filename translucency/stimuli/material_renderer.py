@@ -47,6 +47,7 @@ __all__ = [
     "MaterialRenderer",
     "error_to_target",
     "stimulus_set_scene_options",
+    "stimulus_set_rfilter",
     "stimulus_set_geometry_spec",
     "check_scene_options",
     "recorded_stimulus_set",
@@ -99,8 +100,8 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     ``distribution`` and ``geometry.thickness_match.scale``; a set without them (hand-made, no
     provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults. A set
     rendered with ``--envmap`` adds ``envmap``, the map's path (a set lit by the procedural sky has
-    no such key, so that every caller's options stay as they were), and a set rendered with a film
-    filter other than the default adds ``rfilter`` (likewise).
+    no such key, so that every caller's options stay as they were). The film filter is
+    :func:`stimulus_set_rfilter`'s.
 
     Raises
     ------
@@ -121,16 +122,31 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     except StimulusError as exc:
         raise StimulusError(f"{root / 'provenance.json'}: {exc}") from None
     options: dict[str, Any] = {"distribution": distribution, "medium_scale": scale}
-    rfilter = config.get("rfilter")
-    if rfilter is not None and rfilter != DEFAULT_RFILTER:
-        if rfilter not in RFILTERS:
-            raise StimulusError(
-                f"{root / 'provenance.json'} records film filter {rfilter!r}; expected one of {', '.join(RFILTERS)}"
-            )
-        options["rfilter"] = str(rfilter)
     if config.get("envmap"):
         options["envmap"] = _recorded_envmap(root, config)
     return options
+
+
+def stimulus_set_rfilter(stimulus_root: str | os.PathLike) -> str:
+    """The film filter a stimulus set was rendered with: its provenance's ``rfilter`` (recorded only
+    when not :data:`~.scene.DEFAULT_RFILTER`), else the default.
+
+    Kept out of :func:`stimulus_set_scene_options`, whose options the inverse renderer takes too:
+    it renders the default film only (:func:`translucency.manifold.grid.stimulus_scene_options`
+    refuses a set of another film).
+
+    Raises
+    ------
+    StimulusError
+        A recorded filter that is not one of :data:`~.scene.RFILTERS`.
+    """
+    root = Path(stimulus_root)
+    rfilter = _provenance_config(root).get("rfilter", DEFAULT_RFILTER)
+    if rfilter not in RFILTERS:
+        raise StimulusError(
+            f"{root / 'provenance.json'} records film filter {rfilter!r}; expected one of {', '.join(RFILTERS)}"
+        )
+    return str(rfilter)
 
 
 def _recorded_envmap(root: Path, config: Mapping[str, Any]) -> str:
@@ -298,6 +314,7 @@ class MaterialRenderer:
         if "geometry" not in overrides:
             settings["geometry"] = stimulus_set_geometry_spec(root)
         settings.update(stimulus_set_scene_options(root))
+        settings["rfilter"] = stimulus_set_rfilter(root)
         settings.update(overrides)
         return cls(**settings)
 

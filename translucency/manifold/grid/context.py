@@ -13,7 +13,12 @@ import numpy as np
 from ...errors import ManifoldError, StimulusError
 from ...stimuli.geometry import load_geometry
 from ...stimuli.io import read_stimulus_set
-from ...stimuli.material_renderer import stimulus_set_geometry_spec, stimulus_set_scene_options
+from ...stimuli.material_renderer import (
+    stimulus_set_geometry_spec,
+    stimulus_set_rfilter,
+    stimulus_set_scene_options,
+)
+from ...stimuli.scene import DEFAULT_RFILTER
 from ...stimuli.scene import DEFAULT_DISTRIBUTION
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, InverseRenderer
 from ..io import manifold_stimuli_dir
@@ -47,12 +52,21 @@ def stimulus_scene_options(stimulus_root: str | os.PathLike) -> dict[str, Any]:
     ------
     ManifoldError
         A recorded distribution that is not one of :data:`~translucency.stimuli.scene.DISTRIBUTIONS`,
-        or a recorded scale that is not a positive number (the message names provenance.json).
+        or a recorded scale that is not a positive number (the message names provenance.json), or a
+        set rendered with a film filter other than the default (``render --rfilter``), which the
+        inverse renderer does not render.
     """
     try:
-        return stimulus_set_scene_options(stimulus_root)
+        rfilter = stimulus_set_rfilter(stimulus_root)
+        options = stimulus_set_scene_options(stimulus_root)
     except StimulusError as exc:
         raise ManifoldError(str(exc)) from None
+    if rfilter != DEFAULT_RFILTER:  # inverse renders would differ from the targets by the film alone
+        raise ManifoldError(
+            f"stimulus set {stimulus_root} was rendered with --rfilter {rfilter}, but inverse rendering "
+            f"renders the {DEFAULT_RFILTER} film: re-render the set without --rfilter"
+        )
+    return options
 
 
 @dataclass(frozen=True)
