@@ -71,7 +71,15 @@ def oidn_preview_denoiser(*, load: Callable[[], object] = require_pyoidn) -> Den
     except TranslucencyError as exc:
         warnings.warn(f"preview frames are not denoised: {exc}", stacklevel=2)
         return None
-    return denoise_image
+    # One frame at a time: OIDN spreads each call over every core anyway, and pyoidn does not
+    # document calls from several threads (the preview's, with --workers N).
+    lock = threading.Lock()
+
+    def denoise(image: np.ndarray) -> np.ndarray:
+        with lock:
+            return denoise_image(image)
+
+    return denoise
 
 
 def encode_png(image: np.ndarray) -> bytes:
