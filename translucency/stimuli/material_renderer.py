@@ -31,7 +31,15 @@ from ..metrics.cubic_root import cubic_root_distance
 from . import render as _render
 from .cache import RenderCache, description_key, software_versions
 from .materials import Material
-from .scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS, SCENE_VERSION, build_scene, scene_description
+from .scene import (
+    DEFAULT_DISTRIBUTION,
+    DEFAULT_RFILTER,
+    DISTRIBUTIONS,
+    RFILTERS,
+    SCENE_VERSION,
+    build_scene,
+    scene_description,
+)
 from .workers import check_workers, render_pool
 
 __all__ = [
@@ -39,6 +47,7 @@ __all__ = [
     "MaterialRenderer",
     "error_to_target",
     "stimulus_set_scene_options",
+    "stimulus_set_rfilter",
     "stimulus_set_geometry_spec",
     "check_scene_options",
     "recorded_stimulus_set",
@@ -91,7 +100,8 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     ``distribution`` and ``geometry.thickness_match.scale``; a set without them (hand-made, no
     provenance) was rendered at :func:`~translucency.stimuli.scene.build_scene`'s defaults. A set
     rendered with ``--envmap`` adds ``envmap``, the map's path (a set lit by the procedural sky has
-    no such key, so that every caller's options stay as they were).
+    no such key, so that every caller's options stay as they were). The film filter is
+    :func:`stimulus_set_rfilter`'s.
 
     Raises
     ------
@@ -115,6 +125,28 @@ def stimulus_set_scene_options(stimulus_root: str | os.PathLike) -> dict[str, An
     if config.get("envmap"):
         options["envmap"] = _recorded_envmap(root, config)
     return options
+
+
+def stimulus_set_rfilter(stimulus_root: str | os.PathLike) -> str:
+    """The film filter a stimulus set was rendered with: its provenance's ``rfilter`` (recorded only
+    when not :data:`~.scene.DEFAULT_RFILTER`), else the default.
+
+    Kept out of :func:`stimulus_set_scene_options`, whose options the inverse renderer takes too:
+    it renders the default film only (:func:`translucency.manifold.grid.stimulus_scene_options`
+    refuses a set of another film).
+
+    Raises
+    ------
+    StimulusError
+        A recorded filter that is not one of :data:`~.scene.RFILTERS`.
+    """
+    root = Path(stimulus_root)
+    rfilter = _provenance_config(root).get("rfilter", DEFAULT_RFILTER)
+    if rfilter not in RFILTERS:
+        raise StimulusError(
+            f"{root / 'provenance.json'} records film filter {rfilter!r}; expected one of {', '.join(RFILTERS)}"
+        )
+    return str(rfilter)
 
 
 def _recorded_envmap(root: Path, config: Mapping[str, Any]) -> str:
@@ -216,6 +248,9 @@ class MaterialRenderer:
         several threads render at once. The same bits either way.
     envmap : path, optional
         The stimulus set's lat-long fill map (``render --envmap``); None: the procedural sky.
+    rfilter : {"gaussian", "box"}, default=DEFAULT_RFILTER
+        The film's reconstruction filter (:func:`~.scene.build_scene`); the editor's denoised
+        preview renders with ``box``.
 
     Examples
     --------
@@ -237,6 +272,7 @@ class MaterialRenderer:
     integrator: str = "volpath"
     workers: int = 1
     envmap: Path | None = None
+    rfilter: str = DEFAULT_RFILTER
     _state: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
@@ -248,6 +284,8 @@ class MaterialRenderer:
         distribution, scale = check_scene_options(self.distribution, self.medium_scale)
         object.__setattr__(self, "distribution", distribution)
         object.__setattr__(self, "medium_scale", scale)
+        if self.rfilter not in RFILTERS:
+            raise StimulusError(f"unknown film filter {self.rfilter!r}: choose from {', '.join(RFILTERS)}")
         for name in ("cache_dir", "geometry_cache_dir", "envmap"):
             value = getattr(self, name)
             if value is not None:
@@ -276,6 +314,7 @@ class MaterialRenderer:
         if "geometry" not in overrides:
             settings["geometry"] = stimulus_set_geometry_spec(root)
         settings.update(stimulus_set_scene_options(root))
+        settings["rfilter"] = stimulus_set_rfilter(root)
         settings.update(overrides)
         return cls(**settings)
 
@@ -323,6 +362,7 @@ class MaterialRenderer:
             integrator=self.integrator,
             distribution=self.distribution,
             medium_scale=self.medium_scale,
+            rfilter=self.rfilter,
         )
 
     def description(
