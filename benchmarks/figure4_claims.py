@@ -11,7 +11,6 @@ its Eq. 3 images (mean linear luminance over the object's mask, mean over lighti
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
