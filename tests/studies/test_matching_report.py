@@ -32,25 +32,19 @@ def test_step_without_the_data_adds_nothing(tmp_path):
     assert ctx.report.sections == [] and ctx.artifacts.matching is None
 
 
-def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
-    import translucency.metrics.matrix as matrix
+def test_step_on_the_real_data(shared_data, tmp_path):
     from translucency.reports.steps.matching import run
 
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")
-    # two fast metrics keep the test short; the step ranks whatever available_metrics offers
-    monkeypatch.setattr(
-        matrix,
-        "available_metrics",
-        lambda data_dir=None, metric_weights=None: (
-            {"cubic_root": {}, "anisoshading": {}},
-            {"lpips": "no weights here"},
-        ),
-    )
+
+    def two_fast(data_dir=None, metric_weights=None):  # two fast metrics keep the test short
+        return {"cubic_root": {}, "anisoshading": {}}, {"lpips": "no weights here"}
+
     cache = tmp_path / "cache"
     config = PipelineConfig(data_dir=shared_data, cache_dir=cache)
     ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
-    run(ctx)
+    run(ctx, available=two_fast)
     (section,) = ctx.report.sections
     assert "not the paper's 2AFC" in section.title
     text = " ".join(section.paragraphs)
@@ -71,25 +65,25 @@ def test_step_on_the_real_data(shared_data, tmp_path, monkeypatch):
     assert (tmp_path / "work" / "matching" / "cubic_root_cells.csv").is_file()
     # the distances went into the cache: a second run computes none and gives the same table
     again = PipelineContext(config=config, work_dir=tmp_path / "work2", report=Report(tmp_path / "r2"))
-    run(again)
+    run(again, available=two_fast)
     results = again.artifacts.matching.results
     assert all(r["distances"] == {"computed": 0, "cached": 216} for r in results.values())
     assert again.report.sections[0].tables[0][1].drop(columns="seconds").equals(table.drop(columns="seconds"))
 
 
-def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_path, monkeypatch):
-    import translucency.metrics.matrix as matrix
+def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_path):
     from translucency.reports.steps.matching import run
 
     if not (shared_data / "lanza2021_dynamic").is_dir():
         pytest.fail("lanza2021_dynamic missing from the shared data")
-    monkeypatch.setattr(
-        matrix, "available_metrics", lambda data_dir=None, metric_weights=None: ({"cubic_root": {}}, {})
-    )
+
+    def cubic_root_only(data_dir=None, metric_weights=None):
+        return {"cubic_root": {}}, {}
+
     config = PipelineConfig(data_dir=shared_data)
     for _ in range(2):
         ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
-        run(ctx)
+        run(ctx, available=cubic_root_only)
     assert list((tmp_path / "work" / "matching" / "cache" / "matching-distances").glob("cubic_root-*.json"))
     assert ctx.artifacts.matching.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
 

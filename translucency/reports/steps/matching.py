@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -210,10 +211,14 @@ def _section_paragraphs(results: dict[str, dict], reasons: dict[str, str], downs
     return paragraphs
 
 
-def run(ctx: PipelineContext) -> None:
-    """Evaluate every usable metric on the lanza2021 matching data; add the section and figure."""
-    # Looked up at call time: tests stand in for it.
-    from translucency.metrics.matrix import available_metrics
+def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | None = None) -> None:
+    """Evaluate every usable metric on the lanza2021 matching data; add the section and figure.
+
+    ``available`` gives ``(usable metrics with their options, reasons for the others)`` like
+    :func:`translucency.metrics.matrix.available_metrics` (the default); a test passes a shorter list.
+    """
+    if available is None:
+        from translucency.metrics.matrix import available_metrics as available
 
     config = ctx.config
     data_dir = Path(config.data_dir) if config.data_dir else None
@@ -221,7 +226,7 @@ def run(ctx: PipelineContext) -> None:
         return
     downsample = DOWNSAMPLE.get(config.label, 4)
     mset = read_lanza2021_matching(data_dir / "lanza2021_dynamic")
-    usable, reasons = available_metrics(data_dir, metric_weights=config.metric_weights)
+    usable, reasons = available(data_dir, metric_weights=config.metric_weights)
     work = ctx.work_dir / "matching"
     # the render cache when given (shared between reports), else the report's own work folder
     cache_dir = Path(config.cache_dir) if config.cache_dir else work / "cache"
