@@ -30,7 +30,7 @@ from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
 from .grid import grid_points, point_targets, render_context, render_settings
-from .inverse import DEFAULT_RECIPE, InverseRecipe, evaluate_error, evaluation_seed, get_recipe
+from .inverse import DEFAULT_RECIPE, InverseRecipe, evaluate_error, evaluate_errors, evaluation_seed, get_recipe
 
 __all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
 
@@ -149,11 +149,10 @@ def recover_known(
         t0 = time.perf_counter()
         renderer.fit(targets, eq5, seed=point_seed)
         found = renderer.material_
-        error = evaluate_error(targets, found, context.geometry, spp=context.spp, seed=eval_seed, **context.scene)
-        if mask is not None:  # the same seed: the object's pixels of the same renders
-            error_object = evaluate_error(
-                targets, found, context.geometry, spp=context.spp, seed=eval_seed, mask=mask, **context.scene
-            )
+        # the whole image and the object's pixels of the same renders
+        error, error_object = evaluate_errors(
+            targets, found, context.geometry, spp=context.spp, seed=eval_seed, masks=(None, mask), **context.scene
+        )
         row: dict[str, Any] = {
             "known": j,
             "recipe": rec.name,

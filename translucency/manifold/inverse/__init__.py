@@ -18,7 +18,7 @@
 
 from __future__ import annotations
 
-from .evaluate import evaluate_error, evaluate_error_debiased
+from .evaluate import evaluate_error, evaluate_error_debiased, evaluate_errors
 from .fit import FitState, InverseRenderer
 from .latents import latent_from_material, material_from_latent, parameter_from_latent
 from .recipes import DEFAULT_RECIPE, RECIPES, AcceptanceTest, InverseLevel, InverseRecipe, get_recipe
@@ -36,6 +36,7 @@ __all__ = [
     "InverseRenderer",
     "FitState",
     "evaluate_error",
+    "evaluate_errors",
     "evaluate_error_debiased",
     "latent_from_material",
     "material_from_latent",

@@ -7,7 +7,7 @@ render), never the optimiser's differentiable surrogate.
 from __future__ import annotations
 
 import os
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from ...stimuli.materials import Material
 from ...stimuli.scene import DEFAULT_DISTRIBUTION
 from .seeds import DEBIASED_SEED_OFFSET
 
-__all__ = ["evaluate_error", "evaluate_error_debiased"]
+__all__ = ["evaluate_error", "evaluate_errors", "evaluate_error_debiased"]
 
 
 def evaluate_error(
@@ -44,6 +44,26 @@ def evaluate_error(
     :func:`~translucency.stimuli.material_renderer.error_to_target` (over ``mask``'s pixels only
     where one is given, e.g. the stimulus set's object mask).
     """
+    options = dict(integrator=integrator, variant=variant, distribution=distribution, medium_scale=medium_scale)
+    return evaluate_errors(targets, material, geometry, spp=spp, seed=seed, envmap=envmap, masks=(mask,), **options)[0]
+
+
+def evaluate_errors(
+    targets: Mapping[str, np.ndarray],
+    material: Material,
+    geometry: Any,
+    *,
+    spp: int,
+    masks: Sequence[np.ndarray | None],
+    seed: int = 0,
+    integrator: str = "volpath",
+    variant: str | None = None,
+    distribution: str = DEFAULT_DISTRIBUTION,
+    medium_scale: float = 1.0,
+    envmap: str | os.PathLike | None = None,
+) -> list[float]:
+    """:func:`evaluate_error` over each of ``masks`` (None: every pixel) from the same renders: one
+    render per lighting, whatever the number of masks (the renderer keeps it in memory)."""
     distribution, medium_scale = check_scene_options(distribution, medium_scale)
     errors = []
     for k, (light, target) in enumerate(targets.items()):
@@ -59,8 +79,8 @@ def evaluate_error(
             medium_scale=medium_scale,
             envmap=envmap,
         )
-        errors.append(error_to_target(renderer, material, target, light, mask=mask))
-    return float(np.mean(errors))
+        errors.append([error_to_target(renderer, material, target, light, mask=m) for m in masks])
+    return [float(v) for v in np.mean(errors, axis=0)]
 
 
 def evaluate_error_debiased(
