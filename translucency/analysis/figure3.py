@@ -272,6 +272,13 @@ def acceptance_test(
 AXES = {"x": (1.0, 0.0), "y": (0.0, 1.0), "x+y": (1.0, 1.0), "x-y": (1.0, -1.0)}
 
 
+def _spearman(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return math.nan, math.nan
+    result = stats.spearmanr(a, b)
+    return float(result.statistic), float(result.pvalue)
+
+
 def reduced_parameter_trends(points: pd.DataFrame) -> dict[str, dict[str, float]]:
     """Spearman rank correlations of log10 sigma_t* and albedo* with the manifold's directions.
 
@@ -297,11 +304,7 @@ def reduced_parameter_trends(points: pd.DataFrame) -> dict[str, dict[str, float]
     for name, v in values.items():
         out[name] = {}
         for axis, (a, b) in AXES.items():
-            along = xy[:, 0] * a + xy[:, 1] * b
-            if len(v) < 3 or np.ptp(v) == 0 or np.ptp(along) == 0:
-                out[name][axis] = math.nan
-            else:
-                out[name][axis] = float(stats.spearmanr(along, v).statistic)
+            out[name][axis] = _spearman(xy[:, 0] * a + xy[:, 1] * b, v)[0]
     return out
 
 
@@ -314,13 +317,6 @@ FIGURE4_CLAIMS = {
     "brightness_horizontal": "the horizontal axis of the manifold is brightness",
     "brightness_albedo": "brightness is mostly related with the single scattering albedo",
 }
-
-
-def _spearman(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    if len(a) < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
-        return math.nan, math.nan
-    result = stats.spearmanr(a, b)
-    return float(result.statistic), float(result.pvalue)
 
 
 def figure4_claims(points: pd.DataFrame, *, alpha: float = JUDGE_ALPHA) -> dict[str, dict]:
