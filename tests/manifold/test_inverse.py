@@ -408,6 +408,83 @@ def test_the_debiased_evaluation_takes_the_renders_noise_out():
         evaluate_error_debiased(target, true, geom, spp=1)
 
 
+def test_the_extrapolated_distance_removes_the_cube_roots_jensen_bias():
+    """Quarters of a pixel of mean mu with heavy-tailed render noise (a gamma draw): the debiased
+    squared distance D(n) of two halves still carries the cube root's bias (E cbrt(X) < cbrt(mu)),
+    larger for the noisier candidate, so at n samples the noisier of two equally distant
+    candidates looks closer; 2 D(n) - D(n/2) from the same quarters removes most of it."""
+    from translucency.manifold.inverse.search import quartered_distances
+    from translucency.metrics.debias import cube_root_transform
+
+    rng = np.random.default_rng(3)
+    pixels = 200_000
+    target = cube_root_transform(np.full(pixels, 0.5))
+    truth = float(np.sum((np.cbrt(0.3) - target) ** 2))
+
+    def quarters(shape: float) -> list[np.ndarray]:  # mean 0.3, variance 0.09 / shape per quarter
+        return [rng.gamma(shape, 0.3 / shape, pixels) for _ in range(4)]
+
+    noisy, clean = (quartered_distances(quarters(k), target, transform=cube_root_transform) for k in (1.0, 20.0))
+    assert noisy[0] > truth * 1.05 and noisy[1] > noisy[0]  # the bias, larger at half the samples
+    extrapolated = [2 * d_n - d_half for d_n, d_half in (noisy, clean)]
+    assert abs(noisy[0] - clean[0]) > 4 * abs(extrapolated[0] - extrapolated[1])
+    assert all(abs(e - truth) < 0.25 * (noisy[0] - truth) for e in extrapolated)
+    flat = quartered_distances([np.full(pixels, 0.3)] * 4, target, transform=cube_root_transform)
+    assert flat == pytest.approx((truth, truth))  # no noise: nothing to extrapolate
+
+
+@pytest.mark.slow
+def test_the_extrapolated_evaluation_renders_four_quarters():
+    from translucency.manifold.inverse import evaluate_error_debiased, evaluate_error_extrapolated
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true, wrong = Material(0.2, 5.0, 0.9, 0.0), Material(0.2, 5.0, 0.6, 0.0)
+    target = {
+        "side": render_image(
+            build_scene(true, geom, get_lighting("side"), width=16, height=16, spp=2048), spp=2048, seed=5
+        )
+    }
+    debiased, extrapolated = evaluate_error_extrapolated(target, true, geom, spp=32, seed=11)
+    wrong_debiased, wrong_extrapolated = evaluate_error_extrapolated(target, wrong, geom, spp=32, seed=11)
+    assert wrong_debiased > 2 * debiased and wrong_extrapolated > 2 * extrapolated
+    # its halves' debiased error is evaluate_error_debiased's estimator at the same samples
+    assert debiased == pytest.approx(evaluate_error_debiased(target, true, geom, spp=32, seed=11), abs=0.5)
+    with pytest.raises(ManifoldError, match="four quarters: spp=2"):
+        evaluate_error_extrapolated(target, true, geom, spp=2)
+
+
+@pytest.mark.slow
+def test_an_evaluation_on_the_render_pool_gives_the_same_bits():
+    """The lightings' and halves' renders as independent pool jobs (every core) give exactly the
+    errors of the one-thread renders in this process."""
+    from translucency.manifold.inverse import (
+        evaluate_error_debiased,
+        evaluate_error_extrapolated,
+        evaluate_errors,
+    )
+    from translucency.stimuli.geometry import load_geometry
+
+    geom = load_geometry("sphere")
+    rng = np.random.default_rng(0)
+    targets = {light: rng.uniform(0.0, 1.0, (12, 12, 3)).astype(np.float32) for light in ("front", "side")}
+    material = Material(0.2, 5.0, 0.8, 0.1)
+    mask = np.zeros((12, 12), bool)
+    mask[3:9, 3:9] = True
+    for workers in (1, 2):
+        got = (
+            evaluate_errors(targets, material, geom, spp=8, seed=3, masks=(None, mask), workers=workers),
+            evaluate_error_debiased(targets, material, geom, spp=8, seed=3, workers=workers),
+            evaluate_error_extrapolated(targets, material, geom, spp=8, seed=3, workers=workers),
+        )
+        if workers == 1:
+            one_thread = got
+    assert got == one_thread and got[0][0] != got[0][1]
+
+
 def test_a_recipe_checks_its_final_check():
     with pytest.raises(ManifoldError, match="final_check_spp=1 renders two halves"):
         InverseRecipe("bad", (InverseLevel(1, 4, 0.1),), final_check=True, final_check_spp=1)

@@ -21,7 +21,7 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -40,12 +40,14 @@ from .scene import (
     build_scene,
     scene_description,
 )
-from .workers import check_workers, render_pool
+from .workers import check_workers, render_pool, result_of
 
 __all__ = [
     "scene_options_for_geometry",
     "MaterialRenderer",
     "error_to_target",
+    "image_error_to_target",
+    "render_jobs",
     "stimulus_set_scene_options",
     "stimulus_set_rfilter",
     "stimulus_set_geometry_spec",
@@ -449,19 +451,30 @@ def error_to_target(
     """The cube-root error of ``material`` to ``target_image`` under ``lighting``.
 
     ``material`` is rendered with ``renderer`` (its seed) and compared with the first three channels of
-    the target by :func:`translucency.metrics.cubic_root.cubic_root_distance`: the plain L2 norm of
-    the cube-root difference over all pixels and channels (not the per-value rms), the distance
-    the stimuli's noise estimates, the manifold's evaluation and the editing study use. Means over
-    lightings are the caller's (e.g. :func:`translucency.manifold.inverse.evaluate_error`). With
-    ``mask`` (H x W bool) the norm is over those pixels only (e.g. the object's).
+    the target by :func:`image_error_to_target`. Means over lightings are the caller's (e.g.
+    :func:`translucency.manifold.inverse.evaluate_error`).
 
     Raises
     ------
     StimulusError
         The target's size is not the renderer's resolution.
     """
+    return image_error_to_target(renderer.render(material, lighting), target_image, mask=mask)
+
+
+def image_error_to_target(image: np.ndarray, target_image: np.ndarray | Any, *, mask: np.ndarray | None = None) -> float:
+    """The cube-root error of a render to a target: the plain L2 norm of the cube-root difference
+    over all pixels and the first three channels (:func:`translucency.metrics.cubic_root.cubic_root_distance`,
+    not the per-value rms), the distance the stimuli's noise estimates, the manifold's evaluation
+    and the editing study use. With ``mask`` (H x W bool) the norm is over those pixels only (e.g.
+    the object's).
+
+    Raises
+    ------
+    StimulusError
+        The target's size is not the render's.
+    """
     target = np.asarray(target_image)
-    image = renderer.render(material, lighting)
     if target.shape[:2] != image.shape[:2]:
         raise StimulusError(
             f"target image is {target.shape[1]}x{target.shape[0]} but the renders are "
@@ -470,3 +483,21 @@ def error_to_target(
     if mask is not None:
         return float(cubic_root_distance(target[..., :3][mask], image[..., :3][mask]))
     return float(cubic_root_distance(target[..., :3], image[..., :3]))
+
+
+def render_jobs(jobs: Sequence[tuple[MaterialRenderer, Material, str, int]]) -> list[np.ndarray]:
+    """The renders of ``(renderer, material, lighting, seed)`` jobs, in order, each at its
+    renderer's spp: :meth:`MaterialRenderer.render` one after the other, or, where every renderer
+    has ``workers`` > 1 and no render cache, all started at once as independent jobs of the
+    render pool (each on one Dr.Jit thread: the same bits), so that one caller's several renders
+    (an evaluation's lightings and seeds) use every core instead of one."""
+    pooled = jobs and all(r.workers > 1 and r.cache_dir is None for r, *_ in jobs)
+    if not pooled or len(jobs) < 2:
+        return [renderer.render(material, light, seed=seed) for renderer, material, light, seed in jobs]
+    futures = [
+        render_pool(renderer.workers, renderer.variant).submit(
+            renderer.scene(material, light, spp=renderer.spp), renderer.spp, seed
+        )
+        for renderer, material, light, seed in jobs
+    ]
+    return [np.asarray(result_of(future)[0], dtype=np.float32) for future in futures]

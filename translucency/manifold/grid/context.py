@@ -74,7 +74,10 @@ class RenderContext:
     """What every render compared with a model's targets must use: the stimulus set's size and
     sample count (the targets' and the evaluations'), its geometry and its scene options.
 
-    ``stimuli`` is the set's folder (None for a stand-in model without one)."""
+    ``stimuli`` is the set's folder (None for a stand-in model without one). ``workers`` > 1 runs
+    the evaluations' renders as independent jobs of a render pool of that many processes (the same
+    bits, every core: :func:`~translucency.stimuli.material_renderer.render_jobs`); 1 renders them in
+    this process on one Dr.Jit thread. Leave it at 1 where grid points already run in parallel."""
 
     stimuli: Path | None
     width: int
@@ -84,6 +87,7 @@ class RenderContext:
     distribution: str = DEFAULT_DISTRIBUTION
     medium_scale: float = 1.0
     envmap: str | None = None
+    workers: int = 1
 
     @property
     def scene(self) -> dict[str, Any]:
@@ -93,6 +97,11 @@ class RenderContext:
         if self.envmap is not None:
             options["envmap"] = self.envmap
         return options
+
+    @property
+    def evaluation(self) -> dict[str, Any]:
+        """:attr:`scene` and, with ``workers`` > 1, ``workers``: the keyword arguments of the evaluations."""
+        return {**self.scene, **({"workers": self.workers} if self.workers > 1 else {})}
 
     def inverse_renderer(self, recipe: str | InverseRecipe = DEFAULT_RECIPE) -> InverseRenderer:
         """An :class:`~translucency.manifold.inverse.InverseRenderer` of this context's scene."""

@@ -89,7 +89,7 @@ def invert_at(
     eval_seed = evaluation_seed(seed)
 
     def error(material: Material, render_seed: int) -> float:
-        return _grid().evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.scene)
+        return _grid().evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation)
 
     if interp_error is None:
         interp_error = error(init, eval_seed)
@@ -118,7 +118,7 @@ def keep_start_pick(
     the optimiser on an exact tie)."""
     select = selection_seed(seed)
     scores = {
-        label: _grid().evaluate_error(targets, m, context.geometry, spp=spp, seed=select, **context.scene)
+        label: _grid().evaluate_error(targets, m, context.geometry, spp=spp, seed=select, **context.evaluation)
         for label, m in (("optimizer", optimum), ("eq5", start))
     }
     return min(scores, key=scores.__getitem__)
@@ -213,7 +213,7 @@ def compute_point(
             context.geometry,
             spp=context.spp,
             seed=evaluation_seed(seed),
-            **context.scene,
+            **context.evaluation,
         )
         return {
             "x": float(xy[0]),

@@ -18,7 +18,7 @@
 
 from __future__ import annotations
 
-from .evaluate import evaluate_error, evaluate_error_debiased, evaluate_errors
+from .evaluate import evaluate_error, evaluate_error_debiased, evaluate_error_extrapolated, evaluate_errors
 from .fit import FitState, InverseRenderer
 from .latents import latent_from_material, material_from_latent, parameter_from_latent
 from .recipes import DEFAULT_RECIPE, RECIPES, AcceptanceTest, InverseLevel, InverseRecipe, get_recipe
@@ -38,6 +38,7 @@ __all__ = [
     "evaluate_error",
     "evaluate_errors",
     "evaluate_error_debiased",
+    "evaluate_error_extrapolated",
     "latent_from_material",
     "material_from_latent",
     "parameter_from_latent",

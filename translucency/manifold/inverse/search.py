@@ -28,13 +28,22 @@ def _residual(image: np.ndarray, cbrt_target: np.ndarray) -> np.ndarray:
     return np.cbrt(np.maximum(image, 0.0) + CBRT_OFFSET) - cbrt_target
 
 
-def quartered_distances(quarters: Sequence[np.ndarray], cbrt_target: np.ndarray) -> tuple[float, float]:
+def quartered_distances(
+    quarters: Sequence[np.ndarray],
+    cbrt_target: np.ndarray,
+    transform: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> tuple[float, float]:
     """``(D(n), D(n/2))`` of four independent renders of n / 2 samples each: the debiased squared
     distance of the two halves (the means of quarters 0, 1 and of 2, 3) and the mean of the four
-    products of a quarter of one half with a quarter of the other (:meth:`CommonSeedLoss.quartered`)."""
-    a = _residual(0.5 * (quarters[0] + quarters[1]), cbrt_target)
-    b = _residual(0.5 * (quarters[2] + quarters[3]), cbrt_target)
-    cube = [_residual(q, cbrt_target) for q in quarters]
+    products of a quarter of one half with a quarter of the other (:meth:`CommonSeedLoss.quartered`).
+    ``transform`` is the per-pixel cube root (None: the optimiser's, with :data:`CBRT_OFFSET`)."""
+
+    def residual(image: np.ndarray) -> np.ndarray:
+        return _residual(image, cbrt_target) if transform is None else transform(image) - cbrt_target
+
+    a = residual(0.5 * (quarters[0] + quarters[1]))
+    b = residual(0.5 * (quarters[2] + quarters[3]))
+    cube = [residual(q) for q in quarters]
     half = np.mean([np.sum(cube[i] * cube[j]) for i in (0, 1) for j in (2, 3)])
     return float(np.sum(a * b)), float(half)
 
@@ -209,7 +218,7 @@ def polish(
     )
     check = None
     if result.moves and recipe.polish_check:
-        held_out = CommonSeedLoss(fit, row=1, spp=recipe.search_spp)
+        held_out = CommonSeedLoss(fit, row=1, spp=recipe.search_spp, resolution=recipe.polish_check_size)
         check = [held_out(searched), held_out(result.latent)]
         fit.used.extend(held_out.seeds())
     kept = bool(result.moves) and (check is None or check[1] < check[0])

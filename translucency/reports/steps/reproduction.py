@@ -69,23 +69,25 @@ JUDGE_DIR = "judge_points"
 _JUDGE_SCHEME = 1
 
 
-def judge_seeds(point_seed: int, count: int, recipe: str, n_lightings: int) -> list[int]:
+def judge_seeds(point_seed: int, count: int, recipe: str, n_lightings: int, renders: int = 2) -> list[int]:
     """``count`` seeds for the noise-free judgements of the point whose fit used ``point_seed``.
 
-    Each seed's renders (``seed + k`` and ``seed + DEBIASED_SEED_OFFSET + k`` for lighting k, as in
-    :func:`~translucency.manifold.inverse.evaluate_error_debiased`) use no seed of that point's fit,
-    evaluation or selection, nor another judgement's, so the judgements are fresh.
+    Each seed's ``renders`` renders per lighting (seeds ``seed + j * DEBIASED_SEED_OFFSET + k`` for
+    render j and lighting k: two as in
+    :func:`~translucency.manifold.inverse.evaluate_error_debiased`, four as in
+    :func:`~translucency.manifold.inverse.evaluate_error_extrapolated`) use no seed of that point's
+    fit, evaluation or selection, nor another judgement's, so the judgements are fresh.
     """
     taken = evaluation_seeds(point_seed, n_lightings) | selection_seeds(point_seed, n_lightings)
     for row in fit_seeds(point_seed, recipe, n_lightings):
         taken.update(row[3:])
     # the seeds of one judgement's renders, relative to its base (evaluate_error_debiased's convention)
-    offsets = [k for k in range(n_lightings)] + [DEBIASED_SEED_OFFSET + k for k in range(n_lightings)]
+    offsets = [j * DEBIASED_SEED_OFFSET + k for j in range(renders) for k in range(n_lightings)]
     seeds: list[int] = []
     retry = 0
     while len(seeds) < count:
         digest = hashlib.blake2b(repr(("judge", int(point_seed), len(seeds), retry)).encode(), digest_size=8).digest()
-        base = min(int.from_bytes(digest, "little") & 0x7FFFFFFF, 0x7FFFFFFF - 64)
+        base = min(int.from_bytes(digest, "little") & 0x7FFFFFFF, 0x7FFFFFFF - max(64, max(offsets) + 1))
         renders = {base + o for o in offsets}
         if renders & taken:
             retry += 1
