@@ -40,6 +40,14 @@ def test_an_acceptance_test_checks_its_settings():
         InverseLevel(1, 4, 0.1, resolution=2)
     with pytest.raises(ManifoldError, match="search_resolution=3"):
         InverseRecipe("x", (InverseLevel(1, 4, 0.1),), search_resolution=3)
+    with pytest.raises(ManifoldError, match="polish_check_resolution=2"):
+        InverseRecipe("x", (InverseLevel(1, 4, 0.1),), polish_check_resolution=2)
+    with pytest.raises(ManifoldError, match="early_look=4"):
+        AcceptanceTest(replicates=4, early_look=4, early_alpha=0.01)
+    with pytest.raises(ManifoldError, match="early_alpha=0.05"):
+        AcceptanceTest(alpha=0.05, replicates=4, early_look=3, early_alpha=0.05)
+    with pytest.raises(ManifoldError, match="needs an early_look"):
+        AcceptanceTest(early_alpha=0.01)
     assert RECIPES["verified"].accept is not None and RECIPES["polished"].accept is None
 
 
@@ -55,6 +63,38 @@ def test_a_a_candidates_are_accepted_at_most_alpha_of_the_time(futility_after):
     if futility_after:  # the early stop refuses about half of the A/A cases after two replicates
         early = np.mean([d.stopped_early for d in decisions])
         assert 0.4 < early < 0.6 and all(d.replicates == 2 for d in decisions if d.stopped_early)
+
+
+def test_an_early_look_keeps_the_stated_rate_and_saves_the_clear_cases():
+    """Two looks, at 3 replicates (alpha 0.01) and at 4 (the rest, 0.04): on A/A cases the two
+    together accept at most the stated 0.05; a clearly closer result stops at the early look;
+    one that needs all four is tested at the last look's level only."""
+    test = AcceptanceTest(alpha=0.05, replicates=4, futility_after=2, early_look=3, early_alpha=0.01)
+    assert test.last_alpha == pytest.approx(0.04)
+    rng = np.random.default_rng(7)
+    draws = rng.normal(0.0, 3.0, (CASES, test.replicates))
+    decisions = [sequential_acceptance(test, lambda r, d=d: d[r])[0] for d in draws]
+    rate = np.mean([d.accepted for d in decisions])
+    assert 0.02 < rate <= RATE_LIMIT
+    early = [d for d in decisions if d.accepted_early]
+    assert early and all(d.replicates == 3 and d.alpha == 0.05 for d in early)
+    assert len(early) / CASES <= 0.01 + 3.7 * np.sqrt(0.01 * 0.99 / CASES)
+    calls = []
+    decision, _ = sequential_acceptance(test, lambda r: calls.append(r) or (-10.0, -10.5, -9.5, -10.0)[r])
+    assert decision.accepted and decision.accepted_early and calls == [0, 1, 2]
+    # accepted at 0.05 without the look, refused at the last look's 0.04: the look was paid for
+    borderline = np.array([-1.0, 0.02, -1.2, -0.5])
+    plain = sequential_acceptance(replace(test, early_look=0, early_alpha=0.0), lambda r: borderline[r])[0]
+    looked = sequential_acceptance(test, lambda r: borderline[r])[0]
+    assert 0.04 < plain.p_value < 0.05 and plain.accepted
+    assert not looked.accepted and not looked.accepted_early and looked.p_value == pytest.approx(plain.p_value)
+
+
+def test_the_polish_check_renders_at_the_search_size_unless_told():
+    verified, polished = RECIPES["verified"], RECIPES["polished"]
+    assert verified.polish_check_size == verified.search_resolution == 64
+    assert polished.polish_check_size == 0  # the recipe's 128 px, as before the field
+    assert replace(verified, polish_check_resolution=0).polish_check_size == 0
 
 
 def test_a_clearly_closer_candidate_is_accepted_and_a_worse_one_stops_early():

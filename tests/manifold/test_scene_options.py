@@ -227,3 +227,18 @@ def test_recipes_keep_their_point_keys():
     assert _point_key(xy, "invert", unchecked, 0, "stamp") == "4fca2bfecf7f7ce3268f"
     assert _point_key(xy, "invert", get_recipe(unchecked, keep_start=True), 0, "stamp") == "7cd2fabbdd5a56dc0f00"
     assert _point_key(xy, "invert", "polished", 0, "stamp") not in {"4fca2bfecf7f7ce3268f", *before.values()}
+
+
+def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
+    """``verified`` before its polish check moved to 64 px and its test got an early look: that
+    recipe, spelled with the new fields, keeps the key its point files were written under; the
+    shipped ``verified`` (other results) gets a new one; ``polished`` (unchanged) keeps its own."""
+    from dataclasses import replace
+
+    from translucency.manifold.inverse.baselines import BASELINE_RECIPES
+
+    xy = np.array([0.5, -0.25])
+    before = replace(BASELINE_RECIPES["verified-2026-12-23"], name="verified")
+    assert _point_key(xy, "invert", before, 0, "stamp") == "989400750875ee98a59a"
+    assert _point_key(xy, "invert", "verified", 0, "stamp") != "989400750875ee98a59a"
+    assert _point_key(xy, "invert", "polished", 0, "stamp") == "daad92e1d7c7bebc8c72"

@@ -218,7 +218,8 @@ def grid_wilcoxon(verdicts: pd.DataFrame, *, confidence: float = 0.95, n_boot: i
 class AcceptanceDecision:
     """:func:`acceptance_test`'s result: ``replicates`` used, ``mean_difference`` (result minus
     start), ``statistic`` (t) and ``p_value`` (one-sided: the result is closer), ``alpha``,
-    ``accepted`` and ``stopped_early`` (refused for futility before the last replicate)."""
+    ``accepted``, ``stopped_early`` (refused for futility before the last replicate) and
+    ``accepted_early`` (accepted at a sequential test's early look)."""
 
     replicates: int
     mean_difference: float
@@ -227,6 +228,7 @@ class AcceptanceDecision:
     alpha: float
     accepted: bool
     stopped_early: bool = False
+    accepted_early: bool = False
 
     def to_dict(self) -> dict[str, float | int | bool]:
         return {name: getattr(self, name) for name in self.__dataclass_fields__}

@@ -32,6 +32,9 @@ _REMOVED_LEVEL_FIELDS = {"scale": 1.0, "lightings_per_step": 0}
 #: Level fields added later, at the value every level had before them: left out of the key then.
 _LATER_LEVEL_FIELDS = {"resolution": 0}
 
+#: Acceptance-test fields added later, at the value every test had before them: left out then.
+_LATER_ACCEPT_FIELDS = {"early_look": 0, "early_alpha": 0.0}
+
 #: Recipe fields added after point files were first written: at their defaults (what every recipe
 #: had before them) they stay out of the key, so that existing point files stay valid.
 _LATER_RECIPE_FIELDS = {
@@ -40,10 +43,20 @@ _LATER_RECIPE_FIELDS = {
     if f.name
     in ("polish", "polish_evaluations", "polish_check", "final_check", "final_check_spp", "search_resolution", "accept")
 }
+_LATER_RECIPE_FIELDS["polish_check_resolution"] = 0
 
 
 def _recipe_key(recipe: str | InverseRecipe) -> dict[str, Any]:
-    fields = asdict(get_recipe(recipe))
+    recipe = get_recipe(recipe)
+    fields = asdict(recipe)
+    # the polish check's size as rendered (before the field existed it was always the recipe's, 0)
+    fields["polish_check_resolution"] = recipe.polish_check_size if recipe.polish_check else 0
+    if fields["accept"] is not None:
+        fields["accept"] = {
+            k: v
+            for k, v in fields["accept"].items()
+            if not (k in _LATER_ACCEPT_FIELDS and v == _LATER_ACCEPT_FIELDS[k])
+        }
     fields["levels"] = [
         {
             **_REMOVED_LEVEL_FIELDS,

@@ -9,6 +9,7 @@ source of paired differences, so that its error rates can be checked on simulate
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -26,17 +27,26 @@ def sequential_acceptance(
 ) -> tuple[AcceptanceDecision, list[float]]:
     """Draw ``difference(r)`` (result minus start in replicate r) for r = 0, 1, ... up to
     ``test.replicates``, stopping for futility after ``test.futility_after`` when their mean is
-    not below 0; then :func:`~translucency.analysis.figure3.acceptance_test` at ``test.alpha``.
-    Returns the decision and the differences drawn."""
+    not below 0, and accepting after ``test.early_look`` where the one-sided t-test's p-value is
+    below ``test.early_alpha``; otherwise :func:`~translucency.analysis.figure3.acceptance_test`
+    at ``test.last_alpha`` on all of them. The decision's ``alpha`` is ``test.alpha``, the two
+    looks' sum. Returns the decision and the differences drawn."""
     differences: list[float] = []
-    stopped = False
     for r in range(test.replicates):
         differences.append(float(difference(r)))
-        if test.futility_after and len(differences) == test.futility_after < test.replicates:
-            if np.mean(differences) >= 0:  # not even below on average: refusing early keeps alpha
-                stopped = True
-                break
-    return acceptance_test(differences, alpha=test.alpha, stopped_early=stopped), differences
+        n = len(differences)
+        if n == test.replicates:
+            break
+        if test.futility_after and n == test.futility_after and np.mean(differences) >= 0:
+            # not even below on average: refusing early keeps alpha
+            decision = acceptance_test(differences, alpha=test.last_alpha, stopped_early=True)
+            return replace(decision, accepted=False, alpha=test.alpha), differences
+        if test.early_look and n == test.early_look:
+            early = acceptance_test(differences, alpha=test.early_alpha)
+            if early.accepted:
+                return replace(early, alpha=test.alpha, accepted_early=True), differences
+    decision = acceptance_test(differences, alpha=test.last_alpha)
+    return replace(decision, alpha=test.alpha), differences
 
 
 def corrected_difference(test: AcceptanceTest, result: tuple[float, float], start: tuple[float, float]) -> float:

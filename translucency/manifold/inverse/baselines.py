@@ -8,11 +8,16 @@ offered by the CLI. Grid points computed with them keep their cache keys.
 * ``debiased``: the plain schedule on the debiased loss, then a debiased line search from the
   start towards the averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start). On the
   12-point benchmark it ended below ``plain`` at every point.
+* ``verified-2026-12-23``: ``verified`` as it shipped until 2026-12-24 (the kept runs
+  tested-sphere12 and tested-lucy30): the polish check at the recipe's 128 px, no early look in
+  the acceptance test.
 """
 
 from __future__ import annotations
 
-from .recipes import InverseLevel, InverseRecipe
+from dataclasses import replace
+
+from .recipes import RECIPES, InverseLevel, InverseRecipe
 
 __all__ = ["BASELINE_RECIPES"]
 
@@ -26,5 +31,11 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         resolution=128,
         search=(0.0, 0.5, 1.0, 1.5),
         search_spp=64,
+    ),
+    "verified-2026-12-23": replace(
+        RECIPES["verified"],
+        name="verified-2026-12-23",
+        polish_check_resolution=0,
+        accept=replace(RECIPES["verified"].accept, early_look=0, early_alpha=0.0),
     ),
 }
