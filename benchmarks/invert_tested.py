@@ -37,6 +37,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +61,27 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--judge-spp", type=int, default=128)
     parser.add_argument("--alpha", type=float, default=0.05)
     parser.add_argument("--no-judge", action="store_true", help="invert only")
+    parser.add_argument(
+        "--warmup", action="store_true", help="one untimed fit (another seed) before the first timed point"
+    )
+    parser.add_argument(
+        "--eval-workers",
+        type=int,
+        default=2,
+        help="render processes for the evaluations and the judge (1: in the fit's process, one thread)",
+    )
+    parser.add_argument(
+        "--extrapolated",
+        action="store_true",
+        help="judge from four quarters of --judge-spp per seed: the debiased verdicts (its two halves) and the "
+        "Jensen-extrapolated ones (evaluate_error_extrapolated), from the same renders",
+    )
+    parser.add_argument(
+        "--reuse",
+        metavar="FILE:RECIPE[,RECIPE]",
+        help="take these recipes' fits (parameters, units, as that run measured them) from a kept run's JSON and "
+        "only judge them here (the fits are deterministic given the point's seed)",
+    )
     parser.add_argument("--json-out", type=Path, required=True)
     parser.add_argument(
         "--markdown",
@@ -133,20 +155,35 @@ def markdown(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _judge(targets, a, b, context, spp: int, seeds: list[int]) -> list[tuple[float, float]]:
-    """``(error of a, error of b)`` per seed, both with the seed's renders (debiased)."""
-    from translucency.manifold.inverse import evaluate_error_debiased
+def _judge(
+    targets, a, b, context, spp: int, seeds: list[int], extrapolated: bool = False, cache: dict | None = None
+) -> dict[str, list]:
+    """Per seed, ``(error of a, error of b)`` with the seed's renders for both: ``debiased`` (two
+    halves) and, with ``extrapolated``, ``extrapolated`` from the same four quarters. ``cache``
+    keeps b's errors by seed (b is the point's Eq. 5 for every judgement of a row: the same bits)."""
+    from translucency.manifold.inverse import evaluate_error_debiased, evaluate_error_extrapolated
 
-    if a == b:
-        return [(0.0, 0.0) for _ in seeds]  # the same parameters under the same seeds: the same bits
-    kw = dict(spp=spp, **context.scene)
-    return [
-        (
-            evaluate_error_debiased(targets, a, context.geometry, seed=s, **kw),
-            evaluate_error_debiased(targets, b, context.geometry, seed=s, **kw),
-        )
-        for s in seeds
-    ]
+    names = ("debiased", "extrapolated") if extrapolated else ("debiased",)
+    if a == b:  # the same parameters under the same seeds: the same bits
+        return {name: [(0.0, 0.0) for _ in seeds] for name in names}
+    kw = dict(spp=spp, **context.evaluation)
+
+    def errors(material, seed):
+        if extrapolated:
+            return evaluate_error_extrapolated(targets, material, context.geometry, seed=seed, **kw)
+        return (evaluate_error_debiased(targets, material, context.geometry, seed=seed, **kw),)
+
+    cache = {} if cache is None else cache
+    pairs = []
+    for s in seeds:
+        if s not in cache:
+            cache[s] = errors(b, s)
+        pairs.append((errors(a, s), cache[s]))
+    return {name: [(ea[i], eb[i]) for ea, eb in pairs] for i, name in enumerate(names)}
+
+
+#: The judgements a row may hold: the key suffix and its name in the summary.
+JUDGES = {"": "", "_x": "_extrapolated"}
 
 
 def _summaries(data: dict, alpha: float) -> dict:
@@ -168,19 +205,19 @@ def _summaries(data: dict, alpha: float) -> dict:
             "returned": {v: sum(r["returned"] == v for r in rows) for v in ("optimizer", "eq5")},
             "kernels_compiled_per_point": [r["kernels_compiled"] for r in rows],
         }
-        for what in ("returned", "optimizer"):
-            judged = [r for r in rows if r.get(f"judge_{what}")]
+        for (what, (suffix, label)) in ((w, j) for w in ("returned", "optimizer") for j in JUDGES.items()):
+            judged = [r for r in rows if r.get(f"judge_{what}{suffix}")]
             if not judged:
                 continue
             frame = pd.DataFrame(
                 [
                     {"point": r["point"], "eq5": e, "inverse": i}
                     for r in judged
-                    for e, i in (pair[::-1] for pair in r[f"judge_{what}"])
+                    for e, i in (pair[::-1] for pair in r[f"judge_{what}{suffix}"])
                 ]
             )
             verdicts = judge_differences(frame, alpha=alpha)
-            summary[f"judged_{what}"] = {
+            summary[f"judged_{what}{label}"] = {
                 **verdict_counts(verdicts),
                 "alpha": alpha,
                 "wilcoxon": grid_wilcoxon(verdicts).to_dict(),
@@ -229,7 +266,8 @@ def main(argv=None) -> int:
         build_manifold(args.work / "stimuli", mdir)
         print(f"stimulus set + manifold: {time.perf_counter() - t0:.1f} s", flush=True)
     model = load_manifold(mdir)
-    context = render_context(model)
+    # the evaluations' and the judge's renders as pool jobs (the same bits, every core)
+    context = replace(render_context(model), workers=args.eval_workers)
     candidates = grid_points(model, args.grid)
     pick = np.linspace(0, len(candidates) - 1, min(args.points, len(candidates))).round().astype(int)
     points = candidates[pick]
@@ -248,7 +286,9 @@ def main(argv=None) -> int:
             "points": int(len(points)),
             "judge_seeds": args.judge_seeds,
             "judge_spp": args.judge_spp,
+            "judge_renders": "four quarters (debiased and extrapolated)" if args.extrapolated else "two halves",
             "cores": os.cpu_count(),
+            "eval_workers": args.eval_workers,
         },
     )
     # every invocation, in order (a resumed or re-summarised run adds one); the first made the JSON
@@ -267,7 +307,16 @@ def main(argv=None) -> int:
     data.setdefault("units", []).append({"when": "before", "seconds": unit_before})
     print(f"unit (one material's plain 3-rig 32-spp forward render): {unit_before:.2f} s", flush=True)
     kernels = Kernels(dr)
-    done = {(r["point"], r["recipe"]) for r in data["rows"]}
+    if args.warmup:  # one untimed fit, so that the first timed point does not pay the process's first renders
+        invert_at(model, points[0], recipe=named[recipes[0]], context=context, seed=10_000)
+    if args.reuse:
+        source, _, reused = args.reuse.partition(":")
+        have = {(r["point"], r["recipe"]) for r in data["rows"]}
+        for row in json.loads(Path(source).read_text())["rows"]:
+            if row["recipe"] in reused.split(",") and row["recipe"] in recipes and (row["point"], row["recipe"]) not in have:
+                kept = {k: v for k, v in row.items() if not k.startswith("judge_")}
+                data["rows"].append({**kept, "reused_from": source})
+    done = {(r["point"], r["recipe"]) for r in data["rows"] if r.get("judge_returned") or args.no_judge}
     order = [int(k) for k in args.only.split(",")] if args.only else range(len(points))
     for i in order:
         xy = points[i]
@@ -277,38 +326,52 @@ def main(argv=None) -> int:
         for recipe in recipes:
             if (i, recipe) in done:
                 continue
-            if eq5_error is None:
-                eq5_error = evaluate_error(targets, eq5, context.geometry, spp=context.spp, seed=evaluation_seed(i))
-            kernels.read()
-            t, c = time.perf_counter(), time.process_time()
-            row = invert_at(model, xy, recipe=named[recipe], context=context, seed=i, interp_error=eq5_error)
-            dr.sync_thread()
-            wall = time.perf_counter() - t
-            row.pop("loss_history", None)
-            row.update(
-                point=i,
-                recipe=recipe,
-                wall=wall,
-                cpu=time.process_time() - c,
-                units=wall / unit_before,
-                kernels_compiled=kernels.read()["compiled"],
-            )
+            fitted = [r for r in data["rows"] if (r["point"], r["recipe"]) == (i, recipe)]
+            if fitted:  # reused from a kept run (--reuse): judge it only
+                row = fitted[0]
+                data["rows"].remove(row)
+            else:
+                if eq5_error is None:
+                    eq5_error = evaluate_error(
+                        targets, eq5, context.geometry, spp=context.spp, seed=evaluation_seed(i), **context.evaluation
+                    )
+                kernels.read()
+                t, c = time.perf_counter(), time.process_time()
+                row = invert_at(model, xy, recipe=named[recipe], context=context, seed=i, interp_error=eq5_error)
+                dr.sync_thread()
+                wall = time.perf_counter() - t
+                row.pop("loss_history", None)
+                row.update(
+                    point=i,
+                    recipe=recipe,
+                    wall=wall,
+                    cpu=time.process_time() - c,
+                    units=wall / unit_before,
+                    kernels_compiled=kernels.read()["compiled"],
+                )
             if not args.no_judge:
-                seeds = judge_seeds(i, args.judge_seeds, named[recipe], len(model.lightings))
+                renders = 4 if args.extrapolated else 2
+                seeds = judge_seeds(i, args.judge_seeds, named[recipe], len(model.lightings), renders=renders)
                 returned = Material.from_mapping({p: row[p] for p in ("roughness", "sigma_t", "albedo", "g")})
                 optimum = Material.from_mapping(row["optimizer"])
                 row["judge_seeds"] = seeds
-                row["judge_returned"] = _judge(targets, returned, eq5, context, args.judge_spp, seeds)
+                eq5_judged: dict = {}
+                judge = dict(spp=args.judge_spp, seeds=seeds, extrapolated=args.extrapolated, cache=eq5_judged)
+                judged = {"returned": _judge(targets, returned, eq5, context, **judge)}
                 if optimum != returned:
-                    row["judge_optimizer"] = _judge(targets, optimum, eq5, context, args.judge_spp, seeds)
+                    judged["optimizer"] = _judge(targets, optimum, eq5, context, **judge)
                 else:
-                    row["judge_optimizer"] = row["judge_returned"]
+                    judged["optimizer"] = judged["returned"]
+                for what, by_judge in judged.items():
+                    row[f"judge_{what}"] = by_judge["debiased"]
+                    if "extrapolated" in by_judge:
+                        row[f"judge_{what}_x"] = by_judge["extrapolated"]
             data["rows"].append(row)
             save()
             judged = row.get("judge_returned") or []
             diff = np.mean([a - b for a, b in judged]) if judged else float("nan")
             print(
-                f"point {i} {recipe:9s} {wall:6.1f} s = {row['units']:5.1f} units, returned {row['returned']:9s} "
+                f"point {i} {recipe:9s} {row['wall']:6.1f} s = {row['units']:5.1f} units, returned {row['returned']:9s} "
                 f"eq5 {row['eq5_error']:.3f} opt {row['optimizer_error']:.3f}; judged returned - eq5 {diff:+.4f}; "
                 f"phases {row.get('phase_seconds')}",
                 flush=True,
