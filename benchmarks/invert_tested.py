@@ -205,7 +205,7 @@ def _summaries(data: dict, alpha: float) -> dict:
             "returned": {v: sum(r["returned"] == v for r in rows) for v in ("optimizer", "eq5")},
             "kernels_compiled_per_point": [r["kernels_compiled"] for r in rows],
         }
-        for (what, (suffix, label)) in ((w, j) for w in ("returned", "optimizer") for j in JUDGES.items()):
+        for what, (suffix, label) in ((w, j) for w in ("returned", "optimizer") for j in JUDGES.items()):
             judged = [r for r in rows if r.get(f"judge_{what}{suffix}")]
             if not judged:
                 continue
@@ -313,7 +313,11 @@ def main(argv=None) -> int:
         source, _, reused = args.reuse.partition(":")
         have = {(r["point"], r["recipe"]) for r in data["rows"]}
         for row in json.loads(Path(source).read_text())["rows"]:
-            if row["recipe"] in reused.split(",") and row["recipe"] in recipes and (row["point"], row["recipe"]) not in have:
+            if (
+                row["recipe"] in reused.split(",")
+                and row["recipe"] in recipes
+                and (row["point"], row["recipe"]) not in have
+            ):
                 kept = {k: v for k, v in row.items() if not k.startswith("judge_")}
                 data["rows"].append({**kept, "reused_from": source})
     done = {(r["point"], r["recipe"]) for r in data["rows"] if r.get("judge_returned") or args.no_judge}

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from dataclasses import replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -29,6 +30,7 @@ from ..metrics import get as get_metric
 from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.materials import BOUNDS, Material
+from ..stimuli.workers import default_workers
 from .grid import grid_points, point_targets, render_context, render_settings
 from .inverse import DEFAULT_RECIPE, InverseRecipe, evaluate_error, evaluate_errors, evaluation_seed, get_recipe
 
@@ -126,7 +128,8 @@ def recover_known(
     if not truths:
         raise ManifoldError("recover_known needs at least one known material")
     rec = get_recipe(recipe)
-    context = render_context(model)
+    # one material at a time: the evaluations' renders may use every core (the same bits)
+    context = replace(render_context(model), workers=default_workers())
     metric = get_metric("cubic_root")
     search = grid_points(model, search_size)
     images = [point_targets(model, xy) for xy in search]
@@ -145,13 +148,15 @@ def recover_known(
         ]
         eq5 = model.parameters_at(search[int(np.argmin(distance))], method="samples")
         eval_seed = evaluation_seed(point_seed)
-        eq5_error = evaluate_error(targets, eq5, context.geometry, spp=context.spp, seed=eval_seed, **context.scene)
+        eq5_error = evaluate_error(
+            targets, eq5, context.geometry, spp=context.spp, seed=eval_seed, **context.evaluation
+        )
         t0 = time.perf_counter()
         renderer.fit(targets, eq5, seed=point_seed)
         found = renderer.material_
         # the whole image and the object's pixels of the same renders
         error, error_object = evaluate_errors(
-            targets, found, context.geometry, spp=context.spp, seed=eval_seed, masks=(None, mask), **context.scene
+            targets, found, context.geometry, spp=context.spp, seed=eval_seed, masks=(None, mask), **context.evaluation
         )
         row: dict[str, Any] = {
             "known": j,

@@ -462,7 +462,9 @@ def error_to_target(
     return image_error_to_target(renderer.render(material, lighting), target_image, mask=mask)
 
 
-def image_error_to_target(image: np.ndarray, target_image: np.ndarray | Any, *, mask: np.ndarray | None = None) -> float:
+def image_error_to_target(
+    image: np.ndarray, target_image: np.ndarray | Any, *, mask: np.ndarray | None = None
+) -> float:
     """The cube-root error of a render to a target: the plain L2 norm of the cube-root difference
     over all pixels and the first three channels (:func:`translucency.metrics.cubic_root.cubic_root_distance`,
     not the per-value rms), the distance the stimuli's noise estimates, the manifold's evaluation

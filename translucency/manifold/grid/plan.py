@@ -16,6 +16,7 @@ from ..._dask import results_to_files
 from ..._io import atomic_write_json, ensure_writable_dir, read_provenance
 from ..._progress import progress
 from ...errors import ManifoldError
+from ...stimuli.workers import default_workers
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, get_recipe
 from .. import inverse as _inverse  # after the line above, which binds it (the package loads lazily)
 from ..io import manifold_stimuli_dir, read_hull, write_grid
@@ -155,6 +156,8 @@ def run_grid(
             plan.seed + job.index,
             geometry,
             interp_error=interp_errors.get(job.index),
+            # one point at a time here: its evaluations' renders may use every core (the same bits)
+            workers=default_workers(),
         )
         if job.method == "interp":
             interp_errors[job.index] = row["image_error"]

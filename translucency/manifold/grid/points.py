@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from functools import lru_cache
 from typing import Any, Sequence
 
@@ -89,7 +90,9 @@ def invert_at(
     eval_seed = evaluation_seed(seed)
 
     def error(material: Material, render_seed: int) -> float:
-        return _grid().evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation)
+        return _grid().evaluate_error(
+            targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation
+        )
 
     if interp_error is None:
         interp_error = error(init, eval_seed)
@@ -178,9 +181,9 @@ def _cached_model(mdir: str) -> Any:
 
 
 @lru_cache(maxsize=4)
-def _cached_context(mdir: str, geometry_spec: str | None) -> RenderContext:
+def _cached_context(mdir: str, geometry_spec: str | None, workers: int = 1) -> RenderContext:
     # Read stimuli.csv and load the geometry once per manifold and process, not once per grid point.
-    return render_context(_cached_model(mdir), geometry_spec)
+    return replace(render_context(_cached_model(mdir), geometry_spec), workers=workers)
 
 
 def _clear_caches() -> None:
@@ -196,14 +199,16 @@ def compute_point(
     seed: int,
     geometry_spec: str | None = None,
     interp_error: float | None = None,
+    workers: int = 1,
 ) -> dict[str, Any]:
     """One grid point by one method (runs in-process or on a dask worker); returns its grid row.
 
     Both methods evaluate with the point's :func:`~translucency.manifold.inverse.evaluation_seed`,
     so an ``interp`` row's ``image_error`` is the ``eq5_error`` of the point's ``invert`` row.
+    ``workers``: :attr:`RenderContext.workers` of the evaluations (the same bits whatever it is).
     """
     model = _cached_model(str(mdir))
-    context = _cached_context(str(mdir), geometry_spec)
+    context = _cached_context(str(mdir), geometry_spec, workers)
     t0 = time.perf_counter()
     if method == "interp":
         material = model.parameters_at(xy, method="samples")

@@ -171,9 +171,7 @@ class AcceptanceTest:
             raise ManifoldError(
                 f"acceptance futility_after={self.futility_after} must be in 0..replicates ({self.replicates})"
             )
-        if self.early_look and not (
-            2 <= self.early_look < self.replicates and 0.0 < self.early_alpha < self.alpha
-        ):
+        if self.early_look and not (2 <= self.early_look < self.replicates and 0.0 < self.early_alpha < self.alpha):
             raise ManifoldError(
                 f"acceptance early_look={self.early_look} must be in 2..{self.replicates - 1} and "
                 f"early_alpha={self.early_alpha} in (0, alpha={self.alpha})"

@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ import pandas as pd
 
 from translucency._io import atomic_write_json, ensure_writable_dir, read_provenance
 from translucency._progress import progress
+from translucency.stimuli.workers import default_workers
 from translucency.analysis.figure3 import (
     JUDGE_ALPHA,
     VERDICTS,
@@ -122,7 +124,7 @@ def _judged(
     from translucency.manifold.inverse import evaluate_error_debiased  # looked up at call time: tests stand in for it
 
     targets = point_targets(model, xy)
-    geometry, scene = context.geometry, context.scene
+    geometry, scene = context.geometry, context.evaluation
     errors = {
         name: [evaluate_error_debiased(targets, m, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
         for name, m in (("eq5", eq5), ("inverse", inverse))
@@ -207,7 +209,8 @@ def judge_grid(
             progress=lambda items, total: progress(items, total=total, desc="judge", enabled=show_progress),
         )
     elif todo:
-        context = render_context(model)
+        # one judgement at a time here: its renders may use every core (the same bits)
+        context = replace(render_context(model), workers=default_workers())
         for path, args in progress(todo, total=len(todo), desc=f"judge {manifold.method}", enabled=show_progress):
             atomic_write_json(path, _judged(model, context, *args))
     rows = []
