@@ -90,13 +90,6 @@ def test_an_early_look_keeps_the_stated_rate_and_saves_the_clear_cases():
     assert not looked.accepted and not looked.accepted_early and looked.p_value == pytest.approx(plain.p_value)
 
 
-def test_the_polish_check_renders_at_the_search_size_unless_told():
-    verified, polished = RECIPES["verified"], RECIPES["polished"]
-    assert verified.polish_check_size == verified.search_resolution == 64
-    assert polished.polish_check_size == 0  # the recipe's 128 px, as before the field
-    assert replace(verified, polish_check_resolution=0).polish_check_size == 0
-
-
 def test_a_clearly_closer_candidate_is_accepted_and_a_worse_one_stops_early():
     test = AcceptanceTest(alpha=0.05, replicates=4, futility_after=2)
     rng = np.random.default_rng(1)

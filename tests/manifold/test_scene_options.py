@@ -230,9 +230,9 @@ def test_recipes_keep_their_point_keys():
 
 
 def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
-    """``verified`` before its polish check moved to 64 px and its test got an early look: that
-    recipe, spelled with the new fields, keeps the key its point files were written under; the
-    shipped ``verified`` (other results) gets a new one; ``polished`` (unchanged) keeps its own."""
+    """``verified`` before its test got an early look: that recipe, spelled with the new fields,
+    keeps the key its point files were written under; the shipped ``verified`` (other results)
+    and the 64-px polish check get new ones; ``polished`` (unchanged) keeps its own."""
     from dataclasses import replace
 
     from translucency.manifold.inverse.baselines import BASELINE_RECIPES
@@ -241,4 +241,9 @@ def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
     before = replace(BASELINE_RECIPES["verified-2026-12-23"], name="verified")
     assert _point_key(xy, "invert", before, 0, "stamp") == "989400750875ee98a59a"
     assert _point_key(xy, "invert", "verified", 0, "stamp") != "989400750875ee98a59a"
+    check64 = replace(BASELINE_RECIPES["verified-check64"], name="verified")
+    assert _point_key(xy, "invert", check64, 0, "stamp") not in {
+        "989400750875ee98a59a",
+        _point_key(xy, "invert", "verified", 0, "stamp"),
+    }
     assert _point_key(xy, "invert", "polished", 0, "stamp") == "daad92e1d7c7bebc8c72"

@@ -41,16 +41,21 @@ _LATER_RECIPE_FIELDS = {
     f.name: f.default
     for f in dataclass_fields(InverseRecipe)
     if f.name
-    in ("polish", "polish_evaluations", "polish_check", "final_check", "final_check_spp", "search_resolution", "accept")
+    in (
+        "polish",
+        "polish_evaluations",
+        "polish_check",
+        "final_check",
+        "final_check_spp",
+        "search_resolution",
+        "accept",
+        "polish_check_resolution",
+    )
 }
-_LATER_RECIPE_FIELDS["polish_check_resolution"] = 0
 
 
 def _recipe_key(recipe: str | InverseRecipe) -> dict[str, Any]:
-    recipe = get_recipe(recipe)
-    fields = asdict(recipe)
-    # the polish check's size as rendered (before the field existed it was always the recipe's, 0)
-    fields["polish_check_resolution"] = recipe.polish_check_size if recipe.polish_check else 0
+    fields = asdict(get_recipe(recipe))
     if fields["accept"] is not None:
         fields["accept"] = {
             k: v

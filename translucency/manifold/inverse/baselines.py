@@ -9,8 +9,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   start towards the averaged end at steps 0, 0.5, 1, 1.5 (step 0 returns the start). On the
   12-point benchmark it ended below ``plain`` at every point.
 * ``verified-2026-12-23``: ``verified`` as it shipped until 2026-12-24 (the kept runs
-  tested-sphere12 and tested-lucy30): the polish check at the recipe's 128 px, no early look in
-  the acceptance test.
+  tested-sphere12 and tested-lucy30): no early look in the acceptance test.
+* ``verified-check64``: ``verified`` with the polish's check at the search's 64 px (a quarter of
+  its cost); on the Lucy grid it lost a win (docs/inverse-rendering.md, section 10).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
     "verified-2026-12-23": replace(
         RECIPES["verified"],
         name="verified-2026-12-23",
-        polish_check_resolution=0,
         accept=replace(RECIPES["verified"].accept, early_look=0, early_alpha=0.0),
     ),
+    "verified-check64": replace(RECIPES["verified"], name="verified-check64", polish_check_resolution=64),
 }

@@ -4,14 +4,14 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
 * ``paper``: the paper's Section 4.3, lr 0.025, 100 iterations at 128 x 128 from the Eq. 5 start;
   the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint). Nothing else.
 * ``verified``, the toolkit's default (:data:`DEFAULT_RECIPE`): ``polished``'s steps coarse to
-  fine (8 Adam steps, the line search, the compass polish and its check at 64 px, a quarter of the
-  pixels, with twice the samples in the search), then a held-out acceptance test at 128 px
+  fine (8 Adam steps, the line search and the compass polish at 64 px, a quarter of the pixels,
+  with twice the samples in the search; the polish's check at 128 px), then a held-out acceptance
+  test at 128 px
   (:class:`AcceptanceTest`: up to four common-seed replicates, a one-sided paired t-test at
   alpha = 0.05 in all, 0.01 of it spent on an early look after three, corrected for the cube
   root's Jensen bias) that returns the start unless the result renders closer to the target; the
-  optimiser's own result is reported either way. Until 2026-12-24 its polish check rendered at
-  128 px and its test had no early look (the benchmarks' ``verified-2026-12-23``,
-  :mod:`.baselines`).
+  optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
+  benchmarks' ``verified-2026-12-23``, :mod:`.baselines`).
 * ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
   and the mean of the last half of the iterates as their result, a debiased line search from the
@@ -231,9 +231,11 @@ class InverseRecipe:
         is lower there too. The polish keeps the lowest of many common-seed losses, so part of what
         it gains is that seed's noise, fitted (measured at the points where Eq. 5 is good: about
         half); a held-out pair of renders catches most moves that only fitted noise.
-    polish_check_resolution : int, optional
-        Size (longest side) of the polish check's renders; None: the search's
-        (``search_resolution``), the loss the polish minimised; 0: the recipe's.
+    polish_check_resolution : int, default=0
+        Size (longest side) of the polish check's renders; 0: the recipe's. (Checking at the
+        search's 64 px instead costs a quarter, but on the Lucy grid it let through polishes that
+        the acceptance test then refused, and lost a point that the 128-px check's line-search
+        result won: docs/inverse-rendering.md, section 10.)
     min_improvement : float, default=0.002
         Relative decrease of the loss that a compass move must make to be kept.
     final_check : bool, default=False
@@ -266,7 +268,7 @@ class InverseRecipe:
     final_check_spp: int = 64
     search_resolution: int = 0
     accept: AcceptanceTest | None = None
-    polish_check_resolution: int | None = None
+    polish_check_resolution: int = 0
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -292,13 +294,8 @@ class InverseRecipe:
             raise ManifoldError(f"recipe resolution={self.resolution} must be at least 4")
         for field_name in ("search_resolution", "polish_check_resolution"):
             size = getattr(self, field_name)
-            if size is not None and size != 0 and size < 4:
+            if size != 0 and size < 4:
                 raise ManifoldError(f"recipe {field_name}={size} must be 0 (the recipe's) or at least 4")
-
-    @property
-    def polish_check_size(self) -> int:
-        """The polish check's resolution (0: the recipe's)."""
-        return self.search_resolution if self.polish_check_resolution is None else self.polish_check_resolution
 
     @property
     def iterations(self) -> int:
@@ -336,7 +333,7 @@ RECIPES: dict[str, InverseRecipe] = {
         search_resolution=64,
         polish=(0.4, 0.2),
         polish_evaluations=8,
-        polish_check=True,  # at the search's 64 px, the loss the polish minimised
+        polish_check=True,
         accept=AcceptanceTest(
             alpha=0.05, replicates=4, spp=32, futility_after=2, jensen_correction=True, early_look=3, early_alpha=0.01
         ),
