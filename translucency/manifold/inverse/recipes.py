@@ -6,11 +6,10 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
 * ``verified``, the toolkit's default (:data:`DEFAULT_RECIPE`): ``polished``'s steps coarse to
   fine (8 Adam steps, the line search and the compass polish at 64 px, a quarter of the pixels,
   with twice the samples in the search; the polish's check at 128 px), then a held-out acceptance
-  test at 128 px
-  (:class:`AcceptanceTest`: up to four common-seed replicates, a one-sided paired t-test at
-  alpha = 0.05 in all, 0.01 of it spent on an early look after three, corrected for the cube
-  root's Jensen bias) that returns the start unless the result renders closer to the target; the
-  optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
+  test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a one-sided paired
+  t-test at alpha = 0.05 in all, 0.01 of it spent on an early look after three, corrected for the
+  cube root's Jensen bias) that returns the start unless the result renders closer to the target;
+  the optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
   benchmarks' ``verified-2026-12-23``, :mod:`.baselines`).
 * ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
