@@ -72,27 +72,47 @@ def evaluate_errors(
 ) -> list[float]:
     """:func:`evaluate_error` over each of ``masks`` (None: every pixel) from the same renders: one
     render per lighting, whatever the number of masks."""
-    distribution, medium_scale = check_scene_options(distribution, medium_scale)
+    renders = _renders_per_lighting(
+        targets,
+        material,
+        geometry,
+        spp=int(spp),
+        seeds=(int(seed),),
+        integrator=integrator,
+        variant=variant,
+        distribution=distribution,
+        medium_scale=medium_scale,
+        envmap=envmap,
+        workers=workers,
+    )
+    errors = [
+        [image_error_to_target(images[0], target, mask=m) for m in masks]
+        for images, target in zip(renders, targets.values())
+    ]
+    return [float(v) for v in np.mean(errors, axis=0)]
+
+
+def _renders_per_lighting(
+    targets: Mapping[str, np.ndarray],
+    material: Material,
+    geometry: Any,
+    *,
+    spp: int,
+    seeds: Sequence[int],
+    workers: int,
+    **scene: Any,
+) -> list[list[np.ndarray]]:
+    """For lighting k (``targets``' order), the renders of ``material`` at the target's size and
+    ``spp``, with seed ``s + k`` for each s of ``seeds``; all started at once with ``workers`` > 1
+    (:func:`~translucency.stimuli.material_renderer.render_jobs`)."""
+    scene["distribution"], scene["medium_scale"] = check_scene_options(scene["distribution"], scene["medium_scale"])
     jobs = []
     for k, (light, target) in enumerate(targets.items()):
         h, w = np.asarray(target).shape[:2]
-        renderer = MaterialRenderer(
-            geometry,
-            (int(w), int(h)),
-            int(spp),
-            variant=variant,
-            integrator=integrator,
-            distribution=distribution,
-            medium_scale=medium_scale,
-            envmap=envmap,
-            workers=workers,
-        )
-        jobs.append((renderer, material, light, int(seed) + k))
+        renderer = MaterialRenderer(geometry, (int(w), int(h)), int(spp), workers=workers, **scene)
+        jobs += [(renderer, material, light, int(s) + k) for s in seeds]
     images = render_jobs(jobs)
-    errors = [
-        [image_error_to_target(image, target, mask=m) for m in masks] for image, target in zip(images, targets.values())
-    ]
-    return [float(v) for v in np.mean(errors, axis=0)]
+    return [images[k * len(seeds) : (k + 1) * len(seeds)] for k in range(len(targets))]
 
 
 def evaluate_error_debiased(
@@ -122,27 +142,22 @@ def evaluate_error_debiased(
     """
     if int(spp) < 2:
         raise ManifoldError(f"a debiased evaluation renders two halves: spp={spp} must be at least 2")
-    distribution, medium_scale = check_scene_options(distribution, medium_scale)
-    jobs = []
-    for k, (light, target) in enumerate(targets.items()):
-        h, w = np.asarray(target).shape[:2]
-        renderer = MaterialRenderer(
-            geometry,
-            resolution=(int(w), int(h)),
-            spp=int(spp) // 2,
-            variant=variant,
-            distribution=distribution,
-            medium_scale=medium_scale,
-            envmap=envmap,
-            workers=workers,
-        )
-        jobs += [(renderer, material, light, int(seed) + offset + k) for offset in (0, DEBIASED_SEED_OFFSET)]
-    images = render_jobs(jobs)
+    renders = _renders_per_lighting(
+        targets,
+        material,
+        geometry,
+        spp=int(spp) // 2,
+        seeds=(int(seed), int(seed) + DEBIASED_SEED_OFFSET),
+        variant=variant,
+        distribution=distribution,
+        medium_scale=medium_scale,
+        envmap=envmap,
+        workers=workers,
+    )
     errors = []
-    for k, target in enumerate(targets.values()):
+    for images, target in zip(renders, targets.values()):
         cbrt_target = cube_root_transform(np.asarray(target)[..., :3])
-        residuals = [cube_root_transform(images[2 * k + j][..., :3]) - cbrt_target for j in (0, 1)]
-        errors.append(debiased_norm(*residuals))
+        errors.append(debiased_norm(*(cube_root_transform(image[..., :3]) - cbrt_target for image in images)))
     return float(np.mean(errors))
 
 
@@ -177,26 +192,23 @@ def evaluate_error_extrapolated(
     """
     if int(spp) < 4:
         raise ManifoldError(f"an extrapolated evaluation renders four quarters: spp={spp} must be at least 4")
-    distribution, medium_scale = check_scene_options(distribution, medium_scale)
-    jobs = []
-    for k, (light, target) in enumerate(targets.items()):
-        h, w = np.asarray(target).shape[:2]
-        renderer = MaterialRenderer(
-            geometry,
-            resolution=(int(w), int(h)),
-            spp=int(spp) // 4,
-            variant=variant,
-            distribution=distribution,
-            medium_scale=medium_scale,
-            envmap=envmap,
-            workers=workers,
-        )
-        jobs += [(renderer, material, light, int(seed) + j * DEBIASED_SEED_OFFSET + k) for j in range(4)]
-    images = [image[..., :3].astype(np.float64) for image in render_jobs(jobs)]
+    renders = _renders_per_lighting(
+        targets,
+        material,
+        geometry,
+        spp=int(spp) // 4,
+        seeds=[int(seed) + j * DEBIASED_SEED_OFFSET for j in range(4)],
+        variant=variant,
+        distribution=distribution,
+        medium_scale=medium_scale,
+        envmap=envmap,
+        workers=workers,
+    )
     debiased, extrapolated = [], []
-    for k, target in enumerate(targets.values()):
+    for images, target in zip(renders, targets.values()):
+        quarters = [image[..., :3].astype(np.float64) for image in images]
         cbrt_target = cube_root_transform(np.asarray(target)[..., :3])
-        d_n, d_half = quartered_distances(images[4 * k : 4 * k + 4], cbrt_target, transform=cube_root_transform)
+        d_n, d_half = quartered_distances(quarters, cbrt_target, transform=cube_root_transform)
         debiased.append(math.sqrt(max(d_n, 0.0)))
         extrapolated.append(math.sqrt(max(2.0 * d_n - d_half, 0.0)))
     return float(np.mean(debiased)), float(np.mean(extrapolated))
