@@ -435,7 +435,7 @@ def test_the_extrapolated_distance_removes_the_cube_roots_jensen_bias():
 
 @pytest.mark.slow
 def test_the_extrapolated_evaluation_renders_four_quarters():
-    from translucency.manifold.inverse import evaluate_error_debiased, evaluate_error_extrapolated
+    from translucency.manifold.inverse import evaluate_error_extrapolated
     from translucency.stimuli.geometry import load_geometry
     from translucency.stimuli.lighting import get_lighting
     from translucency.stimuli.render import render_image
@@ -451,8 +451,22 @@ def test_the_extrapolated_evaluation_renders_four_quarters():
     debiased, extrapolated = evaluate_error_extrapolated(target, true, geom, spp=32, seed=11)
     wrong_debiased, wrong_extrapolated = evaluate_error_extrapolated(target, wrong, geom, spp=32, seed=11)
     assert wrong_debiased > 2 * debiased and wrong_extrapolated > 2 * extrapolated
-    # its halves' debiased error is evaluate_error_debiased's estimator at the same samples
-    assert debiased == pytest.approx(evaluate_error_debiased(target, true, geom, spp=32, seed=11), abs=0.5)
+    # the same four renders by hand (quarter j of lighting k: seed + j * DEBIASED_SEED_OFFSET + k):
+    # its halves' debiased error is evaluate_error_debiased's estimator, the extrapolation 2 D(n) - D(n/2)
+    from translucency.manifold.inverse.search import quartered_distances
+    from translucency.manifold.inverse.seeds import DEBIASED_SEED_OFFSET
+    from translucency.metrics.debias import cube_root_transform
+    from translucency.stimuli.material_renderer import MaterialRenderer
+
+    renderer = MaterialRenderer(geom, resolution=(16, 16), spp=8)
+    quarters = [renderer.render(wrong, "side", seed=11 + j * DEBIASED_SEED_OFFSET).astype(np.float64) for j in range(4)]
+    d_n, d_half = quartered_distances(
+        quarters, cube_root_transform(target["side"][..., :3]), transform=cube_root_transform
+    )
+    assert (wrong_debiased, wrong_extrapolated) == pytest.approx(
+        (math.sqrt(d_n), math.sqrt(2 * d_n - d_half)), rel=1e-12
+    )
+    assert wrong_extrapolated != pytest.approx(wrong_debiased, rel=1e-3)  # the correction did something
     with pytest.raises(ManifoldError, match="four quarters: spp=2"):
         evaluate_error_extrapolated(target, true, geom, spp=2)
 

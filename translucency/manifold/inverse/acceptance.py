@@ -40,7 +40,7 @@ def sequential_acceptance(
         if test.futility_after and n == test.futility_after and np.mean(differences) >= 0:
             # not even below on average: refusing early keeps alpha
             decision = acceptance_test(differences, alpha=test.last_alpha, stopped_early=True)
-            return replace(decision, accepted=False, alpha=test.alpha), differences
+            return replace(decision, alpha=test.alpha), differences  # a mean >= 0 is never accepted
         if test.early_look and n == test.early_look:
             early = acceptance_test(differences, alpha=test.early_alpha)
             if early.accepted:
