@@ -1,9 +1,10 @@
-"""The acceptance test's early look replayed on kept runs' recorded replicates (issue 29).
+"""The acceptance test's early look (or another sequential rule) replayed on kept runs' recorded replicates (issue 29).
 
 Every row of a kept ``invert_tested.py`` JSON whose recipe ran an acceptance test records the
 corrected difference of each replicate it drew (``acceptance.differences``). The sequential test
 of ``--recipe`` (default: the shipped ``verified``, whose test looks early after three replicates
-at alpha 0.01 and tests the rest at 0.04) is replayed on those same draws: which rows it accepts,
+at alpha 0.01 and tests the rest at 0.04; or a benchmark baseline's, such as ``verified-lean``'s
+futility stop after one replicate) is replayed on those same draws: which rows it accepts,
 after how many replicates, against the decision the run made. Replicates it would not draw are
 priced at the row's own measured seconds per replicate (its ``acceptance`` phase / replicates),
 in the row's units (its ``units`` / ``wall``). Nothing is rendered: the replay is exact for the
@@ -63,8 +64,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from translucency.manifold.inverse import get_recipe
+    from translucency.manifold.inverse.baselines import BASELINE_RECIPES
 
-    test = get_recipe(args.recipe).accept
+    test = get_recipe(BASELINE_RECIPES.get(args.recipe) or args.recipe).accept
     result = {
         "command": "python benchmarks/early_look_replay.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "test": {k: getattr(test, k) for k in test.__dataclass_fields__},

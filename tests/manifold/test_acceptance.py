@@ -48,6 +48,10 @@ def test_an_acceptance_test_checks_its_settings():
         AcceptanceTest(alpha=0.05, replicates=4, early_look=3, early_alpha=0.05)
     with pytest.raises(ManifoldError, match="needs an early_look"):
         AcceptanceTest(early_alpha=0.01)
+    with pytest.raises(ManifoldError, match="futility_early=2"):
+        AcceptanceTest(replicates=4, futility_after=2, futility_early=2)
+    with pytest.raises(ManifoldError, match="polish_check_spp=1"):
+        InverseRecipe("x", (InverseLevel(1, 4, 0.1),), polish_check_spp=1)
     assert RECIPES["verified"].accept is not None and RECIPES["polished"].accept is None
 
 
@@ -88,6 +92,30 @@ def test_an_early_look_keeps_the_stated_rate_and_saves_the_clear_cases():
     looked = sequential_acceptance(test, lambda r: borderline[r])[0]
     assert 0.04 < plain.p_value < 0.05 and plain.accepted
     assert not looked.accepted and not looked.accepted_early and looked.p_value == pytest.approx(plain.p_value)
+
+
+def test_a_futility_look_after_one_replicate_keeps_the_rate_and_stops_half_the_a_a_cases():
+    """``futility_early=1`` beside the shipped test's looks: on A/A cases the rate stays at most
+    alpha (a futility stop only refuses), about half stop after one replicate (their first
+    difference is not below 0) with no t statistic, and a clearly closer result is still accepted
+    at the early look; the power it costs is the chance that a closer result's first replicate
+    is not below 0."""
+    test = replace(RECIPES["verified"].accept, futility_early=1)
+    rng = np.random.default_rng(11)
+    draws = rng.normal(0.0, 3.0, (CASES, test.replicates))
+    decisions = [sequential_acceptance(test, lambda r, d=d: d[r])[0] for d in draws]
+    assert 0.02 < np.mean([d.accepted for d in decisions]) <= RATE_LIMIT
+    after_one = [d for d in decisions if d.replicates == 1]
+    assert 0.45 < len(after_one) / CASES < 0.55
+    assert all(d.stopped_early and not d.accepted and np.isnan(d.statistic) for d in after_one)
+    assert all((d.replicates == 1) == (row[0] >= 0) for d, row in zip(decisions, draws))
+    calls = []
+    decision, _ = sequential_acceptance(test, lambda r: calls.append(r) or (-10.0, -10.5, -9.5, -10.0)[r])
+    assert decision.accepted and decision.accepted_early and calls == [0, 1, 2]
+    # one standard deviation closer: the first look refuses about Phi(-1) = 0.16 of them
+    closer = rng.normal(-3.0, 3.0, (CASES, test.replicates))
+    stopped = np.mean([sequential_acceptance(test, lambda r, d=d: d[r])[0].replicates == 1 for d in closer])
+    assert 0.13 < stopped < 0.19
 
 
 def test_a_clearly_closer_candidate_is_accepted_and_a_worse_one_stops_early():

@@ -315,6 +315,18 @@ def test_the_polish_goes_downhill_where_the_line_search_keeps_the_start():
     assert abs(checked.material_.albedo - true.albedo) < abs(off.albedo - true.albedo) / 2
     listed_checked = {s for *_, p, a in fit_seeds(2, checked_recipe, 1) for s in (p, a)}
     assert set(checked.seeds_) == listed_checked and len(listed_checked - listed) == 2
+    # polish_check_spp: 0 is the search's 64 (the same renders, up to the threads' summation
+    # order); 16 renders the check's same seeds with a quarter of the samples
+    spelled = InverseRenderer(geom, recipe=replace(checked_recipe, polish_check_spp=64)).fit(
+        {"side": target}, off, seed=2, free=("albedo",)
+    )
+    quarter = InverseRenderer(geom, recipe=replace(checked_recipe, polish_check_spp=16)).fit(
+        {"side": target}, off, seed=2, free=("albedo",)
+    )
+    assert spelled.search_["polish_check"] == pytest.approx(checked.search_["polish_check"], rel=1e-4)
+    assert quarter.search_["polish_moves"] and quarter.search_["polish_check"] != pytest.approx(
+        checked.search_["polish_check"], rel=1e-3
+    )
 
 
 @pytest.mark.slow

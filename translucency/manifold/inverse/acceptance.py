@@ -26,8 +26,9 @@ def sequential_acceptance(
     test: AcceptanceTest, difference: Callable[[int], float]
 ) -> tuple[AcceptanceDecision, list[float]]:
     """Draw ``difference(r)`` (result minus start in replicate r) for r = 0, 1, ... up to
-    ``test.replicates``, stopping for futility after ``test.futility_after`` when their mean is
-    not below 0, and accepting after ``test.early_look`` where the one-sided t-test's p-value is
+    ``test.replicates``, stopping for futility after ``test.futility_early`` and
+    ``test.futility_after`` replicates when their mean is not below 0, and accepting after
+    ``test.early_look`` where the one-sided t-test's p-value is
     below ``test.early_alpha``; otherwise :func:`~translucency.analysis.figure3.acceptance_test`
     at ``test.last_alpha`` on all of them. The decision's ``alpha`` is ``test.alpha``, the two
     looks' sum. Returns the decision and the differences drawn."""
@@ -37,10 +38,15 @@ def sequential_acceptance(
         n = len(differences)
         if n == test.replicates:
             break
-        if test.futility_after and n == test.futility_after and np.mean(differences) >= 0:
-            # not even below on average: refusing early keeps alpha
+        if n in (test.futility_early, test.futility_after) and np.mean(differences) >= 0:
+            # not even below on average: refusing early keeps alpha (a mean >= 0 is never accepted)
+            if n == 1:  # one replicate has no spread, so no t statistic
+                refused = AcceptanceDecision(
+                    1, differences[0], math.nan, math.nan, test.alpha, accepted=False, stopped_early=True
+                )
+                return refused, differences
             decision = acceptance_test(differences, alpha=test.last_alpha, stopped_early=True)
-            return replace(decision, alpha=test.alpha), differences  # a mean >= 0 is never accepted
+            return replace(decision, alpha=test.alpha), differences
         if test.early_look and n == test.early_look:
             early = acceptance_test(differences, alpha=test.early_alpha)
             if early.accepted:

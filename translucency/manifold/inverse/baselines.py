@@ -12,6 +12,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   tested-sphere12 and tested-lucy30): no early look in the acceptance test.
 * ``verified-check64``: ``verified`` with the polish's check at the search's 64 px (a quarter of
   its cost); on the Lucy grid it lost a win (docs/inverse-rendering.md, section 10).
+* ``verified-lean``: ``verified`` with a futility stop after the acceptance test's first replicate
+  (where its difference is not below 0) and the polish's check at 32 spp (half its renders' cost):
+  a candidate measured against ``verified`` (docs/inverse-rendering.md, section 11).
 """
 
 from __future__ import annotations
@@ -39,4 +42,10 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         accept=replace(RECIPES["verified"].accept, early_look=0, early_alpha=0.0),
     ),
     "verified-check64": replace(RECIPES["verified"], name="verified-check64", polish_check_resolution=64),
+    "verified-lean": replace(
+        RECIPES["verified"],
+        name="verified-lean",
+        polish_check_spp=32,
+        accept=replace(RECIPES["verified"].accept, futility_early=1),
+    ),
 }

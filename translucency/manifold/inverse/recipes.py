@@ -140,6 +140,12 @@ class AcceptanceTest:
         the start's (0: never stop early). Stopping for futility can only refuse, so it keeps the
         false-acceptance rate at or below ``alpha`` and saves the remaining renders where the fit
         found nothing.
+    futility_early : int, default=0
+        A futility look before ``futility_after``'s too: after this many replicates (at least 1),
+        stop likewise where their mean is not below 0 (after one: where the first difference is
+        not). It only refuses, so alpha holds; what it costs is power, the chance of refusing a
+        result that is closer (after one replicate, at a true difference of one replicate's
+        standard deviation, about 0.16). 0: none.
     early_look : int, default=0
         After this many replicates, accept at once where the one-sided t-test's p-value is below
         ``early_alpha``, saving the remaining replicates' renders where the result is clearly closer
@@ -157,6 +163,7 @@ class AcceptanceTest:
     jensen_correction: bool = True
     early_look: int = 0
     early_alpha: float = 0.0
+    futility_early: int = 0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.alpha < 0.5):
@@ -169,6 +176,11 @@ class AcceptanceTest:
         if not (0 <= self.futility_after <= self.replicates):
             raise ManifoldError(
                 f"acceptance futility_after={self.futility_after} must be in 0..replicates ({self.replicates})"
+            )
+        if self.futility_early and not (1 <= self.futility_early < self.futility_after):
+            raise ManifoldError(
+                f"acceptance futility_early={self.futility_early} must be in 1..futility_after - 1 "
+                f"({self.futility_after - 1})"
             )
         if self.early_look and not (2 <= self.early_look < self.replicates and 0.0 < self.early_alpha < self.alpha):
             raise ManifoldError(
@@ -230,6 +242,9 @@ class InverseRecipe:
         is lower there too. The polish keeps the lowest of many common-seed losses, so part of what
         it gains is that seed's noise, fitted (measured at the points where Eq. 5 is good: about
         half); a held-out pair of renders catches most moves that only fitted noise.
+    polish_check_spp : int, default=0
+        Samples per pixel of the polish check's two renders per lighting (halves of
+        ``polish_check_spp // 2``); 0: ``search_spp``.
     polish_check_resolution : int, default=0
         Size (longest side) of the polish check's renders; 0: the recipe's. (Checking at the
         search's 64 px instead costs a quarter, but on the Lucy grid it let through polishes that
@@ -268,6 +283,7 @@ class InverseRecipe:
     search_resolution: int = 0
     accept: AcceptanceTest | None = None
     polish_check_resolution: int = 0
+    polish_check_spp: int = 0
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -278,6 +294,10 @@ class InverseRecipe:
             raise ManifoldError(
                 f"recipe polish={self.polish!r} needs finite steps > 0 and "
                 f"polish_evaluations={self.polish_evaluations} >= 0"
+            )
+        if self.polish_check_spp and self.polish_check_spp < 2:
+            raise ManifoldError(
+                f"recipe polish_check_spp={self.polish_check_spp} renders two halves: it must be 0 or at least 2"
             )
         if self.polish_check and not self.polish:
             raise ManifoldError("recipe polish_check checks a polish: give polish steps too")

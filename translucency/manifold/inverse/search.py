@@ -218,7 +218,8 @@ def polish(
     )
     check = None
     if result.moves and recipe.polish_check:
-        held_out = CommonSeedLoss(fit, row=1, spp=recipe.search_spp, resolution=recipe.polish_check_resolution)
+        check_spp = recipe.polish_check_spp or recipe.search_spp
+        held_out = CommonSeedLoss(fit, row=1, spp=check_spp, resolution=recipe.polish_check_resolution)
         check = [held_out(searched), held_out(result.latent)]
         fit.used.extend(held_out.seeds())
     kept = bool(result.moves) and (check is None or check[1] < check[0])
