@@ -137,6 +137,76 @@ def test_judge_differences_calls_a_point_by_its_paired_t_test():
         judge_differences(judgements.iloc[[0, 1, 2, 4, 5]])
 
 
+def test_points_that_returned_eq5_are_ties_by_construction_and_left_out_of_the_means():
+    """The judge renders nothing where the method returned Eq. 5: those points join the verdicts as
+    ties with a difference of exactly 0 (the grid's Wilcoxon test ranks them), and the mean errors
+    are over the rendered points."""
+    from translucency.analysis.figure3 import grid_wilcoxon, with_start_ties
+
+    rows = []
+    for a, b in [(-1.0, 0.1), (-1.1, -0.2), (-0.9, 0.3)]:
+        rows += [{"point": 0, "eq5": 5.0, "inverse": 5.0 + a}, {"point": 3, "eq5": 7.0, "inverse": 7.0 + b}]
+    verdicts = with_start_ties(judge_differences(pd.DataFrame(rows)), [1, 2])
+    assert list(verdicts["point"]) == [0, 1, 2, 3]
+    assert list(verdicts["verdict"]) == ["below", "tie", "tie", "tie"]
+    assert list(verdicts["difference"].iloc[1:3]) == [0.0, 0.0] and verdicts["eq5"].iloc[1:3].isna().all()
+    counts = verdict_counts(verdicts)
+    assert (counts["points"], counts["rendered"], counts["below"], counts["tie"]) == (4, 2, 1, 3)
+    assert counts["mean_eq5"] == pytest.approx(6.0) and counts["mean_inverse"] == pytest.approx(
+        (4.0 + 7.0 + 0.2 / 3) / 2
+    )
+    test = grid_wilcoxon(verdicts)
+    assert (test.points, test.nonzero) == (4, 2)
+    only_ties = with_start_ties(judge_differences(pd.DataFrame(rows)).iloc[:0], [4])
+    assert verdict_counts(only_ties)["rendered"] == 0 and math.isnan(verdict_counts(only_ties)["mean_eq5"])
+    with pytest.raises(AnalysisError, match="point 3 was judged"):
+        with_start_ties(judge_differences(pd.DataFrame(rows)), [3])
+
+
+def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
+    """A summary whose judge left the returned-Eq. 5 points unrendered: the page prints its verdicts,
+    the returned-Eq. 5 and kept counts and the Wilcoxon test from the JSON; without one of them the
+    generator stops with one line naming it."""
+    import copy
+    from pathlib import Path
+
+    from translucency.errors import InputFileError
+    from translucency.reports.reproduction_page import fmt, read_summary, reproduction_page
+
+    kept = read_summary(Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paper-count.json")
+    s = copy.deepcopy(kept)
+    s["judge"]["returned_start"] = "not rendered"
+    wilcoxon = {
+        "points": 106,
+        "nonzero": 27,
+        "statistic": 20.0,
+        "p_value": 0.00123,
+        "p_value_less": 0.000615,
+        "median_difference": 0.0,
+        "median_low": -0.0123,
+        "median_high": 0.0,
+    }
+    s["figure3"]["toolkit"].update(rendered=27, returned_start=79, kept_result=27, alpha=0.05, wilcoxon=wilcoxon)
+    page = reproduction_page(s, summary_name="reproduction/x.json", others=[])
+    c = s["figure3"]["toolkit"]
+    assert _cell(page, "toolkit", "returned Eq. 5") == "79" and _cell(page, "toolkit", "kept result") == "27"
+    assert _cell(page, "toolkit", "below") == str(c["below"])
+    assert _cell(page, "toolkit", "mean inverse (kept)") == fmt(c["mean_inverse"], 4)
+    assert "two-sided p = 0.00123 (one-sided, inverse below Eq. 5: 0.000615) over 106 points, 27 of them" in page
+    assert "95 % bootstrap interval -0.0123 to 0" in page
+    for field in ("wilcoxon", "returned_start"):
+        broken = copy.deepcopy(s)
+        del broken["figure3"]["toolkit"][field]
+        with pytest.raises(InputFileError, match=f"figure3.toolkit lacks {field}"):
+            reproduction_page(broken, summary_name="reproduction/x.json", others=[])
+    broken = copy.deepcopy(s)
+    del broken["figure3"]["toolkit"]["wilcoxon"]["median_low"]
+    with pytest.raises(InputFileError, match="wilcoxon.median_low"):
+        reproduction_page(broken, summary_name="reproduction/x.json", others=[])
+    # a summary from before (its judge rendered every point) keeps its page
+    assert "## Figure 3 judged without render noise\n" in reproduction_page(kept, summary_name="r.json", others=[])
+
+
 def test_reduced_parameter_trends_are_rank_correlations_with_the_axes():
     x = np.arange(6, dtype=float)
     points = pd.DataFrame(
@@ -226,17 +296,22 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     from translucency.reports.reproduce import reproduce_config, run_reproduce
     from translucency.reports.reproduction_page import fmt, write_reproduction_page
 
+    inverted = []
+
     def fake_invert_at(model, xy, *, recipe, interp_error=None, **kwargs):
         start = model.parameters_at(xy, method="samples")
         moved = start.to_dict() | {"albedo": min(1.0, start.albedo * 1.3 + 0.05)}
+        inverted.append(xy)
+        # the first point as if its acceptance test refused: Eq. 5 returned, nothing for the judge to render
+        returned = start.to_dict() if len(inverted) == 1 else moved
         return {
             "x": float(xy[0]),
             "y": float(xy[1]),
-            **moved,
+            **returned,
             "image_error": interp_error,
             "eq5_error": interp_error,
             "optimizer_error": 0.9 * interp_error,
-            "returned": "optimizer",
+            "returned": "eq5" if len(inverted) == 1 else "optimizer",
             "optimizer": moved,
             "seconds": 0.0,
             "iterations": 0,
@@ -314,17 +389,24 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
         seed=cfg.seed,
     )
     assert summary["table2"]["cube"] == pytest.approx(float(t2["mantel_r"].iloc[0]))
-    # Figure 3's verdicts from the judgement files (every inverted point, two fresh seeds each)
+    # Figure 3's verdicts from the judgement files (every inverted point but the one that returned
+    # Eq. 5, two fresh seeds each), and that point a tie by construction
     records = [json.loads(p.read_text()) for p in sorted((work / "manifold" / "judge_points").glob("*.json"))]
     frame = pd.DataFrame(
         [{"point": r["point"], "eq5": e, "inverse": i} for r in records for e, i in zip(r["eq5"], r["inverse"])]
     )
-    verdicts = judge_differences(frame)["verdict"].value_counts()
+    judged = judge_differences(frame)
+    verdicts = judged["verdict"].value_counts()
     counts = summary["figure3"]["toolkit"]
-    assert counts["points"] == len(records) == summary["figure3_plain"]["toolkit"]["grid_points"] > 0
-    assert (counts["below"], counts["tie"], counts["above"]) == tuple(
-        int(verdicts.get(v, 0)) for v in ("below", "tie", "above")
+    assert counts["points"] == len(records) + 1 == summary["figure3_plain"]["toolkit"]["grid_points"] > 1
+    assert (counts["returned_start"], counts["kept_result"], counts["rendered"]) == (1, len(records), len(records))
+    assert (counts["below"], counts["tie"], counts["above"]) == (
+        int(verdicts.get("below", 0)),
+        int(verdicts.get("tie", 0)) + 1,
+        int(verdicts.get("above", 0)),
     )
+    assert counts["mean_eq5"] == pytest.approx(judged["eq5"].mean())
+    assert counts["wilcoxon"]["points"] == len(records) + 1 and summary["judge"]["returned_start"] == "not rendered"
     assert summary["known"]["mae"] == pytest.approx((0.1 + 0.2) / 2)
 
     page_path = tmp_path / "docs" / "reproduction.md"
@@ -342,8 +424,14 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
         for k in ("glass_diagonal", "brightness_horizontal", "brightness_albedo")
     ]
     for verdict in ("below", "tie", "above"):
-        assert _cell(page, "toolkit", verdict) == str(int(verdicts.get(verdict, 0)))
-    assert _cell(page, "toolkit", "mean Eq. 5") == fmt(float(frame.groupby("point")["eq5"].mean().mean()), 4)
+        assert _cell(page, "toolkit", verdict) == str(counts[verdict])
+    assert _cell(page, "toolkit", "returned Eq. 5") == "1" and _cell(page, "toolkit", "kept result") == str(
+        len(records)
+    )
+    assert _cell(page, "toolkit", "mean Eq. 5 (kept)") == fmt(float(frame.groupby("point")["eq5"].mean().mean()), 4)
+    wilcoxon = counts["wilcoxon"]
+    assert f"two-sided p = {fmt(wilcoxon['p_value'])}" in page
+    assert f"median difference {fmt(wilcoxon['median_difference'], 4)}" in page
     assert _cell(page, "this run", "parameter MAE") == fmt(0.15)
     assert str(out) not in page and "--out OUT" in page  # a placeholder, not the machine's folder
     assert "procedural sky" in page and "## Where the paper is silent" in page

@@ -27,6 +27,7 @@ __all__ = [
     "JUDGE_ALPHA",
     "judge_differences",
     "verdict_counts",
+    "with_start_ties",
     "GridTest",
     "grid_wilcoxon",
     "AcceptanceDecision",
@@ -115,16 +116,57 @@ def _one_sample_t(differences: np.ndarray, alternative: str) -> tuple[float, flo
     return float(result.statistic), float(result.pvalue)
 
 
+def with_start_ties(verdicts: pd.DataFrame, points: Sequence[int]) -> pd.DataFrame:
+    """:func:`judge_differences`'s frame with a row for each of ``points`` that were not rendered
+    because the method returned the Eq. 5 parameters there: the same parameters under the same
+    seeds render the same bits, so their difference is 0 by construction (``difference`` and
+    ``stderr`` 0, ``p_value`` 1, ``verdict`` tie) and their errors are unknown (``eq5``,
+    ``inverse`` and ``t`` NaN, ``seeds`` 0). The grid's Wilcoxon test ranks these zeros (Pratt)
+    as it ranks the rendered zeros; the mean errors of :func:`verdict_counts` leave them out.
+
+    Raises
+    ------
+    AnalysisError
+        A point that is in ``verdicts`` already.
+    """
+    points = [int(p) for p in points]
+    judged = set(verdicts["point"].astype(int)) if len(verdicts) else set()
+    both = sorted(judged & set(points))
+    if both:
+        raise AnalysisError(f"point {both[0]} was judged and also returned Eq. 5 unrendered")
+    ties = pd.DataFrame(
+        {
+            "point": points,
+            "eq5": math.nan,
+            "inverse": math.nan,
+            "seeds": 0,
+            "difference": 0.0,
+            "stderr": 0.0,
+            "t": math.nan,
+            "p_value": 1.0,
+            "verdict": "tie",
+        }
+    )
+    if not len(verdicts):
+        return ties
+    if not points:
+        return verdicts
+    return pd.concat([verdicts, ties[verdicts.columns]], ignore_index=True).sort_values("point", ignore_index=True)
+
+
 def verdict_counts(verdicts: pd.DataFrame) -> dict[str, float | int]:
-    """``points``, ``below``, ``tie``, ``above``, ``mean_eq5`` and ``mean_inverse`` of
-    :func:`judge_differences`'s frame (means NaN for no points)."""
+    """``points``, ``below``, ``tie``, ``above``, ``rendered`` (the points judged by renders:
+    :func:`with_start_ties`'s rows are not), and ``mean_eq5`` and ``mean_inverse`` over the
+    rendered points (NaN for none) of :func:`judge_differences`'s frame."""
     counts = verdicts["verdict"].value_counts()
     n = int(len(verdicts))
+    rendered = verdicts["eq5"].notna() if n else pd.Series([], dtype=bool)
     return {
         "points": n,
         **{v: int(counts.get(v, 0)) for v in VERDICTS},
-        "mean_eq5": float(verdicts["eq5"].mean()) if n else math.nan,
-        "mean_inverse": float(verdicts["inverse"].mean()) if n else math.nan,
+        "rendered": int(rendered.sum()),
+        "mean_eq5": float(verdicts.loc[rendered, "eq5"].mean()) if rendered.any() else math.nan,
+        "mean_inverse": float(verdicts.loc[rendered, "inverse"].mean()) if rendered.any() else math.nan,
     }
 
 

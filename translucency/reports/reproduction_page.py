@@ -345,9 +345,85 @@ def _verdict_rule(s: dict[str, Any]) -> str:
     return f"a point is below or above Eq. 5 where a two-sided paired t-test rejects at alpha = {alpha}, else tied"
 
 
+#: The fields of a method's ``figure3`` entry that a run whose judge leaves the returned-start
+#: points unrendered (``judge.returned_start``) records, and the page prints.
+_FIGURE3_TEST_FIELDS = ("points", "below", "tie", "above", "rendered", "returned_start", "kept_result", "alpha")
+_WILCOXON_FIELDS = ("p_value", "p_value_less", "median_difference", "median_low", "median_high", "nonzero")
+
+
+def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
+    """Figure 3 as a test (a run whose judge renders only the points where the method returned
+    other parameters than Eq. 5's): per method the verdicts at the judge's level, the points that
+    returned Eq. 5 and kept the optimiser's result, the means over the rendered points, and the
+    grid's Wilcoxon test. A missing field is an error naming it, not a default."""
+    judge = s["judge"]
+    rows, tests = [], []
+    for m, c in _per_method(s, others, lambda r: r["figure3"]):
+        missing = [f for f in _FIGURE3_TEST_FIELDS if f not in c] + (["wilcoxon"] if not c.get("wilcoxon") else [])
+        missing += [f"wilcoxon.{f}" for f in _WILCOXON_FIELDS if c.get("wilcoxon") and f not in c["wilcoxon"]]
+        if missing:
+            raise InputFileError(f"summary figure3.{m} lacks {', '.join(missing)}: rerun translucency reproduce")
+        w = c["wilcoxon"]
+        rows.append(
+            [
+                m,
+                c["points"],
+                c["returned_start"],
+                c["kept_result"],
+                c["below"],
+                c["tie"],
+                c["above"],
+                fmt(c["mean_eq5"], 4),
+                fmt(c["mean_inverse"], 4),
+            ]
+        )
+        tests.append(
+            f"- {m}: two-sided p = {fmt(w['p_value'])} (one-sided, inverse below Eq. 5: {fmt(w['p_value_less'])}) "
+            f"over {c['points']} points, {w['nonzero']} of them with a difference other than 0; median difference "
+            f"{fmt(w['median_difference'], 4)} (95 % bootstrap interval {fmt(w['median_low'], 4)} to "
+            f"{fmt(w['median_high'], 4)})."
+        )
+    levels = ", ".join(sorted({str(c["alpha"]) for _, c in _per_method(s, others, lambda r: r["figure3"])}))
+    return [
+        "",
+        "## Figure 3 judged without render noise: a test",
+        "",
+        f"Every inverse-rendered grid point where the method returned other parameters than Eq. 5's rendered "
+        f"again, both parameter sets, with the debiased estimator ({judge['estimator']}) at {judge['spp']} spp "
+        f"under {judge['seeds']} fresh seeds shared by the two; a point is below or above Eq. 5 where a two-sided "
+        f"paired t-test of its {judge['seeds']} differences rejects at alpha = {levels}, else tied. Where the method "
+        "returned Eq. 5 (its acceptance test refused the optimiser's result, or the optimiser found nothing) the "
+        "difference is 0 by construction: those points are ties, counted apart ('returned Eq. 5'), and nothing is "
+        "rendered for them, so the mean errors are over the other points ('kept result'). Errors are cubic root "
+        f"distances (L2 over the {s['resolution']} x {s['resolution']} x 3 values, mean over the lightings); {run}.",
+        "",
+        *_table(
+            [
+                "method",
+                "points",
+                "returned Eq. 5",
+                "kept result",
+                "below",
+                "tie",
+                "above",
+                "mean Eq. 5 (kept)",
+                "mean inverse (kept)",
+            ],
+            rows,
+        ),
+        "",
+        "Across the grid, a Wilcoxon signed-rank test of inverse minus Eq. 5 over the points (Pratt's treatment "
+        "of zeros: the returned-Eq. 5 points are ranked, then dropped):",
+        "",
+        *tests,
+    ]
+
+
 def _figure3_judged_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
     """Figure 3 judged with the debiased estimator under fresh seeds: below, tied, above Eq. 5."""
     judge = s.get("judge") or {}
+    if "returned_start" in judge:
+        return _figure3_test_section(s, run, others)
     rows = [
         [m, c["points"], c["below"], c["tie"], c["above"], fmt(c["mean_eq5"], 4), fmt(c["mean_inverse"], 4)]
         for m, c in _per_method(s, others, lambda r: r["figure3"])

@@ -1,8 +1,9 @@
 """Pipeline step: Figure 3 judged without render noise, Figure 4's trends, and the run's summary.
 
 Reads what the manifold step left per method (``ctx.artifacts.manifolds``). With
-``config.judge_spp`` it judges every inverse-rendered grid point again: the Eq. 5 parameters and
-the optimiser's are rendered with the debiased estimator
+``config.judge_spp`` it judges every inverse-rendered grid point again where the method returned
+other parameters than Eq. 5's (where it returned Eq. 5 the difference is 0 by construction, and
+nothing is rendered): the Eq. 5 parameters and the returned ones are rendered with the debiased estimator
 (:func:`translucency.manifold.inverse.evaluate_error_debiased`: two independent halves of
 ``judge_spp`` samples) under ``config.judge_seeds`` fresh seeds (none a fit's, an evaluation's or a
 selection's seed of that point), and each point is below, tied with or above Eq. 5
@@ -40,6 +41,7 @@ from translucency.analysis.figure3 import (
     figure4_claims,
     grid_wilcoxon,
     judge_differences,
+    with_start_ties,
     reduced_parameter_trends,
     verdict_counts,
 )
@@ -62,7 +64,16 @@ from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.lighting import file_sha256
 from translucency.stimuli.materials import PARAMETERS, Material, luminance
 
-__all__ = ["run", "judge_seeds", "judge_grid", "figure4_points", "run_summary", "SUMMARY_FILE", "JUDGE_DIR"]
+__all__ = [
+    "run",
+    "judge_seeds",
+    "inverted_points",
+    "judge_grid",
+    "figure4_points",
+    "run_summary",
+    "SUMMARY_FILE",
+    "JUDGE_DIR",
+]
 
 _ORDER = 45
 SUMMARY_FILE = "reproduction.json"
@@ -128,8 +139,6 @@ def _judged(
     errors = {
         name: [evaluate_error_debiased(targets, m, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
         for name, m in (("eq5", eq5), ("inverse", inverse))
-        # the start returned: the same parameters under the same seeds render the same bits
-        if not (name == "inverse" and inverse == eq5)
     }
     return {
         "point": point,
@@ -138,7 +147,7 @@ def _judged(
         "spp": int(spp),
         "seeds": point_seeds,
         "eq5": errors["eq5"],
-        "inverse": errors.get("inverse", list(errors["eq5"])),
+        "inverse": errors["inverse"],
     }
 
 
@@ -146,6 +155,27 @@ def _judged_on_worker(mdir: str, *args: Any) -> dict[str, Any]:
     """:func:`_judged` on a dask worker, with the manifold and its render context (the mesh) that
     the worker's grid points loaded: once per worker process, not once per point."""
     return _judged(_cached_model(mdir), _cached_context(mdir, None), *args)
+
+
+def inverted_points(manifold: ManifoldArtifacts) -> list[tuple[int, tuple[float, float], Material, Material]]:
+    """``(point, (x, y), Eq. 5 parameters, returned parameters)`` of each inverse-rendered grid point
+    (its ``invert`` row of ``grid.csv`` and the point's ``interp`` row)."""
+    grid = manifold.grid
+    invert = grid[grid["method"].astype(str) == "invert"]
+    interp = grid[grid["method"].astype(str) == "interp"].set_index("point")
+    pairs = []
+    for row in invert.to_dict("records"):
+        point = int(row["point"])
+        where = f"{manifold.dir}/grid.csv point {point}"
+        pairs.append(
+            (
+                point,
+                (float(row["x"]), float(row["y"])),
+                _material(interp.loc[point].to_dict(), "", where),
+                _material(row, "", where),
+            )
+        )
+    return pairs
 
 
 def judge_grid(
@@ -166,24 +196,19 @@ def judge_grid(
     ``invert`` row returned (its ``roughness`` ... ``g``: Figure 3's inverse rendering is what the
     method returns; where a recipe's acceptance test refused, the start). Its ``opt_*`` columns,
     the optimiser's own result, are what the recipes without a test returned, so their judgements
-    are the same files.
+    are the same files. A point whose returned parameters are Eq. 5's is not rendered (no rows):
+    under common seeds its difference is 0 by construction
+    (:func:`~translucency.analysis.figure3.with_start_ties` adds it to the verdicts).
     """
-    grid = manifold.grid
-    invert = grid[grid["method"].astype(str) == "invert"]
-    interp = grid[grid["method"].astype(str) == "interp"].set_index("point")
-    if invert.empty:
+    pairs = [pair for pair in inverted_points(manifold) if pair[3] != pair[2]]
+    if not pairs:
         return pd.DataFrame(columns=["point", "x", "y", "seed", "eq5", "inverse"])
     model = load_manifold(manifold.dir)
     scene = stimulus_scene_options(manifold_stimuli_dir(model.root))  # for the keys; no mesh loaded
     stamp = str(read_provenance(manifold.dir).get("inputs_hash"))
     folder = ensure_writable_dir(Path(manifold.dir) / JUDGE_DIR)
     jobs = []  # (file, _judged's arguments after the model and context)
-    for row in invert.to_dict("records"):
-        point = int(row["point"])
-        where = f"{manifold.dir}/grid.csv point {point}"
-        eq5 = _material(interp.loc[point].to_dict(), "", where)
-        inverse = _material(row, "", where)
-        xy = (float(row["x"]), float(row["y"]))
+    for point, xy, eq5, inverse in pairs:
         point_seeds = judge_seeds(int(seed) + point, int(seeds), recipe, len(model.lightings))
         fields = {
             "scheme": _JUDGE_SCHEME,
@@ -336,6 +361,8 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "spp": int(config.judge_spp),
             "seeds": int(config.judge_seeds),
             "estimator": "translucency.manifold.inverse.evaluate_error_debiased",
+            # points where the method returned Eq. 5: nothing rendered (a difference of 0 by construction)
+            "returned_start": "not rendered",
         },
         "by_method": {},
         "paper": {"d_p": PAPER_D_P, "table2": dict(PAPER_TABLE2), "known": dict(PAPER_KNOWN)},
@@ -353,7 +380,13 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             summary["figure3"][name] = (
                 verdict_counts(differences[name])
                 if len(differences[name])
-                else {"points": 0, **{v: 0 for v in VERDICTS}, "mean_eq5": math.nan, "mean_inverse": math.nan}
+                else {
+                    "points": 0,
+                    **{v: 0 for v in VERDICTS},
+                    "rendered": 0,
+                    "mean_eq5": math.nan,
+                    "mean_inverse": math.nan,
+                }
             )
             invert = grid[grid["method"].astype(str) == "invert"]
             returned = invert["returned"].astype(str) if "returned" in invert else pd.Series([], dtype=str)
@@ -408,7 +441,9 @@ def run(ctx: PipelineContext) -> None:
                     scheduler=config.scheduler,
                     show_progress=ctx.show_progress,
                 )
-            differences[method.name] = judge_differences(judged) if len(judged) else judged
+            # where the method returned Eq. 5 nothing was rendered: a difference of 0 by construction
+            start = [point for point, _, eq5, inverse in inverted_points(art) if inverse == eq5]
+            differences[method.name] = with_start_ties(judge_differences(judged) if len(judged) else judged, start)
             if len(judged):
                 tables.append(
                     (
@@ -458,7 +493,8 @@ def run(ctx: PipelineContext) -> None:
             "Figure 3 judged without render noise: "
             + "; ".join(
                 f"{m}: of {c['points']} inverse-rendered points {c['below']} below Eq. 5, {c['tie']} tied, {c['above']} above "
-                f"(mean debiased error {c['mean_inverse']:.4g} against Eq. 5's {c['mean_eq5']:.4g})"
+                f"(mean debiased error over the {c['rendered']} points where it returned other parameters than Eq. 5: "
+                f"{c['mean_inverse']:.4g} against Eq. 5's {c['mean_eq5']:.4g})"
                 for m, c in summary["figure3"].items()
             )
             + f", at {config.judge_spp} spp with {config.judge_seeds} fresh seeds "
