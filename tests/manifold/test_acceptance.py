@@ -95,12 +95,13 @@ def test_an_early_look_keeps_the_stated_rate_and_saves_the_clear_cases():
 
 
 def test_a_futility_look_after_one_replicate_keeps_the_rate_and_stops_half_the_a_a_cases():
-    """``futility_early=1`` beside the shipped test's looks: on A/A cases the rate stays at most
+    """The shipped test's futility look after one replicate (``futility_early=1``): on A/A cases the rate stays at most
     alpha (a futility stop only refuses), about half stop after one replicate (their first
     difference is not below 0) with no t statistic, and a clearly closer result is still accepted
     at the early look; the power it costs is the chance that a closer result's first replicate
     is not below 0."""
-    test = replace(RECIPES["verified"].accept, futility_early=1)
+    test = RECIPES["verified"].accept
+    assert test.futility_early == 1
     rng = np.random.default_rng(11)
     draws = rng.normal(0.0, 3.0, (CASES, test.replicates))
     decisions = [sequential_acceptance(test, lambda r, d=d: d[r])[0] for d in draws]

@@ -247,8 +247,8 @@ def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
         _point_key(xy, "invert", "verified", 0, "stamp"),
     }
     assert _point_key(xy, "invert", "polished", 0, "stamp") == "daad92e1d7c7bebc8c72"
-    # the shipped verified (with its early look, 2026-12-24) keeps its key beside the fields added
-    # since (an early futility look, the polish check's own spp); a recipe that uses them gets another
-    assert _point_key(xy, "invert", "verified", 0, "stamp") == "60da306102593ef98ce5"
-    lean = replace(BASELINE_RECIPES["verified-lean"], name="verified")
-    assert _point_key(xy, "invert", lean, 0, "stamp") != "60da306102593ef98ce5"
+    # verified with its early look (2026-12-24) keeps its key beside the fields added since (a
+    # futility look after one replicate, the polish check's own spp); today's, which uses them, has another
+    early_look = replace(BASELINE_RECIPES["verified-2026-12-24"], name="verified")
+    assert _point_key(xy, "invert", early_look, 0, "stamp") == "60da306102593ef98ce5"
+    assert _point_key(xy, "invert", "verified", 0, "stamp") not in {"60da306102593ef98ce5", "989400750875ee98a59a"}

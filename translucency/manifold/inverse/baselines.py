@@ -12,9 +12,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   tested-sphere12 and tested-lucy30): no early look in the acceptance test.
 * ``verified-check64``: ``verified`` with the polish's check at the search's 64 px (a quarter of
   its cost); on the Lucy grid it lost a win (docs/inverse-rendering.md, section 10).
-* ``verified-lean``: ``verified`` with a futility stop after the acceptance test's first replicate
-  (where its difference is not below 0) and the polish's check at 32 spp (half its renders' cost):
-  a candidate measured against ``verified`` (docs/inverse-rendering.md, section 11).
+* ``verified-2026-12-24``: ``verified`` as it shipped on 2026-12-24: no futility stop after the
+  acceptance test's first replicate, the polish's check at the search's 64 spp (the kept runs of
+  docs/inverse-rendering.md, section 11, call today's ``verified`` ``verified-lean``).
 """
 
 from __future__ import annotations
@@ -36,16 +36,18 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         search=(0.0, 0.5, 1.0, 1.5),
         search_spp=64,
     ),
-    "verified-2026-12-23": replace(
+    "verified-2026-12-24": replace(
         RECIPES["verified"],
-        name="verified-2026-12-23",
-        accept=replace(RECIPES["verified"].accept, early_look=0, early_alpha=0.0),
-    ),
-    "verified-check64": replace(RECIPES["verified"], name="verified-check64", polish_check_resolution=64),
-    "verified-lean": replace(
-        RECIPES["verified"],
-        name="verified-lean",
-        polish_check_spp=32,
-        accept=replace(RECIPES["verified"].accept, futility_early=1),
+        name="verified-2026-12-24",
+        polish_check_spp=0,
+        accept=replace(RECIPES["verified"].accept, futility_early=0),
     ),
 }
+BASELINE_RECIPES["verified-2026-12-23"] = replace(
+    BASELINE_RECIPES["verified-2026-12-24"],
+    name="verified-2026-12-23",
+    accept=replace(BASELINE_RECIPES["verified-2026-12-24"].accept, early_look=0, early_alpha=0.0),
+)
+BASELINE_RECIPES["verified-check64"] = replace(
+    BASELINE_RECIPES["verified-2026-12-24"], name="verified-check64", polish_check_resolution=64
+)

@@ -5,12 +5,14 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
   the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint). Nothing else.
 * ``verified``, the toolkit's default (:data:`DEFAULT_RECIPE`): ``polished``'s steps coarse to
   fine (8 Adam steps, the line search and the compass polish at 64 px, a quarter of the pixels,
-  with twice the samples in the search; the polish's check at 128 px), then a held-out acceptance
-  test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a one-sided paired
-  t-test at alpha = 0.05 in all, 0.01 of it spent on an early look after three, corrected for the
-  cube root's Jensen bias) that returns the start unless the result renders closer to the target;
-  the optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
-  benchmarks' ``verified-2026-12-23``, :mod:`.baselines`).
+  with twice the samples in the search; the polish's check at 128 px and 32 spp), then a held-out
+  acceptance test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a
+  one-sided paired t-test at alpha = 0.05 in all, 0.01 of it spent on an early look after three,
+  stops for futility after one and after two, corrected for the cube root's Jensen bias) that
+  returns the start unless the result renders closer to the target; the optimiser's own result is
+  reported either way. Until 2026-12-24 its test had no early look (the benchmarks'
+  ``verified-2026-12-23``), and until later that day no futility stop after one replicate and the
+  polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`).
 * ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
   and the mean of the last half of the iterates as their result, a debiased line search from the
@@ -353,8 +355,16 @@ RECIPES: dict[str, InverseRecipe] = {
         polish=(0.4, 0.2),
         polish_evaluations=8,
         polish_check=True,
+        polish_check_spp=32,
         accept=AcceptanceTest(
-            alpha=0.05, replicates=4, spp=32, futility_after=2, jensen_correction=True, early_look=3, early_alpha=0.01
+            alpha=0.05,
+            replicates=4,
+            spp=32,
+            futility_after=2,
+            futility_early=1,
+            jensen_correction=True,
+            early_look=3,
+            early_alpha=0.01,
         ),
     ),
 }
