@@ -8,8 +8,9 @@ target (interleaved point by point, so that drifting load hits them alike), and 
 * **cost**: each point's wall seconds of :func:`translucency.manifold.grid.invert_at` (the fit and
   its two evaluation renders) in **units**: one material's plain 3-rig forward render at 32 spp at
   the stimuli's size, a 4-material plain Mitsuba loop's seconds / 4 (``invert_profile.py``'s
-  ``reference_loop``), measured in the same process before the first point and after the last
-  (their mean is the unit); and the kernels the point compiled (Dr.Jit's kernel history: 0 once
+  ``reference_loop``), measured in the same process before the first point (the unit of every
+  point's figure) and after the last (recorded beside it, to show how far the machine drifted
+  during the run); and the kernels the point compiled (Dr.Jit's kernel history: 0 once
   the process, or the on-disk cache, has them);
 * **judge**: the returned parameters and the Eq. 5 parameters, each rendered with the debiased
   estimator (:func:`~translucency.manifold.inverse.evaluate_error_debiased`, two halves of
