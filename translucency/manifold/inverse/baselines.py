@@ -25,6 +25,14 @@ from .recipes import RECIPES, InverseLevel, InverseRecipe
 
 __all__ = ["BASELINE_RECIPES"]
 
+#: ``verified`` as it shipped on 2026-12-24, the recipe the two older baselines vary.
+_EARLY_LOOK = replace(
+    RECIPES["verified"],
+    name="verified-2026-12-24",
+    polish_check_spp=0,
+    accept=replace(RECIPES["verified"].accept, futility_early=0),
+)
+
 BASELINE_RECIPES: dict[str, InverseRecipe] = {
     "plain": InverseRecipe(
         "plain", (InverseLevel(14, 32, 0.1, spp_grad=4, lr_final=0.01, average=0.5),), resolution=128
@@ -36,18 +44,9 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         search=(0.0, 0.5, 1.0, 1.5),
         search_spp=64,
     ),
-    "verified-2026-12-24": replace(
-        RECIPES["verified"],
-        name="verified-2026-12-24",
-        polish_check_spp=0,
-        accept=replace(RECIPES["verified"].accept, futility_early=0),
+    "verified-2026-12-24": _EARLY_LOOK,
+    "verified-2026-12-23": replace(
+        _EARLY_LOOK, name="verified-2026-12-23", accept=replace(_EARLY_LOOK.accept, early_look=0, early_alpha=0.0)
     ),
+    "verified-check64": replace(_EARLY_LOOK, name="verified-check64", polish_check_resolution=64),
 }
-BASELINE_RECIPES["verified-2026-12-23"] = replace(
-    BASELINE_RECIPES["verified-2026-12-24"],
-    name="verified-2026-12-23",
-    accept=replace(BASELINE_RECIPES["verified-2026-12-24"].accept, early_look=0, early_alpha=0.0),
-)
-BASELINE_RECIPES["verified-check64"] = replace(
-    BASELINE_RECIPES["verified-2026-12-24"], name="verified-check64", polish_check_resolution=64
-)
