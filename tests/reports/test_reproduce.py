@@ -187,7 +187,9 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
         "median_high": 0.0,
     }
     s["figure3"]["toolkit"].update(rendered=27, returned_start=79, kept_result=27, alpha=0.05, wilcoxon=wilcoxon)
+    s["table2_samples"] = {"spp": 32, "noise_target": 0.5, "max_spp": 256}
     page = reproduction_page(s, summary_name="reproduction/x.json", others=[])
+    assert "rendered as the stimuli are: 32 spp, then more up to 256 until each noise ratio is at most 0.5" in page
     c = s["figure3"]["toolkit"]
     assert _cell(page, "toolkit", "returned Eq. 5") == "79" and _cell(page, "toolkit", "kept result") == "27"
     assert _cell(page, "toolkit", "below") == str(c["below"])
@@ -199,6 +201,10 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
         del broken["figure3"]["toolkit"][field]
         with pytest.raises(InputFileError, match=f"figure3.toolkit lacks {field}"):
             reproduction_page(broken, summary_name="reproduction/x.json", others=[])
+    broken = copy.deepcopy(s)
+    del broken["table2_samples"]["max_spp"]
+    with pytest.raises(InputFileError, match="lacks table2_samples.max_spp"):
+        reproduction_page(broken, summary_name="reproduction/x.json", others=[])
     broken = copy.deepcopy(s)
     del broken["figure3"]["toolkit"]["wilcoxon"]["median_low"]
     with pytest.raises(InputFileError, match="wilcoxon.median_low"):
@@ -381,7 +387,11 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     values = raw.per_material["procrustes"].dropna()
     assert summary["d_p_both"]["raw"]["median"] == pytest.approx(float(values.median()))
     assert summary["d_p_both"]["raw"]["above"] == pytest.approx(float((values > 0.05).mean()))
-    (cube_dir,) = (work / "generality").glob("cube_matched_manifold_*")
+    # Table 2's cube at the first batch alone (debiased distances: its noise adds no bias), the stimuli beyond it
+    (cube_dir,) = (work / "generality").glob("cube_matched_first_batch_manifold_*")
+    cube = pd.read_csv(work / "generality" / "cube_matched_first_batch" / "stimuli.csv")
+    assert set(cube["spp"]) == {4} and stimuli["spp"].max() > 4
+    assert summary["table2_samples"] == {"spp": 4, "noise_target": None, "max_spp": None}
     t2 = generality_table(
         {"sphere": read_manifold_distances(work / "manifold"), "cube": read_manifold_distances(cube_dir)},
         reference="sphere",
@@ -413,6 +423,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     written = write_reproduction_page(out / "paper-count.json", page_path)
     page = page_path.read_text()
     assert _cell(page, "this run", "cube") == fmt(float(t2["mantel_r"].iloc[0]))
+    assert "The other geometries are rendered at 4 spp (the stimuli's first batch, no noise target)." in page
     assert _cell(page, "this run", "d_P (mean)") == fmt(stability.procrustes_mean)
     assert _cell(page, "raw distances (the paper's method)", "median") == fmt(float(values.median()))
     # Section 4.4.4's sentences, each a test with its verdict on the page; brightness over the object's pixels

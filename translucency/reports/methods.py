@@ -36,6 +36,9 @@ class Method:
         Table 2's geometries scaled to the reference's p95 thickness (``render --match-thickness``).
     n_neighbors : int, default=5
         Isomap neighbours (Eq. 3's N stays 5: :func:`translucency.manifold.model.load_manifold`).
+    table2_first_batch : bool, default=False
+        Table 2's other geometries rendered at the first batch's spp, with no noise target (False:
+        the stimuli's own samples, noise target included).
     """
 
     name: str
@@ -45,6 +48,7 @@ class Method:
     distribution: str
     match_thickness: bool
     n_neighbors: int = 5
+    table2_first_batch: bool = False
 
     def __post_init__(self) -> None:
         check_blend(self.blend)
@@ -61,7 +65,13 @@ PAPER_METHOD = Method(
 )
 #: The toolkit's own method: each field that differs from PAPER_METHOD is a departure in DEPARTURES.
 TOOLKIT_METHOD = Method(
-    "toolkit", debias=True, blend="log", recipe=DEFAULT_RECIPE, distribution=DEFAULT_DISTRIBUTION, match_thickness=True
+    "toolkit",
+    debias=True,
+    blend="log",
+    recipe=DEFAULT_RECIPE,
+    distribution=DEFAULT_DISTRIBUTION,
+    match_thickness=True,
+    table2_first_batch=True,
 )
 METHODS = ("paper", "toolkit", "both")
 

@@ -52,6 +52,9 @@ DEPARTURES = {
     "distribution": "the toolkit's default microfacet distribution (docs/reproduction-history.md has the measurement)",
     "match_thickness": "Table 2 geometries framed at size 1 instead of thickness-matched",
     "n_neighbors": "Isomap neighbours",
+    "table2_first_batch": "Table 2 compares debiased distances, and render noise adds variance to a debiased distance, "
+    "not bias, so its other geometries need only the first batch's samples, not the stimuli's noise target (which "
+    "would render each of them about as long as the stimuli)",
 }
 
 _G = _SAMPLER.g_range

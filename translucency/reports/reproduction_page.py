@@ -242,7 +242,8 @@ def _table2_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dic
         "## Table 2: generality",
         "",
         f"Mantel r (Pearson, 999 seeded permutations) between the reference's cubic root distances and each geometry's; "
-        f"{run}, the `{s['methods'][0] if s.get('methods') else s['method']}` method; the paper's from {PAPER_MATERIALS} materials.",
+        f"{run}, the `{s['methods'][0] if s.get('methods') else s['method']}` method; the paper's from {PAPER_MATERIALS} materials."
+        + _table2_samples_sentence(s),
         "",
         *_table(
             ["", *geometries],
@@ -254,6 +255,29 @@ def _table2_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dic
             ),
         ),
     ]
+
+
+def _table2_samples_sentence(s: dict[str, Any]) -> str:
+    """What Table 2's other geometries were rendered with (``table2_samples``), for a summary whose judge
+    records ``returned_start`` (older summaries record neither); a missing field is an error naming it."""
+    if "returned_start" not in (s.get("judge") or {}):
+        return ""
+    samples = s.get("table2_samples")
+    missing = (
+        ["table2_samples"]
+        if samples is None
+        else [f"table2_samples.{f}" for f in ("spp", "noise_target", "max_spp") if f not in samples]
+    )
+    if missing:
+        raise InputFileError(f"summary lacks {', '.join(missing)}: rerun translucency reproduce")
+    if samples["noise_target"] is None:
+        return (
+            f" The other geometries are rendered at {samples['spp']} spp (the stimuli's first batch, no noise target)."
+        )
+    return (
+        f" The other geometries are rendered as the stimuli are: {samples['spp']} spp, then more up to "
+        f"{fmt(samples['max_spp'])} until each noise ratio is at most {fmt(samples['noise_target'])}."
+    )
 
 
 def _stability_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
@@ -630,6 +654,11 @@ def _departures_section(s: dict[str, Any] | None = None) -> list[str]:
             if run_recipe
             else f"- This run's summary does not record its recipe: it predates issue 29, when the default was "
             f"`polished`, not today's `{TOOLKIT_METHOD.recipe}` (docs/inverse-rendering.md, sections 6 and 9)."
+        )
+    if s is not None and "toolkit" in (s.get("methods") or []) and "table2_samples" not in s:
+        lines.append(
+            "- This run's summary does not record Table 2's samples: it predates `table2_first_batch`, and its other "
+            "geometries were rendered as its stimuli were, under the noise target."
         )
     return lines
 

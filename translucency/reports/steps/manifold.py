@@ -98,7 +98,7 @@ class _Shared:
         self.folders: dict[tuple, dict] = {}
         self.stability: dict[tuple, Any] = {}
         self.table2: dict[tuple, pd.DataFrame | None] = {}
-        self.generality_sets: dict[bool, dict[str, Path]] = {}
+        self.generality_sets: dict[tuple[bool, bool], dict[str, Path]] = {}
         self.grids: dict[tuple, tuple[dict, pd.DataFrame]] = {}
         self._stim: Any = None
 
@@ -187,7 +187,11 @@ class _Shared:
         """Table 2 (long form) for ``method``, or None when no other geometry is configured."""
         config = self.ctx.config
         folder = self.manifold(method)
-        key = (folder["kind"], method.match_thickness, method.n_neighbors)
+        # the stimuli's samples with their noise target, or the first batch alone (Method.table2_first_batch;
+        # without a noise target the two are the same renders)
+        noise_options = render_noise_options(config)
+        first_batch = bool(method.table2_first_batch and noise_options)
+        key = (folder["kind"], method.match_thickness, method.n_neighbors, first_batch)
         if key in self.table2:
             return self.table2[key]
         reference = _geometry_label(config.geometry)
@@ -196,12 +200,15 @@ class _Shared:
             self.table2[key] = None
             return None
         stim = self.stim
-        sets = self.generality_sets.setdefault(method.match_thickness, {})
+        sets = self.generality_sets.setdefault((method.match_thickness, first_batch), {})
         matrices = {reference: read_manifold_distances(folder["dir"])}
         for spec in others:
             label = _geometry_label(str(spec))
             if label not in sets:
-                out = self.work / "generality" / (f"{label}_matched" if method.match_thickness else label)
+                name = (f"{label}_matched" if method.match_thickness else label) + (
+                    "_first_batch" if first_batch else ""
+                )
+                out = self.work / "generality" / name
                 with self.ctx.phases("Table 2 renders"):
                     summary = render_stimulus_set(
                         [stim.material(m) for m in stim.material_ids],
@@ -219,7 +226,7 @@ class _Shared:
                         match_thickness=config.geometry if method.match_thickness else None,
                         scheduler=config.scheduler,
                         envmap=config.envmap,
-                        **render_noise_options(config),
+                        **({} if first_batch else noise_options),
                     )
                 self.ctx.artifacts.thickness_match[label] = summary.get("thickness_match")
                 sets[label] = out

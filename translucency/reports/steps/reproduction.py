@@ -58,7 +58,13 @@ from translucency.manifold.io import manifold_stimuli_dir
 from translucency.manifold.inverse import DEBIASED_SEED_OFFSET, evaluation_seeds, fit_seeds, selection_seeds
 from translucency.manifold.model import load_manifold
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_TABLE2
-from translucency.reports.pipeline import ManifoldArtifacts, PipelineContext, methods_of, metric_weights_record
+from translucency.reports.pipeline import (
+    ManifoldArtifacts,
+    PipelineConfig,
+    PipelineContext,
+    methods_of,
+    metric_weights_record,
+)
 from translucency.reports.prose import lighting_fill
 from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.lighting import file_sha256
@@ -68,6 +74,7 @@ __all__ = [
     "run",
     "judge_seeds",
     "inverted_points",
+    "table2_samples",
     "judge_grid",
     "figure4_points",
     "run_summary",
@@ -307,6 +314,17 @@ def _known(recovery: pd.DataFrame | None) -> dict[str, Any]:
     }
 
 
+def table2_samples(config: PipelineConfig, method: Any) -> dict[str, Any]:
+    """The samples of Table 2's other geometries under ``method``: the first batch's ``spp``, and the
+    stimuli's ``noise_target`` and ``max_spp`` where they get more (None where they do not)."""
+    first_batch = method.table2_first_batch or config.noise_target is None
+    return {
+        "spp": int(config.spp),
+        "noise_target": None if first_batch else float(config.noise_target),
+        "max_spp": None if first_batch or not config.max_spp else int(config.max_spp),
+    }
+
+
 def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], trends: dict[str, dict]) -> dict[str, Any]:
     """The fields of ``paper-count.json`` from this run (``wall_s`` is the reproduce runner's);
     ``differences``: per judged method, :func:`~translucency.analysis.figure3.judge_differences` of its
@@ -348,6 +366,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "invert_points": config.invert_points,
         "seed": int(config.seed),
         "table2": primary.table2,
+        "table2_samples": table2_samples(config, methods_of(config.method)[0]),
         "d_p": primary.d_p,
         "d_p_max": primary.d_p_max,
         # both ways on the same renders: raw distances (the paper's method) and debiased ones
