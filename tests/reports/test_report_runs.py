@@ -86,21 +86,31 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
     )
     result = run_pipeline(cfg, tmp_path / "out", steps=_STEPS)
     table = pd.read_csv(tmp_path / "out" / "tables" / "manifold_ablation.csv")
-    assert list(table["variant"]) == ["paper", "paper + debias", "paper + blend", "paper + recipe", "toolkit"]
+    assert list(table["variant"]) == [
+        "paper",
+        "paper + debias",
+        "paper + blend",
+        "paper + recipe",
+        "paper + table2_first_batch",
+        "toolkit",
+    ]
     toolkit = TOOLKIT_METHOD.recipe
-    assert toolkit != "paper" and list(table["recipe"]) == ["paper", "paper", "paper", toolkit, toolkit]
-    assert list(table["blend"]) == ["linear", "linear", "log", "linear", "log"]
+    assert toolkit != "paper" and list(table["recipe"]) == ["paper", "paper", "paper", toolkit, "paper", toolkit]
+    assert list(table["blend"]) == ["linear", "linear", "log", "linear", "linear", "log"]
     assert table[["d_P", "interp_error", "invert_error", "table2_cube"]].notna().all().all()
     assert (table["points"] > 0).all()
-    # One inversion per variant, each with its own recipe and blend; "won" counts error < Eq. 5's.
-    assert sorted(recipes) == sorted(zip(table["recipe"], table["blend"]))
-    assert list(table["invert_won"]) == [0, 0, 0, 1, 1] == list(table["optimizer_won"])
+    # One inversion per recipe and blend (Table 2's samples share the paper's grid); "won" counts error < Eq. 5's.
+    own_grid = table[table["variant"] != "paper + table2_first_batch"]
+    assert sorted(recipes) == sorted(zip(own_grid["recipe"], own_grid["blend"]))
+    assert list(table["invert_won"]) == [0, 0, 0, 1, 0, 1] == list(table["optimizer_won"])
     # Variants that share distances share the manifold, hence d_P and Table 2.
     by = table.set_index("variant")
     assert by.loc["paper", "d_P"] == by.loc["paper + blend", "d_P"] == by.loc["paper + recipe", "d_P"]
     assert by.loc["paper + debias", "table2_cube"] == by.loc["toolkit", "table2_cube"]
+    # without a noise target the first batch is every sample: the same Table 2 renders
+    assert by.loc["paper + table2_first_batch", "table2_cube"] == by.loc["paper", "table2_cube"]
     assert by.loc["paper", "interp_error"] == by.loc["paper + recipe", "interp_error"]
-    assert result["method"] == "both" and len(result["ablation"]) == 5
+    assert result["method"] == "both" and len(result["ablation"]) == 6
     md = (tmp_path / "out" / "index.md").read_text()
     assert "## Method" in md and "**blend** (linear -> log)" in md and "left open by the paper" in md
     # The primary (paper) folder keeps the paper's grid; the thickness match is reported.
