@@ -105,3 +105,63 @@ def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, t
         assert np.isfinite(row.image_error) and np.isfinite(row.eq5_error) and row.recipe == "tiny"
     with pytest.raises(ManifoldError, match="at least one known material"):
         recover_known(model, [], recipe=tiny)
+
+
+@pytest.mark.slow
+def test_recover_known_at_another_resolution_renders_targets_and_evaluations_at_it(synthetic_stimuli, tmp_path):
+    """The paper's 512 px beside its 128: targets and evaluations at ``resolution``, the start from the
+    targets downsampled to the set's size, the per-value error over that size's values and mask."""
+    from translucency.manifold.grid import grid_points, point_targets, render_context, render_settings
+    from translucency.manifold.inverse import InverseLevel, InverseRecipe, evaluate_errors, evaluation_seed
+    from translucency.manifold.inverse import resize_image
+    from translucency.manifold.recovery import known_targets
+    from translucency.metrics import get as get_metric
+    from translucency.stimuli.material_renderer import MaterialRenderer
+    from translucency.stimuli.render import object_mask
+
+    build_manifold(synthetic_stimuli, tmp_path / "m")
+    model = load_manifold(tmp_path / "m")
+    truth = Material(0.3, 2.0, 0.7, 0.2)
+    tiny = InverseRecipe("tiny", (InverseLevel(2, 4, 0.05, spp_grad=2),), resolution=8)
+    (row,) = recover_known(model, [truth], recipe=tiny, seed=7, search_size=3, resolution=16).itertuples()
+    settings = render_settings(model)
+    assert (settings["width"], settings["height"]) == (8, 8)  # the set's size; the known material's is twice it
+    large = MaterialRenderer.for_stimulus_set(settings["stimuli"], resolution=(16, 16))
+    targets = known_targets(model, truth, seed=50_000 + 10 * 7, renderer=large)
+    assert next(iter(targets.values())).shape[:2] == (16, 16)
+    metric = get_metric("cubic_root")
+    search = grid_points(model, 3)
+    nearest = int(
+        np.argmin(
+            [
+                np.mean(
+                    [
+                        metric.distance(resize_image(targets[light], 8, 8), point_targets(model, xy)[light])
+                        for light in model.lightings
+                    ]
+                )
+                for xy in search
+            ]
+        )
+    )
+    eq5 = model.parameters_at(search[nearest], method="samples")
+    assert (row.eq5_roughness, row.eq5_sigma_t, row.eq5_albedo, row.eq5_g) == tuple(eq5.as_array())
+    found = Material(row.opt_roughness, row.opt_sigma_t, row.opt_albedo, row.opt_g)
+    mask = object_mask(large.scene(truth, model.lightings[0]))
+    assert mask.shape == (16, 16) and 0 < mask.sum() < 256
+    context = render_context(model)
+    whole, on_object = evaluate_errors(
+        targets,
+        found,
+        context.geometry,
+        spp=settings["spp"],
+        seed=evaluation_seed(7),
+        masks=(None, mask),
+        **context.scene,
+    )
+    assert row.image_error == pytest.approx(whole, rel=1e-5)
+    assert row.rms_error == pytest.approx(whole / math.sqrt(3 * 16 * 16), rel=1e-5)
+    assert row.rms_error_object == pytest.approx(on_object / math.sqrt(3 * int(mask.sum())), rel=1e-5)
+    for bad in (4, 12.0, True):
+        with pytest.raises(ManifoldError, match="at least 8 pixels"):
+            recover_known(model, [truth], recipe=tiny, resolution=bad)

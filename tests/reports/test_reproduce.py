@@ -188,6 +188,7 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
     }
     s["figure3"]["toolkit"].update(rendered=27, returned_start=79, kept_result=27, alpha=0.05, wilcoxon=wilcoxon)
     s["table2_samples"] = {"spp": 32, "noise_target": 0.5, "max_spp": 256}
+    s["known_hires"] = {**s["known"], "materials": 2, "mae": 0.171, "image_error": 0.0391, "resolution": 512}
     page = reproduction_page(s, summary_name="reproduction/x.json", others=[])
     assert "rendered as the stimuli are: 32 spp, then more up to 256 until each noise ratio is at most 0.5" in page
     c = s["figure3"]["toolkit"]
@@ -201,6 +202,12 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
         del broken["figure3"]["toolkit"][field]
         with pytest.raises(InputFileError, match=f"figure3.toolkit lacks {field}"):
             reproduction_page(broken, summary_name="reproduction/x.json", others=[])
+    assert _cell(page, "this run, 512 px", "parameter MAE") == "0.171"
+    assert _cell(page, "paper (Sec. 4.3, 512 px)", "image error per value") == "0.037"
+    broken = copy.deepcopy(s)
+    del broken["known_hires"]["resolution"]
+    with pytest.raises(InputFileError, match="lacks known_hires.resolution"):
+        reproduction_page(broken, summary_name="reproduction/x.json", others=[])
     broken = copy.deepcopy(s)
     del broken["table2_samples"]["max_spp"]
     with pytest.raises(InputFileError, match="lacks table2_samples.max_spp"):
@@ -328,7 +335,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     known_calls = []
 
     def fake_recover_known(model, truths, *, recipe, seed, **kwargs):
-        known_calls.append(seed)
+        known_calls.append((seed, kwargs.get("resolution")))
         return pd.DataFrame(
             [
                 {
@@ -359,6 +366,8 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
         max_spp=16,
         grid_size=3,
         known=2,
+        known_hires=1,
+        hires_resolution=24,
         judge_spp=4,
         judge_seeds=2,
         cache_dir=tmp_path / "cache",
@@ -373,7 +382,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     # the spp chosen by the noise target: first batch 4, at most 16, the median of what the stimuli got
     assert summary["spp"] == int(stimuli["spp"].median()) and 4 <= summary["spp"] <= 16
     assert summary["spp_detail"]["noise_target"] == 0.5 and summary["spp_detail"]["first_batch"] == 4
-    assert result["wall_s"] == summary["wall_s"] > 0 and known_calls == [1000, 1001]
+    assert result["wall_s"] == summary["wall_s"] > 0 and known_calls == [(1000, None), (1001, None), (1000, 24)]
 
     # Table 2 and d_P from the run's own manifolds
     work = out / "work"
@@ -418,6 +427,9 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert counts["mean_eq5"] == pytest.approx(judged["eq5"].mean())
     assert counts["wilcoxon"]["points"] == len(records) + 1 and summary["judge"]["returned_start"] == "not rendered"
     assert summary["known"]["mae"] == pytest.approx((0.1 + 0.2) / 2)
+    # the first known material again from 24 px targets (the paper's 512 beside its 128, here 2 x 12)
+    assert summary["known_hires"]["materials"] == 1 and summary["known_hires"]["resolution"] == 24
+    assert summary["known_hires"]["mae"] == pytest.approx(0.1)
 
     page_path = tmp_path / "docs" / "reproduction.md"
     written = write_reproduction_page(out / "paper-count.json", page_path)
@@ -444,6 +456,8 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     assert f"two-sided p = {fmt(wilcoxon['p_value'])}" in page
     assert f"median difference {fmt(wilcoxon['median_difference'], 4)}" in page
     assert _cell(page, "this run", "parameter MAE") == fmt(0.15)
+    assert _cell(page, "this run, 24 px", "parameter MAE") == fmt(0.1)
+    assert _cell(page, "paper (24 px)", "parameter MAE") == "not given"  # the paper's second size is 512
     assert str(out) not in page and "--out OUT" in page  # a placeholder, not the machine's folder
     assert "procedural sky" in page and "## Where the paper is silent" in page
     above = int((stimuli["noise_ratio"] > 0.5).sum())

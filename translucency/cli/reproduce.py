@@ -23,6 +23,8 @@ _DEFAULTS = {
     "resolution": 128,
     "grid_size": 12,
     "known": 8,
+    "known_hires": 2,
+    "hires_resolution": 512,
     "spp": 32,
     "noise_target": 0.5,
     "max_spp": 256,
@@ -76,6 +78,18 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         help="inverse-render N grid points per method, spread over the grid (default: every point)",
     )
     p.add_argument("--known", type=int, metavar="N", help=f"known materials recovered (default {_DEFAULTS['known']})")
+    p.add_argument(
+        "--known-hires",
+        type=int,
+        metavar="N",
+        help=f"the first N of them recovered again from --hires-resolution targets (default {_DEFAULTS['known_hires']})",
+    )
+    p.add_argument(
+        "--hires-resolution",
+        type=int,
+        metavar="PX",
+        help=f"their targets' and evaluations' size (default {_DEFAULTS['hires_resolution']}, the paper's)",
+    )
     p.add_argument(
         "--judge-spp",
         type=int,
@@ -161,6 +175,8 @@ def _reproduce(args: argparse.Namespace) -> dict:
                 "grid_size",
                 "invert_points",
                 "known",
+                "known_hires",
+                "hires_resolution",
                 "judge_spp",
                 "judge_seeds",
                 "neighbors",

@@ -29,10 +29,19 @@ from ..errors import ManifoldError
 from ..metrics import get as get_metric
 from ..stimuli.io import read_stimulus_set
 from ..stimuli.material_renderer import MaterialRenderer
+from ..stimuli.render import object_mask
 from ..stimuli.materials import BOUNDS, Material
 from ..stimuli.workers import default_workers
 from .grid import grid_points, point_targets, render_context, render_settings
-from .inverse import DEFAULT_RECIPE, InverseRecipe, evaluate_error, evaluate_errors, evaluation_seed, get_recipe
+from .inverse import (
+    DEFAULT_RECIPE,
+    InverseRecipe,
+    evaluate_error,
+    evaluate_errors,
+    evaluation_seed,
+    get_recipe,
+    resize_image,
+)
 
 __all__ = ["normalised", "normalised_reduced", "known_targets", "recover_known", "RECOVERY_COLUMNS"]
 
@@ -95,6 +104,7 @@ def recover_known(
     seed: int = 1000,
     search_size: int = 12,
     cache_dir: str | os.PathLike | None = None,
+    resolution: int | None = None,
 ) -> pd.DataFrame:
     """Invert renders of known materials and score the recovered parameters.
 
@@ -114,6 +124,11 @@ def recover_known(
         images are closest to the targets.
     cache_dir : path, optional
         Render cache for the known materials' target renders (a rerun reads them back).
+    resolution : int, optional
+        The targets' and the evaluations' longest side (the paper's 512 beside its 128), the aspect
+        kept; None: the stimulus set's. The start's search compares the targets box-downsampled to the
+        set's size with the grid's Eq. 3 images, and the fit downsamples them to its recipe's sizes
+        as it does any target, so only the targets and the two evaluations render at this size.
 
     Returns
     -------
@@ -134,17 +149,32 @@ def recover_known(
     search = grid_points(model, search_size)
     images = [point_targets(model, xy) for xy in search]
     renderer = context.inverse_renderer(rec)
+    set_size = (context.height, context.width)
+    if resolution is not None:
+        if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 8:
+            raise ManifoldError(f"resolution={resolution!r} must be an integer of at least 8 pixels")
+        scale = resolution / max(context.width, context.height)
+        context = replace(
+            context, width=max(1, round(context.width * scale)), height=max(1, round(context.height * scale))
+        )
     # one target renderer for every known material: the set read and its geometry loaded once, the render cache
-    target_renderer = MaterialRenderer.for_stimulus_set(context.stimuli, cache_dir=cache_dir)
-    mask = read_stimulus_set(context.stimuli).object_mask() if context.stimuli is not None else None
+    target_renderer = MaterialRenderer.for_stimulus_set(
+        context.stimuli, cache_dir=cache_dir, resolution=(context.width, context.height)
+    )
+    if (context.height, context.width) == set_size:
+        mask = read_stimulus_set(context.stimuli).object_mask() if context.stimuli is not None else None
+    else:  # the set's mask is at its own size: the object's pixels at this one, as the set's writer finds them
+        mask = object_mask(target_renderer.scene(truths[0], model.lightings[0]), variant=target_renderer.variant)
     if mask is not None and (mask.shape != (context.height, context.width) or not mask.any()):
         mask = None
     rows = []
     for j, truth in enumerate(truths):
         point_seed = seed + j
         targets = known_targets(model, truth, seed=50_000 + 10 * point_seed, renderer=target_renderer)
+        at_set_size = {light: resize_image(t, *set_size) for light, t in targets.items()}
         distance = [
-            np.mean([metric.distance(targets[light], image[light]) for light in model.lightings]) for image in images
+            np.mean([metric.distance(at_set_size[light], image[light]) for light in model.lightings])
+            for image in images
         ]
         eq5 = model.parameters_at(search[int(np.argmin(distance))], method="samples")
         eval_seed = evaluation_seed(point_seed)

@@ -114,7 +114,8 @@ class PipelineConfig:
     ``cache_dir`` and the work folder; the known materials are recovered in this process).
     ``known`` is the number of known materials (another Halton seed than the set's) that each
     method's inverse rendering recovers, for the paper's parameter MAE and image error (0: none;
-    :func:`translucency.manifold.recovery.recover_known`).
+    :func:`translucency.manifold.recovery.recover_known`); ``known_hires`` of the same materials are also
+    recovered from targets at ``hires_resolution`` px (the paper's 512 beside its 128; 0: none).
     ``invert_points`` caps the grid points that are inverse-rendered per method (spread evenly
     over the grid, :func:`translucency.manifold.grid.spread_indices`; None: all); Eq. 5 is
     evaluated at every point. ``envmap`` is a lat-long HDR map lighting the stimuli, Table 2's
@@ -149,6 +150,8 @@ class PipelineConfig:
     scheduler: str | None = None
     invert_points: int | None = None
     known: int = 0
+    known_hires: int = 0
+    hires_resolution: int = 512
     envmap: Path | None = None
     noise_target: float | None = None
     max_spp: int | None = None
@@ -171,6 +174,19 @@ class PipelineConfig:
             raise TranslucencyError(f"known={self.known!r} must be a non-negative integer")
         if self.known and not self.invert:
             raise TranslucencyError(f"known={self.known} recovers materials by inverse rendering: turn invert on")
+        if isinstance(self.known_hires, bool) or not isinstance(self.known_hires, int) or self.known_hires < 0:
+            raise TranslucencyError(f"known_hires={self.known_hires!r} must be a non-negative integer")
+        if self.known_hires > self.known:
+            raise TranslucencyError(
+                f"known_hires={self.known_hires} recovers the first of the known={self.known} materials again at "
+                f"{self.hires_resolution} px: it cannot exceed known"
+            )
+        if (
+            isinstance(self.hires_resolution, bool)
+            or not isinstance(self.hires_resolution, int)
+            or self.hires_resolution < 8
+        ):
+            raise TranslucencyError(f"hires_resolution={self.hires_resolution!r} must be an integer of at least 8")
         for name in ("judge_spp", "judge_seeds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -304,6 +320,8 @@ class ManifoldArtifacts:
     table2: dict[str, float]
     #: Known-material recovery rows of this method (None without ``known``).
     recovery: pd.DataFrame | None = None
+    #: The same at ``hires_resolution`` (None without ``known_hires``).
+    recovery_hires: pd.DataFrame | None = None
     #: d_P of the manifold from raw (the paper's) and from debiased distances, on the same renders:
     #: ``{"raw": StabilityResult.figures(), "debiased": ...}`` (no ``debiased`` without noise estimates).
     d_p_both: dict[str, dict[str, float]] = field(default_factory=dict)

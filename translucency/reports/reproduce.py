@@ -64,11 +64,14 @@ REPRODUCE_DEFAULTS = {
     "resolution": 128,
     "grid_size": 12,
     "known": 8,
+    # the first 2 of them again from 512 px targets (the paper's second size; a count that fits the 2 hours)
+    "known_hires": 2,
+    "hires_resolution": 512,
     # first batch, then more samples until each stimulus's noise ratio is at most the target
     "spp": 32,
     "noise_target": 0.5,
     "max_spp": 256,
-    # Figure 3's noise-free judge: two 128-spp halves per render, two fresh seeds per point
+    # Figure 3's noise-free judge: two 128-spp halves per render, four fresh seeds per point
     "judge_spp": 256,
     "judge_seeds": 4,
 }
@@ -242,4 +245,5 @@ def run_reproduce(
         "table2": summary["table2"],
         "figure3": summary["figure3"],
         "known": summary["known"],
+        "known_hires": summary["known_hires"],
     }

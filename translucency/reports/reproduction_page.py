@@ -493,8 +493,43 @@ def _figure3_plain_section(s: dict[str, Any], run: str, others: Sequence[tuple[s
 
 
 def _known_materials_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
-    """The note on the paper's Figure 3, then the known materials' parameter MAE and image error."""
+    """The note on the paper's Figure 3, then the known materials' parameter MAE and image error (and,
+    for a summary that records them, the same materials at the paper's second size)."""
     known = s["known"]
+    rows = _against_paper(
+        [
+            "paper (Sec. 4.3, 128 px)",
+            "not given",
+            fmt(PAPER_KNOWN["mae_128"]),
+            fmt(PAPER_KNOWN["image_error_128"]),
+            "not given",
+        ],
+        ["this run", known.get("materials", "?"), *_known_cells(known)],
+        others,
+        lambda o: [o["known"].get("materials", "?"), *_known_cells(o["known"])],
+    )
+    hires = _known_hires(s)
+    if hires is not None:
+        size = hires["resolution"]
+        paper = (
+            [
+                f"paper (Sec. 4.3, {size} px)",
+                "not given",
+                fmt(PAPER_KNOWN["mae_512"]),
+                fmt(PAPER_KNOWN["image_error_512"]),
+            ]
+            if size == 512
+            else [f"paper ({size} px)", "not given", "not given", "not given"]
+        )
+        rows += [
+            [*paper, "not given"],
+            [f"this run, {size} px", hires["materials"], *_known_cells(hires)],
+            *[
+                [f"{_run_label(n, o)}, {size} px", o["known_hires"]["materials"], *_known_cells(o["known_hires"])]
+                for n, o in others
+                if o.get("known_hires")
+            ],
+        ]
     return [
         "",
         'The paper shows Figure 3 as a map and says "the error using inverse rendering is lower"; it gives no '
@@ -506,22 +541,19 @@ def _known_materials_section(s: dict[str, Any], run: str, others: Sequence[tuple
         f"the closest grid point; parameter MAE in normalised units (docs/inverse-rendering.md, section 4), image "
         f"error per RGB value over the whole image and over the object's pixels only (the set's mask); {run}:",
         "",
-        *_table(
-            ["", "materials", "parameter MAE", "image error per value", "per object value"],
-            _against_paper(
-                [
-                    "paper (Sec. 4.3, 128 px)",
-                    "not given",
-                    fmt(PAPER_KNOWN["mae_128"]),
-                    fmt(PAPER_KNOWN["image_error_128"]),
-                    "not given",
-                ],
-                ["this run", known.get("materials", "?"), *_known_cells(known)],
-                others,
-                lambda o: [o["known"].get("materials", "?"), *_known_cells(o["known"])],
-            ),
-        ),
+        *_table(["", "materials", "parameter MAE", "image error per value", "per object value"], rows),
         "",
+        *(
+            []
+            if hires is None
+            else [
+                f"At {hires['resolution']} px the first {hires['materials']} of the same known materials: their targets "
+                f"and both evaluations render at {hires['resolution']} px, the start is found from the targets "
+                f"box-downsampled to {s['resolution']} px and the fit runs at its recipe's sizes, as the paper inverse "
+                "renders at 128 px.",
+                "",
+            ]
+        ),
         "The paper gives its image error as a cubic root metric value without its normalisation; the whole-image "
         "value per RGB value is the one compared with it (the paper's metric is defined over the image). Over the "
         "whole image the background, which renders alike for every material, dilutes the error: the object-only "
@@ -529,6 +561,22 @@ def _known_materials_section(s: dict[str, Any], run: str, others: Sequence[tuple
         + ("" if "image_error_object" in known else " (this run's summary predates it: n/a)")
         + ".",
     ]
+
+
+def _known_hires(s: dict[str, Any]) -> dict[str, Any] | None:
+    """The summary's ``known_hires`` (None where it recovered none); a summary whose judge records
+    ``returned_start`` must have the field (older ones predate it)."""
+    if "returned_start" not in (s.get("judge") or {}):
+        return s.get("known_hires") or None
+    hires = s.get("known_hires")
+    missing = (
+        ["known_hires"]
+        if hires is None
+        else [f"known_hires.{f}" for f in ("resolution", "materials", "mae", "image_error") if f not in hires]
+    )
+    if missing:
+        raise InputFileError(f"summary lacks {', '.join(missing)}: rerun translucency reproduce")
+    return hires if hires["materials"] else None
 
 
 def _known_cells(known: dict[str, Any]) -> list[str]:

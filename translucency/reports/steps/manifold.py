@@ -245,15 +245,20 @@ class _Shared:
         return self.table2[key]
 
 
-def _recovery(ctx: PipelineContext, shared: Any, methods: Sequence[Any]) -> pd.DataFrame | None:
-    """``config.known`` known materials recovered on each method's manifold with its recipe."""
+def _recovery(
+    ctx: PipelineContext, shared: Any, methods: Sequence[Any], *, count: int, resolution: int | None = None
+) -> pd.DataFrame | None:
+    """The first ``count`` of the ``config.known`` known materials recovered on each method's manifold
+    with its recipe, from targets at ``resolution`` px (None: the stimuli's)."""
     from translucency.manifold.recovery import recover_known  # looked up at call time: tests stand in for it
 
     config = ctx.config
-    if not config.known:
+    if not count:
         return None
-    # Another Halton seed than the stimulus set's, so that no known material is a sample.
-    truths = sample_materials(int(config.known), seed=int(config.seed) + 96)
+    # Another Halton seed than the stimulus set's, so that no known material is a sample; the first
+    # `count` of config.known's (a Halton prefix), so that the materials at two sizes are the same ones.
+    truths = sample_materials(int(config.known), seed=int(config.seed) + 96)[: int(count)]
+    at_size = {} if resolution is None else {"resolution": int(resolution)}
     frames = []
     for method in methods:
         mdir = shared.manifold(method)["dir"]
@@ -269,12 +274,15 @@ def _recovery(ctx: PipelineContext, shared: Any, methods: Sequence[Any]) -> pd.D
                 "recipe": asdict(get_recipe(method.recipe)),
                 "seed": 1000 + j,
                 "stamp": stamp,
+                **at_size,
             }
             key = hashlib.sha256(json.dumps(fields, sort_keys=True, default=str).encode()).hexdigest()[:20]
             path = folder / f"{key}.json"
             if not path.is_file():
                 row = (
-                    recover_known(model, [truth], recipe=method.recipe, seed=1000 + j, cache_dir=config.cache_dir)
+                    recover_known(
+                        model, [truth], recipe=method.recipe, seed=1000 + j, cache_dir=config.cache_dir, **at_size
+                    )
                     .iloc[0]
                     .to_dict()
                 )
@@ -470,12 +478,13 @@ def _table2_tables(ctx: PipelineContext, primary: Any, t2: pd.DataFrame | None) 
     return tables
 
 
-def _recovery_table(recovery: pd.DataFrame) -> tuple[str, pd.DataFrame, str]:
-    """The known-material recovery table with its caption."""
+def _recovery_table(recovery: pd.DataFrame, resolution: int | None = None) -> tuple[str, pd.DataFrame, str]:
+    """The known-material recovery table with its caption (``resolution``: its targets' size, None: the stimuli's)."""
     return (
-        "manifold_recovery",
+        "manifold_recovery" if resolution is None else f"manifold_recovery_{resolution}px",
         recovery,
-        "Parameter recovery: known materials (another Halton seed than the "
+        ("" if resolution is None else f"At {resolution} px (targets and evaluations; the fit at its recipe's sizes). ")
+        + "Parameter recovery: known materials (another Halton seed than the "
         "set's) rendered like the stimuli and inverted from Eq. 5 at the closest grid point, per method. "
         "mae: mean absolute error of the four parameters in normalised units (roughness and log10 sigma_t "
         "over their bounds, albedo, (g + 1) / 2); mae_reduced: of sigma_t* and albedo*; rms_error: image "
@@ -496,8 +505,18 @@ def _ablation_entry(table: pd.DataFrame) -> tuple[str, pd.DataFrame, str]:
     )
 
 
-def _record_manifolds(ctx: PipelineContext, shared: _Shared, methods: tuple, recovery: pd.DataFrame | None) -> None:
+def _record_manifolds(
+    ctx: PipelineContext,
+    shared: _Shared,
+    methods: tuple,
+    recovery: pd.DataFrame | None,
+    recovery_hires: pd.DataFrame | None,
+) -> None:
     """``ctx.artifacts.manifolds``: each method's folder, grid, d_P, Table 2 and recovery rows."""
+
+    def rows_of(frame: pd.DataFrame | None, method: Any) -> pd.DataFrame | None:
+        return None if frame is None else frame[frame["method"] == method.name].reset_index(drop=True)
+
     for method in methods:
         t2m = shared.generality(method)
         stab = shared.stability_of(method)
@@ -509,7 +528,8 @@ def _record_manifolds(ctx: PipelineContext, shared: _Shared, methods: tuple, rec
             d_p_max=float(stab.procrustes_max),
             d_p_both=shared.stability_both_ways(method),
             table2={} if t2m is None else {str(g): float(r) for g, r in zip(t2m["geometry"], t2m["mantel_r"])},
-            recovery=None if recovery is None else recovery[recovery["method"] == method.name].reset_index(drop=True),
+            recovery=rows_of(recovery, method),
+            recovery_hires=rows_of(recovery_hires, method),
         )
 
 
@@ -588,10 +608,18 @@ def run(ctx: PipelineContext) -> None:
     tables = _table2_tables(ctx, primary, t2)
     table2_note = "" if t2 is not None else " Table 2 is skipped: no geometry besides the reference was configured."
     with ctx.phases("known materials"):
-        recovery = _recovery(ctx, shared, methods)
+        recovery = _recovery(ctx, shared, methods, count=config.known)
+    recovery_hires = None
+    if config.known_hires:
+        with ctx.phases(f"known materials at {config.hires_resolution} px"):
+            recovery_hires = _recovery(
+                ctx, shared, methods, count=config.known_hires, resolution=int(config.hires_resolution)
+            )
     if recovery is not None:
         tables.append(_recovery_table(recovery))
-    _record_manifolds(ctx, shared, methods, recovery)
+    if recovery_hires is not None:
+        tables.append(_recovery_table(recovery_hires, int(config.hires_resolution)))
+    _record_manifolds(ctx, shared, methods, recovery, recovery_hires)
     summary = _summary(built, stability, grid, grid_frame, recovery, primary)
     tables.insert(0, ("manifold_summary", summary, f"The manifold at a glance ({primary.name} method)"))
     if len(methods) > 1:

@@ -373,6 +373,8 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "d_p_raw": primary.d_p_both.get("raw", {}).get("mean"),
         "d_p_both": primary.d_p_both,
         "known": _known(primary.recovery),
+        # the first known_hires of the same materials, targets and evaluations at hires_resolution px
+        "known_hires": {**_known(primary.recovery_hires), "resolution": int(config.hires_resolution)},
         "figure3": {},
         "figure3_plain": {},
         "figure4": {},
@@ -432,6 +434,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "d_p_both": art.d_p_both,
             "table2": art.table2,
             "known": _known(art.recovery),
+            "known_hires": {**_known(art.recovery_hires), "resolution": int(config.hires_resolution)},
             "manifold": str(Path(art.dir).name),
         }
     return summary
