@@ -83,7 +83,7 @@ def test_reproduce_config_is_the_papers_count_on_lucy(tmp_path):
         True,
         None,
     )
-    assert cfg.noise_target is not None and cfg.judge_spp > cfg.max_spp // 2 and cfg.judge_seeds >= 4 and cfg.known > 0
+    assert cfg.noise_target is not None and cfg.judge_spp // 2 > cfg.spp and cfg.judge_seeds >= 4 and cfg.known > 0
     small = reproduce_config(geometry="sphere", materials=8, method="paper")
     assert (small.geometry, small.materials, small.method, small.study_materials) == ("sphere", 8, "paper", 8)
 

@@ -28,7 +28,7 @@ _DEFAULTS = {
     "spp": 32,
     "noise_target": 0.5,
     "max_spp": 256,
-    "judge_spp": 256,
+    "judge_spp": 128,
     "judge_seeds": 4,
 }
 

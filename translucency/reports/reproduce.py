@@ -71,8 +71,10 @@ REPRODUCE_DEFAULTS = {
     "spp": 32,
     "noise_target": 0.5,
     "max_spp": 256,
-    # Figure 3's noise-free judge: two 128-spp halves per render, four fresh seeds per point
-    "judge_spp": 256,
+    # Figure 3's noise-free judge: two 64-spp halves per render, four fresh seeds per point; its paired t-test
+    # detects a difference of 0.11 at 80 % power (measured on 30 Lucy points: docs/inverse-rendering/
+    # judge-power-lucy30-2026-12-24.json; 256 spp: 0.078, projected, at twice the judge's time)
+    "judge_spp": 128,
     "judge_seeds": 4,
 }
 #: Why that noise target (printed in the summary and on the page).
