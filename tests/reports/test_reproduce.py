@@ -84,6 +84,12 @@ def test_reproduce_config_is_the_papers_count_on_lucy(tmp_path):
         None,
     )
     assert cfg.noise_target is not None and cfg.judge_spp // 2 > cfg.spp and cfg.judge_seeds >= 4 and cfg.known > 0
+    assert (cfg.known_hires, cfg.hires_resolution) == (2, 512)
+    # fewer known materials than the default's hires ones: as many at 512 px as there are; asked for more, refused
+    assert reproduce_config(geometry="sphere", known=1).known_hires == 1
+    assert reproduce_config(geometry="sphere", known=0).known_hires == 0
+    with pytest.raises(TranslucencyError, match="known_hires=3 .* cannot exceed known"):
+        reproduce_config(geometry="sphere", known=2, known_hires=3)
     small = reproduce_config(geometry="sphere", materials=8, method="paper")
     assert (small.geometry, small.materials, small.method, small.study_materials) == ("sphere", 8, "paper", 8)
 

@@ -111,6 +111,8 @@ def reproduce_config(
     else:
         given["geometry"] = geometry
     settings = {**REPRODUCE_DEFAULTS, **given}
+    if "known_hires" not in given:  # the default's 2 again at 512 px are of the known ones: fewer when --known is
+        settings["known_hires"] = min(int(settings["known_hires"]), int(settings["known"]))
     # The 2AFC study is not run here, but the configuration must stay valid for a small --count.
     settings.setdefault("study_materials", min(PAPER_CONFIG.study_materials, int(settings["materials"])))
     return configure("paper", data_dir=data_dir, invert=True, label="reproduce", **settings)
