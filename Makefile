@@ -41,7 +41,7 @@ demo: setup
 # The paper at its count in one folder, then docs/reproduction.md (and docs/reproduction/) from its summary.
 reproduce: setup
 	$(BIN)/translucency reproduce --out $(REPRODUCE_OUT) $(if $(DATA),--data $(DATA))
-	$(BIN)/translucency reproduce --page docs/reproduction.md --summary $(REPRODUCE_OUT)/paper-count.json
+	$(BIN)/translucency reproduce --page docs/reproduction.md --summary $(REPRODUCE_OUT)/paper-count.json --readme README.md
 
 # Style first (seconds): the import layers, ruff's checks and its formatting (pyproject.toml).
 # The whole checkout: the package, tests, benchmarks and the Python blocks of docs/*.md.

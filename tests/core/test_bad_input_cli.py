@@ -274,6 +274,11 @@ def _weights(t: Path) -> Path:
     return write_channel_weights(t / "w.json", ChannelWeights(net="squeeze", layer_channels=(2,), weights=np.ones(2)))
 
 
+def _kept_summary() -> Path:
+    """The reproduction summary kept in docs/ (read in place, not copied)."""
+    return Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paper-count.json"
+
+
 def _empty_dir(t: Path, name: str = "not-data") -> Path:
     (t / name).mkdir(exist_ok=True)
     return t / name
@@ -1795,6 +1800,29 @@ CASES = [
         "reproduce-page-metric-weights",
         lambda w, t: ["reproduce", "--page", t / "p.md", "--summary", t / "s.json", "--metric-weights", _weights(t)],
         r"--metric-weights .*w\.json applies to a run, not to --page",
+    ),
+    (
+        "reproduce-readme-without-page",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--out", t / "r", "--readme", t / "README.md"],
+        r"--readme .*README\.md goes with --page",
+    ),
+    (
+        "reproduce-readme-without-markers",
+        lambda w, t: [
+            "reproduce",
+            "--page",
+            t / "p.md",
+            "--summary",
+            _kept_summary(),
+            "--readme",
+            _text(t, "README.md", "# R\n"),
+        ],
+        r"README\.md must hold the line",
+    ),
+    (
+        "reproduce-known-hires-above-known",
+        lambda w, t: ["reproduce", "--geometry", "sphere", "--known", "1", "--known-hires", "2", "--out", t / "r"],
+        r"known_hires=2 recovers the first of the known=1 materials again at 512 px: it cannot exceed known",
     ),
     (
         "reproduce-judge-one-seed",

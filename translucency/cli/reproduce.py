@@ -43,7 +43,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "the paper at its count in one folder (renders, manifold, inverse rendering, checks, report, "
         "paper-count.json); --page writes docs/reproduction.md from a run's summary",
         inputs=[("data", ("*",)), ("envmap", None), ("summary", None), ("also", None), ("metric_weights", None)],
-        outputs=[("out", (*_REPORT_FILES, *RUN_FILES)), ("page", None)],
+        outputs=[("out", (*_REPORT_FILES, *RUN_FILES)), ("page", None), ("readme", None)],
         # a report's or demo's folder is refused as report refuses this one: a reproduction written
         # over it replaced index.md (with "Run failed", when stopped) and left the old index.html (issue 31)
         same_kind=("reproduce",),
@@ -125,6 +125,13 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument("--summary", type=Path, metavar="FILE", help="the run's paper-count.json (default: --out's)")
     p.add_argument(
+        "--readme",
+        type=Path,
+        metavar="FILE",
+        help="with --page: also write the run's headline numbers between the reproduction-headline markers of this "
+        "README",
+    )
+    p.add_argument(
         "--also",
         type=Path,
         metavar="FILE",
@@ -148,7 +155,18 @@ def _reproduce(args: argparse.Namespace) -> dict:
         summary = args.summary or (args.out / "paper-count.json" if args.out is not None else None)
         if summary is None:
             raise TranslucencyError("reproduce --page needs --summary JSON (or --out DIR of a finished run)")
-        return write_reproduction_page(summary, args.page, others=[args.also] if args.also is not None else [])
+        if args.readme is not None:  # its markers checked before the page is written
+            from translucency.reports.readme_headline import check_readme, write_readme_headline
+
+            check_readme(args.readme)
+        written = write_reproduction_page(summary, args.page, others=[args.also] if args.also is not None else [])
+        if args.readme is not None:
+            written["readme"] = write_readme_headline(summary, args.readme)["readme"]
+        return written
+    if args.readme is not None:
+        raise TranslucencyError(
+            f"--readme {args.readme} goes with --page (it writes the page's run's headline): add --page"
+        )
     if args.out is None:
         raise TranslucencyError("reproduce needs --out DIR (or --page MD --summary JSON to write the page)")
     from translucency.reports.reproduce import reproduce_config, run_reproduce

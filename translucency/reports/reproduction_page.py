@@ -229,8 +229,8 @@ def _regenerate_section() -> list[str]:
     return [
         "To regenerate: run the command above (it resumes a killed run from its render cache and point files), then "
         "`translucency reproduce --page docs/reproduction.md --summary OUT/paper-count.json` (OUT: the command's "
-        "`--out` folder; `--also OUT2/paper-count.json` for a further run on the same renders), which writes this page and copies the summary and the figures to `docs/reproduction/`. "
-        "`make reproduce` does both.",
+        "`--out` folder; `--also OUT2/paper-count.json` for a further run on the same renders), which writes this page and copies the summary and the figures to `docs/reproduction/` "
+        "(`--readme README.md` also writes the run's headline into the README). `make reproduce` does all of it.",
         "",
     ]
 
