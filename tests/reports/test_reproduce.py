@@ -521,3 +521,44 @@ def test_the_committed_page_is_what_the_generator_writes_from_its_summary():
     others = [(f"reproduction/{p.name}", read_summary(p)) for p in kept if p != main]
     page = reproduction_page(read_summary(main), summary_name=f"reproduction/{main.name}", others=others)
     assert (docs / "reproduction.md").read_text() == page
+
+
+@pytest.mark.slow
+def test_a_stopped_invocation_keeps_the_steps_it_finished_and_its_parts_so_far(tmp_path):
+    """SIGTERM in the manifold step: the runs file records why it stopped, the stimuli step's seconds
+    and the manifold step's parts so far, so that a resumed run's breakdown has them."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "translucency", "reproduce", "--out", str(out), "--cache", str(tmp_path / "cache")]
+    argv += ["--geometry", "sphere", "--generality", "cube", "--count", "7", "--resolution", "12", "--spp", "4"]
+    argv += ["--max-spp", "16", "--grid-size", "3", "--invert-points", "1", "--known", "0", "--judge-spp", "4"]
+    argv += ["--judge-seeds", "2"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    proc = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    err = []
+    try:
+        for line in proc.stderr:  # until the manifold step has started
+            err.append(line)
+            if "step 2/3 manifold:" in line:
+                break
+        time.sleep(2.0)
+        assert proc.poll() is None, "".join(err)
+        os.killpg(proc.pid, signal.SIGTERM)
+        _, rest = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 143, "".join(err) + rest
+    assert rest.rstrip().endswith("translucency: terminated (SIGTERM); run the command again to resume")
+    (run,) = json.loads((out / "reproduce-runs.json").read_text())
+    assert run["finished"] == "stopped: SIGTERM" and run["wall_s"] > 0
+    assert set(run["step_seconds"]) == {"stimuli"} and run["step_seconds"]["stimuli"] > 0
+    assert run["phase_seconds"] and sum(run["phase_seconds"].values()) <= run["wall_s"]

@@ -23,9 +23,7 @@ import importlib
 import json
 import math
 import os
-import signal
 import sys
-import threading
 import warnings
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
@@ -36,6 +34,7 @@ from translucency._io import (
     output_lock,
     recording_command,
 )
+from translucency._signals import sigterm_raises, sigterm_received
 from translucency.errors import TranslucencyError
 
 __all__ = ["main", "build_parser", "add_command", "add_deprecated_alias", "deferred", "DeprecatedAlias"]
@@ -309,27 +308,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
-class _Terminated(BaseException):
-    """SIGTERM (``kill PID``) as an exception, so that the command ends through its ``finally``
-    blocks: its output locks are removed and what it wrote stays resumable."""
-
-
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise _Terminated(signum)
-
-
-@contextlib.contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
-        yield
-        return
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
@@ -343,7 +321,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return 2
     try:
         with contextlib.ExitStack() as stack:
-            stack.enter_context(_sigterm_raises())
+            stack.enter_context(sigterm_raises())
             held = stack.enter_context(_third_party_warnings_held()) if getattr(args, "_hold_warnings", True) else []
             for option, path in _check_paths(args):
                 stack.enter_context(output_lock(option, path))
@@ -357,7 +335,10 @@ def _main(argv: Sequence[str] | None) -> int:
     except KeyboardInterrupt:
         print("translucency: interrupted", file=sys.stderr)
         return 130
-    except _Terminated:
+    except BaseException:
+        # SIGTERM raised inside a library's callback comes out as that library's error (Dr.Jit: RuntimeError)
+        if not sigterm_received():
+            raise
         print("translucency: terminated (SIGTERM); run the command again to resume", file=sys.stderr)
         return 143
     if getattr(args, "json", False):

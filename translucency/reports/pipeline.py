@@ -466,8 +466,13 @@ def run_pipeline(
     steps: tuple[str, ...] = STEPS,
     show_progress: bool | None = None,
     log: Any = None,
+    phases: PhaseClock | None = None,
+    timings: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """Run ``steps`` and write the report into ``out_dir`` (work files under ``out_dir/work``).
+
+    ``phases`` and ``timings`` are the caller's records of the timed parts and of the finished steps'
+    seconds (default: new ones), which it can still read when a step fails or the run is stopped.
 
     The configuration is checked first (:func:`check_config`), so a run that cannot finish fails
     before anything is created. Each step prints a line when it starts and ends on ``log``
@@ -479,7 +484,14 @@ def run_pipeline(
     log = sys.stderr if log is None else log
     out = Path(out_dir)
     report = Report(out, title=f"translucency report ({config.label}, method {config.method})")
-    ctx = PipelineContext(config=config, work_dir=out / "work", report=report, show_progress=show_progress)
+    ctx = PipelineContext(
+        config=config,
+        work_dir=out / "work",
+        report=report,
+        show_progress=show_progress,
+        phases=PhaseClock() if phases is None else phases,
+        timings={} if timings is None else timings,
+    )
     ctx.work_dir.mkdir(parents=True, exist_ok=True)
     mark_run_started(out, default="report")
     title, paragraphs, tables = method_section(config)

@@ -27,10 +27,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .._io import atomic_write_json, ensure_writable_dir, mark_run_started
+from .._signals import note_sigterm, sigterm_received
 from ..errors import TranslucencyError
 from .pipeline import (
     PAPER_CONFIG,
     PAPER_MESHES,
+    PhaseClock,
     PipelineConfig,
     check_config,
     configure,
@@ -154,7 +156,15 @@ def _noise_reason(config: PipelineConfig) -> str:
 
 
 def _terminate(signum: int, frame: Any) -> None:
+    note_sigterm(signum)
     raise SystemExit(128 + signum)
+
+
+def _stop_reason(exc: BaseException) -> str:
+    """How an invocation ended early: SIGTERM, whatever a library made of its exception, or the error's type."""
+    if sigterm_received():
+        return "stopped: SIGTERM"
+    return f"stopped: {type(exc).__name__}"
 
 
 def reproduce_steps(config: PipelineConfig) -> tuple[str, ...]:
@@ -204,14 +214,19 @@ def run_reproduce(
         if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
         else None
     )
+    # this invocation's records, read here even when it is stopped: a resumed run's breakdown keeps them
+    clock, timings = PhaseClock(), {}
     try:
-        result = run_pipeline(config, out, steps=steps, show_progress=show_progress, log=log)
+        result = run_pipeline(
+            config, out, steps=steps, show_progress=show_progress, log=log, phases=clock, timings=timings
+        )
         this["finished"] = "ok"
-        this["step_seconds"], this["phase_seconds"] = result["seconds"], result["phase_seconds"]
     except BaseException as exc:  # Ctrl-C and SIGTERM-as-SystemExit too: the time spent is kept
-        this["finished"] = f"stopped: {type(exc).__name__}"
+        this["finished"] = _stop_reason(exc)
         raise
     finally:
+        # the steps it finished and the parts so far (of a stopped one too; a SIGKILL records nothing)
+        this["step_seconds"], this["phase_seconds"] = dict(timings), dict(clock.totals)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         this["wall_s"] = round(time.perf_counter() - t0, 1)
@@ -228,8 +243,8 @@ def run_reproduce(
         "noise_target_reason": _noise_reason(config),
         "invocations": len(runs),
         "unrecorded_invocations": sum(1 for r in runs if r.get("wall_s") is None),
-        "seconds_last_invocation": result["seconds"],
-        # what the time went to, summed over the invocations that finished (a killed one is in wall_s only)
+        "seconds_last_invocation": dict(timings),
+        # what the time went to, summed over the invocations that recorded it (all but a SIGKILLed one)
         "step_seconds": _summed(runs, "step_seconds"),
         "phase_seconds": _summed(runs, "phase_seconds"),
         "timed_invocations": sum(1 for r in runs if r.get("phase_seconds") is not None),

@@ -352,8 +352,8 @@ def _time_section(s: dict[str, Any]) -> list[str]:
         "## Where the time went",
         "",
         f"Wall seconds, summed over the {s.get('timed_invocations', '?')} of {s.get('invocations', '?')} "
-        "invocation(s) that finished (a killed one counts in the wall time only); the parts are exclusive "
-        "and lie inside their steps:",
+        "invocation(s) that recorded them (the others count in the wall time only); the parts are exclusive and "
+        "lie inside their steps:",
         "",
         *_table(["", "seconds"], rows),
     ]
