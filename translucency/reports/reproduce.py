@@ -66,7 +66,8 @@ REPRODUCE_DEFAULTS = {
     "resolution": 128,
     "grid_size": 12,
     "known": 8,
-    # the first 2 of them again from 512 px targets (the paper's second size; a count that fits the 2 hours)
+    # the first 2 of them again from 512 px targets (the paper's second size; about 8 min a material at the
+    # stimuli's 256 spp, projected from one at 32 spp: its targets and two evaluations are 16 x the pixels)
     "known_hires": 2,
     "hires_resolution": 512,
     # first batch, then more samples until each stimulus's noise ratio is at most the target
