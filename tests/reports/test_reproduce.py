@@ -222,8 +222,10 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
     del broken["figure3"]["toolkit"]["wilcoxon"]["median_low"]
     with pytest.raises(InputFileError, match="wilcoxon.median_low"):
         reproduction_page(broken, summary_name="reproduction/x.json", others=[])
-    # a summary from before (its judge rendered every point) keeps its page
-    assert "## Figure 3 judged without render noise\n" in reproduction_page(kept, summary_name="r.json", others=[])
+    # a summary from before (its judge rendered every point: the first paper-count run's) keeps its page
+    before = read_summary(Path(__file__).resolve().parents[2] / "docs/reproduction-history/paper-count-2026-12-21.json")
+    assert "returned_start" not in before["judge"]
+    assert "## Figure 3 judged without render noise\n" in reproduction_page(before, summary_name="r.json", others=[])
 
 
 def test_reduced_parameter_trends_are_rank_correlations_with_the_axes():
