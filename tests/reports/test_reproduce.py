@@ -192,7 +192,9 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
         "median_low": -0.0123,
         "median_high": 0.0,
     }
-    s["figure3"]["toolkit"].update(rendered=27, returned_start=79, kept_result=27, alpha=0.05, wilcoxon=wilcoxon)
+    s["figure3"]["toolkit"].update(
+        points=106, rendered=27, returned_start=79, kept_result=27, alpha=0.05, wilcoxon=wilcoxon
+    )
     s["table2_samples"] = {"spp": 32, "noise_target": 0.5, "max_spp": 256}
     s["known_hires"] = {**s["known"], "materials": 2, "mae": 0.171, "image_error": 0.0391, "resolution": 512}
     page = reproduction_page(s, summary_name="reproduction/x.json", others=[])
