@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(json.dumps(rows[-1]), flush=True)
     result = {
-        "command": "python benchmarks/table2_samples.py " + " ".join(argv or __import__("sys").argv[1:]),
+        "command": "python benchmarks/table2_samples.py " + " ".join(argv or sys.argv[1:]),
         "run": str(args.run),
         "materials": int(summary["materials"]),
         "resolution": int(summary["resolution"]),

@@ -174,23 +174,21 @@ class PipelineConfig:
             raise TranslucencyError(f"known={self.known!r} must be a non-negative integer")
         if self.known and not self.invert:
             raise TranslucencyError(f"known={self.known} recovers materials by inverse rendering: turn invert on")
-        if isinstance(self.known_hires, bool) or not isinstance(self.known_hires, int) or self.known_hires < 0:
-            raise TranslucencyError(f"known_hires={self.known_hires!r} must be a non-negative integer")
-        if self.known_hires > self.known:
-            raise TranslucencyError(
-                f"known_hires={self.known_hires} recovers the first of the known={self.known} materials again at "
-                f"{self.hires_resolution} px: it cannot exceed known"
-            )
         if (
             isinstance(self.hires_resolution, bool)
             or not isinstance(self.hires_resolution, int)
             or self.hires_resolution < 8
         ):
             raise TranslucencyError(f"hires_resolution={self.hires_resolution!r} must be an integer of at least 8")
-        for name in ("judge_spp", "judge_seeds"):
+        for name in ("judge_spp", "judge_seeds", "known_hires"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise TranslucencyError(f"{name}={value!r} must be a non-negative integer")
+        if self.known_hires > self.known:
+            raise TranslucencyError(
+                f"known_hires={self.known_hires} recovers the first of the known={self.known} materials again at "
+                f"{self.hires_resolution} px: it cannot exceed known"
+            )
         if self.judge_spp and (self.judge_spp < 2 or self.judge_seeds < 2):
             raise TranslucencyError(
                 f"judge_spp={self.judge_spp}, judge_seeds={self.judge_seeds}: a judgement renders two "

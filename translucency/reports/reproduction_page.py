@@ -257,19 +257,26 @@ def _table2_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dic
     ]
 
 
+def _tested_judge(s: dict[str, Any]) -> bool:
+    """Whether the summary is of a run whose judge leaves the returned-start points unrendered (issue
+    29's): such a summary must have the fields that came with it; an older one records none of them."""
+    return "returned_start" in (s.get("judge") or {})
+
+
+def _require(entry: dict[str, Any] | None, name: str, fields: Sequence[str]) -> None:
+    """One line naming what the summary's ``name`` (or the entry itself) lacks, not a default."""
+    missing = [name] if entry is None else [f"{name}.{f}" for f in fields if f not in entry]
+    if missing:
+        raise InputFileError(f"summary lacks {', '.join(missing)}: rerun translucency reproduce")
+
+
 def _table2_samples_sentence(s: dict[str, Any]) -> str:
     """What Table 2's other geometries were rendered with (``table2_samples``), for a summary whose judge
     records ``returned_start`` (older summaries record neither); a missing field is an error naming it."""
-    if "returned_start" not in (s.get("judge") or {}):
+    if not _tested_judge(s):
         return ""
     samples = s.get("table2_samples")
-    missing = (
-        ["table2_samples"]
-        if samples is None
-        else [f"table2_samples.{f}" for f in ("spp", "noise_target", "max_spp") if f not in samples]
-    )
-    if missing:
-        raise InputFileError(f"summary lacks {', '.join(missing)}: rerun translucency reproduce")
+    _require(samples, "table2_samples", ("spp", "noise_target", "max_spp"))
     if samples["noise_target"] is None:
         return (
             f" The other geometries are rendered at {samples['spp']} spp (the stimuli's first batch, no noise target)."
@@ -446,7 +453,7 @@ def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[st
 def _figure3_judged_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
     """Figure 3 judged with the debiased estimator under fresh seeds: below, tied, above Eq. 5."""
     judge = s.get("judge") or {}
-    if "returned_start" in judge:
+    if _tested_judge(s):
         return _figure3_test_section(s, run, others)
     rows = [
         [m, c["points"], c["below"], c["tie"], c["above"], fmt(c["mean_eq5"], 4), fmt(c["mean_inverse"], 4)]
@@ -566,16 +573,10 @@ def _known_materials_section(s: dict[str, Any], run: str, others: Sequence[tuple
 def _known_hires(s: dict[str, Any]) -> dict[str, Any] | None:
     """The summary's ``known_hires`` (None where it recovered none); a summary whose judge records
     ``returned_start`` must have the field (older ones predate it)."""
-    if "returned_start" not in (s.get("judge") or {}):
+    if not _tested_judge(s):
         return s.get("known_hires") or None
     hires = s.get("known_hires")
-    missing = (
-        ["known_hires"]
-        if hires is None
-        else [f"known_hires.{f}" for f in ("resolution", "materials", "mae", "image_error") if f not in hires]
-    )
-    if missing:
-        raise InputFileError(f"summary lacks {', '.join(missing)}: rerun translucency reproduce")
+    _require(hires, "known_hires", ("resolution", "materials", "mae", "image_error"))
     return hires if hires["materials"] else None
 
 

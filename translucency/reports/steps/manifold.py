@@ -43,7 +43,7 @@ from translucency.reports.manifold import (
 )
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_MATERIALS, PAPER_TABLE2
 from translucency.reports.pipeline import DEPARTURES, ManifoldArtifacts, PipelineArtifacts, PipelineContext, methods_of
-from translucency.reports.steps.stimuli import render_noise_options
+from translucency.reports.steps.stimuli import render_noise_options, table2_noise_options
 from translucency.stimuli.batch import render_stimulus_set
 from translucency.stimuli.distances import NOISE_COLUMN
 from translucency.stimuli.io import read_stimulus_set
@@ -187,10 +187,9 @@ class _Shared:
         """Table 2 (long form) for ``method``, or None when no other geometry is configured."""
         config = self.ctx.config
         folder = self.manifold(method)
-        # the stimuli's samples with their noise target, or the first batch alone (Method.table2_first_batch;
-        # without a noise target the two are the same renders)
-        noise_options = render_noise_options(config)
-        first_batch = bool(method.table2_first_batch and noise_options)
+        # the first batch alone where the method says so and the stimuli got more (else the same renders)
+        noise_options = table2_noise_options(config, method)
+        first_batch = noise_options != render_noise_options(config)
         key = (folder["kind"], method.match_thickness, method.n_neighbors, first_batch)
         if key in self.table2:
             return self.table2[key]
@@ -226,7 +225,7 @@ class _Shared:
                         match_thickness=config.geometry if method.match_thickness else None,
                         scheduler=config.scheduler,
                         envmap=config.envmap,
-                        **({} if first_batch else noise_options),
+                        **noise_options,
                     )
                 self.ctx.artifacts.thickness_match[label] = summary.get("thickness_match")
                 sets[label] = out

@@ -66,6 +66,7 @@ from translucency.reports.pipeline import (
     metric_weights_record,
 )
 from translucency.reports.prose import lighting_fill
+from translucency.reports.steps.stimuli import table2_noise_options
 from translucency.stimuli.io import read_stimulus_set
 from translucency.stimuli.lighting import file_sha256
 from translucency.stimuli.materials import PARAMETERS, Material, luminance
@@ -316,13 +317,10 @@ def _known(recovery: pd.DataFrame | None) -> dict[str, Any]:
 
 def table2_samples(config: PipelineConfig, method: Any) -> dict[str, Any]:
     """The samples of Table 2's other geometries under ``method``: the first batch's ``spp``, and the
-    stimuli's ``noise_target`` and ``max_spp`` where they get more (None where they do not)."""
-    first_batch = method.table2_first_batch or config.noise_target is None
-    return {
-        "spp": int(config.spp),
-        "noise_target": None if first_batch else float(config.noise_target),
-        "max_spp": None if first_batch or not config.max_spp else int(config.max_spp),
-    }
+    ``noise_target`` and ``max_spp`` of :func:`~translucency.reports.steps.stimuli.table2_noise_options`
+    (None where they get no more)."""
+    options = table2_noise_options(config, method)
+    return {"spp": int(config.spp), "noise_target": options.get("noise_target"), "max_spp": options.get("max_spp")}
 
 
 def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], trends: dict[str, dict]) -> dict[str, Any]:

@@ -8,6 +8,8 @@ in ``config.cache_dir``), and records ``ctx.artifacts.stimuli`` (that folder) an
 
 from __future__ import annotations
 
+from typing import Any
+
 from pathlib import Path
 
 from translucency.reports.pipeline import PipelineConfig, PipelineContext
@@ -16,7 +18,7 @@ from translucency.reports.report import save_figure
 from translucency.stimuli.batch import PARTS, PREVIEW_EXPOSURE
 from translucency.stimuli.io import read_stimulus_set
 
-__all__ = ["run", "contact_sheet", "render_noise_options"]
+__all__ = ["run", "contact_sheet", "render_noise_options", "table2_noise_options"]
 
 _ORDER = 10
 _FIGURE = "stimuli_contact_sheet.png"
@@ -69,6 +71,12 @@ def render_noise_options(config: PipelineConfig) -> dict:
     if config.noise_target is None:
         return {}
     return {"noise_target": float(config.noise_target), **({"max_spp": int(config.max_spp)} if config.max_spp else {})}
+
+
+def table2_noise_options(config: PipelineConfig, method: Any) -> dict:
+    """The noise-target options of Table 2's renders under ``method``: the stimuli's, or none where
+    the method renders them at the first batch alone (``Method.table2_first_batch``)."""
+    return {} if method.table2_first_batch else render_noise_options(config)
 
 
 def run(ctx: PipelineContext) -> None:
