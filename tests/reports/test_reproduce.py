@@ -230,6 +230,68 @@ def test_the_page_gives_figure3_as_a_test_and_names_a_missing_field():
     assert "## Figure 3 judged without render noise\n" in reproduction_page(before, summary_name="r.json", others=[])
 
 
+def _by_point(verdicts: list[str], differences: list[float]) -> list[dict]:
+    """A summary's ``by_point`` list: point i has verdicts[i] and differences[i]; a 0 difference
+    stands for a point where Eq. 5 was returned (nothing rendered)."""
+    return [
+        {
+            "point": i,
+            "verdict": v,
+            "difference": d,
+            "eq5": math.nan if d == 0 else 3.0 + i,
+            "inverse": math.nan if d == 0 else 3.0 + i + d,
+            "returned": "eq5" if d == 0 else "optimizer",
+        }
+        for i, (v, d) in enumerate(zip(verdicts, differences))
+    ]
+
+
+def test_the_page_counts_this_run_again_at_a_further_runs_points():
+    """An ablation at fewer points (`--method paper --invert-points 16`, `--also`): the page adds
+    this run's verdicts at that run's points, counted and Wilcoxon-tested over those points alone;
+    a point this run does not hold, or a summary without per-point verdicts, stops it with one line."""
+    import copy
+    from pathlib import Path
+
+    from scipy import stats
+
+    from translucency.reports.reproduction_page import fmt, read_summary, reproduction_page
+
+    kept = read_summary(Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paper-count.json")
+    s = copy.deepcopy(kept)
+    verdicts = ["below", "tie", "tie", "below", "above", "tie", "below"]
+    differences = [-0.4, 0.0, 0.0, -0.2, 0.3, 0.05, -0.1]
+    s["figure3"]["toolkit"]["by_point"] = _by_point(verdicts, differences)
+    other = copy.deepcopy(s)
+    other["method"], other["methods"], other["invert_points"] = "paper", ["paper"], 3
+    paper_points = [0, 2, 4]
+    other["figure3"] = {"paper": {**s["figure3"]["toolkit"], "points": 3}}
+    other["figure3"]["paper"]["by_point"] = [
+        {**r, "verdict": "tie"} for r in _by_point(["tie"] * 7, [0.1] * 7) if r["point"] in paper_points
+    ]
+    page = reproduction_page(s, summary_name="reproduction/x.json", others=[("paper3.json", other)])
+    prefix = "| toolkit at the 3 points of paper (run `paper3.json` (paper, "
+    label = next(line.split("|")[1].strip() for line in page.splitlines() if line.startswith(prefix))
+    assert (_cell(page, label, "points"), _cell(page, label, "returned Eq. 5"), _cell(page, label, "kept result")) == (
+        "3",
+        "1",
+        "2",
+    )
+    assert [_cell(page, label, v) for v in ("below", "tie", "above")] == ["1", "1", "1"]
+    assert _cell(page, label, "mean Eq. 5 (kept)") == fmt((3.0 + 7.0) / 2, 4)  # points 0 and 4; 2 returned Eq. 5
+    expected = stats.wilcoxon([-0.4, 0.0, 0.3], zero_method="pratt")
+    assert f"- {label}: two-sided p = {fmt(float(expected.pvalue))}" in page
+    assert "the same cells of the 12 x 12 grid" in page and "Every run on this page was judged the same way." in page
+    other["judge"] = {**s["judge"], "spp": 64}
+    assert "Judged otherwise: run `paper3.json`" in reproduction_page(s, others=[("paper3.json", other)])
+    other["figure3"]["paper"]["by_point"].append({**other["figure3"]["paper"]["by_point"][0], "point": 9})
+    with pytest.raises(InputFileError, match="figure3.toolkit.by_point has no point 9: the runs' grids differ"):
+        reproduction_page(s, others=[("paper3.json", other)])
+    del s["figure3"]["toolkit"]["by_point"]
+    with pytest.raises(InputFileError, match="figure3.toolkit lacks by_point: rerun translucency reproduce"):
+        reproduction_page(s, others=[("paper3.json", other)])
+
+
 def test_reduced_parameter_trends_are_rank_correlations_with_the_axes():
     x = np.arange(6, dtype=float)
     points = pd.DataFrame(
@@ -436,6 +498,15 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     )
     assert counts["mean_eq5"] == pytest.approx(judged["eq5"].mean())
     assert counts["wilcoxon"]["points"] == len(records) + 1 and summary["judge"]["returned_start"] == "not rendered"
+    # each point's verdict for a further run's page (an ablation at fewer points): the judged ones as
+    # judged, the one that returned Eq. 5 a tie of 0 with nothing rendered
+    by_point = pd.DataFrame(counts["by_point"]).set_index("point")
+    assert list(by_point.index) == sorted(by_point.index) and len(by_point) == counts["points"]
+    judged_at = judged.set_index("point")
+    assert (by_point.loc[judged_at.index, "verdict"] == judged_at["verdict"]).all()
+    assert np.allclose(by_point.loc[judged_at.index, "difference"], judged_at["difference"])
+    start_point = by_point[by_point["returned"] == "eq5"]
+    assert len(start_point) == 1 and start_point["difference"].iloc[0] == 0 and np.isnan(start_point["eq5"].iloc[0])
     assert summary["known"]["mae"] == pytest.approx((0.1 + 0.2) / 2)
     # the first known material again from 24 px targets (the paper's 512 beside its 128, here 2 x 12)
     assert summary["known_hires"]["materials"] == 1 and summary["known_hires"]["resolution"] == 24

@@ -5,7 +5,9 @@ Markdown; every number on it is a field of that summary, of
 :mod:`translucency.reports.paper_values` or of the code's constants (the Method section's prose,
 :mod:`translucency.reports.prose`), and every table's caption names the run and its scale.
 :func:`write_reproduction_page` writes the page, copies the summary and the run's figures beside it
-(``<page folder>/reproduction/``). Nothing here renders or computes a result.
+(``<page folder>/reproduction/``). Nothing here renders, and the one result computed here is a
+comparison that needs two summaries: this run's Figure 3 verdicts counted and tested again at a
+further run's points (:func:`figure3_at_points`, from the summaries' ``by_point`` lists).
 """
 
 from __future__ import annotations
@@ -17,7 +19,10 @@ import shutil
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import pandas as pd
+
 from .._io import atomic_write_text, ensure_writable_dir
+from ..analysis.figure3 import grid_wilcoxon, verdict_counts
 from ..errors import InputFileError
 from .methods import PAPER_METHOD, TOOLKIT_METHOD
 from .paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_MATERIALS, PAPER_TABLE2, PAPER_VALUES
@@ -31,6 +36,7 @@ __all__ = [
     "write_reproduction_page",
     "fmt",
     "command_line",
+    "figure3_at_points",
 ]
 
 #: The fields a summary must have (the issue's list; ``translucency reproduce`` writes more).
@@ -382,6 +388,67 @@ _FIGURE3_TEST_FIELDS = ("points", "below", "tie", "above", "rendered", "returned
 _WILCOXON_FIELDS = ("p_value", "p_value_less", "median_difference", "median_low", "median_high", "nonzero")
 
 
+def figure3_at_points(entry: dict[str, Any], points: Sequence[int], where: str) -> dict[str, Any]:
+    """A summary's ``figure3`` entry (one method's, with its ``by_point`` list) restricted to
+    ``points``: the verdict counts, the returned-Eq. 5 and kept counts, the means over the rendered
+    points and the Wilcoxon test (:func:`~translucency.analysis.figure3.grid_wilcoxon`) of those
+    points alone, e.g. the toolkit's verdicts at the 16 points of a ``--method paper`` run.
+
+    Raises
+    ------
+    InputFileError
+        No ``by_point`` list, or a point that it does not hold (``where`` names the entry).
+    """
+    if "by_point" not in entry:
+        raise InputFileError(f"summary {where} lacks by_point: rerun translucency reproduce (it renders nothing new)")
+    rows = pd.DataFrame(entry["by_point"])
+    if not len(rows):
+        raise InputFileError(f"summary {where}.by_point is empty: nothing to compare at other points")
+    rows = rows.set_index("point", drop=False)
+    missing = sorted(set(int(p) for p in points) - set(rows.index))
+    if missing:
+        raise InputFileError(f"summary {where}.by_point has no point {missing[0]}: the runs' grids differ")
+    subset = rows.loc[[int(p) for p in points]]
+    returned = subset["returned"].astype(str)
+    return {
+        **verdict_counts(subset),
+        "alpha": entry["alpha"],
+        "returned_start": int((returned == "eq5").sum()),
+        "kept_result": int((returned == "optimizer").sum()),
+        "wilcoxon": grid_wilcoxon(subset.reset_index(drop=True)).to_dict(),
+    }
+
+
+def _at_others_points(
+    s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]
+) -> list[tuple[str, dict[str, Any]]]:
+    """(label, entry) of this run's methods at each further run's judged points, where that run
+    judged fewer points than this one (an ablation at ``--invert-points``)."""
+    out = []
+    for n, o in others:
+        for om, oc in (o.get("figure3") or {}).items():
+            points = [int(r["point"]) for r in oc.get("by_point") or []]
+            for m, c in s["figure3"].items():
+                if points and len(points) < c["points"]:
+                    label = f"{m} at the {len(points)} points of {om} ({_run_label(n, o)})"
+                    out.append((label, figure3_at_points(c, points, f"figure3.{m}")))
+    return out
+
+
+def _judges_sentence(s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]) -> str:
+    """Which further runs were judged otherwise than this one (samples, seeds or estimator); '' when none."""
+    keys = ("spp", "seeds", "estimator")
+    judges = [(n, o, o.get("judge") or {}) for n, o in others]
+    other = [
+        f"{_run_label(n, o)} at {j.get('spp', '?')} spp under {j.get('seeds', '?')} seeds"
+        for n, o, j in judges
+        if any(j.get(k) != s["judge"].get(k) for k in keys)
+    ]
+    if other:
+        return f" Judged otherwise: {'; '.join(other)}."
+    return " Every run on this page was judged the same way." if others else ""
+
+
 def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
     """Figure 3 as a test (a run whose judge renders only the points where the method returned
     other parameters than Eq. 5's): per method the verdicts at the judge's level, the points that
@@ -389,7 +456,8 @@ def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[st
     grid's Wilcoxon test. A missing field is an error naming it, not a default."""
     judge = s["judge"]
     rows, tests = [], []
-    for m, c in _per_method(s, others, lambda r: r["figure3"]):
+    at_points = _at_others_points(s, others)
+    for m, c in [*_per_method(s, others, lambda r: r["figure3"]), *at_points]:
         missing = [f for f in _FIGURE3_TEST_FIELDS if f not in c] + (["wilcoxon"] if not c.get("wilcoxon") else [])
         missing += [f"wilcoxon.{f}" for f in _WILCOXON_FIELDS if c.get("wilcoxon") and f not in c["wilcoxon"]]
         if missing:
@@ -426,7 +494,16 @@ def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[st
         "returned Eq. 5 (its acceptance test refused the optimiser's result, or the optimiser found nothing) the "
         "difference is 0 by construction: those points are ties, counted apart ('returned Eq. 5'), and nothing is "
         "rendered for them, so the mean errors are over the other points ('kept result'). Errors are cubic root "
-        f"distances (L2 over the {s['resolution']} x {s['resolution']} x 3 values, mean over the lightings); {run}.",
+        f"distances (L2 over the {s['resolution']} x {s['resolution']} x 3 values, mean over the lightings); {run}."
+        + _judges_sentence(s, others)
+        + (
+            f" A row 'M at the N points of ...' is this run's verdicts counted and tested again at the points that "
+            f"run inverse-rendered: the same cells of the {s['grid_size']} x {s['grid_size']} grid (the same indices, "
+            "so the same seeds), each over its own method's manifold, so where the methods build their manifolds "
+            "otherwise the points' Eq. 5 parameters differ."
+            if at_points
+            else ""
+        ),
         "",
         *_table(
             [

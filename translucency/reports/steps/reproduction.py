@@ -416,6 +416,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
                 returned_start=int((returned == "eq5").sum()),
                 kept_result=int((returned == "optimizer").sum()),
                 wilcoxon=grid_wilcoxon(differences[name]).to_dict() if len(differences[name]) else None,
+                by_point=_by_point(differences[name], dict(zip(invert["point"].astype(int), returned))),
             )
         rows = figure4_points(grid)
         returned = rows["returned"].astype(str) if "returned" in rows.columns else pd.Series(["eq5"] * len(rows))
@@ -436,6 +437,27 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             "manifold": str(Path(art.dir).name),
         }
     return summary
+
+
+def _by_point(verdicts: pd.DataFrame, returned: dict[int, str]) -> list[dict[str, Any]]:
+    """Each judged point's ``point`` (its index in the full grid, so its seed), ``verdict``,
+    ``difference`` (inverse minus Eq. 5; 0 where Eq. 5 was returned), ``eq5`` and ``inverse``
+    (mean debiased errors; NaN where nothing was rendered) and ``returned`` (``eq5`` or
+    ``optimizer``, from ``returned`` by point; None where the grid does not say): what another
+    run's page needs to count this run at that run's points."""
+    if not len(verdicts):
+        return []
+    return [
+        {
+            "point": int(row["point"]),
+            "verdict": str(row["verdict"]),
+            "difference": float(row["difference"]),
+            "eq5": float(row["eq5"]),
+            "inverse": float(row["inverse"]),
+            "returned": returned.get(int(row["point"])),
+        }
+        for row in verdicts.sort_values("point").to_dict("records")
+    ]
 
 
 def run(ctx: PipelineContext) -> None:
