@@ -11,7 +11,7 @@ import pytest
 
 from translucency import cli
 
-# The convention (README, "Command line"): an upper-case noun per value; paths say what they are.
+# The convention (docs/command-line.md): an upper-case noun per value; paths say what they are.
 METAVAR = re.compile(r"^[A-Z][A-Z0-9_]*(?:[,|][A-Z][A-Z0-9_]*)*$")
 PATH_METAVARS = {"DIR", "FILE", "CSV", "PNG", "SQLITE", "TOML", "PATH", "NAME|PATH"}
 INT_METAVARS = {"N", "K", "PX", "PORT"}
