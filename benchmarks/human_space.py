@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 from translucency._io import atomic_write_json  # noqa: E402
 from translucency.analysis.ordinal_embedding import EMBEDDING_METHODS, embedding_accuracy, fit_ordinal_embedding  # noqa: E402
-from translucency.studies.lagunas_votes import lagunas2019_votes  # noqa: E402
+from translucency.studies.triplets.lagunas_votes import lagunas2019_votes  # noqa: E402
 
 
 def _fit_and_score(train, test, *, method: str, dims: int, seed: int) -> dict:

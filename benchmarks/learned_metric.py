@@ -102,8 +102,8 @@ def _curve(data: Path, lpips_weights: Path, sizes: list[int], repeats: int) -> t
     from translucency.metrics.learned import lpips_backbone
     from translucency.metrics.lpips import LpipsMetric
     from translucency.studies.io import load_images
-    from translucency.studies.lagunas_votes import lagunas2019_votes
-    from translucency.studies.learned_metric import fit_votes, pair_terms, score_votes
+    from translucency.studies.triplets.lagunas_votes import lagunas2019_votes
+    from translucency.studies.triplets.learned_metric import fit_votes, pair_terms, score_votes
 
     torch.set_num_threads(1)
     train, images_dir = lagunas2019_votes(data, "train")
@@ -148,7 +148,7 @@ def _penalties(fitted, squeeze: Path, lanza: Path, work: Path, penalties: list[f
     over the Lagunas pairs, and the transfer to Lanza (128 px; the first penalty also at 512 px)."""
     from translucency.metrics.io import write_channel_weights
     from translucency.metrics.learned import ChannelWeights, file_sha256
-    from translucency.studies.learned_metric import fit_votes, score_votes
+    from translucency.studies.triplets.learned_metric import fit_votes, score_votes
 
     terms, train, test = fitted
     mean_terms = terms.terms.mean(axis=0)
@@ -183,7 +183,7 @@ def _penalties(fitted, squeeze: Path, lanza: Path, work: Path, penalties: list[f
 
 def measure(args: argparse.Namespace) -> dict:
     from translucency.studies.io import write_votes
-    from translucency.studies.lagunas_votes import lagunas2019_votes
+    from translucency.studies.triplets.lagunas_votes import lagunas2019_votes
 
     lagunas = args.data / "lagunas2019"
     squeeze = args.data / "lpips" / "squeezenet1_1_features.pth"

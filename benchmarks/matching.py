@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from translucency.metrics import names  # noqa: E402
-from translucency.studies.matching import evaluate_matching_study, read_lanza2021_matching  # noqa: E402
+from translucency.studies.matching.evaluate import evaluate_matching_study, read_lanza2021_matching  # noqa: E402
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """The two ways every area writes a result for people: a Markdown table and a PNG figure.
 
-Below every area (``studies.evaluate`` prints a table, the report steps save figures), so that
+Below every area (``studies.triplets.evaluate`` prints a table, the report steps save figures), so that
 writing a table does not mean importing the report pipeline.
 """
 

@@ -19,7 +19,7 @@ from PIL import Image
 
 from translucency.analysis.accuracy import triplet_distances, votes_accuracy
 from translucency.cli import main
-from translucency.studies.lagunas_votes import lagunas2019_votes
+from translucency.studies.triplets.lagunas_votes import lagunas2019_votes
 
 
 @pytest.fixture(scope="module")

@@ -104,7 +104,7 @@ def test_bad_arguments_are_named():
 
 def test_lagunas2019_human_space(shared_data, tmp_path):
     """Train fitted, test scored: the split's counts, and a space that beats every metric (0.80 at best)."""
-    from translucency.studies.embedding import embed_lagunas2019
+    from translucency.studies.triplets.embedding import embed_lagunas2019
 
     folder = shared_data / "lagunas2019"
     if not folder.is_dir():

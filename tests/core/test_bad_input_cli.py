@@ -370,7 +370,7 @@ def _editing_log(t: Path) -> Path:
 
 def _runner_db_of_another_study(t: Path) -> Path:
     """A 2AFC runner database whose answers are to trials the fixture's study does not have."""
-    from translucency.studies.runner_sessions import _SCHEMA
+    from translucency.studies.triplets.runner_sessions import _SCHEMA
 
     return _sqlite(
         t,

@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "editor"))  # the e
 from _twoafc_helpers import make_stimulus_set  # noqa: E402
 from editor_helpers import fake_render, stop_server, write_study_config, write_synthetic_manifold  # noqa: E402
 from translucency._web import MAX_BODY_BYTES  # noqa: E402
-from translucency.studies.design import DesignSpec, create_study  # noqa: E402
+from translucency.studies.triplets.design import DesignSpec, create_study  # noqa: E402
 from translucency.studies.io import read_study  # noqa: E402
 
 warnings.filterwarnings("ignore", message=".*httpx.*")
@@ -93,7 +93,7 @@ def _send(clients: dict, case: tuple) -> Any:
 def runner(tmp_path_factory):
     """A running study: alice and bob have consented (different HITs), alice answered one trial,
     zed finished and has a completion code."""
-    from translucency.studies.runner import create_app
+    from translucency.studies.triplets.runner import create_app
 
     root = tmp_path_factory.mktemp("runner")
     stimuli = make_stimulus_set(root / "set", n_materials=4, lightings=("front", "back"))
@@ -763,7 +763,7 @@ def test_editing_study_refuses_bad_requests(study, case):
 def test_the_case_tables_cover_every_route():
     """Every route of the three servers appears in a table (a new route needs its bad cases)."""
     from translucency.editor.server import create_app as editor_app
-    from translucency.studies.runner import create_app as runner_app
+    from translucency.studies.triplets.runner import create_app as runner_app
 
     def paths(app) -> set[str]:
         return {r.path.split("{")[0].rstrip("/") or "/" for r in app.routes if hasattr(r, "methods")}
@@ -869,7 +869,7 @@ def test_a_refused_event_does_not_start_the_trial_clock(tmp_path):
 def test_one_admin_token_rule_for_every_server(token, tmp_path):
     from translucency.editor.server import create_app as editor_app
     from translucency.errors import TranslucencyError
-    from translucency.studies.runner import create_app as runner_app
+    from translucency.studies.triplets.runner import create_app as runner_app
 
     stimuli = make_stimulus_set(tmp_path / "set", n_materials=4, lightings=("front", "back"))
     create_study(stimuli, tmp_path / "study", spec=DesignSpec(hit_size=4, controls_per_hit=1, seed=3))
@@ -884,7 +884,7 @@ def test_one_admin_token_rule_for_every_server(token, tmp_path):
 
 def test_runner_export_import_refuses_impossible_response_times(runner, tmp_path):
     from translucency.errors import StudyError
-    from translucency.studies.importer import import_runner_export
+    from translucency.studies.triplets.importer import import_runner_export
 
     export = runner["clients"]["alice"].get("/admin/export", params={"token": TOKEN}).text
     study = read_study(runner["root"] / "study")

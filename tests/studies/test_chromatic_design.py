@@ -12,7 +12,7 @@ from translucency.cli import main
 from translucency.errors import StudyError
 from translucency.stimuli.io import write_stimulus_set
 from translucency.stimuli.materials import Material, hue_variants
-from translucency.studies.design import DesignSpec, chromatic_groups, chromatic_triplets, make_design
+from translucency.studies.triplets.design import DesignSpec, chromatic_groups, chromatic_triplets, make_design
 from translucency.studies.io import read_study
 
 HUES = (30.0, 150.0, 270.0)
@@ -108,7 +108,7 @@ def test_chromatic_design_refuses_a_grey_set_or_unshared_hues(tmp_path):
 
     grey = make_stimulus_set(tmp_path / "grey", n_materials=4)
     with pytest.raises(StudyError, match="albedo_r"):
-        from translucency.studies.design import create_study
+        from translucency.studies.triplets.design import create_study
 
         create_study(grey, tmp_path / "study", chromatic=True)
     stimuli = pd.DataFrame({"stimulus_id": ["a", "b", "c"], "material_id": ["a", "b", "c"], "lighting": "front"})

@@ -13,7 +13,7 @@ import pytest
 from _twoafc_helpers import make_stimulus_set
 from translucency.cli import main
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, all_triplets, make_design, select_stimuli
+from translucency.studies.triplets.design import DesignSpec, all_triplets, make_design, select_stimuli
 from translucency.studies.io import read_study
 
 

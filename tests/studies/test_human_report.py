@@ -13,9 +13,9 @@ from translucency.metrics.io import write_distances
 from translucency.reports.pipeline import PipelineConfig, PipelineContext, StudyArtifacts
 from translucency.reports.report import Report
 from translucency.stimuli.distances import compute_distances
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.importer import import_answers
-from translucency.studies.simulate import simulate_study
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.importer import import_answers
+from translucency.studies.triplets.simulate import simulate_study
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,11 @@ import pytest
 from _twoafc_helpers import make_stimulus_set
 from translucency.cli import main
 from translucency.errors import InputFileError, StudyError
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.filtering import control_accuracy, filter_participants
-from translucency.studies.importer import import_batch_results, import_runner_export
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.filtering import control_accuracy, filter_participants
+from translucency.studies.triplets.importer import import_batch_results, import_runner_export
 from translucency.studies.io import RESPONSE_COLUMNS, read_responses, read_study
-from translucency.studies.simulate import simulate_study
+from translucency.studies.triplets.simulate import simulate_study
 
 
 @pytest.fixture(scope="module")

@@ -25,9 +25,9 @@ import pytest
 
 from _twoafc_helpers import make_stimulus_set
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, create_study
+from translucency.studies.triplets.design import DesignSpec, create_study
 from translucency.studies.io import read_responses, read_study
-from translucency.studies.jspsych import (
+from translucency.studies.triplets.jspsych import (
     DATA_FORMAT,
     JSPSYCH_FILES,
     JSPSYCH_PACKAGES,
@@ -36,7 +36,7 @@ from translucency.studies.jspsych import (
     export_jspsych,
     save_option,
 )
-from translucency.studies.jspsych_import import import_jspsych
+from translucency.studies.triplets.jspsych_import import import_jspsych
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
@@ -224,9 +224,9 @@ def test_import_json_and_csv_of_several_participants(study_dir, tmp_path):
 
 
 def test_import_is_pseudonymous_by_default_and_the_analyses_read_it(study_dir, tmp_path):
-    from translucency.studies.evaluate import study_accuracy
-    from translucency.studies.filtering import filter_responses_file
-    from translucency.studies.psychds import export_psychds, psychds_problems
+    from translucency.studies.triplets.evaluate import study_accuracy
+    from translucency.studies.triplets.filtering import filter_responses_file
+    from translucency.studies.triplets.psychds import export_psychds, psychds_problems
 
     study = read_study(study_dir)
     files = []
@@ -475,8 +475,8 @@ def test_browser_export_answered_by_clicks_imports_as_the_runner_records(study_d
     from playwright.sync_api import sync_playwright
 
     warnings.filterwarnings("ignore", message=".*httpx.*")
-    from translucency.studies.runner import create_app
-    from translucency.studies.runner_sessions import export_responses
+    from translucency.studies.triplets.runner import create_app
+    from translucency.studies.triplets.runner_sessions import export_responses
     from test_runner import TOKEN, _LiveRunner
 
     study = read_study(study_dir)
@@ -544,7 +544,7 @@ def test_browser_same_participant_seed_same_trial_order_as_the_runner(study_dir,
     from fastapi.testclient import TestClient
 
     from test_runner import TOKEN, _current_trial, _join, _answer
-    from translucency.studies.runner import create_app
+    from translucency.studies.triplets.runner import create_app
 
     study = read_study(study_dir)
     client = TestClient(create_app(study_dir, db_path=tmp_path / "order.sqlite", admin_token=TOKEN))
@@ -646,8 +646,8 @@ def test_runner_takes_the_exports_data_once_and_refuses_foreign_data(study_dir, 
     from fastapi.testclient import TestClient
 
     from test_runner import TOKEN
-    from translucency.studies.importer import import_runner_export
-    from translucency.studies.runner import create_app
+    from translucency.studies.triplets.importer import import_runner_export
+    from translucency.studies.triplets.runner import create_app
 
     study = read_study(study_dir)
     client = TestClient(create_app(study_dir, db_path=tmp_path / "r.sqlite", admin_token=TOKEN))
@@ -701,8 +701,8 @@ def test_browser_export_saves_into_the_runner(study_dir, tmp_path):
 
     warnings.filterwarnings("ignore", message=".*httpx.*")
     from test_runner import TOKEN, _LiveRunner
-    from translucency.studies.runner import create_app
-    from translucency.studies.runner_sessions import export_participants, export_responses
+    from translucency.studies.triplets.runner import create_app
+    from translucency.studies.triplets.runner_sessions import export_participants, export_responses
 
     study = read_study(study_dir)
     db = tmp_path / "runner.sqlite"

@@ -17,12 +17,12 @@ from translucency.cli import main
 from translucency.errors import StudyError
 from translucency.metrics.io import read_channel_weights
 from translucency.metrics.learned import channel_distances
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.embedding import material_votes
-from translucency.studies.importer import import_batch_results
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.embedding import material_votes
+from translucency.studies.triplets.importer import import_batch_results
 from translucency.studies.io import read_study, write_responses
-from translucency.studies.learned_metric import learn_metric, learn_votes, split_study_votes
-from translucency.studies.simulate import choice_probability, simulate_batch_results
+from translucency.studies.triplets.learned_metric import learn_metric, learn_votes, split_study_votes
+from translucency.studies.triplets.simulate import choice_probability, simulate_batch_results
 
 pytest.importorskip("torch")
 
@@ -61,7 +61,7 @@ def _images(n: int, size: int = 6, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def _simulated_votes(images: dict, weights: np.ndarray, *, triplets: int, answers: int, seed: int) -> pd.DataFrame:
-    """Votes of simulated observers (translucency.studies.simulate's psychometric function) whose
+    """Votes of simulated observers (translucency.studies.triplets.simulate's psychometric function) whose
     distance is ``weights`` over the fake backbone's channel terms."""
     rng = np.random.default_rng(seed)
     ids = list(images)

@@ -144,7 +144,7 @@ def test_a_missing_or_misplaced_weights_option_is_one_line(setup, capsys, argv, 
 
 
 def test_the_matching_cache_is_keyed_by_the_weights_not_their_path(tmp_path):
-    from translucency.studies.matching import _cache_file
+    from translucency.studies.matching.evaluate import _cache_file
 
     weights = tmp_path / "weights.json"
     weights.write_text('{"a": 1}')

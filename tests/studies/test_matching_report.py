@@ -90,7 +90,7 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
 
 def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path, uniform_learned_weights):
     from translucency.reports.steps.matching import _evaluate_metrics
-    from translucency.studies.matching import read_lanza2021_matching
+    from translucency.studies.matching.evaluate import read_lanza2021_matching
 
     torch = pytest.importorskip("torch")
     pytest.importorskip("lpips")

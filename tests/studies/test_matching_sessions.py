@@ -17,7 +17,7 @@ from translucency.stimuli.material_renderer import MaterialRenderer
 from translucency.stimuli.materials import Material
 from translucency.stimuli.render import render_image
 from translucency.stimuli.scene import build_scene
-from translucency.studies.matching_sessions import candidate_family
+from translucency.studies.matching.sessions import candidate_family
 
 RES, SPP = 16, 4
 TARGETS = {

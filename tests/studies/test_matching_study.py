@@ -13,7 +13,7 @@ from translucency.cli import main
 from translucency.images import read_image
 from translucency.metrics import get
 from translucency.studies.lanza_sessions import read_lanza2021
-from translucency.studies.matching import candidate_distances, read_lanza2021_matching, read_tidy_matching
+from translucency.studies.matching.evaluate import candidate_distances, read_lanza2021_matching, read_tidy_matching
 
 
 @pytest.fixture(scope="module")
@@ -217,7 +217,7 @@ def test_candidate_distances_downsample_box_averages(tmp_path):
 
 def test_candidate_distances_read_each_image_once_and_hash_only_for_a_cache(tmp_path, monkeypatch):
     import translucency.images as images
-    import translucency.studies.matching as study_matching
+    import translucency.studies.matching.evaluate as study_matching
 
     study = tmp_path / "study"
     _tidy_study(study, np.random.default_rng(0))

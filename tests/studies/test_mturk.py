@@ -13,9 +13,9 @@ import pytest
 from _twoafc_helpers import make_stimulus_set
 from translucency.cli import main
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, create_study
+from translucency.studies.triplets.design import DesignSpec, create_study
 from translucency.studies.io import read_study
-from translucency.studies.mturk import HTMLQUESTION_NAMESPACE, export_mturk, html_question, render_layout
+from translucency.studies.triplets.mturk import HTMLQUESTION_NAMESPACE, export_mturk, html_question, render_layout
 
 URL = "https://bucket.example.org/study-1/images/"
 
@@ -122,7 +122,7 @@ def test_layout_keyboard_in_chromium(exported, artifacts_dir):
     """The layout's own JavaScript (MTurk's script is blocked): keys fill the hidden answers in order."""
     from playwright.sync_api import sync_playwright
 
-    from translucency.studies.mturk import substitute
+    from translucency.studies.triplets.mturk import substitute
 
     study_dir, out = exported
     with open(out / "batch_input.csv", newline="") as fh:

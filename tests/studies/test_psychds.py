@@ -12,14 +12,14 @@ import pytest
 from _twoafc_helpers import make_stimulus_set
 from translucency.cli import main
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.psychds import PSYCHDS_VARIABLES, export_psychds, psychds_problems
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.psychds import PSYCHDS_VARIABLES, export_psychds, psychds_problems
 from translucency.studies.trials import simulated_editing_trials, write_trials
 
 warnings.filterwarnings("ignore", message=".*httpx.*")
 from fastapi.testclient import TestClient  # noqa: E402
 
-from translucency.studies.runner import create_app  # noqa: E402
+from translucency.studies.triplets.runner import create_app  # noqa: E402
 
 TOKEN = "secret-admin-token"
 
@@ -105,8 +105,8 @@ def test_runner_database_export_is_valid_psychds(runner_db, tmp_path):
 def test_responses_and_trials_exports(tmp_path, runner_db):
     study, db = runner_db
     client_export = tmp_path / "export.csv"
-    from translucency.studies.importer import import_answers
-    from translucency.studies.runner import export_responses
+    from translucency.studies.triplets.importer import import_answers
+    from translucency.studies.triplets.runner import export_responses
     from translucency.studies.io import read_study
 
     export_responses(db, read_study(study).design).to_csv(client_export, index=False)

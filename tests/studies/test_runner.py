@@ -18,14 +18,14 @@ import pytest
 
 from _twoafc_helpers import make_stimulus_set
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.importer import import_runner_export
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.importer import import_runner_export
 from translucency.studies.io import read_study
 
 warnings.filterwarnings("ignore", message=".*httpx.*")
 from fastapi.testclient import TestClient  # noqa: E402
 
-from translucency.studies.runner import create_app  # noqa: E402
+from translucency.studies.triplets.runner import create_app  # noqa: E402
 
 TOKEN = "secret-admin-token"
 
@@ -143,7 +143,7 @@ def test_images_only_from_the_study_folder(client, study_dir):
         assert client.get(f"/images/{bad}").status_code == 404
     assert client.get("/static/study.css").status_code == 200
     assert client.get("/static/..%2Frunner.py").status_code == 404
-    import translucency.studies.runner as runner_module
+    import translucency.studies.triplets.runner as runner_module
 
     r = client.get("/static/trial.js")
     assert r.content == (Path(runner_module.__file__).with_name("static") / "trial.js").read_bytes()
@@ -307,7 +307,7 @@ def test_abandoned_participants_free_their_hit(study_dir, tmp_path):
 
 
 def test_prolific_ids_are_stored_and_exported(study_dir, tmp_path):
-    from translucency.studies.runner import PARTICIPANT_COLUMNS, export_participants
+    from translucency.studies.triplets.runner import PARTICIPANT_COLUMNS, export_participants
 
     client = TestClient(create_app(study_dir, db_path=tmp_path / "p.sqlite", admin_token=TOKEN))
     page = client.get(
@@ -364,7 +364,7 @@ def test_prolific_ids_are_stored_and_exported(study_dir, tmp_path):
     csv = client.get("/admin/participants", headers={"X-Admin-Token": TOKEN})
     assert csv.status_code == 200 and "sess123abc" in csv.text and "TestPhone/1.0" in csv.text
     # the responses a runner export imports into keep the Prolific ids
-    from translucency.studies.importer import import_answers
+    from translucency.studies.triplets.importer import import_answers
     from translucency.studies.io import read_responses
 
     (tmp_path / "export.csv").write_text(client.get("/admin/export", params={"token": TOKEN}).text)

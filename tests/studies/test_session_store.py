@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from translucency.errors import StudyError
-from translucency.studies.runner_sessions import RunnerSessions, hash_secret
+from translucency.studies.triplets.runner_sessions import RunnerSessions, hash_secret
 from translucency.studies.session_store import SessionStore
 
 SCHEMA = """

@@ -14,9 +14,9 @@ from scipy.stats import norm
 from _twoafc_helpers import make_stimulus_set
 from translucency.cli import main
 from translucency.errors import StudyError
-from translucency.studies.design import DesignSpec, create_study
+from translucency.studies.triplets.design import DesignSpec, create_study
 from translucency.studies.io import read_study
-from translucency.studies.simulate import choice_probability, simulate_batch_results
+from translucency.studies.triplets.simulate import choice_probability, simulate_batch_results
 
 
 def test_choice_probability():
@@ -55,8 +55,8 @@ def test_workers_hits_and_random_clickers(tmp_path):
     per_hit = table.groupby("Input.hit_id")["WorkerId"]
     assert (per_hit.nunique() == 4).all() and (per_hit.size() == 4).all()  # K distinct workers per HIT
     # random clickers fail controls; attentive observers with no lapse never do (controls have d = 0 on one side)
-    from translucency.studies.importer import import_batch_results
-    from translucency.studies.filtering import filter_participants
+    from translucency.studies.triplets.importer import import_batch_results
+    from translucency.studies.triplets.filtering import filter_participants
 
     table.to_csv(tmp_path / "batch.csv", index=False)
     responses = import_batch_results(tmp_path / "batch.csv", study).responses

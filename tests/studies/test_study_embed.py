@@ -16,11 +16,11 @@ from translucency.analysis.ordinal_embedding import EMBEDDING_METHODS, split_tri
 from translucency.cli import main
 from translucency.cli.human_space import EMBED_FORMAT_NAMES, EMBEDDING_METHOD_NAMES
 from translucency.manifold.build import build_manifold
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.embedding import EMBED_FORMATS, material_votes
-from translucency.studies.importer import import_batch_results
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.embedding import EMBED_FORMATS, material_votes
+from translucency.studies.triplets.importer import import_batch_results
 from translucency.studies.io import read_study, write_responses
-from translucency.studies.simulate import simulate_batch_results
+from translucency.studies.triplets.simulate import simulate_batch_results
 
 N = 10
 

@@ -19,7 +19,7 @@ module compares the two per *cell* (the factors that fix target and match condit
   interval.
 
 Everything here is a pure function of DataFrames; reading a particular study's files and computing
-the distances happen in :mod:`translucency.studies.matching`.
+the distances happen in :mod:`translucency.studies.matching.evaluate`.
 
 References
 ----------

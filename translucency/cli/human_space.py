@@ -10,7 +10,7 @@ from pathlib import Path
 
 __all__ = ["register"]
 
-# translucency.analysis.ordinal_embedding.EMBEDDING_METHODS and studies.embedding.EMBED_FORMATS,
+# translucency.analysis.ordinal_embedding.EMBEDDING_METHODS and studies.triplets.embedding.EMBED_FORMATS,
 # spelled out so that building the parser imports neither (tests/studies/test_embedding.py checks them).
 EMBEDDING_METHOD_NAMES = ("soe", "tste", "ckl")
 EMBED_FORMAT_NAMES = ("study", "lagunas2019")
@@ -30,7 +30,7 @@ def _format_embed(result: dict) -> str:
 
 
 def _embed(args: argparse.Namespace) -> dict:
-    from translucency.studies.embedding import embed
+    from translucency.studies.triplets.embedding import embed
 
     result = embed(
         out=args.out,
@@ -61,7 +61,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
 
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
     MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")
-    EMBEDDING_FILES = deferred("translucency.studies.embedding", "EMBEDDING_FILES")
+    EMBEDDING_FILES = deferred("translucency.studies.triplets.embedding", "EMBEDDING_FILES")
 
     p = add_command(
         groups["study"],

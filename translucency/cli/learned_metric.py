@@ -28,7 +28,7 @@ def _format(result: dict) -> str:
 
 
 def _learn(args: argparse.Namespace) -> dict:
-    from translucency.studies.learned_metric import learn_metric
+    from translucency.studies.triplets.learned_metric import learn_metric
 
     result = learn_metric(
         out=args.out,
@@ -52,7 +52,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     from translucency.cli import add_command, deferred
 
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
-    LEARNED_FILES = deferred("translucency.studies.learned_metric", "LEARNED_FILES")
+    LEARNED_FILES = deferred("translucency.studies.triplets.learned_metric", "LEARNED_FILES")
 
     p = add_command(
         groups["study"],

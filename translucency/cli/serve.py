@@ -116,7 +116,7 @@ def build_app(args: argparse.Namespace, token: str):
     """The FastAPI app for the chosen mode (used by the command and by tests)."""
     _check_mode(args)
     if args.study is not None:
-        from translucency.studies.runner import create_app
+        from translucency.studies.triplets.runner import create_app
 
         db = args.db or Path(args.study) / "responses.sqlite"
         return create_app(

@@ -19,7 +19,7 @@ __all__ = ["register"]
 
 
 def _filter(args: argparse.Namespace) -> dict:
-    from translucency.studies.filtering import filter_responses_file
+    from translucency.studies.triplets.filtering import filter_responses_file
 
     result = filter_responses_file(
         args.responses, args.out, threshold=args.threshold, keep_unchecked=args.keep_unchecked
@@ -54,7 +54,7 @@ def _format_accuracy(result: dict) -> str:
 
 
 def _accuracy(args: argparse.Namespace) -> dict:
-    from translucency.studies.evaluate import study_accuracy
+    from translucency.studies.triplets.evaluate import study_accuracy
 
     result = study_accuracy(
         images=args.images,
@@ -73,7 +73,7 @@ def _accuracy(args: argparse.Namespace) -> dict:
 
 
 def _table(args: argparse.Namespace) -> dict:
-    from translucency.studies.evaluate import study_table
+    from translucency.studies.triplets.evaluate import study_table
 
     names = [m.strip() for m in args.metrics.split(",") if m.strip()] if args.metrics else None
     metrics: list[str] | dict[str, dict] | None = names
@@ -103,7 +103,7 @@ def _table(args: argparse.Namespace) -> dict:
 
 
 def _agreement(args: argparse.Namespace) -> dict:
-    from translucency.studies.evaluate import study_agreement
+    from translucency.studies.triplets.evaluate import study_agreement
 
     return study_agreement(votes=args.votes, responses=args.responses, raters=args.raters, seed=args.seed, out=args.out)
 

@@ -36,7 +36,7 @@ def _format_matching(result: dict) -> str:
 
 
 def _evaluate_matching(args: argparse.Namespace) -> dict:
-    from translucency.studies.matching import evaluate_matching_study
+    from translucency.studies.matching.evaluate import evaluate_matching_study
 
     result = evaluate_matching_study(
         args.dir,
@@ -72,7 +72,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
     p.add_argument("dir", metavar="DIR", help="the study folder (lanza2021_dynamic, or trials.csv + candidates.csv)")
     p.add_argument(
         "--format",
-        choices=deferred("translucency.studies.matching", "MATCHING_FORMATS"),
+        choices=deferred("translucency.studies.matching.evaluate", "MATCHING_FORMATS"),
         default="lanza2021",
         metavar="NAME",
         help="layout of DIR: %(choices)s (default lanza2021)",
@@ -103,7 +103,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
 
 
 def _matching_from_sessions(args: argparse.Namespace) -> dict:
-    from translucency.studies.matching_sessions import matching_from_sessions
+    from translucency.studies.matching.sessions import matching_from_sessions
 
     result = matching_from_sessions(
         args.trials,
@@ -174,7 +174,7 @@ def register_matching_from_sessions(study: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--axis",
-        choices=deferred("translucency.studies.matching_sessions", "AXES"),
+        choices=deferred("translucency.studies.matching.sessions", "AXES"),
         default="path",
         metavar="NAME",
         help="candidate family: path (target to final and beyond) or one parameter (%(choices)s; default path)",

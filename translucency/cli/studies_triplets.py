@@ -14,7 +14,7 @@ __all__ = ["register_design", "register_export", "register_import", "register_ex
 
 
 def _design(args: argparse.Namespace) -> dict:
-    from translucency.studies.design import DesignSpec, create_study
+    from translucency.studies.triplets.design import DesignSpec, create_study
 
     spec = DesignSpec(
         answers_per_triplet=args.answers_per_triplet,
@@ -32,7 +32,7 @@ def _design(args: argparse.Namespace) -> dict:
 
 def _export(args: argparse.Namespace) -> dict:
     if args.format == "jspsych":
-        from translucency.studies.jspsych import export_jspsych, save_option
+        from translucency.studies.triplets.jspsych import export_jspsych, save_option
 
         save, save_url = save_option(args.save)
         return export_jspsych(
@@ -44,13 +44,13 @@ def _export(args: argparse.Namespace) -> dict:
             completion_code=args.completion_code,
             jspsych_dir=args.jspsych_dir,
         )
-    from translucency.studies.mturk import export_mturk
+    from translucency.studies.triplets.mturk import export_mturk
 
     return export_mturk(args.study, args.image_url, args.out)
 
 
 def _export_data(args: argparse.Namespace) -> dict:
-    from translucency.studies.psychds import export_psychds
+    from translucency.studies.triplets.psychds import export_psychds
 
     return export_psychds(
         args.out,
@@ -65,7 +65,7 @@ def _export_data(args: argparse.Namespace) -> dict:
 
 
 def _import(args: argparse.Namespace) -> dict:
-    from translucency.studies.importer import import_answers
+    from translucency.studies.triplets.importer import import_answers
 
     return import_answers(
         args.study,
@@ -81,7 +81,7 @@ def _import(args: argparse.Namespace) -> dict:
 
 
 def _simulate(args: argparse.Namespace) -> dict:
-    from translucency.studies.simulate import simulate_study
+    from translucency.studies.triplets.simulate import simulate_study
 
     return simulate_study(
         args.study,
@@ -154,7 +154,7 @@ def register_export(study: argparse._SubParsersAction) -> None:
 
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
 
-    # both formats' files: mturk's, then jspsych's (translucency.studies.jspsych.EXPORT_FILES)
+    # both formats' files: mturk's, then jspsych's (translucency.studies.triplets.jspsych.EXPORT_FILES)
     files = ("layout.html", "batch_input.csv", "questions", "images", "hit_properties.json", "provenance.json")
     files += ("index.html", "experiment.js", "study.js", "study.css", "favicon.svg", "jspsych", "README.md")
 

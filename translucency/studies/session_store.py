@@ -1,7 +1,7 @@
 """The SQLite file a study server keeps its sessions in: open, schema, serialised writes, reads, export.
 
-Both study servers need the same storage: the 2AFC runner (:mod:`translucency.studies.runner`,
-through :class:`~translucency.studies.runner_sessions.RunnerSessions`) and the editing study's
+Both study servers need the same storage: the 2AFC runner (:mod:`translucency.studies.triplets.runner`,
+through :class:`~translucency.studies.triplets.runner_sessions.RunnerSessions`) and the editing study's
 session log. A :class:`SessionStore` is one SQLite file in WAL mode, opened once per server:
 
 - one connection shared by the server's threads (FastAPI runs plain handlers in a thread pool),

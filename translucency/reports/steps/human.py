@@ -1,6 +1,6 @@
 """Pipeline step (beyond the paper): the human perceptual space from the study's own triplets.
 
-Demo: an ordinal embedding (:mod:`translucency.studies.embedding`, SOE, 2-D, 20% of the triplets
+Demo: an ordinal embedding (:mod:`translucency.studies.triplets.embedding`, SOE, 2-D, 20% of the triplets
 held out) of the study materials fitted to the studies step's SIMULATED answers, scored on the
 held-out triplets beside every metric's distance matrix (mean over lightings, from the metrics
 step) on the same triplets, with each metric's Mantel r to the space and the Procrustes distance
@@ -28,7 +28,7 @@ from translucency.manifold.human import (
 from translucency.metrics.io import read_distances
 from translucency.reports.pipeline import PipelineContext
 from translucency.reports.steps.studies import lagunas_cubic_root
-from translucency.studies.embedding import embed_lagunas2019, embed_study
+from translucency.studies.triplets.embedding import embed_lagunas2019, embed_study
 
 __all__ = ["LAGUNAS_SPACE", "run"]
 

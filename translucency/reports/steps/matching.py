@@ -2,7 +2,7 @@
 
 Runs only when ``ctx.config.data_dir`` holds ``lanza2021_dynamic``. For every metric that can run
 here it evaluates the metric's predicted matches against the people's
-(:func:`translucency.studies.matching.evaluate_matching_study`), ranks the metrics by ``r_human``
+(:func:`translucency.studies.matching.evaluate.evaluate_matching_study`), ranks the metrics by ``r_human``
 beside the paper's Table 1 ranking, and draws metric value against human mean per cell, one panel
 per metric.
 
@@ -28,7 +28,7 @@ from translucency.analysis.matching import paired_difference
 from translucency.reports.paper_values import PAPER_TABLE1_MAJORITY  # the ranking beside ours
 from translucency.reports.pipeline import MatchingArtifacts, PipelineContext
 from translucency.reports.report import save_figure
-from translucency.studies.matching import MatchingSet, evaluate_matching_study, read_lanza2021_matching
+from translucency.studies.matching.evaluate import MatchingSet, evaluate_matching_study, read_lanza2021_matching
 
 __all__ = ["run", "PAPER_TABLE1_MAJORITY", "DOWNSAMPLE"]
 

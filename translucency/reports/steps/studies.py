@@ -21,14 +21,14 @@ from translucency.analysis.agreement import fleiss_kappa_votes
 from translucency.metrics import get as get_metric, names as metric_names
 from translucency.metrics.matrix import available_metrics
 from translucency.reports.pipeline import PipelineContext, StudyArtifacts
-from translucency.studies.design import DesignSpec, create_study
-from translucency.studies.evaluate import study_agreement, study_table
-from translucency.studies.filtering import filter_responses_file
-from translucency.studies.importer import import_answers
+from translucency.studies.triplets.design import DesignSpec, create_study
+from translucency.studies.triplets.evaluate import study_agreement, study_table
+from translucency.studies.triplets.filtering import filter_responses_file
+from translucency.studies.triplets.importer import import_answers
 from translucency.studies.io import load_images
-from translucency.studies.lagunas_votes import lagunas2019_votes
-from translucency.studies.mturk import export_mturk
-from translucency.studies.simulate import simulate_study
+from translucency.studies.triplets.lagunas_votes import lagunas2019_votes
+from translucency.studies.triplets.mturk import export_mturk
+from translucency.studies.triplets.simulate import simulate_study
 
 __all__ = ["run"]
 

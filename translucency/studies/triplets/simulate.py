@@ -28,12 +28,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_csv
-from ..analysis.accuracy import triplet_distances
-from ..errors import StudyError
-from ..metrics import get as get_metric
+from ..._io import atomic_write_csv
+from ...analysis.accuracy import triplet_distances
+from ...errors import StudyError
+from ...metrics import get as get_metric
 from .importer import SIMULATED_ANNOTATION
-from .io import Study, load_images, load_masks, read_study
+from ..io import Study, load_images, load_masks, read_study
 from .mturk import LAYOUT_VERSION, batch_input
 
 __all__ = ["choice_probability", "simulate_batch_results", "simulate_study", "SIMULATED_IMAGE_URL"]

@@ -41,14 +41,14 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from .._io import atomic_write_csv, atomic_write_json, check_inside, read_csv_table
-from .._progress import progress
-from ..analysis.matching import evaluate_matching
-from ..errors import InputFileError, StudyError
-from ..metrics import get as get_metric
-from ..metrics.matrix import metric_options
-from .lanza_sessions import read_lanza2021
+from ... import __version__
+from ..._io import atomic_write_csv, atomic_write_json, check_inside, read_csv_table
+from ..._progress import progress
+from ...analysis.matching import evaluate_matching
+from ...errors import InputFileError, StudyError
+from ...metrics import get as get_metric
+from ...metrics.matrix import metric_options
+from ..lanza_sessions import read_lanza2021
 
 __all__ = [
     "MATCHING_FORMATS",
@@ -317,7 +317,7 @@ def candidate_distances(
     MetricError, InputFileError
         Unknown metric or bad options, unreadable images, images of different shapes.
     """
-    from ..images import read_image  # looked up at call time: tests count the reads
+    from ...images import read_image  # looked up at call time: tests count the reads
 
     k = int(downsample)
     if k < 1:

@@ -1,6 +1,6 @@
 """The 2AFC runner's sessions: participants, their secrets, answers and exports, in one SQLite file.
 
-Everything the runner (:mod:`translucency.studies.runner`) stores goes through
+Everything the runner (:mod:`translucency.studies.triplets.runner`) stores goes through
 :class:`RunnerSessions`, built on :class:`~translucency.studies.session_store.SessionStore`; the
 HTTP side only checks requests and words refusals. The schema (tables ``participants`` and
 ``answers``) is the runner's since its first version, with the columns added since
@@ -24,9 +24,9 @@ from typing import Any
 
 import pandas as pd
 
-from ..errors import StudyError
-from .io import RESPONSE_COLUMNS
-from .session_store import SessionStore, hash_secret, secret_matches
+from ...errors import StudyError
+from ..io import RESPONSE_COLUMNS
+from ..session_store import SessionStore, hash_secret, secret_matches
 
 __all__ = [
     "RunnerSessions",

@@ -41,11 +41,11 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_bytes, ensure_writable_dir, hash_files, write_provenance
-from ..errors import StudyError
-from ..stimuli.colour import oklch_of
-from ..stimuli.materials import PARAMETERS, RGB_COLUMNS
-from .io import DESIGN_COLUMNS, write_design
+from ..._io import atomic_write_bytes, ensure_writable_dir, hash_files, write_provenance
+from ...errors import StudyError
+from ...stimuli.colour import oklch_of
+from ...stimuli.materials import PARAMETERS, RGB_COLUMNS
+from ..io import DESIGN_COLUMNS, write_design
 
 __all__ = [
     "DesignSpec",
@@ -365,7 +365,7 @@ def select_stimuli(
 
 def _write_study_png(stimulus_set: Any, row: pd.Series, path: Path) -> None:
     """Write the participant-facing PNG of a stimulus: its PNG preview as is, else its image display-encoded."""
-    from ..images import read_image, write_png
+    from ...images import read_image, write_png
 
     preview = str(row.get("preview", "") or "")
     source = stimulus_set.root / preview
@@ -396,7 +396,7 @@ def create_study(
         ``study, materials, lightings, triplets, controls, hits, trials_per_hit`` (min..max),
         ``answers_per_triplet, answers_needed`` (triplet answers = triplets x answers per triplet).
     """
-    from ..stimuli.io import read_stimulus_set
+    from ...stimuli.io import read_stimulus_set
 
     stimulus_set = read_stimulus_set(stimuli_dir)
     stimuli = select_stimuli(stimulus_set.stimuli, stimulus_set.material_ids, materials, lightings)

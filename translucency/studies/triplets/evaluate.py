@@ -15,20 +15,20 @@ from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
-from .._io import atomic_write_csv, atomic_write_text, ensure_writable_dir, write_provenance
-from .._output import markdown_table
-from ..analysis.accuracy import (
+from ..._io import atomic_write_csv, atomic_write_text, ensure_writable_dir, write_provenance
+from ..._output import markdown_table
+from ...analysis.accuracy import (
     accuracy_table,
     responses_accuracy,
     triplet_distances,
     votes_accuracy,
     votes_from_responses,
 )
-from ..analysis.agreement import fleiss_kappa_votes, triplet_agreement
-from ..errors import MetricError, StudyError
-from ..metrics import get as get_metric, names as registered_metrics
-from ..metrics.matrix import metric_options
-from .io import load_images, load_masks, read_responses, read_votes
+from ...analysis.agreement import fleiss_kappa_votes, triplet_agreement
+from ...errors import MetricError, StudyError
+from ...metrics import get as get_metric, names as registered_metrics
+from ...metrics.matrix import metric_options
+from ..io import load_images, load_masks, read_responses, read_votes
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]
 

@@ -17,9 +17,9 @@ from typing import Any
 
 import pandas as pd
 
-from ..errors import StudyError
+from ...errors import StudyError
 from .evaluate import is_simulated
-from .io import read_responses, write_responses
+from ..io import read_responses, write_responses
 
 __all__ = [
     "DEFAULT_CONTROL_THRESHOLD",

@@ -31,9 +31,9 @@ from typing import Any
 
 import pandas as pd
 
-from .._io import atomic_write_bytes, atomic_write_json, atomic_write_text, ensure_writable_dir, write_provenance
-from ..errors import StudyError
-from .io import Study, read_study
+from ..._io import atomic_write_bytes, atomic_write_json, atomic_write_text, ensure_writable_dir, write_provenance
+from ...errors import StudyError
+from ..io import Study, read_study
 
 __all__ = [
     "LAYOUT_VERSION",

@@ -4,7 +4,7 @@
 For each matching trial with a target material and the participant's final material, a
 one-dimensional family of candidate materials is built and rendered; the target is rendered under
 another lighting (``target_lighting``). The folder written is what
-``translucency study evaluate-matching --format tidy`` reads (:mod:`translucency.studies.matching`).
+``translucency study evaluate-matching --format tidy`` reads (:mod:`translucency.studies.matching.evaluate`).
 
 Families (``axis``):
 
@@ -38,15 +38,15 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
-from .._progress import progress
-from ..errors import StudyError, TranslucencyError
-from ..images import write_exr
-from ..stimuli.cache import RenderCache, default_cache_dir, description_key
-from ..stimuli.lighting import get_lighting
-from ..stimuli.material_renderer import MaterialRenderer, recorded_stimulus_set, scene_options_for_geometry
-from ..stimuli.materials import PARAMETERS, Material
-from .trials import read_targets, read_trials
+from ..._io import atomic_write_csv, ensure_writable_dir, hash_files, write_provenance
+from ..._progress import progress
+from ...errors import StudyError, TranslucencyError
+from ...images import write_exr
+from ...stimuli.cache import RenderCache, default_cache_dir, description_key
+from ...stimuli.lighting import get_lighting
+from ...stimuli.material_renderer import MaterialRenderer, recorded_stimulus_set, scene_options_for_geometry
+from ...stimuli.materials import PARAMETERS, Material
+from ..trials import read_targets, read_trials
 
 __all__ = ["AXES", "AXIS_RANGES", "PATH_RANGE", "candidate_family", "matching_from_sessions"]
 

@@ -25,13 +25,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_json, ensure_writable_dir, hash_files, write_provenance
-from ..analysis.accuracy import AccuracyResult, votes_accuracy, votes_from_responses
-from ..analysis.ordinal_embedding import split_triplets, triplet_key
-from ..errors import StudyError
-from ..metrics.base import as_image_batch
-from ..metrics.io import write_channel_weights
-from ..metrics.learned import (
+from ..._io import atomic_write_json, ensure_writable_dir, hash_files, write_provenance
+from ...analysis.accuracy import AccuracyResult, votes_accuracy, votes_from_responses
+from ...analysis.ordinal_embedding import split_triplets, triplet_key
+from ...errors import StudyError
+from ...metrics.base import as_image_batch
+from ...metrics.io import write_channel_weights
+from ...metrics.learned import (
     Backbone,
     ChannelFit,
     ChannelWeights,
@@ -40,10 +40,10 @@ from ..metrics.learned import (
     fit_channel_weights,
     lpips_backbone,
 )
-from ..metrics.lpips import LpipsMetric
+from ...metrics.lpips import LpipsMetric
 from .embedding import EMBED_FORMATS, material_votes
 from .evaluate import is_simulated
-from .io import load_images, read_responses, read_study
+from ..io import load_images, read_responses, read_study
 from .lagunas_votes import lagunas2019_votes
 
 __all__ = [

@@ -1,11 +1,11 @@
-"""Import the data of the jsPsych export (:mod:`translucency.studies.jspsych`) into the responses table.
+"""Import the data of the jsPsych export (:mod:`translucency.studies.triplets.jspsych`) into the responses table.
 
 ``translucency study import --format jspsych FILE... --study STUDY --out responses.csv`` reads
 jsPsych's data as the export saves it, of one or many participants: JSON (one array of trial
 objects, as ``jsPsych.data.get().json()`` or ``--save local`` writes it; several arrays or objects one
 after another, as a JATOS results export holds them) or CSV (``jsPsych.data.get().csv()``).
 
-The rows whose ``task`` is :data:`~translucency.studies.jspsych.JSPSYCH_TASK` are the answers;
+The rows whose ``task`` is :data:`~translucency.studies.triplets.jspsych.JSPSYCH_TASK` are the answers;
 the trial's design columns (controls, expected answers, lighting) come from the study's design,
 not from the file. The browser check's row gives each participant's display (window size,
 device-pixel ratio, screen size, full-screen state, browser, OS, User-Agent), written to a
@@ -13,7 +13,7 @@ participants table beside the responses (the runner's ``/admin/participants`` co
 ``browser, browser_version, os, mobile``).
 
 Participants are pseudonymous as in ``study export-data``
-(:func:`translucency.studies.psychds.pseudonymise`: participant and session ids become salted-hash
+(:func:`translucency.studies.triplets.psychds.pseudonymise`: participant and session ids become salted-hash
 pseudonyms, completion codes and User-Agents are left out) unless ``keep_identifiers``.
 
 Refused, with one line naming the file, the row (1-based: the trial object's place in the JSON,
@@ -38,9 +38,9 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .._io import atomic_write_csv
-from ..errors import StudyError
-from .io import OPTIONAL_RESPONSE_COLUMNS, RESPONSE_COLUMNS, Study, read_study, rt_ms_problem, write_responses
+from ..._io import atomic_write_csv
+from ...errors import StudyError
+from ..io import OPTIONAL_RESPONSE_COLUMNS, RESPONSE_COLUMNS, Study, read_study, rt_ms_problem, write_responses
 from .jspsych import DATA_FORMAT, JSPSYCH_TASK
 from .psychds import load_salt, pseudonymise
 from .runner_sessions import PARTICIPANT_ID_PATTERN

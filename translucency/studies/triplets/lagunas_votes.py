@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..errors import InputFileError
+from ...errors import InputFileError
 
 __all__ = ["LAGUNAS2019_IMAGES", "lagunas2019_votes"]
 

@@ -27,8 +27,8 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from ..errors import StudyError
-from .io import (
+from ...errors import StudyError
+from ..io import (
     MAX_RT_MS,
     OPTIONAL_RESPONSE_COLUMNS,
     RESPONSE_COLUMNS,
@@ -304,13 +304,13 @@ def import_answers(
 ) -> dict[str, Any]:
     """Import one file (Batch results or runner export) and write the responses CSV ``out``; or,
     with ``answer_format="jspsych"``, the jsPsych data ``files``
-    (:func:`translucency.studies.jspsych_import.import_jspsych`, which takes the other options).
+    (:func:`translucency.studies.triplets.jspsych_import.import_jspsych`, which takes the other options).
 
     Returns
     -------
     dict
         ``out, responses, participants, assignments, rejected, duplicates, simulated`` (jsPsych:
-        what :func:`~translucency.studies.jspsych_import.import_jspsych` returns).
+        what :func:`~translucency.studies.triplets.jspsych_import.import_jspsych` returns).
     """
     if answer_format == "jspsych":
         if batch_results is not None or runner_export is not None:

@@ -43,7 +43,7 @@ from typing import Any, Mapping
 
 import pandas as pd
 
-from .._io import (
+from ..._io import (
     atomic_write_bytes,
     atomic_write_csv,
     atomic_write_json,
@@ -51,11 +51,11 @@ from .._io import (
     is_inside,
     write_provenance,
 )
-from ..errors import InputFileError, StudyError
+from ...errors import InputFileError, StudyError
 from .evaluate import is_simulated
-from .io import read_responses, read_study
+from ..io import read_responses, read_study
 from .runner_sessions import export_participants, export_responses
-from .trials import read_trials
+from ..trials import read_trials
 
 __all__ = [
     "PSYCHDS_VARIABLES",

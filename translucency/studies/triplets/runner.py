@@ -7,7 +7,7 @@ design's page of trials, controls included) with the fewest participants so far,
 collects ``answers_per_triplet`` participants before any gets more. Participants who stop without
 finishing stop counting after ``abandon_after_s`` without an answer, so their HIT is handed out again.
 
-Storage: one SQLite file in WAL mode, kept by :class:`~translucency.studies.runner_sessions.RunnerSessions`
+Storage: one SQLite file in WAL mode, kept by :class:`~translucency.studies.triplets.runner_sessions.RunnerSessions`
 (on :class:`~translucency.studies.session_store.SessionStore`; the routes hold no SQL). Each answer is one ``INSERT`` committed before the response
 goes back; ``UNIQUE(participant_id, trial_id)`` makes a repeated POST (double click, resubmitted
 form, retry after a lost connection) store the answer once (the first one counts). ``/trial``
@@ -69,10 +69,10 @@ import pandas as pd
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
 
-from .._web import BodyLimit, admin_token_matches, admin_token_problem
-from ..errors import StudyError
+from ..._web import BodyLimit, admin_token_matches, admin_token_problem
+from ...errors import StudyError
 from .design import IMAGE_DISPLAYS  # one list: the study's setting (study.json) and serve's override
-from .io import Study, read_study, rt_ms_problem
+from ..io import Study, read_study, rt_ms_problem
 from .runner_sessions import (
     CLIENT_FIELDS,
     COMPLETION_CODE_PATTERN,

@@ -15,7 +15,7 @@ Pavlovia, a lab's server, a local ``python -m http.server``), with nothing fetch
 - ``study.css``, ``favicon.svg``, ``images/<stimulus_id>.png``, ``README.md`` (hosting and
   collecting, per platform) and ``provenance.json``.
 
-The trials are the runner's (:mod:`translucency.studies.runner`): a participant answers one HIT of
+The trials are the runner's (:mod:`translucency.studies.triplets.runner`): a participant answers one HIT of
 the design, its trials in page order (:meth:`~translucency.studies.io.Study.hit`), controls
 included. The runner gives its participant number ``k`` (0, 1, ...) HIT
 :meth:`~translucency.studies.io.Study.hit_for_seed` ``(k)``; the export picks the HIT from the
@@ -33,7 +33,7 @@ starts on the frame that shows the three decoded images), then the data are save
 the browser on to the completion URL; else a random code, as the runner does).
 
 Every trial's data row carries ``task`` = :data:`JSPSYCH_TASK` and the trial's ids, which
-:mod:`translucency.studies.jspsych_import` reads back.
+:mod:`translucency.studies.triplets.jspsych_import` reads back.
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ from typing import Any, Sequence
 
 import pandas as pd
 
-from .._io import atomic_write_bytes, atomic_write_text, ensure_writable_dir, hash_files, write_provenance
-from ..errors import StudyError
-from .io import Study, read_study
+from ..._io import atomic_write_bytes, atomic_write_text, ensure_writable_dir, hash_files, write_provenance
+from ...errors import StudyError
+from ..io import Study, read_study
 from .runner_sessions import PARTICIPANT_ID_PATTERN, completion_link
 
 __all__ = [
@@ -102,7 +102,7 @@ _TEMPLATES = Path(__file__).with_name("templates")
 
 def default_node_modules() -> Path:
     """The checkout's ``node_modules`` (``make setup`` runs ``npm ci`` beside pyproject.toml)."""
-    return Path(__file__).resolve().parents[2] / "node_modules"
+    return Path(__file__).resolve().parents[3] / "node_modules"
 
 
 def save_option(values: Sequence[str]) -> tuple[str, str | None]:

@@ -17,24 +17,24 @@ from typing import Any
 
 import pandas as pd
 
-from .._io import (
+from ..._io import (
     atomic_write_csv,
     atomic_write_json,
     ensure_writable_dir,
     hash_files,
     write_provenance,
 )
-from ..analysis.accuracy import votes_from_responses
-from ..analysis.ordinal_embedding import (
+from ...analysis.accuracy import votes_from_responses
+from ...analysis.ordinal_embedding import (
     EMBEDDING_METHODS,
     OrdinalEmbedding,
     embedding_accuracy,
     fit_ordinal_embedding,
     split_triplets,
 )
-from ..errors import StudyError
+from ...errors import StudyError
 from .evaluate import is_simulated
-from .io import read_responses, read_study
+from ..io import read_responses, read_study
 from .lagunas_votes import lagunas2019_votes
 
 __all__ = [
