@@ -54,11 +54,10 @@ def test_recipes_and_errors():
     # the benchmarks' baselines are not shipped recipes
     with pytest.raises(ManifoldError, match="unknown inverse-rendering recipe 'plain'"):
         get_recipe("plain")
-    from translucency.cli.manifold import RECIPE_NAMES
     from translucency.manifold.grid import compute_grid
     from translucency.manifold.inverse import DEFAULT_RECIPE, InverseRenderer
 
-    assert set(RECIPE_NAMES) == set(RECIPES) and RECIPE_NAMES[0] == DEFAULT_RECIPE == "verified"
+    assert DEFAULT_RECIPE == "verified"
     assert RECIPES[DEFAULT_RECIPE].search and all(level.debiased for level in RECIPES[DEFAULT_RECIPE].levels)
     assert inspect.signature(InverseRenderer).parameters["recipe"].default == DEFAULT_RECIPE
     assert inspect.signature(compute_grid).parameters["recipe"].default == DEFAULT_RECIPE

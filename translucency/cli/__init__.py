@@ -37,7 +37,7 @@ from translucency._io import (
 from translucency._signals import sigterm_raises, sigterm_received
 from translucency.errors import TranslucencyError
 
-__all__ = ["main", "build_parser", "add_command", "add_deprecated_alias", "deferred", "DeprecatedAlias"]
+__all__ = ["main", "build_parser", "add_command", "add_deprecated_alias", "deferred", "given", "DeprecatedAlias"]
 
 # Modules whose ``register(top, groups)`` adds subcommands, in the order they appear in --help.
 _COMMAND_MODULES = (
@@ -118,6 +118,12 @@ def deferred(module: str, attr: str) -> Sequence[Any]:
     needs an explicit ``metavar``: argparse lists the choices of one without, which would import
     ``module`` while the parser is built; say ``%(choices)s`` in its help instead."""
     return _Deferred(module, attr)
+
+
+def given(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """The options of ``names`` that were given (not None), as keyword arguments: an absent option
+    leaves the library function's own default, of which the parser keeps no copy."""
+    return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
 
 
 class DeprecatedAlias(argparse.Action):

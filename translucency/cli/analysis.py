@@ -9,15 +9,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from translucency.cli import given
+
 __all__ = ["register"]
 
 
 def _names(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
-
-
-def _given(args: argparse.Namespace, *names: str) -> dict[str, Any]:
-    return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
 
 
 def _format_analysis(result: dict[str, Any]) -> str:
@@ -56,7 +54,7 @@ def _format_analysis(result: dict[str, Any]) -> str:
 def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
     from translucency.reports.user_study_analysis import analyze_trials_file
 
-    options = _given(
+    options = given(
         args,
         "condition",
         "subject",
@@ -105,7 +103,7 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
 def _import_sessions(args: argparse.Namespace) -> dict[str, Any]:
     from translucency.studies.lanza_sessions import import_sessions
 
-    return import_sessions(args.dir, args.out, **_given(args, "format"))
+    return import_sessions(args.dir, args.out, **given(args, "format"))
 
 
 def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubParsersAction]) -> None:

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-# manifold.inverse.RECIPES' names, spelled out so that building the parser does not import the
-# inverse renderer (tests/manifold/test_inverse.py checks that the two agree); the first is the default.
-RECIPE_NAMES = ("verified", "polished", "paper")
+from translucency.cli import deferred, given
+
+# The choices are the library's registry, read on first use (the parser imports no renderer); no
+# default here: an absent --recipe leaves the library's (manifold.inverse.DEFAULT_RECIPE).
+_RECIPES = deferred("translucency.manifold.inverse.recipes", "RECIPES")
 RECIPE_HELP = (
-    "inverse-rendering recipe: verified (the toolkit's, default: coarse-to-fine, its result returned "
-    "only where a held-out acceptance test at alpha 0.05 says it renders closer than Eq. 5), polished "
-    "(the toolkit's before it: no acceptance test) or paper (Section 4.3)"
+    "inverse-rendering recipe, one of %(choices)s: verified (the toolkit's default: coarse-to-fine, its "
+    "result returned only where a held-out acceptance test at alpha 0.05 says it renders closer than "
+    "Eq. 5), polished (the toolkit's before it: no acceptance test) or paper (Section 4.3)"
 )
 
 
@@ -48,7 +50,7 @@ def _grid(args):
         args.manifold,
         size=args.size,
         method=args.method,
-        recipe=args.recipe,
+        **given(args, "recipe"),
         scheduler=args.scheduler,
         seed=args.seed,
         geometry=args.geometry,
@@ -65,7 +67,7 @@ def _invert(args):
         args.manifold,
         args.x,
         args.y,
-        recipe=args.recipe,
+        **given(args, "recipe"),
         seed=args.seed,
         geometry=args.geometry,
         keep_start=args.keep_start or None,
@@ -136,7 +138,7 @@ def register(top, groups) -> None:
         default="both",
         help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)",
     )
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0], help=RECIPE_HELP)
+    p.add_argument("--recipe", choices=_RECIPES, metavar="NAME", help=RECIPE_HELP)
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse renders (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
@@ -161,7 +163,7 @@ def register(top, groups) -> None:
         "--x", required=True, type=float, metavar="X", help="first manifold coordinate of the point (coords.csv units)"
     )
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
-    p.add_argument("--recipe", choices=RECIPE_NAMES, default=RECIPE_NAMES[0], help=RECIPE_HELP)
+    p.add_argument("--recipe", choices=_RECIPES, metavar="NAME", help=RECIPE_HELP)
     p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument(

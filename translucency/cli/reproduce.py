@@ -7,30 +7,15 @@ import argparse
 import sys
 from pathlib import Path
 
+# the library's defaults and file names, from a module that imports nothing (the parser loads no pipeline)
+from translucency.reports.presets import REPRODUCE_DEFAULTS as _DEFAULTS, RUNS_NAME, SUMMARY_NAME
+
 from .reports import _REPORT_FILES
 
 __all__ = ["register"]
 
-#: What a run writes in --out besides a report's files: translucency.reports.reproduce's
-#: SUMMARY_NAME and RUNS_NAME (a test checks them), named here so that the parser imports no pipeline.
-RUN_FILES = ("paper-count.json", "reproduce-runs.json")
-
-# The defaults as help texts read them (tests/reports/test_reproduce.py checks them against
-# translucency.reports.reproduce.REPRODUCE_DEFAULTS, so building the parser imports no pipeline).
-_DEFAULTS = {
-    "method": "toolkit",
-    "materials": 100,
-    "resolution": 128,
-    "grid_size": 12,
-    "known": 8,
-    "known_hires": 2,
-    "hires_resolution": 512,
-    "spp": 32,
-    "noise_target": 0.5,
-    "max_spp": 256,
-    "judge_spp": 128,
-    "judge_seeds": 4,
-}
+#: What a run writes in --out besides a report's files.
+RUN_FILES = (SUMMARY_NAME, RUNS_NAME)
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:

@@ -29,6 +29,7 @@ from typing import Any, Sequence
 from .._io import atomic_write_json, ensure_writable_dir, mark_run_started
 from .._signals import note_sigterm, sigterm_received
 from ..errors import TranslucencyError
+from .presets import REPRODUCE_DEFAULTS, RUNS_NAME, SUMMARY_NAME
 from .pipeline import (
     PAPER_CONFIG,
     PAPER_MESHES,
@@ -51,35 +52,9 @@ __all__ = [
     "run_reproduce",
 ]
 
-#: The run's summary in the output folder (kept in the repo as docs/reproduction/paper-count.json).
-SUMMARY_NAME = "paper-count.json"
-#: Each invocation's start, end and wall seconds.
-RUNS_NAME = "reproduce-runs.json"
 #: The steps a reproduction runs (the metrics, studies, matching and analysis steps add nothing it reports).
 REPRODUCE_STEPS = ("stimuli", "manifold", "reproduction")
 
-#: The paper's count (Sec. 4.1, 4.4.1), the toolkit's 128 px stimuli (docs/reproduction-history.md,
-#: "Stimulus resolution") and the sample counts chosen by a noise target (the paper gives no spp).
-REPRODUCE_DEFAULTS = {
-    "method": "toolkit",
-    "materials": 100,
-    "resolution": 128,
-    "grid_size": 12,
-    "known": 8,
-    # the first 2 of them again from 512 px targets (the paper's second size; about 8 min a material at the
-    # stimuli's 256 spp, projected from one at 32 spp: its targets and two evaluations are 16 x the pixels)
-    "known_hires": 2,
-    "hires_resolution": 512,
-    # first batch, then more samples until each stimulus's noise ratio is at most the target
-    "spp": 32,
-    "noise_target": 0.5,
-    "max_spp": 256,
-    # Figure 3's noise-free judge: two 64-spp halves per render, four fresh seeds per point; its paired t-test
-    # detects a difference of 0.11 at 80 % power (measured on 30 Lucy points: docs/inverse-rendering/
-    # judge-power-lucy30-2026-12-24.json; 256 spp: 0.078, projected, at twice the judge's time)
-    "judge_spp": 128,
-    "judge_seeds": 4,
-}
 #: Why that noise target (printed in the summary and on the page).
 NOISE_TARGET_REASON = (
     "noise ratio sqrt(2 v) / D <= 0.5 (docs/noise.md): two renders of one stimulus at most half as far apart as the "

@@ -16,44 +16,27 @@
 * :mod:`.evaluate`: the reported errors, on fresh forward renders with the stimuli's integrator.
 """
 
-from __future__ import annotations
+from ..._lazy import lazy_package
 
-from .evaluate import evaluate_error, evaluate_error_debiased, evaluate_error_extrapolated, evaluate_errors
-from .fit import FitState, InverseRenderer
-from .latents import latent_from_material, material_from_latent, parameter_from_latent
-from .recipes import DEFAULT_RECIPE, RECIPES, AcceptanceTest, InverseLevel, InverseRecipe, get_recipe
-from .scenes import CBRT_OFFSET, inverse_scene, inverse_scene_dict, require_ad_variant, resize_image
-from .search import CommonSeedLoss, CompassResult, compass_search
-from .seeds import DEBIASED_SEED_OFFSET, evaluation_seed, evaluation_seeds, fit_seeds, selection_seed, selection_seeds
-
-__all__ = [
-    "InverseLevel",
-    "InverseRecipe",
-    "AcceptanceTest",
-    "RECIPES",
-    "DEFAULT_RECIPE",
-    "get_recipe",
-    "InverseRenderer",
-    "FitState",
-    "evaluate_error",
-    "evaluate_errors",
-    "evaluate_error_debiased",
-    "evaluate_error_extrapolated",
-    "latent_from_material",
-    "material_from_latent",
-    "parameter_from_latent",
-    "require_ad_variant",
-    "inverse_scene",
-    "inverse_scene_dict",
-    "resize_image",
-    "CBRT_OFFSET",
-    "CommonSeedLoss",
-    "CompassResult",
-    "compass_search",
-    "evaluation_seed",
-    "evaluation_seeds",
-    "selection_seed",
-    "selection_seeds",
-    "fit_seeds",
-    "DEBIASED_SEED_OFFSET",
-]
+# Public names by module, in load order. Lazy (``translucency._lazy``), so that the command-line
+# parser can read the recipe registry (:mod:`.recipes` imports nothing heavy) without loading the
+# renderer; the first name asked of the package loads them all.
+__getattr__, __dir__ = lazy_package(
+    __name__,
+    {
+        "evaluate": ("evaluate_error", "evaluate_errors", "evaluate_error_debiased", "evaluate_error_extrapolated"),
+        "fit": ("InverseRenderer", "FitState"),
+        "latents": ("latent_from_material", "material_from_latent", "parameter_from_latent"),
+        "recipes": ("InverseLevel", "InverseRecipe", "AcceptanceTest", "RECIPES", "DEFAULT_RECIPE", "get_recipe"),
+        "scenes": ("require_ad_variant", "inverse_scene", "inverse_scene_dict", "resize_image", "CBRT_OFFSET"),
+        "search": ("CommonSeedLoss", "CompassResult", "compass_search"),
+        "seeds": (
+            "evaluation_seed",
+            "evaluation_seeds",
+            "selection_seed",
+            "selection_seeds",
+            "fit_seeds",
+            "DEBIASED_SEED_OFFSET",
+        ),
+    },
+)
