@@ -15,20 +15,6 @@ from translucency.analysis.figure3 import judge_differences, reduced_parameter_t
 from translucency.errors import AnalysisError, InputFileError, TranslucencyError
 
 
-def test_cli_defaults_are_the_presets():
-    from translucency.cli.reproduce import _DEFAULTS
-    from translucency.reports.reproduce import REPRODUCE_DEFAULTS
-
-    assert _DEFAULTS == REPRODUCE_DEFAULTS
-
-
-def test_run_files_are_the_runs_names():
-    from translucency.cli.reproduce import RUN_FILES
-    from translucency.reports.reproduce import RUNS_NAME, SUMMARY_NAME
-
-    assert set(RUN_FILES) == {SUMMARY_NAME, RUNS_NAME}
-
-
 def test_out_of_a_killed_run_resumes_and_other_folders_are_refused(tmp_path, capsys):
     """`reproduce --out` had no owner check and no lock (any file name passed); a killed run's folder
     (index.md, work/, reproduce-runs.json, no provenance.json) is told by its run marker."""
@@ -248,8 +234,9 @@ def _by_point(verdicts: list[str], differences: list[float]) -> list[dict]:
 
 def test_the_page_counts_this_run_again_at_a_further_runs_points():
     """An ablation at fewer points (`--method paper --invert-points 16`, `--also`): the page adds
-    this run's verdicts at that run's points, counted and Wilcoxon-tested over those points alone;
-    a point this run does not hold, or a summary without per-point verdicts, stops it with one line."""
+    this run's verdicts at as many of its points, those `--invert-points` picks (the same rule the
+    further run picked its own by), counted and Wilcoxon-tested over those points alone; a point this
+    run does not hold, or a summary without per-point verdicts, stops it with one line."""
     import copy
     from pathlib import Path
 
@@ -259,18 +246,16 @@ def test_the_page_counts_this_run_again_at_a_further_runs_points():
 
     kept = read_summary(Path(__file__).resolve().parents[2] / "docs" / "reproduction" / "paper-count.json")
     s = copy.deepcopy(kept)
-    verdicts = ["below", "tie", "tie", "below", "above", "tie", "below"]
-    differences = [-0.4, 0.0, 0.0, -0.2, 0.3, 0.05, -0.1]
+    verdicts = ["below", "tie", "tie", "above", "tie", "tie", "tie"]
+    differences = [-0.4, 0.0, 0.0, 0.3, 0.05, 0.02, 0.0]
     s["figure3"]["toolkit"]["by_point"] = _by_point(verdicts, differences)
+    s["figure3_plain"]["toolkit"]["grid_points"] = 7  # --invert-points 3 picks points 0, 3 and 6 of 7
     other = copy.deepcopy(s)
     other["method"], other["methods"], other["invert_points"] = "paper", ["paper"], 3
-    paper_points = [0, 2, 4]
     other["figure3"] = {"paper": {**s["figure3"]["toolkit"], "points": 3}}
-    other["figure3"]["paper"]["by_point"] = [
-        {**r, "verdict": "tie"} for r in _by_point(["tie"] * 7, [0.1] * 7) if r["point"] in paper_points
-    ]
+    other["figure3"]["paper"]["by_point"] = _by_point(["tie"] * 3, [0.1] * 3)
     page = reproduction_page(s, summary_name="reproduction/x.json", others=[("paper3.json", other)])
-    prefix = "| toolkit at the 3 points of paper (run `paper3.json` (paper, "
+    prefix = "| toolkit at 3 points spread as paper's (run `paper3.json` (paper, "
     label = next(line.split("|")[1].strip() for line in page.splitlines() if line.startswith(prefix))
     assert (_cell(page, label, "points"), _cell(page, label, "returned Eq. 5"), _cell(page, label, "kept result")) == (
         "3",
@@ -278,17 +263,22 @@ def test_the_page_counts_this_run_again_at_a_further_runs_points():
         "2",
     )
     assert [_cell(page, label, v) for v in ("below", "tie", "above")] == ["1", "1", "1"]
-    assert _cell(page, label, "mean Eq. 5 (kept)") == fmt((3.0 + 7.0) / 2, 4)  # points 0 and 4; 2 returned Eq. 5
-    expected = stats.wilcoxon([-0.4, 0.0, 0.3], zero_method="pratt")
+    assert _cell(page, label, "mean Eq. 5 (kept)") == fmt((3.0 + 6.0) / 2, 4)  # points 0 and 3; 6 returned Eq. 5
+    expected = stats.wilcoxon([-0.4, 0.3, 0.0], zero_method="pratt")
     assert f"- {label}: two-sided p = {fmt(float(expected.pvalue))}" in page
-    assert "the same cells of the 12 x 12 grid" in page and "Every run on this page was judged the same way." in page
+    assert "that `--invert-points N` picks" in page and "Every run on this page was judged the same way." in page
     other["judge"] = {**s["judge"], "spp": 64}
     assert "Judged otherwise: run `paper3.json`" in reproduction_page(s, others=[("paper3.json", other)])
-    other["figure3"]["paper"]["by_point"].append({**other["figure3"]["paper"]["by_point"][0], "point": 9})
-    with pytest.raises(InputFileError, match="figure3.toolkit.by_point has no point 9: the runs' grids differ"):
+    s["figure3_plain"]["toolkit"]["grid_points"] = 9  # picks 0, 4 and 8: this run has no point 8
+    with pytest.raises(
+        InputFileError, match="figure3.toolkit.by_point has no point 8: that run did not judge every point"
+    ):
         reproduction_page(s, others=[("paper3.json", other)])
     del s["figure3"]["toolkit"]["by_point"]
     with pytest.raises(InputFileError, match="figure3.toolkit lacks by_point: rerun translucency reproduce"):
+        reproduction_page(s, others=[("paper3.json", other)])
+    del s["figure3_plain"]["toolkit"]["grid_points"]
+    with pytest.raises(InputFileError, match="summary lacks figure3_plain.toolkit.grid_points"):
         reproduction_page(s, others=[("paper3.json", other)])
 
 

@@ -23,6 +23,7 @@ import pandas as pd
 
 from .._io import atomic_write_text, ensure_writable_dir
 from ..analysis.figure3 import grid_wilcoxon, verdict_counts
+from ..manifold.grid.plan import spread_indices
 from ..errors import InputFileError
 from .methods import PAPER_METHOD, TOOLKIT_METHOD
 from .paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_MATERIALS, PAPER_TABLE2, PAPER_VALUES
@@ -407,7 +408,9 @@ def figure3_at_points(entry: dict[str, Any], points: Sequence[int], where: str) 
     rows = rows.set_index("point", drop=False)
     missing = sorted(set(int(p) for p in points) - set(rows.index))
     if missing:
-        raise InputFileError(f"summary {where}.by_point has no point {missing[0]}: the runs' grids differ")
+        raise InputFileError(
+            f"summary {where}.by_point has no point {missing[0]}: that run did not judge every point compared here"
+        )
     subset = rows.loc[[int(p) for p in points]]
     returned = subset["returned"].astype(str)
     return {
@@ -422,17 +425,32 @@ def figure3_at_points(entry: dict[str, Any], points: Sequence[int], where: str) 
 def _at_others_points(
     s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]
 ) -> list[tuple[str, dict[str, Any]]]:
-    """(label, entry) of this run's methods at each further run's judged points, where that run
-    judged fewer points than this one (an ablation at ``--invert-points``)."""
+    """(label, entry) of this run's methods at as many points as each further run judged, where
+    that run judged fewer (an ablation at ``--invert-points K``): the K of this run's grid points
+    that ``--invert-points K`` picks (:func:`~translucency.manifold.grid.spread_indices`), as the
+    further run picked its own. A point's index counts the points inside its manifold's hull, so
+    on one manifold these are the further run's points; on another (a method that builds it
+    otherwise) the same spread over this run's grid."""
     out = []
     for n, o in others:
         for om, oc in (o.get("figure3") or {}).items():
-            points = [int(r["point"]) for r in oc.get("by_point") or []]
+            count = len(oc.get("by_point") or [])
             for m, c in s["figure3"].items():
-                if points and len(points) < c["points"]:
-                    label = f"{m} at the {len(points)} points of {om} ({_run_label(n, o)})"
-                    out.append((label, figure3_at_points(c, points, f"figure3.{m}")))
+                if count and count < c["points"]:
+                    grid_points = _require_number(s, f"figure3_plain.{m}.grid_points")
+                    label = f"{m} at {count} points spread as {om}'s ({_run_label(n, o)})"
+                    out.append((label, figure3_at_points(c, spread_indices(grid_points, count), f"figure3.{m}")))
     return out
+
+
+def _require_number(s: dict[str, Any], dotted: str) -> int:
+    """The integer at ``dotted`` (``a.b.c``) of summary ``s``; a missing one is an error naming it."""
+    value: Any = s
+    for key in dotted.split("."):
+        if not isinstance(value, dict) or key not in value:
+            raise InputFileError(f"summary lacks {dotted}: rerun translucency reproduce")
+        value = value[key]
+    return int(value)
 
 
 def _judges_sentence(s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]) -> str:
@@ -497,10 +515,11 @@ def _figure3_test_section(s: dict[str, Any], run: str, others: Sequence[tuple[st
         f"distances (L2 over the {s['resolution']} x {s['resolution']} x 3 values, mean over the lightings); {run}."
         + _judges_sentence(s, others)
         + (
-            f" A row 'M at the N points of ...' is this run's verdicts counted and tested again at the points that "
-            f"run inverse-rendered: the same cells of the {s['grid_size']} x {s['grid_size']} grid (the same indices, "
-            "so the same seeds), each over its own method's manifold, so where the methods build their manifolds "
-            "otherwise the points' Eq. 5 parameters differ."
+            " A row 'M at N points spread as ...' is this run's verdicts counted and tested again at the N of its "
+            "grid points that `--invert-points N` picks (evenly spread over the grid's row-major order, as the "
+            "further run picked its own): the same points where the two runs share a manifold; where a method builds "
+            "its manifold otherwise (the paper's from raw distances) its hull holds other grid cells, so these are "
+            "the same spread over this run's grid, not the same materials."
             if at_points
             else ""
         ),
