@@ -18,25 +18,18 @@
 
 from ..._lazy import lazy_package
 
-# Public names by module, in load order. Lazy (``translucency._lazy``), so that the command-line
-# parser can read the recipe registry (:mod:`.recipes` imports nothing heavy) without loading the
-# renderer; the first name asked of the package loads them all.
+# Public names by module, in load order (None: the module's __all__). Lazy (``translucency._lazy``),
+# so that the command-line parser can read the recipe registry (:mod:`.recipes` imports nothing
+# heavy) without loading the renderer; the first name asked of the package loads them all.
 __getattr__, __dir__ = lazy_package(
     __name__,
     {
-        "evaluate": ("evaluate_error", "evaluate_errors", "evaluate_error_debiased", "evaluate_error_extrapolated"),
-        "fit": ("InverseRenderer", "FitState"),
-        "latents": ("latent_from_material", "material_from_latent", "parameter_from_latent"),
-        "recipes": ("InverseLevel", "InverseRecipe", "AcceptanceTest", "RECIPES", "DEFAULT_RECIPE", "get_recipe"),
+        "evaluate": None,
+        "fit": None,
+        "latents": None,
+        "recipes": None,
         "scenes": ("require_ad_variant", "inverse_scene", "inverse_scene_dict", "resize_image", "CBRT_OFFSET"),
         "search": ("CommonSeedLoss", "CompassResult", "compass_search"),
-        "seeds": (
-            "evaluation_seed",
-            "evaluation_seeds",
-            "selection_seed",
-            "selection_seeds",
-            "fit_seeds",
-            "DEBIASED_SEED_OFFSET",
-        ),
+        "seeds": None,
     },
 )
