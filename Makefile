@@ -7,6 +7,8 @@ NODE_STAMP := node_modules/.setup-stamp
 DEMO_OUT ?= demo-out
 # `make reproduce`: the paper's count (hours); REPRODUCE_OUT keeps the renders' point files, so a killed run resumes.
 REPRODUCE_OUT ?= reproduce-out
+# ... and the ablation beside it on the same renders: the paper's method at 16 grid points (about 1.5 h)
+REPRODUCE_PAPER ?= paper16
 # The real data sets (LPIPS weights, 2AFC votes, logged sessions) join the report when present.
 DATA ?= $(wildcard ../shared/data)
 # skip: set up without the system packages (.ci/system-packages says which and why)
@@ -41,7 +43,10 @@ demo: setup
 # The paper at its count in one folder, then docs/reproduction.md (and docs/reproduction/) from its summary.
 reproduce: setup
 	$(BIN)/translucency reproduce --out $(REPRODUCE_OUT) $(if $(DATA),--data $(DATA))
-	$(BIN)/translucency reproduce --page docs/reproduction.md --summary $(REPRODUCE_OUT)/paper-count.json --readme README.md
+	$(BIN)/translucency reproduce --out $(REPRODUCE_PAPER) $(if $(DATA),--data $(DATA)) --method paper \
+		--invert-points 16 --known 0 --generality sphere
+	$(BIN)/translucency reproduce --page docs/reproduction.md --summary $(REPRODUCE_OUT)/paper-count.json \
+		--also $(REPRODUCE_PAPER)/paper-count.json --readme README.md
 
 # Style first (seconds): the import layers, ruff's checks and its formatting (pyproject.toml).
 # The whole checkout: the package, tests, benchmarks and the Python blocks of docs/*.md.
