@@ -437,20 +437,12 @@ def _at_others_points(
             count = len(oc.get("by_point") or [])
             for m, c in s["figure3"].items():
                 if count and count < c["points"]:
-                    grid_points = _require_number(s, f"figure3_plain.{m}.grid_points")
+                    plain = (s.get("figure3_plain") or {}).get(m)
+                    _require(plain, f"figure3_plain.{m}", ("grid_points",))
+                    grid_points = int(plain["grid_points"])
                     label = f"{m} at {count} points spread as {om}'s ({_run_label(n, o)})"
                     out.append((label, figure3_at_points(c, spread_indices(grid_points, count), f"figure3.{m}")))
     return out
-
-
-def _require_number(s: dict[str, Any], dotted: str) -> int:
-    """The integer at ``dotted`` (``a.b.c``) of summary ``s``; a missing one is an error naming it."""
-    value: Any = s
-    for key in dotted.split("."):
-        if not isinstance(value, dict) or key not in value:
-            raise InputFileError(f"summary lacks {dotted}: rerun translucency reproduce")
-        value = value[key]
-    return int(value)
 
 
 def _judges_sentence(s: dict[str, Any], others: Sequence[tuple[str, dict[str, Any]]]) -> str:
