@@ -61,7 +61,8 @@ def test_the_set_records_its_map_and_evaluations_render_under_it(lit_set, tmp_pa
 
 
 def test_the_inverse_scene_and_the_point_key_take_the_map(lit_set, tmp_path):
-    from translucency.manifold.grid import _point_key, stimulus_scene_options
+    from translucency.manifold.grid import stimulus_scene_options
+    from translucency.manifold.grid.keys import _point_key
     from translucency.manifold.inverse import InverseRenderer, inverse_scene_dict
     from translucency.stimuli.geometry import load_geometry
 

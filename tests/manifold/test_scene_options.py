@@ -10,7 +10,9 @@ import pytest
 from translucency.errors import ManifoldError, StimulusError
 from translucency.manifold import load_manifold
 from translucency.manifold.build import build_manifold
-from translucency.manifold.grid import _point_key, compute_point, render_settings, stimulus_scene_options
+from translucency.manifold.grid import compute_point, render_settings, stimulus_scene_options
+from translucency.manifold.grid.keys import _point_key
+from translucency.manifold.grid.points import _cached_context, _cached_model, _clear_caches
 from translucency.stimuli.materials import Material
 
 
@@ -57,13 +59,13 @@ def test_the_inverse_scene_is_the_sets_scene(synthetic_stimuli, tmp_path):
 
     _record(synthetic_stimuli, "ggx", 0.25)
     build_manifold(synthetic_stimuli, tmp_path / "m")
-    grid._clear_caches()
+    _clear_caches()
     mdir = str((tmp_path / "m").resolve())
-    model = grid._cached_model(mdir)
+    model = _cached_model(mdir)
     xy = tuple(map(float, grid.grid_points(model, 3)[0]))
     row = compute_point(mdir, xy, "interp", "polished", seed=3)  # one 8 px evaluation render
     assert np.isfinite(row["image_error"])
-    context = grid._cached_context(mdir, None)  # what compute_point rendered with, and the fit's renderer
+    context = _cached_context(mdir, None)  # what compute_point rendered with, and the fit's renderer
     renderer = context.inverse_renderer("polished")
     assert (context.distribution, context.medium_scale) == ("ggx", 0.25)
     assert (renderer.distribution, renderer.medium_scale) == ("ggx", 0.25)
@@ -178,9 +180,8 @@ def test_the_fit_renders_with_the_renderers_options(monkeypatch):
     assert seen == [{"distribution": "ggx", "medium_scale": 0.25}]
 
 
-def test_invert_at_renders_with_its_context(synthetic_stimuli, tmp_path, monkeypatch):
+def test_invert_at_renders_with_its_context(synthetic_stimuli, tmp_path):
     """invert_at fits and evaluates in its render context's scene (the set's when none is given)."""
-    from translucency.manifold import grid
     from translucency.manifold.grid import RenderContext, invert_at
     from translucency.stimuli.geometry import load_geometry
 
@@ -195,14 +196,13 @@ def test_invert_at_renders_with_its_context(synthetic_stimuli, tmp_path, monkeyp
         seen.append((spp, scene))
         raise Stop
 
-    monkeypatch.setattr(grid, "evaluate_error", fake_error)
     context = RenderContext(
         stimuli=None, width=8, height=8, spp=12, geometry=load_geometry("sphere"), distribution="ggx", medium_scale=0.25
     )
     with pytest.raises(Stop):
-        invert_at(model, (0.0, 0.0), context=context)
+        invert_at(model, (0.0, 0.0), context=context, evaluate_error=fake_error)
     with pytest.raises(Stop):
-        invert_at(model, (0.0, 0.0))  # the set's own: build_scene's defaults (no provenance)
+        invert_at(model, (0.0, 0.0), evaluate_error=fake_error)  # the set's own: build_scene's defaults (no provenance)
     assert seen == [
         (12, {"distribution": "ggx", "medium_scale": 0.25}),
         (render_settings(model)["spp"], {"distribution": "beckmann", "medium_scale": 1.0}),

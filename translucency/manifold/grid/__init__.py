@@ -16,8 +16,9 @@ One module per job:
     :class:`RenderContext` (the stimulus set's size, sample count, geometry and scene options),
     :func:`render_context`, :func:`render_settings`, :func:`point_targets`.
 ``points``
-    :func:`invert_at` (Eq. 4 at a point, evaluated honestly) and :func:`compute_point` (one point
-    by one method).
+    :func:`invert_at` (Eq. 4 at a point, evaluated honestly), :func:`compute_point` (one point
+    by one method) and :class:`GridOps` (what they render and fit with: the real functions by
+    default, :data:`GRID_OPS`; tests pass fakes through it).
 ``keys``
     The point files' names (``_point_key``): their format keeps existing point files valid.
 ``plan``
@@ -26,16 +27,10 @@ One module per job:
 ``invert``
     :func:`invert_manifold_point` (``translucency manifold invert``) and
     :func:`recipe_at_resolution`.
-
-Tests stand in for ``invert_at`` and ``evaluate_error`` on this package
-(``monkeypatch.setattr(grid, "invert_at", ...)``): the modules call them through it.
 """
 
 from __future__ import annotations
 
-# Not in __all__ (never were): the names the modules call through this package, and the
-# point key and per-process caches that tests use.
-from ..inverse import evaluate_error as evaluate_error
 from .context import (
     RenderContext,
     point_targets,
@@ -45,8 +40,6 @@ from .context import (
     stimulus_scene_options,
 )
 from .invert import invert_manifold_point, recipe_at_resolution
-from .keys import _point_key as _point_key
-from .keys import _recipe_key as _recipe_key
 from .plan import (
     GRID_METHODS,
     POINTS_DIR as POINTS_DIR,
@@ -60,10 +53,7 @@ from .plan import (
     run_grid,
     spread_indices as spread_indices,  # public, never in __all__ (translucency.manifold does not bind it)
 )
-from .points import _cached_context as _cached_context
-from .points import _cached_model as _cached_model
-from .points import _clear_caches as _clear_caches
-from .points import compute_point, invert_at, keep_start_pick
+from .points import GRID_OPS, GridOps, compute_point, invert_at, keep_start_pick
 
 __all__ = [
     "GRID_METHODS",
@@ -77,6 +67,8 @@ __all__ = [
     "invert_at",
     "keep_start_pick",
     "compute_point",
+    "GridOps",
+    "GRID_OPS",
     "compute_grid",
     "GridPlan",
     "GridJob",

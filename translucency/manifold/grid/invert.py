@@ -9,10 +9,9 @@ import numpy as np
 
 from ...errors import ManifoldError
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, get_recipe
-from .. import inverse as _inverse  # after the line above, which binds it (the package loads lazily)
 from ..model import load_manifold
 from .context import render_context
-from .points import _grid
+from .points import GRID_OPS, GridOps
 
 __all__ = ["recipe_at_resolution", "invert_manifold_point"]
 
@@ -49,8 +48,10 @@ def invert_manifold_point(
     geometry: str | None = None,
     keep_start: bool | None = None,
     resolution: int | None = None,
+    ops: GridOps = GRID_OPS,
 ) -> dict[str, Any]:
-    """``translucency manifold invert``: Eq. 4 at one point of a manifold folder.
+    """``translucency manifold invert``: Eq. 4 at one point of a manifold folder (``ops``: what it
+    renders and fits with, :class:`~.points.GridOps`).
 
     Returns
     -------
@@ -71,10 +72,18 @@ def invert_manifold_point(
         raise ManifoldError(
             f"point ({x}, {y}) is outside the manifold's hull (samples span x {x0:.3g}..{x1:.3g}, y {y0:.3g}..{y1:.3g})"
         )
-    _inverse.require_ad_variant()  # looked up on the package at call time: tests stand in for it
+    ops.require_ad_variant()
     context = render_context(model, geometry)
     if resolution is not None:
         recipe = recipe_at_resolution(recipe, resolution, max(context.width, context.height))
-    row = _grid().invert_at(model, xy, recipe=recipe, context=context, seed=seed, keep_start=keep_start)
+    row = ops.invert_at(
+        model,
+        xy,
+        recipe=recipe,
+        context=context,
+        seed=seed,
+        keep_start=keep_start,
+        evaluate_error=ops.evaluate_error,
+    )
     row["interp"] = model.parameters_at(xy, method="samples").to_dict()
     return row

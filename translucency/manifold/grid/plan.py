@@ -6,6 +6,7 @@ import json
 import os
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -18,12 +19,11 @@ from ..._progress import progress
 from ...errors import ManifoldError
 from ...stimuli.workers import default_workers
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, get_recipe
-from .. import inverse as _inverse  # after the line above, which binds it (the package loads lazily)
 from ..io import manifold_stimuli_dir, read_hull, write_grid
 from .context import render_settings, stimulus_scene_options
 from .invert import recipe_at_resolution
 from .keys import _point_key
-from .points import _cached_model, _clear_caches, compute_point
+from .points import GRID_OPS, GridOps, _cached_model, _clear_caches, compute_point
 
 __all__ = [
     "GRID_METHODS",
@@ -131,13 +131,18 @@ def plan_grid(
 
 
 def run_grid(
-    plan: GridPlan, *, scheduler: str | None = None, geometry: str | None = None, show_progress: bool | None = None
+    plan: GridPlan,
+    *,
+    scheduler: str | None = None,
+    geometry: str | None = None,
+    show_progress: bool | None = None,
+    ops: GridOps = GRID_OPS,
 ) -> int:
     """Compute the plan's missing point files (in-process, or on a dask scheduler's workers);
-    the number computed."""
+    the number computed. ``ops``: what the points render and fit with (:class:`~.points.GridOps`)."""
     todo = plan.todo()
     if any(job.method == "invert" for job in todo):
-        _inverse.require_ad_variant()  # looked up on the package at call time: tests stand in for it
+        ops.require_ad_variant()
     # Eq. 5 errors already on disk: an inversion reuses its point's instead of rendering it again.
     interp_errors = {
         job.index: json.loads(job.path.read_text())["image_error"]
@@ -145,7 +150,7 @@ def run_grid(
         if job.method == "interp" and job.path.is_file()
     }
     if scheduler:
-        _run_on_dask(plan, todo, interp_errors, scheduler, geometry, show_progress)
+        _run_on_dask(plan, todo, interp_errors, scheduler, geometry, show_progress, ops)
         return len(todo)
     for job in progress(todo, total=len(todo), desc="grid", enabled=show_progress):
         row = compute_point(
@@ -158,6 +163,7 @@ def run_grid(
             interp_error=interp_errors.get(job.index),
             # one point at a time here: its evaluations' renders may use every core (the same bits)
             workers=default_workers(),
+            ops=ops,
         )
         if job.method == "interp":
             interp_errors[job.index] = row["image_error"]
@@ -172,11 +178,13 @@ def _run_on_dask(
     scheduler: str,
     geometry: str | None,
     show_progress: bool | None,
+    ops: GridOps,
 ) -> None:
+    point = partial(compute_point, ops=ops)  # the workers get the same functions as this process
     calls = [
         (
             job.path,
-            compute_point,
+            point,
             (plan.mdir, job.xy, job.method, plan.recipe, plan.seed + job.index, geometry, interp_errors.get(job.index)),
         )
         for job in todo
@@ -237,6 +245,7 @@ def compute_grid(
     show_progress: bool | None = None,
     keep_start: bool | None = None,
     resolution: int | None = None,
+    ops: GridOps = GRID_OPS,
 ) -> dict[str, Any]:
     """Compute (or resume) the grid of a manifold folder and write ``grid.csv``: :func:`plan_grid`,
     :func:`run_grid`, :func:`assemble_grid`.
@@ -264,6 +273,9 @@ def compute_grid(
         Override the recipe's ``keep_start`` (see :func:`invert_at`).
     resolution : int, optional
         Override the recipe's ``resolution`` (:func:`recipe_at_resolution`); a point's key says it.
+    ops : GridOps, default=GRID_OPS
+        What the points render and fit with (:class:`~.points.GridOps`: the real functions; a test
+        passes fakes).
 
     Returns
     -------
@@ -286,7 +298,7 @@ def compute_grid(
     plan = plan_grid(
         mdir, size=size, method=method, recipe=recipe, seed=seed, max_points=max_points, resolution=resolution
     )
-    computed = run_grid(plan, scheduler=scheduler, geometry=geometry, show_progress=show_progress)
+    computed = run_grid(plan, scheduler=scheduler, geometry=geometry, show_progress=show_progress, ops=ops)
     result = assemble_grid(plan)
     result.update(computed=computed, cached=len(plan.jobs) - computed, seconds=round(time.perf_counter() - t0, 3))
     return result

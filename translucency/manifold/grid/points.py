@@ -2,36 +2,36 @@
 
 :func:`compute_point` runs in-process or on a dask worker; it reads the manifold and its
 :class:`~.context.RenderContext` once per process (:func:`_cached_model`, :func:`_cached_context`).
+What it renders and fits with is a :class:`GridOps` argument (the real functions by default), so
+that a test can hand it a fake evaluator or inverter.
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from ...stimuli.materials import Material
 from ..inverse import (
     DEFAULT_RECIPE,
     InverseRecipe,
     InverseRenderer,
+    evaluate_error,
     evaluation_seed,
     get_recipe,
+    require_ad_variant,
     selection_seed,
 )
 from ..model import load_manifold
 from .context import RenderContext, point_targets, render_context
 
-__all__ = ["invert_at", "keep_start_pick", "compute_point"]
+__all__ = ["invert_at", "keep_start_pick", "GridOps", "GRID_OPS", "compute_point"]
 
-
-def _grid() -> Any:
-    """The grid package, where tests stand in for ``invert_at`` and ``evaluate_error``
-    (``monkeypatch.setattr(grid, ...)``): this module and ``invert`` look those names up there at
-    call time, as the single grid module once did in its own namespace."""
-    return sys.modules[__package__]
+#: An image-error evaluator, called as :func:`~translucency.manifold.inverse.evaluate_error` is:
+#: ``(targets, material, geometry, *, spp, seed, **scene) -> float``.
+ErrorFunction = Callable[..., float]
 
 
 def invert_at(
@@ -44,6 +44,7 @@ def invert_at(
     eval_spp: int | None = None,
     interp_error: float | None = None,
     keep_start: bool | None = None,
+    evaluate_error: ErrorFunction = evaluate_error,
 ) -> dict[str, Any]:
     """Inverse-render the Eq. 3 target at ``xy`` (Eq. 4) from Eq. 5 and evaluate the result honestly.
 
@@ -68,6 +69,8 @@ def invert_at(
         grid's ``interp`` row); rendered otherwise.
     keep_start : bool, optional
         Override the recipe's ``keep_start``.
+    evaluate_error : callable, default=:func:`~translucency.manifold.inverse.evaluate_error`
+        What renders and scores the evaluations and ``keep_start``'s pick (a test passes a fake).
 
     Returns
     -------
@@ -90,9 +93,7 @@ def invert_at(
     eval_seed = evaluation_seed(seed)
 
     def error(material: Material, render_seed: int) -> float:
-        return _grid().evaluate_error(
-            targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation
-        )
+        return evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation)
 
     if interp_error is None:
         interp_error = error(init, eval_seed)
@@ -105,7 +106,10 @@ def invert_at(
     material, image_error, returned = optimum, optimizer_error, "optimizer"
     if accept and accept["returned"] == "start":
         material, image_error, returned = init, interp_error, "eq5"
-    elif keep and keep_start_pick(targets, optimum, init, context, seed=seed, spp=spp) == "eq5":
+    elif (
+        keep
+        and keep_start_pick(targets, optimum, init, context, seed=seed, spp=spp, evaluate_error=evaluate_error) == "eq5"
+    ):
         material, image_error, returned = init, interp_error, "eq5"
     return _invert_row(
         xy, material, image_error, interp_error, optimum, optimizer_error, returned, fitted, rec, eval_seed
@@ -113,15 +117,22 @@ def invert_at(
 
 
 def keep_start_pick(
-    targets: dict[str, Any], optimum: Material, start: Material, context: RenderContext, *, seed: int, spp: int
+    targets: dict[str, Any],
+    optimum: Material,
+    start: Material,
+    context: RenderContext,
+    *,
+    seed: int,
+    spp: int,
+    evaluate_error: ErrorFunction = evaluate_error,
 ) -> str:
     """``keep_start``'s choice at a point whose fit used ``seed``: ``"optimizer"`` or ``"eq5"``,
     whichever renders closer to ``targets`` under the point's
-    :func:`~translucency.manifold.inverse.selection_seed` (one plain render of each at ``spp``;
-    the optimiser on an exact tie)."""
+    :func:`~translucency.manifold.inverse.selection_seed` (one plain render of each at ``spp``
+    by ``evaluate_error``; the optimiser on an exact tie)."""
     select = selection_seed(seed)
     scores = {
-        label: _grid().evaluate_error(targets, m, context.geometry, spp=spp, seed=select, **context.evaluation)
+        label: evaluate_error(targets, m, context.geometry, spp=spp, seed=select, **context.evaluation)
         for label, m in (("optimizer", optimum), ("eq5", start))
     }
     return min(scores, key=scores.__getitem__)
@@ -175,6 +186,28 @@ def _invert_row(
     }
 
 
+@dataclass(frozen=True)
+class GridOps:
+    """What the grid renders and fits with: the real functions by default.
+
+    :func:`compute_point`, :func:`~.plan.compute_grid` and :func:`~.invert.invert_manifold_point`
+    take one as ``ops``, so that every call they make is to these fields, and a test passes its
+    fakes in (``GridOps(invert_at=fake)``) instead of patching a module. ``evaluate_error`` is
+    also the evaluator the real ``invert_at`` is given.
+    """
+
+    #: Renders a material and scores it against the targets (``interp`` rows, the inversions' evaluations).
+    evaluate_error: ErrorFunction = evaluate_error
+    #: Eq. 4 at one point (``invert`` rows): :func:`invert_at`'s signature.
+    invert_at: Callable[..., dict[str, Any]] = invert_at
+    #: Refuses, in one line, a run with inversions where no differentiable Mitsuba variant is available.
+    require_ad_variant: Callable[[], Any] = require_ad_variant
+
+
+#: The real functions: every caller's default.
+GRID_OPS = GridOps()
+
+
 @lru_cache(maxsize=2)
 def _cached_model(mdir: str) -> Any:
     return load_manifold(mdir)
@@ -200,19 +233,22 @@ def compute_point(
     geometry_spec: str | None = None,
     interp_error: float | None = None,
     workers: int = 1,
+    *,
+    ops: GridOps = GRID_OPS,
 ) -> dict[str, Any]:
     """One grid point by one method (runs in-process or on a dask worker); returns its grid row.
 
     Both methods evaluate with the point's :func:`~translucency.manifold.inverse.evaluation_seed`,
     so an ``interp`` row's ``image_error`` is the ``eq5_error`` of the point's ``invert`` row.
     ``workers``: :attr:`RenderContext.workers` of the evaluations (the same bits whatever it is).
+    ``ops``: what the point renders and fits with (:class:`GridOps`).
     """
     model = _cached_model(str(mdir))
     context = _cached_context(str(mdir), geometry_spec, workers)
     t0 = time.perf_counter()
     if method == "interp":
         material = model.parameters_at(xy, method="samples")
-        error = _grid().evaluate_error(
+        error = ops.evaluate_error(
             point_targets(model, xy),
             material,
             context.geometry,
@@ -234,6 +270,14 @@ def compute_point(
             "returned": "eq5",
             "eval_seed": evaluation_seed(seed),
         }
-    row = _grid().invert_at(model, xy, recipe=recipe, context=context, seed=seed, interp_error=interp_error)
+    row = ops.invert_at(
+        model,
+        xy,
+        recipe=recipe,
+        context=context,
+        seed=seed,
+        interp_error=interp_error,
+        evaluate_error=ops.evaluate_error,
+    )
     row["method"] = "invert"
     return row

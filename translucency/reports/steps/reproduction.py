@@ -47,13 +47,8 @@ from translucency.analysis.figure3 import (
 )
 from translucency._dask import results_to_files
 from translucency.errors import ManifoldError, TranslucencyError
-from translucency.manifold.grid import (
-    _cached_context,
-    _cached_model,
-    point_targets,
-    render_context,
-    stimulus_scene_options,
-)
+from translucency.manifold.grid import point_targets, render_context, stimulus_scene_options
+from translucency.manifold.grid.points import _cached_context, _cached_model
 from translucency.manifold.io import manifold_stimuli_dir
 from translucency.manifold.inverse import DEBIASED_SEED_OFFSET, evaluation_seeds, fit_seeds, selection_seeds
 from translucency.manifold.model import load_manifold
