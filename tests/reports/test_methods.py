@@ -117,9 +117,9 @@ def test_method_section_lists_the_departures_with_reasons_and_what_the_paper_lea
         assert literal not in text
 
 
-def test_stimuli_step_renders_with_the_methods_distribution_and_scheduler(tmp_path, monkeypatch):
+def test_stimuli_step_renders_with_the_methods_distribution_and_scheduler(tmp_path):
     import translucency.reports.steps.stimuli as step
-    import translucency.stimuli.batch as batch
+    from translucency.reports.ops import PipelineOps
 
     seen = {}
 
@@ -127,9 +127,10 @@ def test_stimuli_step_renders_with_the_methods_distribution_and_scheduler(tmp_pa
         seen.update(kwargs)
         raise RuntimeError("stop here")
 
-    monkeypatch.setattr(batch, "render_set", fake_render_set)
     cfg = configure("demo", method="paper", scheduler="tcp://127.0.0.1:1")
-    ctx = PipelineContext(config=cfg, work_dir=tmp_path, report=Report(tmp_path / "r"))
+    ctx = PipelineContext(
+        config=cfg, work_dir=tmp_path, report=Report(tmp_path / "r"), ops=PipelineOps(render_set=fake_render_set)
+    )
     with pytest.raises(RuntimeError, match="stop here"):
         step.run(ctx)
     assert seen["distribution"] == "beckmann" and seen["scheduler"] == "tcp://127.0.0.1:1"

@@ -15,11 +15,13 @@ _STEPS = ("translucency.reports.steps.stimuli", "translucency.reports.steps.mani
 
 
 @pytest.mark.slow
-def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
+def test_method_both_writes_the_ablation_table(tmp_path):
     """Real renders, manifolds, Table 2 and Eq. 5 evaluations; inverse rendering itself (minutes
-    per point, tested in tests/manifold/test_inverse.py) is replaced by a recorder that returns the
-    Eq. 5 start with an error that depends on the recipe, so the table's columns can be checked."""
-    import translucency.manifold.grid as grid
+    per point, tested in tests/manifold/test_inverse.py) is replaced by a recorder, passed in as the
+    run's ``ops``, that returns the Eq. 5 start with an error that depends on the recipe, so the
+    table's columns can be checked."""
+    from translucency.manifold.grid import GridOps
+    from translucency.reports.ops import PipelineOps
 
     recipes = []
 
@@ -66,9 +68,9 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
             ]
         )
 
-    monkeypatch.setattr(grid, "invert_at", recorded_invert_at)
-    monkeypatch.setattr("translucency.manifold.inverse.require_ad_variant", lambda *a, **k: None)
-    monkeypatch.setattr("translucency.manifold.recovery.recover_known", recorded_recover_known)
+    # no differentiable variant is needed: nothing here inverse-renders
+    grid_ops = GridOps(invert_at=recorded_invert_at, require_ad_variant=lambda: None)
+    ops = PipelineOps(grid=grid_ops, recover_known=recorded_recover_known)
     cfg = configure(
         "demo",
         method="both",
@@ -84,7 +86,7 @@ def test_method_both_writes_the_ablation_table(tmp_path, monkeypatch):
         cache_dir=tmp_path / "cache",
         known=2,
     )
-    result = run_pipeline(cfg, tmp_path / "out", steps=_STEPS)
+    result = run_pipeline(cfg, tmp_path / "out", steps=_STEPS, ops=ops)
     table = pd.read_csv(tmp_path / "out" / "tables" / "manifold_ablation.csv")
     assert list(table["variant"]) == [
         "paper",

@@ -360,14 +360,16 @@ def _cell(page: str, row_label: str, column: str) -> str:
 
 
 @pytest.mark.slow
-def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, monkeypatch):
+def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path):
     """A tiny real run (renders, manifolds, Table 2, Eq. 5 and the noise-free judge at 4 spp); inverse
     rendering itself (minutes a point, tests/manifold/test_inverse.py) and known-material recovery
-    are stood in by recorders. The page's numbers are recomputed from the run's own files."""
-    import translucency.manifold.grid as grid
+    are stood in by recorders, passed in as the run's ``ops``. The page's numbers are recomputed from
+    the run's own files."""
     from translucency.analysis.figure3 import judge_differences
     from translucency.manifold.checks import generality_table, leave_one_out_stability
+    from translucency.manifold.grid import GridOps
     from translucency.manifold.io import read_manifold_distances
+    from translucency.reports.ops import PipelineOps
     from translucency.reports.reproduce import reproduce_config, run_reproduce
     from translucency.reports.reproduction_page import fmt, write_reproduction_page
 
@@ -415,9 +417,9 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
             ]
         )
 
-    monkeypatch.setattr(grid, "invert_at", fake_invert_at)
-    monkeypatch.setattr("translucency.manifold.inverse.require_ad_variant", lambda *a, **k: None)
-    monkeypatch.setattr("translucency.manifold.recovery.recover_known", fake_recover_known)
+    # no differentiable variant is needed: nothing here inverse-renders
+    grid_ops = GridOps(invert_at=fake_invert_at, require_ad_variant=lambda: None)
+    ops = PipelineOps(grid=grid_ops, recover_known=fake_recover_known)
     cfg = reproduce_config(
         geometry="sphere",
         generality_geometries=("cube",),
@@ -435,7 +437,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
         cache_dir=tmp_path / "cache",
     )
     out = tmp_path / "run"
-    result = run_reproduce(cfg, out, command=["translucency", "reproduce", "--out", str(out), "--count", "7"])
+    result = run_reproduce(cfg, out, command=["translucency", "reproduce", "--out", str(out), "--count", "7"], ops=ops)
     summary = json.loads((out / "paper-count.json").read_text())
     for name in ("materials", "resolution", "spp", "wall_s", "method", "table2", "d_p", "figure3", "known"):
         assert name in summary
@@ -547,7 +549,7 @@ def test_small_run_summary_and_page_regenerate_from_the_runs_files(tmp_path, mon
     # A second invocation (as after a kill) computes nothing again and adds its time.
     judged_before = {p.name: p.stat().st_mtime_ns for p in (work / "manifold" / "judge_points").glob("*.json")}
     known_calls.clear()
-    again = run_reproduce(cfg, out)
+    again = run_reproduce(cfg, out, ops=ops)
     assert known_calls == [] and again["figure3"] == result["figure3"] and again["d_p"] == result["d_p"]
     assert judged_before == {p.name: p.stat().st_mtime_ns for p in (work / "manifold" / "judge_points").glob("*.json")}
     runs = json.loads((out / "reproduce-runs.json").read_text())

@@ -11,6 +11,7 @@ __getattr__, __dir__ = lazy_package(
     __name__,
     {
         "report": ("Report", "Section", "markdown_table", "save_figure"),
+        "ops": ("PipelineOps",),
         "pipeline": ("PipelineConfig", "PipelineContext", "run_pipeline"),
     },
 )

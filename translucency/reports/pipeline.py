@@ -24,6 +24,7 @@ from ..stimuli.lighting import LIGHTINGS
 
 # The methods and the Method section's prose live in their own modules; their names stay importable from here.
 from .methods import METHODS, PAPER_METHOD, TOOLKIT_METHOD, Method, methods_of
+from .ops import PIPELINE_OPS, PipelineOps
 from .prose import DEPARTURES, PAPER_SILENT, method_section
 from .report import Report
 
@@ -34,6 +35,7 @@ __all__ = [
     "PipelineConfig",
     "PipelineContext",
     "PipelineArtifacts",
+    "PipelineOps",
     "ManifoldArtifacts",
     "StudyArtifacts",
     "MatchingArtifacts",
@@ -405,6 +407,8 @@ class PipelineContext:
     phases: PhaseClock = field(default_factory=PhaseClock)
     #: Progress bars of the long work (renders, distances, grid points): None = when stderr is a terminal.
     show_progress: bool | None = None
+    #: What the steps render, fit and recover with (the real functions; a test passes fakes).
+    ops: PipelineOps = PIPELINE_OPS
 
 
 def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
@@ -466,11 +470,13 @@ def run_pipeline(
     log: Any = None,
     phases: PhaseClock | None = None,
     timings: dict[str, float] | None = None,
+    ops: PipelineOps = PIPELINE_OPS,
 ) -> dict[str, Any]:
     """Run ``steps`` and write the report into ``out_dir`` (work files under ``out_dir/work``).
 
     ``phases`` and ``timings`` are the caller's records of the timed parts and of the finished steps'
     seconds (default: new ones), which it can still read when a step fails or the run is stopped.
+    ``ops`` is what the steps render, fit and recover with (:class:`~translucency.reports.ops.PipelineOps`).
 
     The configuration is checked first (:func:`check_config`), so a run that cannot finish fails
     before anything is created. Each step prints a line when it starts and ends on ``log``
@@ -489,6 +495,7 @@ def run_pipeline(
         show_progress=show_progress,
         phases=PhaseClock() if phases is None else phases,
         timings={} if timings is None else timings,
+        ops=ops,
     )
     ctx.work_dir.mkdir(parents=True, exist_ok=True)
     mark_run_started(out, default="report")

@@ -30,6 +30,7 @@ from .._io import atomic_write_json, ensure_writable_dir, mark_run_started
 from .._signals import note_sigterm, sigterm_received
 from ..errors import TranslucencyError
 from .presets import REPRODUCE_DEFAULTS, RUNS_NAME, SUMMARY_NAME
+from .ops import PIPELINE_OPS, PipelineOps
 from .pipeline import (
     PAPER_CONFIG,
     PAPER_MESHES,
@@ -156,8 +157,10 @@ def run_reproduce(
     command: Sequence[str] | None = None,
     show_progress: bool | None = None,
     log: Any = None,
+    ops: PipelineOps = PIPELINE_OPS,
 ) -> dict[str, Any]:
-    """Run the reproduction into ``out_dir`` (resuming what is there) and write ``paper-count.json``.
+    """Run the reproduction into ``out_dir`` (resuming what is there) and write ``paper-count.json``
+    (``ops``: what the steps render, fit and recover with, :func:`~translucency.reports.pipeline.run_pipeline`'s).
 
     Returns
     -------
@@ -194,7 +197,7 @@ def run_reproduce(
     clock, timings = PhaseClock(), {}
     try:
         result = run_pipeline(
-            config, out, steps=steps, show_progress=show_progress, log=log, phases=clock, timings=timings
+            config, out, steps=steps, show_progress=show_progress, log=log, phases=clock, timings=timings, ops=ops
         )
         this["finished"] = "ok"
     except BaseException as exc:  # Ctrl-C and SIGTERM-as-SystemExit too: the time spent is kept

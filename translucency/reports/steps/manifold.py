@@ -32,7 +32,7 @@ from translucency.errors import TranslucencyError
 from translucency.manifold.inverse import get_recipe
 from translucency.manifold.build import build_manifold
 from translucency.manifold.checks import generality_table, leave_one_out_stability
-from translucency.manifold.io import read_manifold_distances, write_grid
+from translucency.manifold.io import read_grid, read_manifold_distances, write_grid
 from translucency.manifold.model import load_manifold
 from translucency.reports.manifold import (
     figure_grid_error,
@@ -155,10 +155,6 @@ class _Shared:
         return out
 
     def grid(self, method: Any) -> tuple[dict, pd.DataFrame]:
-        # Looked up at call time: tests stand in for them.
-        from translucency.manifold.grid import compute_grid
-        from translucency.manifold.io import read_grid
-
         config = self.ctx.config
         folder = self.manifold(method)
         key = (str(folder["dir"]), method.recipe)
@@ -169,14 +165,15 @@ class _Shared:
                 seed=int(config.seed),
                 scheduler=config.scheduler,
                 show_progress=self.ctx.show_progress,
+                ops=self.ctx.ops.grid,
             )
             with self.ctx.phases("grid Eq. 5"):
-                summary = compute_grid(folder["dir"], method="interp", **options)
+                summary = self.ctx.ops.compute_grid(folder["dir"], method="interp", **options)
             frame = read_grid(folder["dir"])
             if config.invert:
                 # Inversions at invert_points points spread over the grid (all by default); Eq. 5 at every point.
                 with self.ctx.phases("grid inversions"):
-                    compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
+                    self.ctx.ops.compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
                 inv_frame = read_grid(folder["dir"])
                 frame = pd.concat([frame, inv_frame[inv_frame["method"].astype(str) == "invert"]], ignore_index=True)
                 summary = {**summary, "mean_error": frame.groupby("method")["image_error"].mean().to_dict()}
@@ -249,8 +246,6 @@ def _recovery(
 ) -> pd.DataFrame | None:
     """The first ``count`` of the ``config.known`` known materials recovered on each method's manifold
     with its recipe, from targets at ``resolution`` px (None: the stimuli's)."""
-    from translucency.manifold.recovery import recover_known  # looked up at call time: tests stand in for it
-
     config = ctx.config
     if not count:
         return None
@@ -279,7 +274,7 @@ def _recovery(
             path = folder / f"{key}.json"
             if not path.is_file():
                 row = (
-                    recover_known(
+                    ctx.ops.recover_known(
                         model, [truth], recipe=method.recipe, seed=1000 + j, cache_dir=config.cache_dir, **at_size
                     )
                     .iloc[0]

@@ -26,8 +26,9 @@ import hashlib
 import json
 import math
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
@@ -50,7 +51,13 @@ from translucency.errors import ManifoldError, TranslucencyError
 from translucency.manifold.grid import point_targets, render_context, stimulus_scene_options
 from translucency.manifold.grid.points import _cached_context, _cached_model
 from translucency.manifold.io import manifold_stimuli_dir
-from translucency.manifold.inverse import DEBIASED_SEED_OFFSET, evaluation_seeds, fit_seeds, selection_seeds
+from translucency.manifold.inverse import (
+    DEBIASED_SEED_OFFSET,
+    evaluate_error_debiased,
+    evaluation_seeds,
+    fit_seeds,
+    selection_seeds,
+)
 from translucency.manifold.model import load_manifold
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_TABLE2
 from translucency.reports.pipeline import (
@@ -133,14 +140,14 @@ def _judged(
     inverse: Material,
     spp: int,
     point_seeds: list[int],
+    evaluate: Callable[..., float] = evaluate_error_debiased,
 ) -> dict[str, Any]:
-    """One point's judgement record: the debiased errors of its Eq. 5 and inverse parameters, a seed each."""
-    from translucency.manifold.inverse import evaluate_error_debiased  # looked up at call time: tests stand in for it
-
+    """One point's judgement record: the errors (by ``evaluate``: the debiased estimator) of its
+    Eq. 5 and inverse parameters, a seed each."""
     targets = point_targets(model, xy)
     geometry, scene = context.geometry, context.evaluation
     errors = {
-        name: [evaluate_error_debiased(targets, m, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
+        name: [evaluate(targets, m, geometry, spp=int(spp), seed=s, **scene) for s in point_seeds]
         for name, m in (("eq5", eq5), ("inverse", inverse))
     }
     return {
@@ -154,10 +161,10 @@ def _judged(
     }
 
 
-def _judged_on_worker(mdir: str, *args: Any) -> dict[str, Any]:
+def _judged_on_worker(mdir: str, *args: Any, **kwargs: Any) -> dict[str, Any]:
     """:func:`_judged` on a dask worker, with the manifold and its render context (the mesh) that
     the worker's grid points loaded: once per worker process, not once per point."""
-    return _judged(_cached_model(mdir), _cached_context(mdir, None), *args)
+    return _judged(_cached_model(mdir), _cached_context(mdir, None), *args, **kwargs)
 
 
 def inverted_points(manifold: ManifoldArtifacts) -> list[tuple[int, tuple[float, float], Material, Material]]:
@@ -190,6 +197,7 @@ def judge_grid(
     recipe: str,
     scheduler: str | None = None,
     show_progress: bool | None = None,
+    evaluate: Callable[..., float] = evaluate_error_debiased,
 ) -> pd.DataFrame:
     """Noise-free judgements (one row per inverted point and seed: ``point, x, y, seed, eq5, inverse``)
     of a method's grid, from ``MDIR/judge_points`` where already computed; the missing ones in this
@@ -202,6 +210,7 @@ def judge_grid(
     are the same files. A point whose returned parameters are Eq. 5's is not rendered (no rows):
     under common seeds its difference is 0 by construction
     (:func:`~translucency.analysis.figure3.with_start_ties` adds it to the verdicts).
+    ``evaluate`` renders and scores each judgement (the debiased estimator; a test passes a fake).
     """
     pairs = [pair for pair in inverted_points(manifold) if pair[3] != pair[2]]
     if not pairs:
@@ -231,7 +240,7 @@ def judge_grid(
     if scheduler and todo:
         results_to_files(
             scheduler,
-            [(path, _judged_on_worker, (str(manifold.dir), *args)) for path, args in todo],
+            [(path, partial(_judged_on_worker, evaluate=evaluate), (str(manifold.dir), *args)) for path, args in todo],
             ManifoldError,
             what="judging",
             progress=lambda items, total: progress(items, total=total, desc="judge", enabled=show_progress),
@@ -240,7 +249,7 @@ def judge_grid(
         # one judgement at a time here: its renders may use every core (the same bits)
         context = replace(render_context(model), workers=default_workers())
         for path, args in progress(todo, total=len(todo), desc=f"judge {manifold.method}", enabled=show_progress):
-            atomic_write_json(path, _judged(model, context, *args))
+            atomic_write_json(path, _judged(model, context, *args, evaluate=evaluate))
     rows = []
     for path, (point, xy, *_rest) in jobs:
         record = json.loads(path.read_text())
@@ -477,6 +486,7 @@ def run(ctx: PipelineContext) -> None:
                     recipe=method.recipe,
                     scheduler=config.scheduler,
                     show_progress=ctx.show_progress,
+                    evaluate=ctx.ops.evaluate_error_debiased,
                 )
             # where the method returned Eq. 5 nothing was rendered: a difference of 0 by construction
             start = [point for point, _, eq5, inverse in inverted_points(art) if inverse == eq5]

@@ -81,11 +81,9 @@ def table2_noise_options(config: PipelineConfig, method: Any) -> dict:
 
 def run(ctx: PipelineContext) -> None:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
-    from translucency.stimuli.batch import render_set  # looked up at call time: tests stand in for it
-
     config = ctx.config
     out = Path(ctx.work_dir) / "stimuli"
-    summary = render_set(
+    summary = ctx.ops.render_set(
         out=out,
         count=config.materials,
         seed=config.seed,
