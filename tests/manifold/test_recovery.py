@@ -28,7 +28,7 @@ def test_normalised_units_span_the_sampling_bounds():
 
 
 @pytest.mark.slow
-def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, tmp_path, monkeypatch):
+def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, tmp_path):
     from translucency.manifold.grid import grid_points, point_targets, render_settings, stimulus_geometry
     from translucency.manifold.inverse import (
         InverseLevel,
@@ -53,15 +53,20 @@ def test_recover_known_scores_the_optimum_and_the_eq5_start(synthetic_stimuli, t
     truths = [Material(0.3, 2.0, 0.7, 0.2), Material(0.1, 50.0, 0.95, -0.3)]
     tiny = InverseRecipe("tiny", (InverseLevel(2, 4, 0.05, spp_grad=2),), resolution=8)
     fits = []
-    real_fit = InverseRenderer.fit
 
-    def recording_fit(self, targets, start, **kwargs):
-        result = real_fit(self, targets, start, **kwargs)
-        fits.append({"targets": targets, "init": start, "seed": self.seed_, "found": self.material_})
-        return result
+    class RecordingRenderer(InverseRenderer):
+        def fit(self, targets, start, **kwargs):
+            result = super().fit(targets, start, **kwargs)
+            fits.append({"targets": targets, "init": start, "seed": self.seed_, "found": self.material_})
+            return result
 
-    monkeypatch.setattr(InverseRenderer, "fit", recording_fit)
-    frame = recover_known(model, truths, recipe=tiny, seed=7, search_size=3)
+    def recording_renderer(context, recipe):
+        # what RenderContext.inverse_renderer makes (the set's scene), recording its fits
+        made = RecordingRenderer(context.geometry, recipe=recipe, **context.scene)
+        assert vars(made) == vars(context.inverse_renderer(recipe))
+        return made
+
+    frame = recover_known(model, truths, recipe=tiny, seed=7, search_size=3, inverse_renderer=recording_renderer)
     # What each row scores is what the fit got and returned, checked against independent renders:
     # the targets are the truth's renders with the documented seeds, the start is Eq. 5 at the
     # search grid's point nearest to them, the errors are fresh renders at the evaluation seed.

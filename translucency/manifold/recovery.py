@@ -20,7 +20,7 @@ import math
 import os
 import time
 from dataclasses import replace
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -32,10 +32,11 @@ from ..stimuli.material_renderer import MaterialRenderer
 from ..stimuli.render import object_mask
 from ..stimuli.materials import BOUNDS, Material
 from ..stimuli.workers import default_workers
-from .grid import grid_points, point_targets, render_context, render_settings
+from .grid import RenderContext, grid_points, point_targets, render_context, render_settings
 from .inverse import (
     DEFAULT_RECIPE,
     InverseRecipe,
+    InverseRenderer,
     evaluate_error,
     evaluate_errors,
     evaluation_seed,
@@ -105,6 +106,7 @@ def recover_known(
     search_size: int = 12,
     cache_dir: str | os.PathLike | None = None,
     resolution: int | None = None,
+    inverse_renderer: Callable[[RenderContext, InverseRecipe], InverseRenderer] = RenderContext.inverse_renderer,
 ) -> pd.DataFrame:
     """Invert renders of known materials and score the recovered parameters.
 
@@ -129,6 +131,9 @@ def recover_known(
         kept; None: the stimulus set's. The start's search compares the targets box-downsampled to the
         set's size with the grid's Eq. 3 images, and the fit downsamples them to its recipe's sizes
         as it does any target, so only the targets and the two evaluations render at this size.
+    inverse_renderer : callable, default=RenderContext.inverse_renderer
+        ``(context, recipe) -> InverseRenderer``: the fitter, made once for every known material
+        (by default one of the set's scene, at its size); a test passes one that records its fits.
 
     Returns
     -------
@@ -148,7 +153,7 @@ def recover_known(
     metric = get_metric("cubic_root")
     search = grid_points(model, search_size)
     images = [point_targets(model, xy) for xy in search]
-    renderer = context.inverse_renderer(rec)
+    renderer = inverse_renderer(context, rec)
     set_size = (context.height, context.width)
     if resolution is not None:
         if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 8:
