@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import numpy as np
@@ -215,28 +216,31 @@ def test_candidate_distances_downsample_box_averages(tmp_path):
     assert half["distance"][0] == pytest.approx(metric.distance(small, np.zeros_like(small)))
 
 
-def test_candidate_distances_read_each_image_once_and_hash_only_for_a_cache(tmp_path, monkeypatch):
-    import translucency.images as images
-    import translucency.studies.matching.evaluate as study_matching
-
+def test_candidate_distances_read_each_image_once_and_hash_only_for_a_cache(tmp_path):
     study = tmp_path / "study"
     _tidy_study(study, np.random.default_rng(0))
     candidates = read_tidy_matching(study).candidates
     cached, _ = candidate_distances(candidates, "cubic_root", cache_dir=tmp_path / "cache")
     reads: list[str] = []
-    real_read = images.read_image
 
     def counting_read(path, *args, **kwargs):
         reads.append(str(path))
-        return real_read(path, *args, **kwargs)
+        return read_image(path, *args, **kwargs)
 
     def no_hash(path):
         raise AssertionError(f"{path} hashed without a cache")
 
-    monkeypatch.setattr(images, "read_image", counting_read)
-    monkeypatch.setattr(study_matching, "_file_hash", no_hash)
-    plain, timing = candidate_distances(candidates, "cubic_root")
+    plain, timing = candidate_distances(candidates, "cubic_root", read_image=counting_read, hash_image=no_hash)
     assert timing["computed"] == 15 and timing["cached"] == 0
     assert plain["distance"].tolist() == pytest.approx(cached["distance"].tolist())
     # 3 targets shared by 5 matches each, and 15 match images: each read once
     assert sorted(reads) == sorted(set(reads)) and len(reads) == 18
+    # with the cache, each file is hashed once, and the cache is keyed by the SHA-256 of its bytes
+    hashed: list[str] = []
+
+    def counting_hash(path):
+        hashed.append(str(path))
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+
+    _, timing = candidate_distances(candidates, "cubic_root", cache_dir=tmp_path / "cache", hash_image=counting_hash)
+    assert timing == {**timing, "computed": 0, "cached": 15} and sorted(hashed) == sorted(set(reads))

@@ -36,7 +36,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -46,6 +46,7 @@ from ..._io import atomic_write_csv, atomic_write_json, check_inside, read_csv_t
 from ..._progress import progress
 from ...analysis.matching import evaluate_matching
 from ...errors import InputFileError, StudyError
+from ...images import read_image
 from ...metrics import get as get_metric
 from ...metrics.matrix import metric_options
 from ..lanza_sessions import read_lanza2021
@@ -290,6 +291,8 @@ def candidate_distances(
     downsample: int = 1,
     cache_dir: str | os.PathLike | None = None,
     show_progress: bool | None = False,
+    read_image: Callable[[str], np.ndarray] = read_image,
+    hash_image: Callable[[Path], str] = _file_hash,
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Each candidate's distance between its target image and its match image.
 
@@ -305,6 +308,9 @@ def candidate_distances(
         Keep the distances in ``cache_dir/matching-distances/<metric>-<hash>.json``, keyed by the
         SHA-256 of both image files; the hash covers the metric, its options, ``downsample`` and the
         toolkit version. A second run with the same images computes nothing.
+    read_image, hash_image : callable, optional
+        What reads an image file (:func:`translucency.images.read_image`) and what hashes one for
+        the cache's keys (SHA-256 of its bytes); a test passes its own to count the calls.
 
     Returns
     -------
@@ -317,8 +323,6 @@ def candidate_distances(
     MetricError, InputFileError
         Unknown metric or bad options, unreadable images, images of different shapes.
     """
-    from ...images import read_image  # looked up at call time: tests count the reads
-
     k = int(downsample)
     if k < 1:
         raise StudyError(f"downsample is {downsample}; use 1 (images as stored) or a larger integer")
@@ -333,7 +337,7 @@ def candidate_distances(
             cache = {}  # a damaged cache is recomputed, never trusted
     # Content hashes key the cache; without one, reading every file only to hash it is wasted work.
     paths = pd.unique(pd.concat([candidates["target_image"], candidates["match_image"]]).astype(str))
-    hashes = {p: _file_hash(Path(p)) if cache_path is not None else p for p in paths}
+    hashes = {p: hash_image(Path(p)) if cache_path is not None else p for p in paths}
     keys = [f"{hashes[str(t)]}:{hashes[str(m)]}" for t, m in zip(candidates["target_image"], candidates["match_image"])]
     todo = [i for i, key in enumerate(keys) if key not in cache]
     if todo:
