@@ -176,7 +176,10 @@ def test_rendered_a_a_cases_are_rarely_accepted():
         fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
 
         def difference(r: int, fits=fits) -> float:
-            a, b = (CommonSeedLoss(f, 3 + r, test.spp).quartered(latent) for f in fits)
+            losses = [
+                CommonSeedLoss(f, [f.seed_plan.acceptance(r, k) for k in range(len(f.names))], test.spp) for f in fits
+            ]
+            a, b = (loss.quartered(latent) for loss in losses)
             return corrected_difference(test, a, b)
 
         accepted += sequential_acceptance(test, difference)[0].accepted

@@ -160,6 +160,7 @@ def test_the_true_material_of_a_thickness_matched_set_scores_best_at_the_sets_sc
 def test_the_fit_renders_with_the_renderers_options(monkeypatch):
     """Every render of a fit asks for the set's scene (no render: the first one stops the fit)."""
     from translucency.manifold.inverse import fit as fit_module
+    from translucency.manifold.inverse import state as state_module
     from translucency.stimuli.geometry import load_geometry
 
     seen = []
@@ -171,7 +172,7 @@ def test_the_fit_renders_with_the_renderers_options(monkeypatch):
         seen.append(kw)
         raise Stop
 
-    monkeypatch.setattr(fit_module, "inverse_scene", fake_scene)
+    monkeypatch.setattr(state_module, "inverse_scene", fake_scene)  # FitState.scene's
     renderer = fit_module.InverseRenderer(
         load_geometry("sphere"), recipe="polished", distribution="ggx", medium_scale=0.25
     )

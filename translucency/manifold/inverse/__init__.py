@@ -5,11 +5,12 @@
 * :mod:`.recipes`: what a fit runs (:class:`InverseRecipe`, :class:`InverseLevel`) and the shipped
   recipes, ``paper``, ``polished`` and ``verified`` (:data:`DEFAULT_RECIPE`); :mod:`.baselines` holds the
   benchmarks' ``plain`` and ``debiased``;
-* :mod:`.seeds`: every render's seed (a fit never renders with an evaluation's or a selection's);
+* :mod:`.seeds`: every render's seed, by use (:class:`SeedPlan`; a fit never renders with an
+  evaluation's or a selection's);
 * :mod:`.latents`: the sigmoid reparameterisation that bounds the parameters;
 * :mod:`.scenes`: the optimiser's ``prbvolpath`` scenes, loaded once per process;
 * :mod:`.fit`: :class:`InverseRenderer` (``fit(targets, start, seed=...)``, results in
-  trailing-underscore attributes) and the Adam levels on one :class:`~.fit.FitState`;
+  trailing-underscore attributes) and the Adam levels on one :class:`~.state.FitState` (:mod:`.state`);
 * :mod:`.search`: the line search and the compass polish on a common-seed debiased loss;
 * :mod:`.acceptance`: the held-out acceptance test of the result against the start
   (:class:`AcceptanceTest`);

@@ -18,6 +18,7 @@ from ...analysis.figure3 import AcceptanceDecision, acceptance_test
 from ...stimuli.materials import PARAMETERS
 from .recipes import AcceptanceTest
 from .search import CommonSeedLoss
+from .state import FitState
 
 __all__ = ["sequential_acceptance", "corrected_difference", "acceptance"]
 
@@ -68,11 +69,11 @@ def corrected_difference(test: AcceptanceTest, result: tuple[float, float], star
 
 
 def acceptance(
-    fit: Any, start: Mapping[str, float], result: dict[str, float]
+    fit: FitState, start: Mapping[str, float], result: dict[str, float]
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """``recipe.accept`` on a fit: per replicate r, the result and the start rendered with the
-    seeds of the fit's seed row ``3 + r`` (four renders per lighting, the same for both: common
-    random numbers), their difference of debiased squared distances at n and n / 2 samples
+    replicate's seeds (:meth:`~.seeds.SeedPlan.acceptance`: four renders per lighting, the same for
+    both: common random numbers), their difference of debiased squared distances at n and n / 2 samples
     (:meth:`~.search.CommonSeedLoss.quartered`), corrected for the cube root's Jensen bias where it
     is against the result (:func:`corrected_difference`), then :func:`sequential_acceptance`.
 
@@ -90,9 +91,10 @@ def acceptance(
     raw: list[tuple[float, float]] = []
 
     def difference(r: int) -> float:
-        loss = CommonSeedLoss(fit, row=3 + r, spp=test.spp)
+        seeds = [fit.seed_plan.acceptance(r, k) for k in range(len(fit.names))]
+        loss = CommonSeedLoss(fit, seeds, spp=test.spp)
         result_d, start_d = loss.quartered(result), loss.quartered(start)
-        fit.used.extend(loss.quartered_seeds())
+        fit.used.extend(loss.seeds())
         raw.append((result_d[0] - start_d[0], result_d[1] - start_d[1]))
         return corrected_difference(test, result_d, start_d)
 

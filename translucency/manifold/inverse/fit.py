@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -21,53 +20,13 @@ from ...stimuli.materials import PARAMETERS, Material
 from ...stimuli.scene import DEFAULT_DISTRIBUTION, TRAVERSAL_KEYS
 from .latents import latent_from_material, material_from_latent, parameter_from_latent
 from .recipes import DEFAULT_RECIPE, InverseLevel, InverseRecipe, get_recipe
-from .scenes import CBRT_OFFSET, cbrt_targets, inverse_scene, require_ad_variant
+from .scenes import CBRT_OFFSET, require_ad_variant
 from .acceptance import acceptance
 from .search import CommonSeedLoss, final_check, line_search, polish
-from .seeds import fit_seeds
+from .seeds import AdamSeeds, SeedPlan
+from .state import FitState
 
 __all__ = ["InverseRenderer", "FitState"]
-
-
-@dataclass
-class FitState:
-    """One fit's inputs and what its steps append: every step of :meth:`InverseRenderer.fit`
-    reads and extends this one object."""
-
-    mi: Any
-    recipe: InverseRecipe
-    geometry: Any
-    scene_options: dict[str, Any]
-    targets: Mapping[str, np.ndarray]
-    size: tuple[int, int]
-    seeds: dict[tuple[int, int, int], tuple[int, int]]
-    free: tuple[str, ...]
-    start: Material
-    used: list[int] = field(default_factory=list)
-    level_histories: list[list[float]] = field(default_factory=list)
-    path: list[dict[str, float]] = field(default_factory=list)
-
-    @property
-    def names(self) -> list[str]:
-        return list(self.targets)
-
-    def size_at(self, resolution: int = 0) -> tuple[int, int]:
-        """``(height, width)`` of renders at ``resolution`` px (longest side; 0: :attr:`size`, the
-        recipe's), never above the targets' own size."""
-        if not resolution:
-            return self.size
-        th, tw = np.asarray(next(iter(self.targets.values()))).shape[:2]
-        factor = min(1.0, resolution / max(th, tw))
-        return (max(4, round(th * factor)), max(4, round(tw * factor)))
-
-    def scene(self, light: str, size: tuple[int, int] | None = None) -> tuple[Any, Any]:
-        h, w = size or self.size
-        return inverse_scene(
-            self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **self.scene_options
-        )
-
-    def cbrt_targets(self, height: int, width: int) -> dict[str, np.ndarray]:
-        return cbrt_targets(dict(self.targets), height, width)
 
 
 def _learning_rate(level: InverseLevel, it: int) -> float | None:
@@ -83,10 +42,11 @@ def _lighting_loss(
     light: str,
     values: Mapping[str, Any],
     cbrt_target: Any,
-    seed_pairs: tuple[tuple[int, int], tuple[int, int] | None],
+    renders: tuple[AdamSeeds, ...],
 ) -> Any:
     """One lighting's differentiable loss at one step (a Dr.Jit scalar): the cubic root distance
-    of a render, or on a debiased level the product of two half renders' residuals."""
+    of a render, or on a debiased level the product of two half renders' residuals (``renders``:
+    :meth:`~.seeds.SeedPlan.adam`'s seeds of the step and lighting, one or two)."""
     import drjit as dr
 
     mi = fit.mi
@@ -94,11 +54,11 @@ def _lighting_loss(
     for name, value in values.items():
         params[TRAVERSAL_KEYS[name]] = value
     params.update()
-    (seed, seed_grad), second = seed_pairs
+    seed, seed_grad = renders[0]
     fit.used.extend((seed, seed_grad))
     spp_grad = level.spp_grad or level.spp
     if level.debiased:
-        seed_b, seed_grad_b = second
+        seed_b, seed_grad_b = renders[1]
         fit.used.extend((seed_b, seed_grad_b))
         half, half_grad = level.spp // 2, max(1, spp_grad // 2)
         img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
@@ -143,8 +103,7 @@ def run_level(fit: FitState, li: int, level: InverseLevel, latent: dict[str, flo
         }
         loss = None
         for k, light in enumerate(names):
-            seed_pairs = (fit.seeds[(li, it, k)], fit.seeds.get((li, it, k + len(names))))
-            term = _lighting_loss(fit, level, light, values, targets[light], seed_pairs)
+            term = _lighting_loss(fit, level, light, values, targets[light], fit.seed_plan.adam(li, it, k))
             loss = term if loss is None else loss + term
         loss = loss / len(names)
         dr.backward(loss)
@@ -213,7 +172,7 @@ class InverseRenderer:
         Wall seconds of each part of the fit (``setup``, ``level 0`` ..., ``search and polish``,
         ``final check``, ``acceptance``), for the benchmarks' accounts of where the time goes.
     seeds_ : list of int
-        Every seed the fit rendered with (primal, adjoint), all listed by :func:`~.seeds.fit_seeds`.
+        Every seed the fit rendered with, all in its :class:`~.seeds.SeedPlan` (``SeedPlan.draw(seed_, recipe, len(targets)).all()``).
 
     Examples
     --------
@@ -249,7 +208,7 @@ class InverseRenderer:
         start : Material
             Where the fit starts (the Eq. 5 parameters).
         seed : int, default=0
-            Base seed of the renders (each render's seed is hashed from it: :func:`~.seeds.fit_seeds`).
+            Base seed of the renders (each render's seed is hashed from it: :class:`~.seeds.SeedPlan`).
         free : sequence of str
             Parameters to optimise; the others stay at the start's values.
         """
@@ -318,7 +277,6 @@ class InverseRenderer:
         th, tw = shapes.pop()
         factor = min(1.0, recipe.resolution / max(th, tw))
         size = (max(4, round(th * factor)), max(4, round(tw * factor)))
-        seeds = {(li, it, k): (p, a) for li, it, k, p, a in fit_seeds(seed, recipe, len(targets))}
         return FitState(
             mi=mi,
             recipe=recipe,
@@ -331,7 +289,7 @@ class InverseRenderer:
             },
             targets=targets,
             size=size,
-            seeds=seeds,
+            seed_plan=SeedPlan.draw(seed, recipe, len(targets)),
             free=tuple(free),
             start=start,
         )
@@ -341,7 +299,8 @@ class InverseRenderer:
         state: FitState, start: dict[str, float], end: dict[str, float]
     ) -> tuple[dict[str, float], dict[str, Any]]:
         """The line search from ``start`` towards ``end`` and the polish from its best step."""
-        loss = CommonSeedLoss(state, row=0, spp=state.recipe.search_spp, resolution=state.recipe.search_resolution)
+        seeds = [state.seed_plan.line_search(k) for k in range(len(state.names))]
+        loss = CommonSeedLoss(state, seeds, spp=state.recipe.search_spp, resolution=state.recipe.search_resolution)
         searched, losses, best = line_search(state, start, end, loss)
         latent, polished = polish(state, searched, losses[best], start, end, loss)
         report = {

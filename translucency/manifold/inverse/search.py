@@ -9,8 +9,10 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from ...errors import ManifoldError
 from ...stimuli.materials import PARAMETERS
 from .scenes import CBRT_OFFSET, set_latents
+from .state import FitState
 
 __all__ = [
     "CommonSeedLoss",
@@ -53,34 +55,44 @@ class CommonSeedLoss:
     per lighting: every latent sees the same noise draws (common random numbers), so two nearby
     latents differ by their parameters, not by their noise.
 
-    ``fit`` is the fit's state (:class:`~translucency.manifold.inverse.fit.FitState`) and ``row``
-    the step of the fit's seed listing whose seeds it renders with (0: the line search's, 1: the
-    polish's held-out check, 2: the final check, 3 and on: the acceptance test's replicates);
+    ``fit`` is the fit's state and ``seeds[k]`` the seeds lighting k renders with, taken from the
+    fit's :class:`~.seeds.SeedPlan` by use: two (``line_search``, ``polish_check``,
+    ``final_check``) for a call and :meth:`squared`, four (``acceptance``) for :meth:`quartered`;
     every call renders two ``spp // 2`` renders per lighting at ``resolution`` (0: the recipe's).
     :meth:`squared` is the mean over lightings of the debiased *squared* distance (unclamped: an
     unbiased estimate of the noise-free squared distance, so that the difference of two latents'
     is unbiased too); a call is the mean of the per-lighting distances.
     """
 
-    def __init__(self, fit: Any, row: int, spp: int, resolution: int = 0) -> None:
-        self.fit, self.row, self.spp = fit, row, spp
+    def __init__(self, fit: FitState, seeds: Sequence[Sequence[int]], spp: int, resolution: int = 0) -> None:
+        if len(seeds) != len(fit.names):
+            raise ManifoldError(
+                f"a common-seed loss needs one seed tuple per lighting ({len(fit.names)}), got {len(seeds)}"
+            )
+        self.fit, self.spp = fit, spp
+        self.lighting_seeds = tuple(tuple(int(s) for s in per_lighting) for per_lighting in seeds)
         self.size = fit.size_at(resolution)
         self._cbrt_targets = fit.cbrt_targets(*self.size)
 
     def seeds(self) -> list[int]:
-        level = len(self.fit.recipe.levels)
-        return [s for k in range(len(self.fit.names)) for s in self.fit.seeds[(level, self.row, k)]]
+        """Every seed this loss renders with, lighting by lighting."""
+        return [s for per_lighting in self.lighting_seeds for s in per_lighting]
+
+    def _seeds_of(self, k: int, count: int) -> tuple[int, ...]:
+        seeds = self.lighting_seeds[k]
+        if len(seeds) != count:
+            raise ManifoldError(f"this loss renders {count} seeds per lighting, got {len(seeds)} for lighting {k}")
+        return seeds
 
     def _products(self, latent: Mapping[str, float]) -> list[float]:
         """Per lighting, ``sum (cbrt(a) - t) (cbrt(b) - t)`` of the two renders of ``latent``."""
         fit = self.fit
-        level = len(fit.recipe.levels)
         products = []
         for k, light in enumerate(fit.names):
             scene, params = fit.scene(light, self.size)
             set_latents(fit.mi, params, latent)
             residuals = []
-            for seed in fit.seeds[(level, self.row, k)]:
+            for seed in self._seeds_of(k, 2):
                 image = np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 2), seed=seed))[..., :3]
                 residuals.append(_residual(image, self._cbrt_targets[light]))
             products.append(float(np.sum(residuals[0] * residuals[1])))
@@ -92,8 +104,8 @@ class CommonSeedLoss:
     def quartered(self, latent: Mapping[str, float]) -> tuple[float, float]:
         """``(D(n), D(n/2))``: the mean over lightings of the debiased squared distance from two
         halves of ``n = spp // 2`` samples, and from renders of ``n / 2``, all from the same four
-        independent renders of ``spp // 4`` per lighting (the seeds of this row's lightings k and
-        k + lightings): the halves are the means of two quarters each, and D(n/2) the mean of the
+        independent renders of ``spp // 4`` per lighting (the lighting's four seeds, quarters 0, 1
+        one half and 2, 3 the other: :meth:`~.seeds.SeedPlan.acceptance`): the halves are the means of two quarters each, and D(n/2) the mean of the
         four products of a quarter of one half with a quarter of the other.
 
         The cube root of a noisy pixel is below the cube root of its mean (Jensen), by more for a
@@ -101,25 +113,18 @@ class CommonSeedLoss:
         much (:func:`~translucency.manifold.inverse.acceptance.acceptance` corrects with it).
         """
         fit = self.fit
-        level = len(fit.recipe.levels)
-        n_lightings = len(fit.names)
         full, half = [], []
         for k, light in enumerate(fit.names):
             scene, params = fit.scene(light, self.size)
             set_latents(fit.mi, params, latent)
-            seeds = (*fit.seeds[(level, self.row, k)], *fit.seeds[(level, self.row, k + n_lightings)])
             quarters = [
                 np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 4), seed=seed))[..., :3]
-                for seed in seeds
+                for seed in self._seeds_of(k, 4)
             ]
             d_n, d_half = quartered_distances(quarters, self._cbrt_targets[light])
             full.append(d_n)
             half.append(d_half)
         return float(np.mean(full)), float(np.mean(half))
-
-    def quartered_seeds(self) -> list[int]:
-        level, n = len(self.fit.recipe.levels), len(self.fit.names)
-        return [s for k in range(2 * n) for s in self.fit.seeds[(level, self.row, k)]]
 
     def __call__(self, latent: Mapping[str, float]) -> float:
         # the debiased distance (InverseLevel.debiased): a material's own noise would otherwise
@@ -179,7 +184,7 @@ def compass_search(
 
 
 def line_search(
-    fit: Any, start: Mapping[str, float], end: Mapping[str, float], loss: CommonSeedLoss
+    fit: FitState, start: Mapping[str, float], end: Mapping[str, float], loss: CommonSeedLoss
 ) -> tuple[dict[str, float], list[float], int]:
     """The latents at ``recipe.search``'s steps from ``start`` towards ``end``: the best one, every
     step's loss and the index of the best."""
@@ -194,7 +199,7 @@ def line_search(
 
 
 def polish(
-    fit: Any,
+    fit: FitState,
     searched: dict[str, float],
     value: float,
     start: Mapping[str, float],
@@ -219,7 +224,8 @@ def polish(
     check = None
     if result.moves and recipe.polish_check:
         check_spp = recipe.polish_check_spp or recipe.search_spp
-        held_out = CommonSeedLoss(fit, row=1, spp=check_spp, resolution=recipe.polish_check_resolution)
+        seeds = [fit.seed_plan.polish_check(k) for k in range(len(fit.names))]
+        held_out = CommonSeedLoss(fit, seeds, spp=check_spp, resolution=recipe.polish_check_resolution)
         check = [held_out(searched), held_out(result.latent)]
         fit.used.extend(held_out.seeds())
     kept = bool(result.moves) and (check is None or check[1] < check[0])
@@ -234,7 +240,7 @@ def polish(
 
 
 def final_check(
-    fit: Any, start: Mapping[str, float], result: dict[str, float]
+    fit: FitState, start: Mapping[str, float], result: dict[str, float]
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """``recipe.final_check``: the result against the start on two fresh renders per lighting
     (seeds no other render of the fit used); the latent to return (the start unless the result's
@@ -243,7 +249,8 @@ def final_check(
     report: dict[str, Any] = {"start_loss": None, "result_loss": None, "kept": True, "result": dict(result)}
     if all(result[name] == start[name] for name in PARAMETERS):
         return result, report  # nothing to check: the fit returned its start
-    held_out = CommonSeedLoss(fit, row=2, spp=fit.recipe.final_check_spp)
+    seeds = [fit.seed_plan.final_check(k) for k in range(len(fit.names))]
+    held_out = CommonSeedLoss(fit, seeds, spp=fit.recipe.final_check_spp)
     report.update(start_loss=held_out(start), result_loss=held_out(result))
     fit.used.extend(held_out.seeds())
     report["kept"] = bool(report["result_loss"] < report["start_loss"])
