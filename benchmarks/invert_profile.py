@@ -93,7 +93,7 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
 
     from translucency.manifold.inverse import (
         CBRT_OFFSET,
-        fit_seeds,
+        SeedPlan,
         inverse_scene,
         latent_from_material,
         parameter_from_latent,
@@ -105,10 +105,7 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
     mi = require_ad_variant()
     level = recipe.levels[0]
     h, w = next(iter(targets.values())).shape[:2]
-    seeds = {
-        (li, it, k): (p, a)
-        for li, it, k, p, a in fit_seeds(0, replace(recipe, levels=(replace(level, iterations=warm + steps),)), 3)
-    }
+    seed_plan = SeedPlan.draw(0, replace(recipe, levels=(replace(level, iterations=warm + steps),)), 3)
     cbrt = {rig: mi.TensorXf(np.cbrt(np.maximum(t[..., :3], 0.0) + CBRT_OFFSET)) for rig, t in targets.items()}
     opt = mi.ad.Adam(lr=level.lr)
     for name, z in latent_from_material(start).items():
@@ -128,7 +125,7 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
                 for name, value in values.items():
                     params[TRAVERSAL_KEYS[name]] = value
                 params.update()
-                pairs = [seeds[(0, it, k)]] + ([seeds[(0, it, k + 3)]] if level.debiased else [])
+                pairs = seed_plan.adam(0, it, k)  # one render, two on a debiased level
                 images[rig] = [
                     mi.render(scene, params, spp=half, spp_grad=half_grad, seed=s, seed_grad=g) for s, g in pairs
                 ]

@@ -54,8 +54,8 @@ from translucency.manifold.io import manifold_stimuli_dir
 from translucency.manifold.inverse import (
     DEBIASED_SEED_OFFSET,
     evaluate_error_debiased,
+    SeedPlan,
     evaluation_seeds,
-    fit_seeds,
     selection_seeds,
 )
 from translucency.manifold.model import load_manifold
@@ -102,8 +102,7 @@ def judge_seeds(point_seed: int, count: int, recipe: str, n_lightings: int, rend
     fit, evaluation or selection, nor another judgement's, so the judgements are fresh.
     """
     taken = evaluation_seeds(point_seed, n_lightings) | selection_seeds(point_seed, n_lightings)
-    for row in fit_seeds(point_seed, recipe, n_lightings):
-        taken.update(row[3:])
+    taken.update(SeedPlan.draw(point_seed, recipe, n_lightings).all())
     # the seeds of one judgement's renders, relative to its base (evaluate_error_debiased's convention)
     offsets = [j * DEBIASED_SEED_OFFSET + k for j in range(renders) for k in range(n_lightings)]
     seeds: list[int] = []
