@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from translucency.cli import given
+from translucency.cli import deferred, given
 
 __all__ = ["register"]
 
@@ -146,8 +146,9 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
     )
     p.add_argument(
         "--wilcoxon-method",
-        choices=("auto", "exact", "asymptotic"),
-        help="how the Wilcoxon p is computed (default: auto)",
+        choices=deferred("translucency.analysis.user_study.wilcoxon", "WILCOXON_METHODS"),
+        metavar="NAME",
+        help="how the Wilcoxon p is computed: auto, exact or asymptotic (default: auto)",
     )
     p.add_argument("--figure", metavar="PNG", help="also draw the per-condition figure (Figure 7/11 style) to this PNG")
     p.add_argument(
@@ -186,5 +187,10 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
         outputs=[("out", None)],
     )
     p.add_argument("dir", metavar="DIR", help="folder of the logged sessions (e.g. lanza2021_dynamic)")
-    p.add_argument("--format", choices=("lanza2021",), help="layout of the logs (default: lanza2021)")
+    p.add_argument(
+        "--format",
+        choices=deferred("translucency.studies.lanza_sessions", "SESSION_FORMATS"),
+        metavar="NAME",
+        help="layout of the logs (default: lanza2021, the only one)",
+    )
     p.add_argument("--out", required=True, metavar="CSV", help="trials CSV to write (atomically)")

@@ -6,6 +6,9 @@ from pathlib import Path
 
 from translucency.cli import deferred, given
 
+# the library's defaults and allowed values, from a module that imports nothing (the parser loads no manifold code)
+import translucency.manifold.defaults as manifold_defaults
+
 # The choices are the library's registry, read on first use (the parser imports no renderer); no
 # default here: an absent --recipe leaves the library's (manifold.inverse.DEFAULT_RECIPE).
 _RECIPES = deferred("translucency.manifold.inverse.recipes", "RECIPES")
@@ -22,12 +25,10 @@ def _build(args):
     return build_manifold(
         args.stimuli,
         args.out,
-        metric=args.metric,
-        n_neighbors=args.neighbors,
         distances=args.distances,
         debias=args.debias,
-        blend=args.blend,
         metric_weights=args.metric_weights,
+        **given(args, "metric", "n_neighbors", "blend"),
     )
 
 
@@ -40,7 +41,7 @@ def _stability(args):
 def _compare(args):
     from translucency.manifold.checks import compare_manifolds
 
-    return compare_manifolds(args.manifold_a, args.manifold_b, permutations=args.permutations, seed=args.seed)
+    return compare_manifolds(args.manifold_a, args.manifold_b, **given(args, "permutations", "seed"))
 
 
 def _grid(args):
@@ -98,7 +99,7 @@ def register(top, groups) -> None:
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="manifold folder to write")
     p.add_argument(
-        "--metric", default="cubic_root", metavar="NAME", help="metric of the distance matrix (default cubic_root)"
+        "--metric", metavar="NAME", help=f"metric of the distance matrix (default {manifold_defaults.DISTANCE_METRIC})"
     )
     p.add_argument(
         "--metric-weights",
@@ -106,7 +107,13 @@ def register(top, groups) -> None:
         metavar="FILE",
         help="with --metric learned: the weights.json of study learn-metric",
     )
-    p.add_argument("--neighbors", type=int, default=5, metavar="K", help="Isomap neighbours (default 5, as the paper)")
+    p.add_argument(
+        "--neighbors",
+        dest="n_neighbors",
+        type=int,
+        metavar="K",
+        help=f"Isomap neighbours (default {manifold_defaults.N_NEIGHBORS}, as the paper)",
+    )
     p.add_argument("--distances", type=Path, metavar="CSV", help="use this distances.csv instead of computing one")
     p.add_argument(
         "--debias",
@@ -115,9 +122,9 @@ def register(top, groups) -> None:
     )
     p.add_argument(
         "--blend",
-        choices=("log", "linear"),
-        default="log",
-        help="Eq. 5 parameter blend: log (sigma_t in log space, default) or linear (the paper's formula)",
+        choices=manifold_defaults.BLENDS,
+        help="Eq. 5 parameter blend: log (sigma_t in log space) or linear (the paper's formula) "
+        f"(default {manifold_defaults.DEFAULT_BLEND})",
     )
 
     p = add_command(sub, "stability", _stability, "leave-one-out Procrustes stability of a manifold")
@@ -126,8 +133,7 @@ def register(top, groups) -> None:
     p = add_command(sub, "compare", _compare, "Mantel test between two manifolds' distance matrices")
     p.add_argument("manifold_a", type=Path, metavar="DIR", help="first manifold folder")
     p.add_argument("manifold_b", type=Path, metavar="DIR", help="second manifold folder (the same materials)")
-    p.add_argument("--permutations", type=int, default=999, metavar="N", help="Mantel permutations (default 999)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the permutations (default 0)")
+    _mantel_options(p)
 
     p = add_command(sub, "grid", _grid, "parameters and image errors on an S x S grid inside the hull (grid.csv)")
     p.add_argument("--manifold", required=True, type=Path, metavar="DIR", help="manifold folder (manifold build)")
@@ -174,3 +180,14 @@ def register(top, groups) -> None:
         "upsampled; default: the recipe's, 128, or the stimuli's size when smaller)",
     )
     p.add_argument("--keep-start", action="store_true", help="return Eq. 5 where a selection render beats the optimum")
+
+
+def _mantel_options(p) -> None:
+    """--permutations and --seed of a Mantel test, of no default of their own (manifold compare, compare-human)."""
+    p.add_argument(
+        "--permutations",
+        type=int,
+        metavar="N",
+        help=f"Mantel permutations (default {manifold_defaults.MANTEL_PERMUTATIONS})",
+    )
+    p.add_argument("--seed", type=int, metavar="K", help="seed of the permutations (default: the library's)")

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+# report's --method values, from a module that imports nothing (the parser loads no pipeline)
+from translucency.reports.presets import METHODS
+
 __all__ = ["register"]
 
 # The pipeline's STEP_NAMES, spelled out so that building the parser does not import the pipeline
@@ -94,7 +97,7 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--method",
-        choices=("paper", "toolkit", "both"),
+        choices=METHODS,
         help="paper: the paper wherever it is explicit; toolkit: the project's own method; both: the two "
         "on the same renders plus an ablation table (default: paper at --scale paper, else toolkit)",
     )

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 # the library's defaults and file names, from a module that imports nothing (the parser loads no pipeline)
-from translucency.reports.presets import REPRODUCE_DEFAULTS as _DEFAULTS, RUNS_NAME, SUMMARY_NAME
+from translucency.reports.presets import METHODS, REPRODUCE_DEFAULTS as _DEFAULTS, RUNS_NAME, SUMMARY_NAME
 
 from .reports import _REPORT_FILES
 
@@ -38,7 +38,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder (default: the user cache dir)")
     p.add_argument(
         "--method",
-        choices=("paper", "toolkit", "both"),
+        choices=METHODS,
         help=f"paper, toolkit or both on the same renders (default {_DEFAULTS['method']})",
     )
     p.add_argument(

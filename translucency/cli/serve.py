@@ -15,6 +15,10 @@ import sys
 from pathlib import Path
 
 from translucency._web import admin_token_problem
+from translucency.cli import given
+
+# the editor's preview defaults, from a module that imports nothing (the parser loads no FastAPI)
+import translucency.editor.defaults as editor_defaults
 from translucency.errors import TranslucencyError
 
 __all__ = ["register", "build_app", "listen_socket"]
@@ -51,12 +55,16 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument(
         "--geometry",
-        default="statue",
         metavar="NAME|PATH",
-        help="editor preview geometry: a built-in name or a mesh path",
+        help=f"editor preview geometry: a built-in name or a mesh path (default {editor_defaults.PREVIEW_GEOMETRY})",
     )
     p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder for the preview")
-    p.add_argument("--preview-size", type=int, metavar="PX", help="editor preview resolution in pixels (default 128)")
+    p.add_argument(
+        "--preview-size",
+        type=int,
+        metavar="PX",
+        help=f"editor preview resolution in pixels (default {editor_defaults.PREVIEW_SIZE})",
+    )
     p.add_argument(
         "--workers",
         type=int,
@@ -67,7 +75,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "--preview-spp",
         type=int,
         metavar="N",
-        help="editor preview: samples per pixel at which refinement stops (default 64)",
+        help=f"editor preview: samples per pixel at which refinement stops (default {editor_defaults.PREVIEW_SPP})",
     )
     p.add_argument(
         "--completion-url",
@@ -134,17 +142,9 @@ def build_app(args: argparse.Namespace, token: str):
         user_study_config=args.user_study,
         db_path=args.db,
         admin_token=token,
-        geometry=args.geometry,
         cache_dir=args.cache,
         workers=getattr(args, "workers", None),  # None: the machine's cores
-        **{
-            k: v
-            for k, v in (
-                ("preview_size", getattr(args, "preview_size", None)),
-                ("preview_spp", getattr(args, "preview_spp", None)),
-            )
-            if v is not None
-        },
+        **given(args, *(name for name in ("geometry", "preview_size", "preview_spp") if hasattr(args, name))),
     )
 
 

@@ -39,6 +39,7 @@ from ..studies.editing import EditingStudyConfig, SessionLog, load_editing_study
 from ..studies.editing.service import EditingStudyService, start_point
 from . import routes_common, routes_editor, routes_study
 from .arguments import SESSION_COOKIE
+from .defaults import PREVIEW_GEOMETRY, PREVIEW_SIZE, PREVIEW_SPP
 from .colour import ColourPreviews
 from .preview import (
     PREVIEW_RFILTER,
@@ -97,10 +98,10 @@ def create_app(
     user_study_config: str | Path | None = None,
     db_path: str | Path | None = None,
     admin_token: str,
-    geometry: str | Path = "statue",
+    geometry: str | Path = PREVIEW_GEOMETRY,
     cache_dir: str | Path | None = None,
-    preview_size: int = 128,
-    preview_spp: int = 64,
+    preview_size: int = PREVIEW_SIZE,
+    preview_spp: int = PREVIEW_SPP,
     first_spp: int = 4,
     renderer: Callable[[str], RenderFunction] | None = None,
     model: ManifoldView | None = None,

@@ -15,6 +15,7 @@ from ..metrics.io import read_distances
 from ..metrics.matrix import metric_options
 from ..stimuli.distances import stimulus_set_distances
 from ..stimuli.io import read_stimulus_set
+from .defaults import DEFAULT_BLEND, DISTANCE_METRIC, N_NEIGHBORS
 from .embedding import IsomapManifold
 from .interpolation import check_blend
 from .io import write_manifold_folder
@@ -23,7 +24,7 @@ __all__ = ["build_manifold", "manifold_distances"]
 
 
 def manifold_distances(
-    stimuli_dir: str | os.PathLike, metric: str = "cubic_root", *, debias: bool = False
+    stimuli_dir: str | os.PathLike, metric: str = DISTANCE_METRIC, *, debias: bool = False
 ) -> pd.DataFrame:
     """The material x material distance matrix of a stimulus set, averaged over its lightings
     (``debias=True``: render noise removed, cubic root only; see docs/noise.md)."""
@@ -34,11 +35,11 @@ def build_manifold(
     stimuli_dir: str | os.PathLike,
     out_dir: str | os.PathLike,
     *,
-    metric: str = "cubic_root",
-    n_neighbors: int = 5,
+    metric: str = DISTANCE_METRIC,
+    n_neighbors: int = N_NEIGHBORS,
     distances: str | os.PathLike | pd.DataFrame | None = None,
     debias: bool = False,
-    blend: str = "log",
+    blend: str = DEFAULT_BLEND,
     metric_weights: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
     """Build a manifold folder from a stimulus set (the paper's Section 4.1).

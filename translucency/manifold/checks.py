@@ -11,6 +11,7 @@ import pandas as pd
 from ..analysis.mantel import mantel_test
 from ..analysis.procrustes import procrustes_distance
 from ..errors import ManifoldError
+from .defaults import MANTEL_PERMUTATIONS, N_NEIGHBORS
 from .embedding import IsomapManifold
 from .io import manifold_provenance, read_manifold_distances
 
@@ -55,7 +56,7 @@ class StabilityResult:
         }
 
 
-def leave_one_out_stability(distances: pd.DataFrame, *, n_neighbors: int = 5) -> StabilityResult:
+def leave_one_out_stability(distances: pd.DataFrame, *, n_neighbors: int = N_NEIGHBORS) -> StabilityResult:
     """M leave-one-out Isomaps, each aligned to the full one by Procrustes (the paper's d_P).
 
     Parameters
@@ -105,7 +106,7 @@ def manifold_stability(mdir: str | os.PathLike) -> StabilityResult:
 
 
 def compare_manifolds(
-    mdir_a: str | os.PathLike, mdir_b: str | os.PathLike, *, permutations: int = 999, seed: int = 0
+    mdir_a: str | os.PathLike, mdir_b: str | os.PathLike, *, permutations: int = MANTEL_PERMUTATIONS, seed: int = 0
 ) -> dict:
     """Mantel test (Pearson) between two manifolds' distance matrices over their shared materials.
 
@@ -124,7 +125,7 @@ def generality_table(
     distances: dict[str, pd.DataFrame],
     *,
     reference: str | None = None,
-    permutations: int = 999,
+    permutations: int = MANTEL_PERMUTATIONS,
     seed: int = 0,
 ) -> pd.DataFrame:
     """The paper's Table 2: Mantel r between a reference geometry's manifold and each other geometry's.

@@ -27,6 +27,7 @@ from .._output import save_figure
 from ..analysis.mantel import mantel_test
 from ..analysis.procrustes import ProcrustesResult, procrustes_alignment
 from ..errors import InputFileError, ManifoldError
+from .defaults import MANTEL_PERMUTATIONS
 from .io import read_coords, read_manifold_distances
 
 __all__ = ["aligned_pair", "compare_with_human", "human_comparison_figure", "human_distances", "read_human_coords"]
@@ -119,7 +120,7 @@ def compare_with_human(
     manifold_dir: str | os.PathLike,
     human: str | os.PathLike,
     *,
-    permutations: int = 999,
+    permutations: int = MANTEL_PERMUTATIONS,
     seed: int = 0,
     figure: str | os.PathLike | None = None,
     top: int = 5,

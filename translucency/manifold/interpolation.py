@@ -37,6 +37,7 @@ import pandas as pd
 
 from ..errors import ManifoldError
 from ..stimuli.materials import BOUNDS, PARAMETERS, Material
+from .defaults import BLENDS, DEFAULT_BLEND
 
 __all__ = [
     "TriangleKernelInterpolator",
@@ -49,9 +50,6 @@ __all__ = [
 
 #: Parameters interpolated in log space under ``blend="log"``.
 LOG_PARAMETERS = ("sigma_t",)
-#: Eq. 5 blends: ``linear`` (the paper's formula) and ``log`` (sigma_t geometrically; the toolkit's).
-BLENDS = ("linear", "log")
-DEFAULT_BLEND = "log"
 
 
 def check_blend(blend: str) -> str:

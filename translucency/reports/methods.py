@@ -13,6 +13,7 @@ from ..errors import TranslucencyError
 from ..manifold.interpolation import check_blend
 from ..manifold.inverse import DEFAULT_RECIPE, get_recipe
 from ..stimuli.scene import DEFAULT_DISTRIBUTION, DISTRIBUTIONS
+from .presets import METHODS
 
 __all__ = ["Method", "METHODS", "PAPER_METHOD", "TOOLKIT_METHOD", "methods_of"]
 
@@ -73,7 +74,6 @@ TOOLKIT_METHOD = Method(
     match_thickness=True,
     table2_first_batch=True,
 )
-METHODS = ("paper", "toolkit", "both")
 
 
 def methods_of(name: str) -> tuple[Method, ...]:

@@ -1,7 +1,10 @@
 """The defaults and file names of ``translucency reproduce``, in a module that imports nothing, so that the
 command-line parser reads them (its help texts) without loading the pipeline."""
 
-__all__ = ["REPRODUCE_DEFAULTS", "SUMMARY_NAME", "RUNS_NAME"]
+__all__ = ["METHODS", "REPRODUCE_DEFAULTS", "SUMMARY_NAME", "RUNS_NAME"]
+
+#: ``--method`` values of report and reproduce: the paper's method, the toolkit's, or both on the same renders.
+METHODS = ("paper", "toolkit", "both")
 
 #: The run's summary in the output folder (kept in the repo as docs/reproduction/paper-count.json).
 SUMMARY_NAME = "paper-count.json"

@@ -29,7 +29,10 @@ from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .subjects import _check_likert, _condition_order
 
-__all__ = ["paired_trials", "wilcoxon_signed_rank"]
+__all__ = ["WILCOXON_METHODS", "paired_trials", "wilcoxon_signed_rank"]
+
+#: How the p-value is computed (the first: the default): exact below scipy's size limit, else asymptotic; or either.
+WILCOXON_METHODS = ("auto", "exact", "asymptotic")
 
 
 def paired_trials(
@@ -150,7 +153,7 @@ def wilcoxon_signed_rank(
     subject: str = "participant_id",
     pair_keys: Sequence[str] = ("target_id", "lighting"),
     conditions: Sequence[str] | None = None,
-    method: str = "auto",
+    method: str = WILCOXON_METHODS[0],
     likert_range: tuple[int, int] | None = (1, 7),
 ) -> pd.DataFrame:
     """Wilcoxon signed-rank test of ``dv`` between conditions on trial-level pairs.
@@ -198,7 +201,7 @@ def wilcoxon_signed_rank(
     D. S. Kerby, "The simple difference formula: an approach to teaching nonparametric
     correlation", Comprehensive Psychology 3, 2014 (matched-pairs rank-biserial correlation).
     """
-    if method not in ("auto", "exact", "asymptotic"):
+    if method not in WILCOXON_METHODS:
         raise AnalysisError(f"Wilcoxon method {method!r}; choose auto, exact or asymptotic")
     check_columns(trials, [dv, condition, subject, *pair_keys], "wilcoxon_signed_rank")
     values = numeric_column(trials, dv)
