@@ -118,3 +118,120 @@ def test_old_spelling_works_with_one_warning_line(argv, old, new, dest, value, c
     for name in argv[:2] if argv[0] in cli._GROUPS else argv[:1]:
         parser = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[name]
     assert f"{old} " not in parser.format_help() and new in parser.format_help()
+
+
+# (argv, the library function's module and name, its parameters that the absent options leave alone)
+_LIBRARY_DEFAULTS = [
+    (
+        ["study", "simulate", "--study", "s", "--out", "o.csv"],
+        "translucency.studies.triplets.simulate",
+        "simulate_study",
+        ("metric", "participants", "random_fraction", "slope", "lapse", "seed", "answer_format"),
+    ),
+    (
+        ["study", "evaluate-matching", "d", "--metric", "cubic_root"],
+        "translucency.studies.matching.evaluate",
+        "evaluate_matching_study",
+        ("format", "downsample", "n_boot", "confidence", "seed"),
+    ),
+    (
+        ["study", "matching-from-sessions", "--trials", "t.csv", "--out", "o"],
+        "translucency.studies.matching.sessions",
+        "matching_from_sessions",
+        ("axis", "steps", "geometry", "resolution", "spp", "seed"),
+    ),
+    (
+        ["study", "embed", "--dims", "2", "--out", "o"],
+        "translucency.studies.triplets.embedding",
+        "embed",
+        ("method", "format", "seed", "n_init"),
+    ),
+    (
+        ["study", "learn-metric", "--out", "o"],
+        "translucency.studies.triplets.learned_metric",
+        "learn_metric",
+        ("format", "seed", "l2", "n_boot", "net"),
+    ),
+    (
+        ["study", "accuracy", "--votes", "v.csv", "--images", "i", "--metric", "cubic_root"],
+        "translucency.studies.triplets.evaluate",
+        "study_accuracy",
+        ("n_boot", "confidence", "seed"),
+    ),
+    (
+        ["manifold", "build", "--stimuli", "s", "--out", "o"],
+        "translucency.manifold.build",
+        "build_manifold",
+        ("metric", "n_neighbors", "blend"),
+    ),
+    (["manifold", "compare", "a", "b"], "translucency.manifold.checks", "compare_manifolds", ("permutations", "seed")),
+]
+
+
+@pytest.mark.parametrize("argv, module, name, params", _LIBRARY_DEFAULTS, ids=lambda v: getattr(v, "__name__", None))
+def test_an_absent_option_leaves_the_library_default(argv, module, name, params, tmp_path, monkeypatch):
+    # the parser keeps no copy of these defaults: the handler must not pass a value of its own
+    import importlib
+    import inspect
+
+    from translucency.errors import TranslucencyError
+
+    library = importlib.import_module(module)
+    defaults = inspect.signature(getattr(library, name)).parameters
+    seen: dict = {}
+
+    def record(*args, **kwargs):
+        seen["called"] = kwargs
+        raise TranslucencyError("recorded")
+
+    monkeypatch.setattr(library, name, record)
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 1
+    passed = seen["called"]  # the handler called the library function
+    assert {p: passed.get(p, defaults[p].default) for p in params} == {p: defaults[p].default for p in params}
+
+
+def test_design_spec_defaults_apply_when_the_options_are_absent(tmp_path, monkeypatch):
+    import dataclasses
+
+    from translucency.errors import TranslucencyError
+    from translucency.studies.triplets import design
+
+    seen = {}
+
+    def record(stimuli, out, *, spec, **kwargs):
+        seen["spec"] = spec
+        raise TranslucencyError("recorded")
+
+    monkeypatch.setattr(design, "create_study", record)
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["study", "design", "--stimuli", "s", "--out", "o"]) == 1
+    assert seen["spec"] == design.DesignSpec()
+    assert {f.name for f in dataclasses.fields(design.DesignSpec)} == {
+        "answers_per_triplet",
+        "hit_size",
+        "controls_per_hit",
+        "seed",
+        "image_display",
+    }
+
+
+def test_help_reads_the_library_defaults(capsys):
+    # the values in the help texts are the library's, read from its light defaults modules
+    from translucency.studies.matching import sessions
+    from translucency.studies.triplets.simulate import simulate_study
+
+    for argv, function, param, shown in [
+        (["study", "simulate"], simulate_study, "participants", "default {}"),
+        (["study", "matching-from-sessions"], sessions.matching_from_sessions, "steps", "default {}"),
+    ]:
+        with pytest.raises(SystemExit):
+            cli.main([*argv, "--help"])
+        value = inspect_default(function, param)
+        assert shown.format(value) in capsys.readouterr().out
+
+
+def inspect_default(function, param):
+    import inspect
+
+    return inspect.signature(function).parameters[param].default

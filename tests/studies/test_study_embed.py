@@ -14,10 +14,9 @@ from _twoafc_helpers import make_stimulus_set
 from translucency.analysis.accuracy import votes_accuracy
 from translucency.analysis.ordinal_embedding import EMBEDDING_METHODS, split_triplets
 from translucency.cli import main
-from translucency.cli.human_space import EMBED_FORMAT_NAMES, EMBEDDING_METHOD_NAMES
 from translucency.manifold.build import build_manifold
 from translucency.studies.triplets.design import DesignSpec, create_study
-from translucency.studies.triplets.embedding import EMBED_FORMATS, material_votes
+from translucency.studies.triplets.embedding import material_votes
 from translucency.studies.triplets.importer import import_batch_results
 from translucency.studies.io import read_study, write_responses
 from translucency.studies.triplets.simulate import simulate_batch_results
@@ -73,10 +72,6 @@ def simulated(tmp_path_factory):
 def _run(capsys, *argv):
     assert main([*map(str, argv), "--json"]) == 0, capsys.readouterr().err
     return json.loads(capsys.readouterr().out)
-
-
-def test_the_parser_lists_the_library_choices():
-    assert EMBEDDING_METHOD_NAMES == EMBEDDING_METHODS and EMBED_FORMAT_NAMES == EMBED_FORMATS
 
 
 @pytest.mark.parametrize("method", EMBEDDING_METHODS)

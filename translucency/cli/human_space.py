@@ -8,12 +8,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from translucency.cli import deferred, given
+
+# the library's defaults and allowed values, from modules that import nothing (the parser loads no study
+# or manifold code); the embedding methods are the fitter's registry, read on first use
+import translucency.studies.triplets.defaults as study_defaults
+
 __all__ = ["register"]
 
-# translucency.analysis.ordinal_embedding.EMBEDDING_METHODS and studies.triplets.embedding.EMBED_FORMATS,
-# spelled out so that building the parser imports neither (tests/studies/test_embedding.py checks them).
-EMBEDDING_METHOD_NAMES = ("soe", "tste", "ckl")
-EMBED_FORMAT_NAMES = ("study", "lagunas2019")
+_EMBEDDING_METHODS = deferred("translucency.analysis.ordinal_embedding", "EMBEDDING_METHODS")
 
 
 def _format_embed(result: dict) -> str:
@@ -35,14 +38,11 @@ def _embed(args: argparse.Namespace) -> dict:
     result = embed(
         out=args.out,
         dims=args.dims,
-        method=args.method,
-        format=args.format,
         responses=args.responses,
         study=args.study,
         data=args.data,
         test_fraction=args.test_fraction,
-        seed=args.seed,
-        n_init=args.starts,
+        **given(args, "method", "format", "seed", "n_init"),
     )
     result["_text"] = _format_embed(result)
     return result
@@ -51,13 +51,12 @@ def _embed(args: argparse.Namespace) -> dict:
 def _compare_human(args: argparse.Namespace) -> dict:
     from translucency.manifold.human import compare_with_human
 
-    return compare_with_human(
-        args.manifold, args.human, permutations=args.permutations, seed=args.seed, figure=args.figure
-    )
+    return compare_with_human(args.manifold, args.human, figure=args.figure, **given(args, "permutations", "seed"))
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from translucency.cli import add_command, deferred
+    from translucency.cli import add_command
+    from translucency.cli.manifold import _mantel_options
 
     STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
     MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")
@@ -80,9 +79,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument(
         "--format",
-        choices=EMBED_FORMAT_NAMES,
-        default="study",
-        help="study (--responses and --study, default) or lagunas2019 (DIR)",
+        choices=study_defaults.EMBED_FORMATS,
+        help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
     )
     p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
     p.add_argument(
@@ -91,18 +89,24 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--dims", type=int, required=True, metavar="K", help="dimensions of the embedding")
     p.add_argument(
         "--method",
-        choices=EMBEDDING_METHOD_NAMES,
-        default="soe",
-        help="loss: soe (soft ordinal embedding, default), tste (t-STE) or ckl (crowd kernel)",
+        choices=_EMBEDDING_METHODS,
+        metavar="NAME",
+        help=f"loss: soe (soft ordinal embedding), tste (t-STE) or ckl (crowd kernel) (default {study_defaults.EMBEDDING_METHOD})",
     )
     p.add_argument(
         "--test-fraction",
         type=float,
         metavar="X",
-        help="share of the triplets held out to score the embedding (format study; default 0.2)",
+        help=f"share of the triplets held out to score the embedding (format study; default {study_defaults.TEST_FRACTION})",
     )
-    p.add_argument("--starts", type=int, default=4, metavar="N", help="random starts, the lowest loss kept (default 4)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the split and the starts (default 0)")
+    p.add_argument(
+        "--starts",
+        dest="n_init",
+        type=int,
+        metavar="N",
+        help=f"random starts, the lowest loss kept (default {study_defaults.N_INIT})",
+    )
+    p.add_argument("--seed", type=int, metavar="K", help="seed of the split and the starts (default: the library's)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for coords.csv and embedding.json")
 
     p = add_command(
@@ -123,5 +127,4 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         metavar="PNG",
         help="figure to write (default: compare_human_<manifold folder>.png beside --human)",
     )
-    p.add_argument("--permutations", type=int, default=999, metavar="N", help="Mantel permutations (default 999)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the permutations (default 0)")
+    _mantel_options(p)

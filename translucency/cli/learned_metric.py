@@ -8,6 +8,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from translucency.cli import given
+
+# the library's defaults and allowed values, from a module that imports nothing (the parser loads no torch)
+import translucency.studies.triplets.defaults as study_defaults
+
 __all__ = ["register"]
 
 
@@ -32,17 +37,13 @@ def _learn(args: argparse.Namespace) -> dict:
 
     result = learn_metric(
         out=args.out,
-        format=args.format,
         responses=args.responses,
         study=args.study,
         data=args.data,
         test_fraction=args.test_fraction,
-        seed=args.seed,
-        l2=args.l2,
-        n_boot=args.bootstrap,
-        net=args.lpips_net,
         lpips_weights=args.lpips_weights,
         device=args.device,
+        **given(args, "format", "seed", "l2", "n_boot", "net"),
     )
     result["_text"] = _format(result)
     return result
@@ -71,9 +72,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument(
         "--format",
-        choices=("study", "lagunas2019"),
-        default="study",
-        help="study (--responses and --study, default) or lagunas2019 (DIR)",
+        choices=study_defaults.EMBED_FORMATS,
+        help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
     )
     p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
     p.add_argument("--study", type=Path, metavar="DIR", help="the study folder (its images and stimuli.csv)")
@@ -81,14 +81,26 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "--test-fraction",
         type=float,
         metavar="X",
-        help="share of the material triplets held out, as study embed holds them out (format study; default 0.2)",
+        help="share of the material triplets held out, as study embed holds them out "
+        f"(format study; default {study_defaults.TEST_FRACTION})",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the split and the start (default 0)")
-    p.add_argument("--l2", type=float, default=1e-3, metavar="X", help="penalty on the scaled weights (default 1e-3)")
+    p.add_argument("--seed", type=int, metavar="K", help="seed of the split and the start (default: the library's)")
     p.add_argument(
-        "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates of test_accuracy (default 1000)"
+        "--l2", type=float, metavar="X", help=f"penalty on the scaled weights (default {study_defaults.LEARNED_L2:g})"
     )
-    p.add_argument("--lpips-net", default="squeeze", metavar="NAME", help="backbone: squeeze (default), alex or vgg")
+    p.add_argument(
+        "--bootstrap",
+        dest="n_boot",
+        type=int,
+        metavar="N",
+        help=f"bootstrap replicates of test_accuracy (default {study_defaults.N_BOOT})",
+    )
+    p.add_argument(
+        "--lpips-net",
+        dest="net",
+        metavar="NAME",
+        help=f"backbone: squeeze, alex or vgg (default {study_defaults.LEARNED_NET})",
+    )
     p.add_argument(
         "--lpips-weights",
         type=Path,

@@ -12,6 +12,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from translucency.cli import given
+
+# the library's defaults, from a module that imports nothing (the parser loads no study code)
+import translucency.studies.triplets.defaults as study_defaults
+
 from .studies_triplets import register_design, register_export, register_export_data, register_import, register_simulate
 from .studies_matching import register_evaluate_matching, register_matching_from_sessions
 
@@ -22,7 +27,7 @@ def _filter(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.filtering import filter_responses_file
 
     result = filter_responses_file(
-        args.responses, args.out, threshold=args.threshold, keep_unchecked=args.keep_unchecked
+        args.responses, args.out, keep_unchecked=args.keep_unchecked, **given(args, "threshold")
     )
     ids = ", ".join(result["discarded_ids"]) or "none"
     result["_text"] = ("(SIMULATED participants) " if result["simulated"] else "") + (
@@ -61,9 +66,7 @@ def _accuracy(args: argparse.Namespace) -> dict:
         metric=args.metric,
         votes=args.votes,
         responses=args.responses,
-        n_boot=args.bootstrap,
-        confidence=args.confidence,
-        seed=args.seed,
+        **_bootstrap(args, "confidence", "seed"),
         metric_weights=args.metric_weights,
         lpips_net=args.lpips_net,
         lpips_weights=args.lpips_weights,
@@ -92,8 +95,7 @@ def _table(args: argparse.Namespace) -> dict:
         out_dir=args.out,
         votes=args.votes,
         responses=args.responses,
-        n_boot=args.bootstrap,
-        seed=args.seed,
+        **_bootstrap(args, "seed"),
     )
     skipped = "".join(f"\nskipped {k}: {v}" for k, v in result["skipped"].items())
     result["_text"] = (
@@ -105,7 +107,17 @@ def _table(args: argparse.Namespace) -> dict:
 def _agreement(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.evaluate import study_agreement
 
-    return study_agreement(votes=args.votes, responses=args.responses, raters=args.raters, seed=args.seed, out=args.out)
+    return study_agreement(
+        votes=args.votes, responses=args.responses, raters=args.raters, out=args.out, **given(args, "seed")
+    )
+
+
+def _bootstrap(args: argparse.Namespace, *names: str) -> dict:
+    """--bootstrap (as n_boot) and ``names``, where given: the library's defaults otherwise."""
+    options = given(args, *names)
+    if args.bootstrap is not None:
+        options["n_boot"] = args.bootstrap
+    return options
 
 
 def _answers_source(p: argparse.ArgumentParser) -> None:
@@ -158,9 +170,8 @@ def _register_filter(study: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--threshold",
         type=float,
-        default=0.75,
         metavar="X",
-        help="minimum control accuracy (default 0.75; see docs/studies.md)",
+        help=f"minimum control accuracy (default {study_defaults.DEFAULT_CONTROL_THRESHOLD}; see docs/studies.md)",
     )
     p.add_argument("--keep-unchecked", action="store_true", help="keep participants who saw no control trial")
 
@@ -193,13 +204,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
         metavar="PATH",
         help="backbone weights file of lpips or learned (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)",
     )
-    p.add_argument(
-        "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates (0: no intervals; default 1000)"
-    )
-    p.add_argument(
-        "--confidence", type=float, default=0.95, metavar="X", help="level of the bootstrap intervals (default 0.95)"
-    )
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="bootstrap seed (default 0)")
+    _bootstrap_options(p, confidence=True)
 
 
 def _register_table(study: argparse._SubParsersAction) -> None:
@@ -231,10 +236,7 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         help="the learned metric's weights.json (study learn-metric); without it learned is skipped with its reason",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for table1.csv and table1.md")
-    p.add_argument(
-        "--bootstrap", type=int, default=1000, metavar="N", help="bootstrap replicates (0: no intervals; default 1000)"
-    )
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="bootstrap seed (default 0)")
+    _bootstrap_options(p, confidence=False)
 
 
 def _register_agreement(study: argparse._SubParsersAction) -> None:
@@ -253,6 +255,24 @@ def _register_agreement(study: argparse._SubParsersAction) -> None:
         "--raters", type=int, metavar="N", help="answers per triplet for kappa (default: the most common count)"
     )
     p.add_argument(
-        "--seed", type=int, default=0, metavar="K", help="seed of the subsampling to --raters answers (default 0)"
+        "--seed", type=int, metavar="K", help="seed of the subsampling to --raters answers (default: the library's)"
     )
     p.add_argument("--out", type=Path, metavar="CSV", help="per-triplet agreement CSV to write")
+
+
+def _bootstrap_options(p: argparse.ArgumentParser, *, confidence: bool) -> None:
+    """--bootstrap, --confidence (where the command takes one) and --seed, of no default of their own."""
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        metavar="N",
+        help=f"bootstrap replicates (0: no intervals; default {study_defaults.N_BOOT})",
+    )
+    if confidence:
+        p.add_argument(
+            "--confidence",
+            type=float,
+            metavar="X",
+            help=f"level of the bootstrap intervals (default {study_defaults.CONFIDENCE})",
+        )
+    p.add_argument("--seed", type=int, metavar="K", help="bootstrap seed (default: the library's)")

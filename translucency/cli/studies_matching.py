@@ -8,6 +8,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from translucency.cli import given
+
+# the library's defaults and allowed values, from a module that imports nothing (the parser loads no
+# study code or renderer)
+import translucency.studies.matching.defaults as matching_defaults
+
 __all__ = ["register_evaluate_matching", "register_matching_from_sessions"]
 
 
@@ -41,17 +47,13 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
     result = evaluate_matching_study(
         args.dir,
         metric=args.metric,
-        format=args.format,
         lpips_net=args.lpips_net,
         lpips_weights=args.lpips_weights,
         device=args.device,
         metric_weights=args.metric_weights,
-        downsample=args.downsample,
-        n_boot=args.bootstrap,
-        confidence=args.confidence,
-        seed=args.seed,
         out=args.out,
         cache_dir=args.cache,
+        **given(args, "format", "downsample", "n_boot", "confidence", "seed"),
     )
     result.pop("_result", None)
     result["_text"] = _format_matching(result)
@@ -59,7 +61,7 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
 
 
 def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
+    from translucency.cli import add_command
 
     p = add_command(
         study,
@@ -72,10 +74,9 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
     p.add_argument("dir", metavar="DIR", help="the study folder (lanza2021_dynamic, or trials.csv + candidates.csv)")
     p.add_argument(
         "--format",
-        choices=deferred("translucency.studies.matching.evaluate", "MATCHING_FORMATS"),
-        default="lanza2021",
+        choices=matching_defaults.MATCHING_FORMATS,
         metavar="NAME",
-        help="layout of DIR: %(choices)s (default lanza2021)",
+        help=f"layout of DIR: %(choices)s (default {matching_defaults.MATCHING_FORMATS[0]})",
     )
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
     p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
@@ -87,17 +88,23 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--downsample",
         type=int,
-        default=1,
         metavar="K",
-        help="box-average KxK blocks of the linear images first (default 1)",
+        help=f"box-average KxK blocks of the linear images first (default {matching_defaults.DOWNSAMPLE})",
     )
     p.add_argument(
-        "--bootstrap", type=int, default=1000, metavar="N", help="participant resamples (0: no intervals; default 1000)"
+        "--bootstrap",
+        dest="n_boot",
+        type=int,
+        metavar="N",
+        help=f"participant resamples (0: no intervals; default {matching_defaults.N_BOOT})",
     )
     p.add_argument(
-        "--confidence", type=float, default=0.95, metavar="X", help="level of the bootstrap intervals (default 0.95)"
+        "--confidence",
+        type=float,
+        metavar="X",
+        help=f"level of the bootstrap intervals (default {matching_defaults.CONFIDENCE})",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="bootstrap seed (default 0)")
+    p.add_argument("--seed", type=int, metavar="K", help="bootstrap seed (default: the library's)")
     p.add_argument("--cache", type=Path, metavar="DIR", help="folder to keep the distances in (keyed by image content)")
     p.add_argument("--out", type=Path, metavar="CSV", help="per-cell table CSV to write (atomically)")
 
@@ -110,14 +117,9 @@ def _matching_from_sessions(args: argparse.Namespace) -> dict:
         args.out,
         target_lighting=args.target_lighting,
         targets=args.targets,
-        axis=args.axis,
-        steps=args.steps,
-        geometry=args.geometry,
-        resolution=args.resolution,
-        spp=args.spp,
-        seed=args.seed,
         cache_dir=args.cache,
         stimuli=args.stimuli,
+        **given(args, "axis", "steps", "geometry", "resolution", "spp", "seed"),
     )
     result["_text"] = (
         f"{result['n_trials']} trials in {result['cells']} cells, {result['n_candidates']} candidates "
@@ -175,19 +177,22 @@ def register_matching_from_sessions(study: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--axis",
         choices=deferred("translucency.studies.matching.sessions", "AXES"),
-        default="path",
         metavar="NAME",
-        help="candidate family: path (target to final and beyond) or one parameter (%(choices)s; default path)",
+        help="candidate family: path (target to final and beyond) or one parameter "
+        f"(%(choices)s; default {matching_defaults.AXIS})",
     )
-    p.add_argument("--steps", type=int, default=7, metavar="N", help="candidates per family (default 7)")
+    p.add_argument("--steps", type=int, metavar="N", help=f"candidates per family (default {matching_defaults.STEPS})")
     p.add_argument(
-        "--geometry", default="sphere", metavar="NAME|PATH", help="geometry name or mesh file (default sphere)"
+        "--geometry", metavar="NAME|PATH", help=f"geometry name or mesh file (default {matching_defaults.GEOMETRY})"
     )
     p.add_argument(
-        "--resolution", type=int, default=64, metavar="N", help="image width and height in pixels (default 64)"
+        "--resolution",
+        type=int,
+        metavar="N",
+        help=f"image width and height in pixels (default {matching_defaults.RESOLUTION})",
     )
-    p.add_argument("--spp", type=int, default=64, metavar="N", help="samples per pixel (default 64)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="render seed (default 0)")
+    p.add_argument("--spp", type=int, metavar="N", help=f"samples per pixel (default {matching_defaults.SPP})")
+    p.add_argument("--seed", type=int, metavar="N", help="render seed (default: the library's)")
     p.add_argument(
         "--cache", type=Path, metavar="DIR", help="render cache folder (default: the toolkit's render cache)"
     )

@@ -10,19 +10,18 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from translucency.cli import given
+
+# the library's defaults and allowed values, from a module that imports nothing (the parser loads no study code)
+import translucency.studies.triplets.defaults as study_defaults
+
 __all__ = ["register_design", "register_export", "register_import", "register_export_data", "register_simulate"]
 
 
 def _design(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.design import DesignSpec, create_study
 
-    spec = DesignSpec(
-        answers_per_triplet=args.answers_per_triplet,
-        hit_size=args.hit_size,
-        controls_per_hit=args.controls_per_hit,
-        seed=args.seed,
-        image_display=args.image_display,
-    )
+    spec = DesignSpec(**given(args, "answers_per_triplet", "hit_size", "controls_per_hit", "seed", "image_display"))
     lightings = [x.strip() for x in args.lightings.split(",") if x.strip()] if args.lightings else None
     materials = args.count if args.count is not None else args.material_ids
     return create_study(
@@ -34,12 +33,12 @@ def _export(args: argparse.Namespace) -> dict:
     if args.format == "jspsych":
         from translucency.studies.triplets.jspsych import export_jspsych, save_option
 
-        save, save_url = save_option(args.save)
+        # an absent --save leaves export_jspsych's default
+        saving = dict(zip(("save", "save_url"), save_option(args.save))) if args.save is not None else {}
         return export_jspsych(
             args.study,
             args.out,
-            save=save,
-            save_url=save_url,
+            **saving,
             completion_url=args.completion_url,
             completion_code=args.completion_code,
             jspsych_dir=args.jspsych_dir,
@@ -86,14 +85,8 @@ def _simulate(args: argparse.Namespace) -> dict:
     return simulate_study(
         args.study,
         args.out,
-        metric=args.metric,
         images_dir=args.images,
-        participants=args.participants,
-        random_fraction=args.random_fraction,
-        slope=args.slope,
-        lapse=args.lapse,
-        seed=args.seed,
-        answer_format=args.answer_format,
+        **given(args, "metric", "participants", "random_fraction", "slope", "lapse", "seed", "answer_format"),
     )
 
 
@@ -122,24 +115,29 @@ def register_design(study: argparse._SubParsersAction) -> None:
     ids = chosen.add_argument("--material-ids", metavar="ID,ID", help="comma-separated material ids (default: all)")
     add_deprecated_alias(p, "--materials", ids, use="--count N or --material-ids ID,ID")  # a count or ids, as before
     p.add_argument("--lightings", metavar="L,L", help="comma-separated lightings (default: all in the set)")
-    p.add_argument("--controls-per-hit", type=int, default=2, metavar="N", help="control trials per HIT (default 2)")
-    p.add_argument("--hit-size", type=int, default=40, metavar="N", help="test triplets per HIT (default 40)")
+    p.add_argument(
+        "--controls-per-hit",
+        type=int,
+        metavar="N",
+        help=f"control trials per HIT (default {study_defaults.CONTROLS_PER_HIT})",
+    )
+    p.add_argument(
+        "--hit-size", type=int, metavar="N", help=f"test triplets per HIT (default {study_defaults.HIT_SIZE})"
+    )
     p.add_argument(
         "--answers-per-triplet",
         type=int,
-        default=5,
         metavar="N",
-        help="participants per HIT = answers per triplet (default 5)",
+        help=f"participants per HIT = answers per triplet (default {study_defaults.ANSWERS_PER_TRIPLET})",
     )
     p.add_argument(
         "--image-display",
-        choices=("pixelated", "native"),
-        default="pixelated",
+        choices=study_defaults.IMAGE_DISPLAYS,
         help="how the runner shows the images: scaled by a whole number without smoothing, or at their "
-        "pixel size; stored in study.json, 'serve --image-display' overrides it (default: pixelated)",
+        f"pixel size; stored in study.json, 'serve --image-display' overrides it (default: {study_defaults.IMAGE_DISPLAY})",
     )
     p.add_argument(
-        "--seed", type=int, default=0, metavar="K", help="seed of the triplet order and HIT packing (default 0)"
+        "--seed", type=int, metavar="K", help="seed of the triplet order and HIT packing (default: the library's)"
     )
     p.add_argument(
         "--chromatic",
@@ -176,10 +174,9 @@ def register_export(study: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--save",
         nargs="+",
-        default=["local"],
         metavar="MODE",
         help="jspsych: where the data go: local (the browser downloads them), jatos (jatos.js) or "
-        "url URL (a POST of the JSON data, e.g. to a runner's /jspsych) (default: local)",
+        f"url URL (a POST of the JSON data, e.g. to a runner's /jspsych) (default: {study_defaults.SAVE_MODES[0]})",
     )
     p.add_argument(
         "--completion-url",
@@ -311,33 +308,37 @@ def register_simulate(study: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--metric",
-        default="cubic_root",
         metavar="NAME",
-        help="metric the simulated observers perceive (default cubic_root)",
+        help=f"metric the simulated observers perceive (default {study_defaults.SIMULATED_METRIC})",
     )
-    p.add_argument("--participants", type=int, default=20, metavar="N", help="simulated participants (default 20)")
     p.add_argument(
-        "--random-fraction", type=float, default=0.2, metavar="X", help="share of random clickers (default 0.2)"
+        "--participants",
+        type=int,
+        metavar="N",
+        help=f"simulated participants (default {study_defaults.SIMULATED_PARTICIPANTS})",
+    )
+    p.add_argument(
+        "--random-fraction",
+        type=float,
+        metavar="X",
+        help=f"share of random clickers (default {study_defaults.RANDOM_FRACTION})",
     )
     p.add_argument(
         "--slope",
         type=float,
-        default=2.0,
         metavar="X",
-        help="psychometric slope in median-difference units (default 2)",
+        help=f"psychometric slope in median-difference units (default {study_defaults.SLOPE:g})",
     )
     p.add_argument(
         "--lapse",
         type=float,
-        default=0.02,
         metavar="X",
-        help="attention-slip rate of attentive observers (default 0.02)",
+        help=f"attention-slip rate of attentive observers (default {study_defaults.LAPSE})",
     )
     p.add_argument(
         "--answer-format",
-        choices=["json", "flat"],
-        default="json",
-        help="Answer.taskAnswers JSON (default) or flattened Answer.* columns",
+        choices=study_defaults.ANSWER_FORMATS,
+        help=f"Answer.taskAnswers JSON or flattened Answer.* columns (default {study_defaults.ANSWER_FORMATS[0]})",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the simulated answers (default 0)")
+    p.add_argument("--seed", type=int, metavar="K", help="seed of the simulated answers (default: the library's)")
     p.add_argument("--out", type=Path, required=True, metavar="CSV", help="Batch-results CSV to write")

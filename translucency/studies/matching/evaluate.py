@@ -49,6 +49,7 @@ from ...errors import InputFileError, StudyError
 from ...images import read_image
 from ...metrics import get as get_metric
 from ...metrics.matrix import metric_options
+from .defaults import CONFIDENCE, DOWNSAMPLE, MATCHING_FORMATS, N_BOOT
 from ..lanza_sessions import read_lanza2021
 
 __all__ = [
@@ -62,8 +63,6 @@ __all__ = [
     "evaluate_matching_study",
 ]
 
-#: ``--format`` values of ``translucency study evaluate-matching``.
-MATCHING_FORMATS = ("lanza2021", "tidy")
 #: The cell keys of the lanza2021 data set.
 LANZA2021_KEYS = ("pf", "target_density", "match_position")
 _CACHE_VERSION = 1
@@ -288,7 +287,7 @@ def candidate_distances(
     metric: str,
     *,
     options: Mapping[str, Any] | None = None,
-    downsample: int = 1,
+    downsample: int = DOWNSAMPLE,
     cache_dir: str | os.PathLike | None = None,
     show_progress: bool | None = False,
     read_image: Callable[[str], np.ndarray] = read_image,
@@ -378,14 +377,14 @@ def evaluate_matching_study(
     source: str | os.PathLike,
     *,
     metric: str,
-    format: str = "lanza2021",
+    format: str = MATCHING_FORMATS[0],
     lpips_net: str | None = None,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
     metric_weights: str | os.PathLike | None = None,
-    downsample: int = 1,
-    n_boot: int = 1000,
-    confidence: float = 0.95,
+    downsample: int = DOWNSAMPLE,
+    n_boot: int = N_BOOT,
+    confidence: float = CONFIDENCE,
     seed: int = 0,
     out: str | os.PathLike | None = None,
     cache_dir: str | os.PathLike | None = None,

@@ -47,6 +47,7 @@ from ...stimuli.lighting import get_lighting
 from ...stimuli.material_renderer import MaterialRenderer, recorded_stimulus_set, scene_options_for_geometry
 from ...stimuli.materials import PARAMETERS, Material
 from ..trials import read_targets, read_trials
+from .defaults import AXIS, GEOMETRY, RESOLUTION, SPP, STEPS
 
 __all__ = ["AXES", "AXIS_RANGES", "PATH_RANGE", "candidate_family", "matching_from_sessions"]
 
@@ -330,11 +331,11 @@ def matching_from_sessions(
     *,
     target_lighting: str | None,
     targets: str | os.PathLike | None = None,
-    axis: str = "path",
-    steps: int = 7,
-    geometry: str = "sphere",
-    resolution: int = 64,
-    spp: int = 64,
+    axis: str = AXIS,
+    steps: int = STEPS,
+    geometry: str = GEOMETRY,
+    resolution: int = RESOLUTION,
+    spp: int = SPP,
     seed: int = 0,
     variant: str | None = None,
     cache_dir: str | os.PathLike | None = None,

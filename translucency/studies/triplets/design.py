@@ -46,6 +46,7 @@ from ...errors import StudyError
 from ...stimuli.colour import oklch_of
 from ...stimuli.materials import PARAMETERS, RGB_COLUMNS
 from ..io import DESIGN_COLUMNS, write_design
+from .defaults import ANSWERS_PER_TRIPLET, CONTROLS_PER_HIT, HIT_SIZE, IMAGE_DISPLAY, IMAGE_DISPLAYS
 
 __all__ = [
     "DesignSpec",
@@ -58,10 +59,6 @@ __all__ = [
     "select_stimuli",
     "create_study",
 ]
-
-
-# How the runner may show a study's images (DesignSpec.image_display; the runner's create_app).
-IMAGE_DISPLAYS = ("pixelated", "native")
 
 
 @dataclass(frozen=True)
@@ -85,11 +82,11 @@ class DesignSpec:
         ``translucency serve --image-display`` overrides it.
     """
 
-    answers_per_triplet: int = 5
-    hit_size: int = 40
-    controls_per_hit: int = 2
+    answers_per_triplet: int = ANSWERS_PER_TRIPLET
+    hit_size: int = HIT_SIZE
+    controls_per_hit: int = CONTROLS_PER_HIT
     seed: int = 0
-    image_display: str = "pixelated"
+    image_display: str = IMAGE_DISPLAY
 
     def __post_init__(self) -> None:
         if int(self.answers_per_triplet) < 1:

@@ -35,6 +35,7 @@ from ...analysis.ordinal_embedding import (
 from ...errors import StudyError
 from .evaluate import is_simulated
 from ..io import read_responses, read_study
+from .defaults import EMBED_FORMATS, EMBEDDING_METHOD, N_INIT, TEST_FRACTION
 from .lagunas_votes import lagunas2019_votes
 
 __all__ = [
@@ -48,7 +49,6 @@ __all__ = [
     "material_votes",
 ]
 
-EMBED_FORMATS = ("study", "lagunas2019")
 HUMAN_COORDS_FILE = "coords.csv"
 #: What ``study embed`` writes into its folder.
 EMBEDDING_FILES = (HUMAN_COORDS_FILE, "embedding.json", "provenance.json")
@@ -90,7 +90,13 @@ def _scored(embedding: OrdinalEmbedding, votes: pd.DataFrame, split: str) -> dic
 
 
 def embed_votes(
-    train: pd.DataFrame, test: pd.DataFrame, *, dims: int, method: str = "soe", seed: int = 0, n_init: int = 4
+    train: pd.DataFrame,
+    test: pd.DataFrame,
+    *,
+    dims: int,
+    method: str = EMBEDDING_METHOD,
+    seed: int = 0,
+    n_init: int = N_INIT,
 ) -> tuple[OrdinalEmbedding, dict[str, Any]]:
     """Fit on ``train`` (every answer), score on ``train`` and ``test``; the embedding and its summary."""
     embedding = fit_ordinal_embedding(train, dims=dims, method=method, seed=seed, n_init=n_init)
@@ -132,10 +138,10 @@ def embed_study(
     out: str | os.PathLike,
     *,
     dims: int,
-    method: str = "soe",
-    test_fraction: float = 0.2,
+    method: str = EMBEDDING_METHOD,
+    test_fraction: float = TEST_FRACTION,
     seed: int = 0,
-    n_init: int = 4,
+    n_init: int = N_INIT,
 ) -> dict[str, Any]:
     """The human space of a study's materials from its responses (see the module docstring).
 
@@ -169,7 +175,13 @@ def embed_study(
 
 
 def embed_lagunas2019(
-    folder: str | os.PathLike, out: str | os.PathLike, *, dims: int, method: str = "soe", seed: int = 0, n_init: int = 4
+    folder: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    dims: int,
+    method: str = EMBEDDING_METHOD,
+    seed: int = 0,
+    n_init: int = N_INIT,
 ) -> dict[str, Any]:
     """The human space of the 100 Lagunas et al. 2019 materials: the train split fitted, the test split scored."""
     _check_method(method)
@@ -192,14 +204,14 @@ def embed(
     *,
     out: str | os.PathLike,
     dims: int,
-    method: str = "soe",
+    method: str = EMBEDDING_METHOD,
     format: str = "study",
     responses: str | os.PathLike | None = None,
     study: str | os.PathLike | None = None,
     data: str | os.PathLike | None = None,
     test_fraction: float | None = None,
     seed: int = 0,
-    n_init: int = 4,
+    n_init: int = N_INIT,
 ) -> dict[str, Any]:
     """``study embed``: :func:`embed_study` (``format="study"``: ``responses`` and ``study``;
     ``test_fraction`` default 0.2) or :func:`embed_lagunas2019` (``format="lagunas2019"``: ``data``,
@@ -226,7 +238,7 @@ def embed(
         out,
         dims=dims,
         method=method,
-        test_fraction=0.2 if test_fraction is None else test_fraction,
+        test_fraction=TEST_FRACTION if test_fraction is None else test_fraction,
         seed=seed,
         n_init=n_init,
     )

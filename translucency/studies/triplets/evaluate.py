@@ -29,6 +29,7 @@ from ...errors import MetricError, StudyError
 from ...metrics import get as get_metric, names as registered_metrics
 from ...metrics.matrix import metric_options
 from ..io import load_images, load_masks, read_responses, read_votes
+from .defaults import CONFIDENCE, N_BOOT
 
 __all__ = ["read_answers", "study_accuracy", "study_table", "study_agreement", "is_simulated"]
 
@@ -91,8 +92,8 @@ def study_accuracy(
     metric: str,
     votes: str | os.PathLike | None = None,
     responses: str | os.PathLike | None = None,
-    n_boot: int = 1000,
-    confidence: float = 0.95,
+    n_boot: int = N_BOOT,
+    confidence: float = CONFIDENCE,
     seed: int = 0,
     metric_weights: str | os.PathLike | None = None,
     lpips_net: str | None = None,
@@ -138,7 +139,7 @@ def study_table(
     votes: str | os.PathLike | None = None,
     responses: str | os.PathLike | None = None,
     lightings: Sequence[str] | None = None,
-    n_boot: int = 1000,
+    n_boot: int = N_BOOT,
     seed: int = 0,
     title: str | None = None,
 ) -> dict[str, Any]:

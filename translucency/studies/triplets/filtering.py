@@ -18,6 +18,7 @@ from typing import Any
 import pandas as pd
 
 from ...errors import StudyError
+from .defaults import DEFAULT_CONTROL_THRESHOLD
 from .evaluate import is_simulated
 from ..io import read_responses, write_responses
 
@@ -28,8 +29,6 @@ __all__ = [
     "filter_participants",
     "filter_responses_file",
 ]
-
-DEFAULT_CONTROL_THRESHOLD = 0.75
 
 
 def control_accuracy(responses: pd.DataFrame) -> pd.DataFrame:

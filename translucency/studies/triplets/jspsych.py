@@ -48,6 +48,7 @@ import pandas as pd
 from ..._io import atomic_write_bytes, atomic_write_text, ensure_writable_dir, hash_files, write_provenance
 from ...errors import StudyError
 from ..io import Study, read_study
+from .defaults import SAVE_MODES
 from .runner_sessions import PARTICIPANT_ID_PATTERN, completion_link
 
 __all__ = [
@@ -67,8 +68,6 @@ __all__ = [
 JSPSYCH_TASK = "translucency-2afc"
 #: Written into every data row as ``data_format``; the importer refuses other formats.
 DATA_FORMAT = "translucency-jspsych-1"
-#: Where the data go: the participant's browser downloads them, jatos.js submits them, or a POST.
-SAVE_MODES = ("local", "jatos", "url")
 #: The npm packages copied into the export, at the exact versions of the repository's package.json.
 JSPSYCH_PACKAGES = {
     "jspsych": "8.3.0",
@@ -243,7 +242,7 @@ def export_jspsych(
     study_dir: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
     *,
-    save: str = "local",
+    save: str = SAVE_MODES[0],
     save_url: str | None = None,
     completion_url: str | None = None,
     completion_code: str | None = None,

@@ -41,7 +41,8 @@ from ...metrics.learned import (
     lpips_backbone,
 )
 from ...metrics.lpips import LpipsMetric
-from .embedding import EMBED_FORMATS, material_votes
+from .defaults import EMBED_FORMATS, LEARNED_L2, LEARNED_NET, N_BOOT, TEST_FRACTION
+from .embedding import material_votes
 from .evaluate import is_simulated
 from ..io import load_images, read_responses, read_study
 from .lagunas_votes import lagunas2019_votes
@@ -156,7 +157,7 @@ def _enough(train: pd.DataFrame) -> pd.DataFrame:
     return answered
 
 
-def fit_votes(terms: PairTerms, train: pd.DataFrame, *, l2: float = 1e-3, seed: int = 0) -> ChannelFit:
+def fit_votes(terms: PairTerms, train: pd.DataFrame, *, l2: float = LEARNED_L2, seed: int = 0) -> ChannelFit:
     """Channel weights fitted to every answer of ``train`` (votes per triplet).
 
     Raises
@@ -184,7 +185,7 @@ def split_study_votes(
     responses: pd.DataFrame,
     stimuli: pd.DataFrame,
     *,
-    test_fraction: float = 0.2,
+    test_fraction: float = TEST_FRACTION,
     seed: int = 0,
     source: str = "responses",
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -210,7 +211,7 @@ def learn_votes(
     net: str,
     backbone_sha256: str = "",
     exposure: float = 0.0,
-    l2: float = 1e-3,
+    l2: float = LEARNED_L2,
     seed: int = 0,
     n_boot: int = 0,
     provenance: Mapping[str, Any] | None = None,
@@ -308,9 +309,9 @@ def learn_metric(
     data: str | os.PathLike | None = None,
     test_fraction: float | None = None,
     seed: int = 0,
-    l2: float = 1e-3,
-    n_boot: int = 1000,
-    net: str = "squeeze",
+    l2: float = LEARNED_L2,
+    n_boot: int = N_BOOT,
+    net: str = LEARNED_NET,
     lpips_weights: str | os.PathLike | None = None,
     device: str | None = None,
     backbone: Backbone | None = None,
@@ -360,7 +361,7 @@ def learn_metric(
         if (~frame["is_control"]).sum() == 0:
             raise StudyError(f"{responses} holds only control trials; nothing to learn from")
         study_obj = read_study(study)
-        fraction = 0.2 if test_fraction is None else test_fraction
+        fraction = TEST_FRACTION if test_fraction is None else test_fraction
         train, test = split_study_votes(
             frame, study_obj.stimuli, test_fraction=fraction, seed=seed, source=str(responses)
         )

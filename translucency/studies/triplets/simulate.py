@@ -32,6 +32,14 @@ from ..._io import atomic_write_csv
 from ...analysis.accuracy import triplet_distances
 from ...errors import StudyError
 from ...metrics import get as get_metric
+from .defaults import (
+    ANSWER_FORMATS,
+    LAPSE,
+    RANDOM_FRACTION,
+    SIMULATED_METRIC,
+    SIMULATED_PARTICIPANTS,
+    SLOPE,
+)
 from .importer import SIMULATED_ANNOTATION
 from ..io import Study, load_images, load_masks, read_study
 from .mturk import LAYOUT_VERSION, batch_input
@@ -67,7 +75,7 @@ def _check_simulation_options(participants: int, k: int, random_fraction: float,
         )
     if not 0 <= random_fraction <= 1:
         raise StudyError(f"random fraction {random_fraction} must be between 0 and 1")
-    if answer_format not in ("json", "flat"):
+    if answer_format not in ANSWER_FORMATS:
         raise StudyError(f"answer format {answer_format!r}: use json or flat")
 
 
@@ -120,11 +128,11 @@ def simulate_batch_results(
     distances: pd.DataFrame,
     *,
     participants: int,
-    random_fraction: float = 0.2,
-    slope: float = 2.0,
-    lapse: float = 0.02,
+    random_fraction: float = RANDOM_FRACTION,
+    slope: float = SLOPE,
+    lapse: float = LAPSE,
     seed: int = 0,
-    answer_format: str = "json",
+    answer_format: str = ANSWER_FORMATS[0],
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Simulated Batch results of ``study``.
 
@@ -200,14 +208,14 @@ def simulate_study(
     study_dir: str | os.PathLike,
     out: str | os.PathLike,
     *,
-    metric: str = "cubic_root",
+    metric: str = SIMULATED_METRIC,
     images_dir: str | os.PathLike | None = None,
-    participants: int = 20,
-    random_fraction: float = 0.2,
-    slope: float = 2.0,
-    lapse: float = 0.02,
+    participants: int = SIMULATED_PARTICIPANTS,
+    random_fraction: float = RANDOM_FRACTION,
+    slope: float = SLOPE,
+    lapse: float = LAPSE,
     seed: int = 0,
-    answer_format: str = "json",
+    answer_format: str = ANSWER_FORMATS[0],
 ) -> dict[str, Any]:
     """Simulate observers answering ``study_dir`` with ``metric`` and write the Batch results ``out``.
 
