@@ -165,6 +165,18 @@ _LIBRARY_DEFAULTS = [
         ("metric", "n_neighbors", "blend"),
     ),
     (["manifold", "compare", "a", "b"], "translucency.manifold.checks", "compare_manifolds", ("permutations", "seed")),
+    (
+        ["manifold", "grid", "--manifold", "m", "--size", "3"],
+        "translucency.manifold.grid",
+        "compute_grid",
+        ("method", "recipe", "seed"),
+    ),
+    (
+        ["manifold", "invert", "--manifold", "m", "--x", "0", "--y", "0"],
+        "translucency.manifold.grid",
+        "invert_manifold_point",
+        ("recipe", "seed"),
+    ),
 ]
 
 

@@ -50,10 +50,8 @@ def _grid(args):
     return compute_grid(
         args.manifold,
         size=args.size,
-        method=args.method,
-        **given(args, "recipe"),
+        **given(args, "method", "recipe", "seed"),
         scheduler=args.scheduler,
-        seed=args.seed,
         geometry=args.geometry,
         max_points=args.max_points,
         keep_start=args.keep_start or None,
@@ -68,8 +66,7 @@ def _invert(args):
         args.manifold,
         args.x,
         args.y,
-        **given(args, "recipe"),
-        seed=args.seed,
+        **given(args, "recipe", "seed"),
         geometry=args.geometry,
         keep_start=args.keep_start or None,
         resolution=args.resolution,
@@ -140,13 +137,15 @@ def register(top, groups) -> None:
     p.add_argument("--size", required=True, type=int, metavar="N", help="N of the N x N grid")
     p.add_argument(
         "--method",
-        choices=("both", "interp", "invert"),
-        default="both",
-        help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both (default)",
+        choices=tuple(manifold_defaults.GRID_METHODS),
+        help="parameter interpolation (Eq. 5), inverse rendering (Eq. 4) or both "
+        f"(default {manifold_defaults.GRID_METHOD})",
     )
     p.add_argument("--recipe", choices=_RECIPES, metavar="NAME", help=RECIPE_HELP)
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address (default: in-process)")
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse renders (default 0)")
+    p.add_argument(
+        "--seed", type=int, metavar="K", help=f"seed of the inverse renders (default {manifold_defaults.INVERSE_SEED})"
+    )
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument("--max-points", type=int, metavar="N", help="only N grid points, spread evenly over the grid")
     p.add_argument(
@@ -170,7 +169,9 @@ def register(top, groups) -> None:
     )
     p.add_argument("--y", required=True, type=float, metavar="X", help="second manifold coordinate of the point")
     p.add_argument("--recipe", choices=_RECIPES, metavar="NAME", help=RECIPE_HELP)
-    p.add_argument("--seed", type=int, default=0, metavar="K", help="seed of the inverse render (default 0)")
+    p.add_argument(
+        "--seed", type=int, metavar="K", help=f"seed of the inverse render (default {manifold_defaults.INVERSE_SEED})"
+    )
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument(
         "--resolution",

@@ -5,7 +5,16 @@ the command-line parser reads them for its help texts and choices without loadin
 scikit-learn (``translucency --help`` stays fast).
 """
 
-__all__ = ["DISTANCE_METRIC", "N_NEIGHBORS", "BLENDS", "DEFAULT_BLEND", "MANTEL_PERMUTATIONS"]
+__all__ = [
+    "DISTANCE_METRIC",
+    "N_NEIGHBORS",
+    "BLENDS",
+    "DEFAULT_BLEND",
+    "MANTEL_PERMUTATIONS",
+    "GRID_METHODS",
+    "GRID_METHOD",
+    "INVERSE_SEED",
+]
 
 #: The metric of a manifold's distance matrix (the paper's cubic root distance).
 DISTANCE_METRIC = "cubic_root"
@@ -16,3 +25,8 @@ BLENDS = ("linear", "log")
 DEFAULT_BLEND = "log"
 #: Permutations of the Mantel tests between two manifolds, or a manifold and the human space.
 MANTEL_PERMUTATIONS = 999
+#: What ``manifold grid --method`` computes at each point: Eq. 5 (``interp``), Eq. 4 (``invert``) or both.
+GRID_METHODS = {"both": ("interp", "invert"), "interp": ("interp",), "invert": ("invert",)}
+GRID_METHOD = "both"
+#: Base seed of a grid point's or one point's inverse renders (each render's seed is hashed from it).
+INVERSE_SEED = 0

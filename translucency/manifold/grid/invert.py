@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import ManifoldError
+from ..defaults import INVERSE_SEED
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, get_recipe
 from ..model import load_manifold
 from .context import render_context
@@ -44,7 +45,7 @@ def invert_manifold_point(
     y: float,
     *,
     recipe: str | InverseRecipe = DEFAULT_RECIPE,
-    seed: int = 0,
+    seed: int = INVERSE_SEED,
     geometry: str | None = None,
     keep_start: bool | None = None,
     resolution: int | None = None,

@@ -18,6 +18,7 @@ from ..._io import atomic_write_json, ensure_writable_dir, read_provenance
 from ..._progress import progress
 from ...errors import ManifoldError
 from ...stimuli.workers import default_workers
+from ..defaults import GRID_METHOD, GRID_METHODS, INVERSE_SEED
 from ..inverse import DEFAULT_RECIPE, InverseRecipe, get_recipe
 from ..io import manifold_stimuli_dir, read_hull, write_grid
 from .context import render_settings, stimulus_scene_options
@@ -38,7 +39,6 @@ __all__ = [
 ]
 
 #: ``--method`` choices and the grid.csv ``method`` values they produce.
-GRID_METHODS = {"both": ("interp", "invert"), "interp": ("interp",), "invert": ("invert",)}
 POINTS_DIR = "grid_points"
 
 
@@ -89,9 +89,9 @@ def plan_grid(
     mdir: str | os.PathLike,
     *,
     size: int,
-    method: str = "both",
+    method: str = GRID_METHOD,
     recipe: str | InverseRecipe = DEFAULT_RECIPE,
-    seed: int = 0,
+    seed: int = INVERSE_SEED,
     max_points: int | None = None,
     resolution: int | None = None,
 ) -> GridPlan:
@@ -236,10 +236,10 @@ def compute_grid(
     mdir: str | os.PathLike,
     *,
     size: int,
-    method: str = "both",
+    method: str = GRID_METHOD,
     recipe: str | InverseRecipe = DEFAULT_RECIPE,
     scheduler: str | None = None,
-    seed: int = 0,
+    seed: int = INVERSE_SEED,
     geometry: str | None = None,
     max_points: int | None = None,
     show_progress: bool | None = None,

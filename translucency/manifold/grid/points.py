@@ -14,6 +14,7 @@ from functools import lru_cache
 from typing import Any, Callable, Sequence
 
 from ...stimuli.materials import Material
+from ..defaults import INVERSE_SEED
 from ..inverse import (
     DEFAULT_RECIPE,
     InverseRecipe,
@@ -40,7 +41,7 @@ def invert_at(
     *,
     recipe: str | InverseRecipe = DEFAULT_RECIPE,
     context: RenderContext | None = None,
-    seed: int = 0,
+    seed: int = INVERSE_SEED,
     eval_spp: int | None = None,
     interp_error: float | None = None,
     keep_start: bool | None = None,
