@@ -10,14 +10,30 @@ prose (it belongs on the docs page of the benchmark that measured it).
 from __future__ import annotations
 
 from dataclasses import fields
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import Any, Protocol
 
 from ..manifold.inverse import get_recipe
 from ..stimuli.materials import BOUNDS, MaterialSampler
 from .methods import PAPER_METHOD, TOOLKIT_METHOD, Method
 
-if TYPE_CHECKING:
-    from .pipeline import PipelineConfig
+
+class RunScale(Protocol):
+    """What the prose reads of a run's configuration (:class:`~.pipeline.PipelineConfig` is one):
+    a protocol, so that this module does not import the pipeline that imports it."""
+
+    materials: int
+    resolution: int
+    spp: int
+    grid_size: int
+    invert: bool
+    invert_points: int | None
+    method: str
+    envmap: Path | None
+
+    @property
+    def methods(self) -> tuple[Method, ...]: ...
+
 
 __all__ = ["DEPARTURES", "PAPER_SILENT", "lighting_fill", "paper_silent", "method_section"]
 
@@ -170,7 +186,7 @@ def lighting_fill(envmap: Any) -> str:
     return "the procedural sky (translucency.stimuli.lighting.procedural_envmap; no --envmap given)"
 
 
-def paper_silent(config: "PipelineConfig") -> list[tuple[str, str, str]]:
+def paper_silent(config: RunScale) -> list[tuple[str, str, str]]:
     """:data:`PAPER_SILENT` with this run's fill light first."""
     fill = (
         "fill light (environment)",
@@ -180,7 +196,7 @@ def paper_silent(config: "PipelineConfig") -> list[tuple[str, str, str]]:
     return [fill, *PAPER_SILENT]
 
 
-def method_section(config: "PipelineConfig") -> tuple[str, list[str], list[tuple[str, Any, str]]]:
+def method_section(config: RunScale) -> tuple[str, list[str], list[tuple[str, Any, str]]]:
     """The report's "Method" section: each method's choices, the toolkit's departures with their
     reasons, and what the paper leaves open with what was chosen and why (title, paragraphs, tables)."""
     import pandas as pd
