@@ -9,16 +9,14 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from .._io import atomic_write_json, atomic_write_text
 from ..errors import InputFileError, MetricError
+from .channel_weights import ChannelWeights
 
-if TYPE_CHECKING:
-    from .learned import ChannelWeights
 
 __all__ = [
     "write_distances",
@@ -136,7 +134,7 @@ def read_distances(path: str | os.PathLike) -> pd.DataFrame:
     return check_distance_frame(frame, source=str(p))
 
 
-def write_channel_weights(path: str | os.PathLike, learned: "ChannelWeights") -> Path:
+def write_channel_weights(path: str | os.PathLike, learned: ChannelWeights) -> Path:
     """Write a learned metric's weights and provenance as one JSON file, atomically.
 
     The file holds ``format``, ``net``, ``layer_channels``, ``weights`` (one list per layer),
@@ -154,7 +152,7 @@ def write_channel_weights(path: str | os.PathLike, learned: "ChannelWeights") ->
     return atomic_write_json(path, record)
 
 
-def read_channel_weights(path: str | os.PathLike) -> "ChannelWeights":
+def read_channel_weights(path: str | os.PathLike) -> ChannelWeights:
     """Read a file of :func:`write_channel_weights`.
 
     Raises
@@ -162,8 +160,6 @@ def read_channel_weights(path: str | os.PathLike) -> "ChannelWeights":
     MetricError
         A missing or unreadable file, another format, or weights that do not fit their layers.
     """
-    from .learned import ChannelWeights
-
     p = Path(path)
     try:
         record = json.loads(p.read_text())
