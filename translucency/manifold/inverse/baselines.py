@@ -15,6 +15,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
 * ``verified-2026-12-24``: ``verified`` as it shipped on 2026-12-24: no futility stop after the
   acceptance test's first replicate, the polish's check at the search's 64 spp (the kept runs of
   docs/inverse-rendering.md, section 11, call today's ``verified`` ``verified-lean``).
+* ``verified-search32``: ``verified`` with the line search's and the polish's losses at 32 spp
+  (two halves of 16 per lighting at 64 px) instead of 64: those renders are about a third of a
+  fit, and their common seeds cancel most of the noise that fewer samples add.
 """
 
 from __future__ import annotations
@@ -49,4 +52,5 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         _EARLY_LOOK, name="verified-2026-12-23", accept=replace(_EARLY_LOOK.accept, early_look=0, early_alpha=0.0)
     ),
     "verified-check64": replace(_EARLY_LOOK, name="verified-check64", polish_check_resolution=64),
+    "verified-search32": replace(RECIPES["verified"], name="verified-search32", search_spp=32),
 }
