@@ -16,8 +16,10 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   acceptance test's first replicate, the polish's check at the search's 64 spp (the kept runs of
   docs/inverse-rendering.md, section 11, call today's ``verified`` ``verified-lean``).
 * ``verified-search32``: ``verified`` with the line search's and the polish's losses at 32 spp
-  (two halves of 16 per lighting at 64 px) instead of 64: those renders are about a third of a
-  fit, and their common seeds cancel most of the noise that fewer samples add.
+  (two halves of 16 per lighting at 64 px) instead of 64. Measured on the Lucy grid and not
+  shipped (docs/inverse-rendering.md, section 12): 0.94 of the cost, one win fewer, and the
+  optimiser's own result above Eq. 5 at 9 of 30 points against 2 (more noise-fitted polish moves,
+  which the acceptance test then pays to refuse).
 """
 
 from __future__ import annotations
