@@ -13,7 +13,7 @@ from translucency.manifold.build import build_manifold
 from translucency.manifold.grid import compute_point, render_settings, stimulus_scene_options
 from translucency.manifold.grid.keys import _point_key
 from translucency.manifold.grid.points import _cached_context, _cached_model, _clear_caches
-from translucency.stimuli.materials import Material
+from translucency.stimuli.materials import PARAMETERS, Material
 
 
 def _record(root, distribution="ggx", scale=0.25):
@@ -157,10 +157,13 @@ def test_the_true_material_of_a_thickness_matched_set_scores_best_at_the_sets_sc
     assert unscaled > 1.4 * max(fixed)
 
 
-def test_the_fit_renders_with_the_renderers_options(monkeypatch):
+def test_the_fit_renders_with_the_renderers_options():
     """Every render of a fit asks for the set's scene (no render: the first one stops the fit)."""
+    from dataclasses import replace
+
     from translucency.manifold.inverse import fit as fit_module
-    from translucency.manifold.inverse import state as state_module
+    from translucency.manifold.inverse import get_recipe
+    from translucency.manifold.inverse.latents import latent_from_material
     from translucency.stimuli.geometry import load_geometry
 
     seen = []
@@ -172,12 +175,14 @@ def test_the_fit_renders_with_the_renderers_options(monkeypatch):
         seen.append(kw)
         raise Stop
 
-    monkeypatch.setattr(state_module, "inverse_scene", fake_scene)  # FitState.scene's
     renderer = fit_module.InverseRenderer(
         load_geometry("sphere"), recipe="polished", distribution="ggx", medium_scale=0.25
     )
+    start = Material(0.1, 10.0, 0.9, 0.0)
+    state = renderer.fit_state({"side": np.zeros((8, 8, 3), np.float32)}, start, 0, PARAMETERS)
+    state = replace(state, load_scene=fake_scene)  # the fit's scenes, faked: nothing renders
     with pytest.raises(Stop):
-        renderer.fit({"side": np.zeros((8, 8, 3), np.float32)}, Material(0.1, 10.0, 0.9, 0.0))
+        fit_module.run_level(state, 0, get_recipe("polished").levels[0], latent_from_material(start))
     assert seen == [{"distribution": "ggx", "medium_scale": 0.25}]
 
 

@@ -7,7 +7,7 @@ its type without importing one another.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -23,7 +23,8 @@ __all__ = ["FitState"]
 class FitState:
     """One fit's inputs and what its steps append: every step of
     :meth:`~.fit.InverseRenderer.fit` reads and extends this one object (its seeds by use:
-    :attr:`seed_plan`; :attr:`used` lists those rendered with)."""
+    :attr:`seed_plan`; :attr:`used` lists those rendered with). ``load_scene`` loads a lighting's
+    scene (:func:`~.scenes.inverse_scene`; a test passes a fake)."""
 
     mi: Any
     recipe: InverseRecipe
@@ -37,6 +38,7 @@ class FitState:
     used: list[int] = field(default_factory=list)
     level_histories: list[list[float]] = field(default_factory=list)
     path: list[dict[str, float]] = field(default_factory=list)
+    load_scene: Callable[..., tuple[Any, Any]] = inverse_scene
 
     @property
     def names(self) -> list[str]:
@@ -53,7 +55,7 @@ class FitState:
 
     def scene(self, light: str, size: tuple[int, int] | None = None) -> tuple[Any, Any]:
         h, w = size or self.size
-        return inverse_scene(
+        return self.load_scene(
             self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **self.scene_options
         )
 
