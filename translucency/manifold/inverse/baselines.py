@@ -20,6 +20,10 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   shipped (docs/inverse-rendering.md, section 12): 0.94 of the cost, one win fewer, and the
   optimiser's own result above Eq. 5 at 9 of 30 points against 2 (more noise-fitted polish moves,
   which the acceptance test then pays to refuse).
+* ``verified-adam5``: ``verified`` with 5 Adam steps instead of 8 (the learning rate still falling
+  from 0.1 to 0.02, so each step is larger; the mean of the last half of the iterates as before);
+  the line search and the polish then start from a shorter move. Adam's steps were a third of a
+  Lucy point's seconds (docs/inverse-rendering.md, section 11).
 """
 
 from __future__ import annotations
@@ -55,4 +59,9 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
     ),
     "verified-check64": replace(_EARLY_LOOK, name="verified-check64", polish_check_resolution=64),
     "verified-search32": replace(RECIPES["verified"], name="verified-search32", search_spp=32),
+    "verified-adam5": replace(
+        RECIPES["verified"],
+        name="verified-adam5",
+        levels=(replace(RECIPES["verified"].levels[0], iterations=5),),
+    ),
 }
