@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from translucency.reports.pipeline import PipelineContext, configure
+from translucency.reports.pipeline import PipelineArtifacts, PipelineContext, StimuliArtifacts, configure
 from translucency.reports.report import Report
 
 
@@ -44,8 +44,8 @@ def test_manifold_step_passes_linear_blend_raw_distances_and_the_paper_recipe(sy
         work_dir=tmp_path / "work",
         report=Report(tmp_path / "r"),
         ops=PipelineOps(compute_grid=fake_compute_grid),
+        artifacts=PipelineArtifacts(stimuli=StimuliArtifacts(synthetic_stimuli)),
     )
-    ctx.artifacts.stimuli = synthetic_stimuli
     with pytest.raises(RuntimeError, match="inversion reached"):
         step.run(ctx)
     (mdir, interp), (mdir2, invert) = calls

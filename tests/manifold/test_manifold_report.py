@@ -10,14 +10,19 @@ import pytest
 @pytest.mark.slow
 def test_step_adds_section_figures_and_artifact(synthetic_stimuli, tmp_path):
     import translucency.reports.steps.manifold as step
-    from translucency.reports.pipeline import PipelineConfig, PipelineContext
+    from translucency.reports.pipeline import PipelineArtifacts, PipelineConfig, PipelineContext, StimuliArtifacts
     from translucency.reports.report import Report
 
     cfg = PipelineConfig(geometry="sphere", lightings=("front", "back"), grid_size=2, generality_geometries=("sphere",))
-    ctx = PipelineContext(config=cfg, work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
-    ctx.artifacts.stimuli = synthetic_stimuli
-    step.run(ctx)
-    assert Path(ctx.artifacts.manifold, "coords.csv").is_file()
+    ctx = PipelineContext(
+        config=cfg,
+        work_dir=tmp_path / "work",
+        report=Report(tmp_path / "report"),
+        artifacts=PipelineArtifacts(stimuli=StimuliArtifacts(synthetic_stimuli)),
+    )
+    made = step.run(ctx)
+    assert Path(made.primary.dir, "coords.csv").is_file() and list(made.methods) == ["toolkit"]
+    assert made.ablation is None and made.thickness_match == {}  # one method; no Table 2 geometry
     section = ctx.report.sections[-1]
     names = [f for f, _ in section.figures]
     assert names == ["manifold_fig2.png", "manifold_fig3.png", "manifold_fig4.png", "manifold_stability.png"]

@@ -7,7 +7,7 @@ import pytest
 from test_distances_command import make_stimulus_set
 from translucency.metrics import read_distances
 from translucency.reports.steps import metrics as _report
-from translucency.reports.pipeline import PipelineConfig, PipelineContext
+from translucency.reports.pipeline import PipelineArtifacts, PipelineConfig, PipelineContext, StimuliArtifacts
 from translucency.reports.report import Report
 
 pytest.importorskip("torch")
@@ -22,22 +22,24 @@ def _isolated(tmp_path, monkeypatch, one_torch_thread):
 def _context(tmp_path, data_dir):
     root, ids = make_stimulus_set(tmp_path / "set", n=4)
     ctx = PipelineContext(
-        config=PipelineConfig(data_dir=data_dir), work_dir=tmp_path / "work", report=Report(tmp_path / "report")
+        config=PipelineConfig(data_dir=data_dir),
+        work_dir=tmp_path / "work",
+        report=Report(tmp_path / "report"),
+        artifacts=PipelineArtifacts(stimuli=StimuliArtifacts(root)),
     )
-    ctx.artifacts.stimuli = root
     return ctx, ids
 
 
 def test_all_five_with_the_shared_lpips_weights(tmp_path, shared_data):
     ctx, ids = _context(tmp_path, shared_data)
-    _report.run(ctx)
-    paths = ctx.artifacts.distances
+    made = _report.run(ctx)
+    paths = made.distances
     assert list(paths) == ["cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips"]
     for name, path in paths.items():
         assert path == tmp_path / "work" / "distances" / f"{name}.csv"
         assert list(read_distances(path).index) == ids
         assert path.with_name(path.name + ".provenance.json").is_file()
-    assert ctx.artifacts.distances_debiased["cubic_root"].name == "cubic_root_debiased.csv"
+    assert made.debiased["cubic_root"].name == "cubic_root_debiased.csv"
     prov = json.loads((tmp_path / "work" / "distances" / "provenance.json").read_text())
     assert prov["config"]["metrics"]["lpips"]["net"] == "squeeze"
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
@@ -49,8 +51,8 @@ def test_all_five_with_the_shared_lpips_weights(tmp_path, shared_data):
 
 def test_lpips_without_weights_is_named_not_silently_skipped(tmp_path):
     ctx, _ = _context(tmp_path, None)
-    _report.run(ctx)
-    assert "lpips" not in ctx.artifacts.distances and "cubic_root" in ctx.artifacts.distances
+    made = _report.run(ctx)
+    assert "lpips" not in made.distances and "cubic_root" in made.distances
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     assert any("Not computed" in p and "lpips" in p and "--lpips-weights" in p for p in section.paragraphs)
 
@@ -59,10 +61,10 @@ def test_seconds_table_summarises_the_written_matrices(tmp_path):
     import numpy as np
 
     ctx, _ = _context(tmp_path, None)
-    _report.run(ctx)
+    made = _report.run(ctx)
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     table = section.tables[0][1].set_index("metric")
-    files = {**ctx.artifacts.distances, "cubic_root (debiased)": ctx.artifacts.distances_debiased["cubic_root"]}
+    files = {**made.distances, "cubic_root (debiased)": made.debiased["cubic_root"]}
     assert list(table.index) == list(files)
     for name, path in files.items():
         off = read_distances(path).to_numpy()[np.triu_indices(4, k=1)]
@@ -79,10 +81,10 @@ def test_learned_with_metric_weights_is_computed_and_its_hash_recorded(tmp_path,
     weights = uniform_learned_weights
     ctx, ids = _context(tmp_path, None)
     ctx.config = PipelineConfig(metric_weights=weights)
-    _report.run(ctx)
-    assert "learned" in ctx.artifacts.distances
-    assert list(read_distances(ctx.artifacts.distances["learned"]).index) == ids
-    assert ctx.artifacts.metric_options["learned"]["weights"] == weights  # what Table 1 builds it with
+    made = _report.run(ctx)
+    assert "learned" in made.distances
+    assert list(read_distances(made.distances["learned"]).index) == ids
+    assert made.options["learned"]["weights"] == weights  # what Table 1 builds it with
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     assert "learned" in list(section.tables[0][1]["metric"])
     sha = file_sha256(weights)
@@ -91,17 +93,16 @@ def test_learned_with_metric_weights_is_computed_and_its_hash_recorded(tmp_path,
     prov = json.loads((tmp_path / "work" / "distances" / "provenance.json").read_text())
     assert prov["metric_weights_sha256"] == sha
     # the matrix's own record hashes the weights among its inputs: other weights, another hash
-    first = json.loads(ctx.artifacts.distances["learned"].with_name("learned.csv.provenance.json").read_text())
+    first = json.loads(made.distances["learned"].with_name("learned.csv.provenance.json").read_text())
     weights.write_text(weights.read_text().replace("0.01", "0.02"))
     ctx.config = PipelineConfig(metric_weights=weights)
-    _report.run(ctx)
-    second = json.loads(ctx.artifacts.distances["learned"].with_name("learned.csv.provenance.json").read_text())
+    again = _report.run(ctx)
+    second = json.loads(again.distances["learned"].with_name("learned.csv.provenance.json").read_text())
     assert first["inputs_hash"] != second["inputs_hash"]
 
 
 def test_learned_without_metric_weights_says_to_pass_them(tmp_path):
     ctx, _ = _context(tmp_path, None)
-    _report.run(ctx)
-    assert "learned" not in ctx.artifacts.distances
+    assert "learned" not in _report.run(ctx).distances
     (section,) = [s for s in ctx.report.sections if s.title == "Image metrics"]
     assert any("**learned**" in p and "pass --metric-weights FILE" in p for p in section.paragraphs)

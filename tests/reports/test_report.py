@@ -135,38 +135,26 @@ def test_too_few_materials_fail_before_anything_is_written(tmp_path, capsys):
     check_config(config)  # 6 materials are enough for 4 neighbours
 
 
-def _step_module(tmp_path, monkeypatch, name, body):
-    (tmp_path / f"{name}.py").write_text(body)
-    monkeypatch.syspath_prepend(str(tmp_path))
-    return name
-
-
-def test_steps_print_progress_and_a_failed_step_leaves_an_index(tmp_path, monkeypatch):
+def test_steps_print_progress_and_a_failed_step_leaves_an_index(tmp_path):
     import io
 
-    from translucency.reports.pipeline import PipelineConfig, run_pipeline
+    from translucency.errors import ManifoldError
+    from translucency.reports.pipeline import PipelineConfig, Step, run_pipeline
 
-    ok = _step_module(
-        tmp_path,
-        monkeypatch,
-        "tl_step_ok",
-        "def run(ctx):\n    ctx.report.add_section('Stimuli', 'rendered **3** images', order=1)\n",
-    )
-    bad = _step_module(
-        tmp_path,
-        monkeypatch,
-        "tl_step_bad",
-        "from translucency.errors import ManifoldError\n"
-        "def run(ctx):\n    raise ManifoldError('the graph falls apart')\n",
-    )
+    def rendered(ctx):
+        ctx.report.add_section("Stimuli", "rendered **3** images", order=1)
+
+    def falls_apart(ctx):
+        raise ManifoldError("the graph falls apart")
+
+    ok = Step("ok", "a fake step that adds a section", run=rendered)
+    bad = Step("bad", "a fake step that fails", run=falls_apart)
     log = io.StringIO()
     summary = run_pipeline(PipelineConfig(), tmp_path / "good", steps=(ok,), log=log)
     lines = log.getvalue().splitlines()
     assert lines[0].startswith("translucency: step 1/1") and "done in" in lines[1]
     assert (tmp_path / "good" / "index.html").is_file() and summary["sections"] == 3  # Method, the step's, Run
     log = io.StringIO()
-    from translucency.errors import ManifoldError
-
     with pytest.raises(ManifoldError, match="falls apart"):
         run_pipeline(PipelineConfig(), tmp_path / "bad", steps=(ok, bad), log=log)
     html = (tmp_path / "bad" / "index.html").read_text()
@@ -186,9 +174,7 @@ def test_steps_print_progress_and_a_failed_step_leaves_an_index(tmp_path, monkey
 def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, monkeypatch, capsys):
     import translucency.reports.pipeline as pipeline
     from translucency.cli import main
-    from translucency.cli.reports import _STEP_NAMES
 
-    assert _STEP_NAMES == pipeline.STEP_NAMES  # the parser's spelled-out list is the pipeline's
     seen = {}
 
     def fake_run(config, out, *, steps):
@@ -197,7 +183,7 @@ def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, mon
 
     monkeypatch.setattr(pipeline, "run_pipeline", fake_run)
     assert main(["report", "--steps", "manifold, stimuli", "--out", str(tmp_path / "r"), "--json"]) == 0
-    assert seen["steps"] == ("translucency.reports.steps.stimuli", "translucency.reports.steps.manifold")
+    assert [step.name for step in seen["steps"]] == ["stimuli", "manifold"]
     capsys.readouterr()
     assert main(["report", "--steps", "stimuli,figures", "--out", str(tmp_path / "r")]) == 1
     err = capsys.readouterr().err.strip().splitlines()

@@ -9,9 +9,9 @@ import warnings
 import pandas as pd
 import pytest
 
-from translucency.reports.pipeline import TOOLKIT_METHOD, configure, run_pipeline
+from translucency.reports.pipeline import TOOLKIT_METHOD, configure, run_pipeline, select_steps
 
-_STEPS = ("translucency.reports.steps.stimuli", "translucency.reports.steps.manifold")
+_STEPS = select_steps(["stimuli", "manifold"])
 
 
 @pytest.mark.slow

@@ -87,13 +87,13 @@ def test_metric_weights_add_the_metrics_step_and_their_hash_to_the_summary(tmp_p
     from translucency.reports.reproduction_page import command_line
 
     plain = reproduce_config(geometry="sphere")
-    assert [s.rpartition(".")[2] for s in reproduce_steps(plain)] == ["stimuli", "manifold", "reproduction"]
+    assert [s.name for s in reproduce_steps(plain)] == ["stimuli", "manifold", "reproduction"]
     assert metric_weights_record(plain) == {}
     weights = tmp_path / "weights.json"
     weights.write_text("{}")
     learned = reproduce_config(geometry="sphere", metric_weights=weights)
     # in pipeline order: the manifold step then reuses the metrics step's cubic root matrices
-    assert [s.rpartition(".")[2] for s in reproduce_steps(learned)] == [
+    assert [s.name for s in reproduce_steps(learned)] == [
         "stimuli",
         "metrics",
         "manifold",

@@ -101,11 +101,9 @@ def test_figure_11_title_and_long_note_fit_the_figure(results, tmp_path):
 
 
 def test_pipeline_step_labels_simulated_and_adds_lanza(tmp_path, shared_data):
-    from translucency.reports.pipeline import PipelineConfig, run_pipeline
+    from translucency.reports.pipeline import PipelineConfig, run_pipeline, select_steps
 
-    summary = run_pipeline(
-        PipelineConfig(data_dir=shared_data), tmp_path / "report", steps=("translucency.reports.steps.analysis",)
-    )
+    summary = run_pipeline(PipelineConfig(data_dir=shared_data), tmp_path / "report", steps=select_steps(["analysis"]))
     text = Path(summary["report"]).read_text()
     assert "Editing study (simulated): Figures 7 and 11" in text
     assert "Figure 7 (simulated data)" in text and "Figure 11 (simulated data)" in text

@@ -22,10 +22,10 @@ def test_step_renders_and_adds_contact_sheet(tmp_path):
         DEMO_CONFIG, materials=3, lightings=("side", "back"), resolution=16, spp=4, cache_dir=tmp_path / "cache"
     )
     ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
-    step.run(ctx)
-    assert ctx.artifacts.stimuli == tmp_path / "work" / "stimuli"
-    assert ctx.artifacts.variant in ("llvm_ad_rgb", "scalar_rgb")
-    stim = read_stimulus_set(ctx.artifacts.stimuli)
+    made = step.run(ctx)
+    assert made.dir == tmp_path / "work" / "stimuli"
+    assert made.variant in ("llvm_ad_rgb", "scalar_rgb")
+    stim = read_stimulus_set(made.dir)
     assert len(stim.materials) == 3 and stim.lightings == ["side", "back"]
     (section,) = ctx.report.sections
     name, _ = section.figures[0]

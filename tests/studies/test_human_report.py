@@ -10,7 +10,16 @@ import pytest
 from _twoafc_helpers import make_stimulus_set
 from translucency.manifold.build import build_manifold
 from translucency.metrics.io import write_distances
-from translucency.reports.pipeline import PipelineConfig, PipelineContext, StudyArtifacts
+from translucency.reports.pipeline import (
+    ManifoldArtifacts,
+    ManifoldStepArtifacts,
+    MetricsArtifacts,
+    PipelineArtifacts,
+    PipelineConfig,
+    PipelineContext,
+    StimuliArtifacts,
+    StudyArtifacts,
+)
 from translucency.reports.report import Report
 from translucency.stimuli.distances import compute_distances
 from translucency.studies.triplets.design import DesignSpec, create_study
@@ -43,12 +52,20 @@ def context(tmp_path_factory):
     unrelated = np.triu(noise, 1) + np.triu(noise, 1).T
     write_distances(root / "unrelated.csv", pd.DataFrame(unrelated, index=ids, columns=ids))
     build_manifold(stimuli, root / "manifold", metric="cubic_root", n_neighbors=5)
-    ctx = PipelineContext(config=PipelineConfig(seed=0), work_dir=root / "work", report=Report(root / "report"))
-    ctx.artifacts.stimuli = stimuli
-    ctx.artifacts.study = StudyArtifacts(dir=root / "study", responses=root / "responses.csv", table1=root / "none.csv")
-    ctx.artifacts.distances = {"cubic_root": root / "cubic_root.csv", "unrelated": root / "unrelated.csv"}
-    ctx.artifacts.manifold = root / "manifold"
-    return ctx
+    manifold = ManifoldArtifacts(
+        method="toolkit", dir=root / "manifold", grid=pd.DataFrame(), d_p=0.0, d_p_max=0.0, table2={}
+    )
+    artifacts = PipelineArtifacts(
+        stimuli=StimuliArtifacts(stimuli),
+        study=StudyArtifacts(dir=root / "study", responses=root / "responses.csv", table1=root / "none.csv"),
+        metrics=MetricsArtifacts(
+            distances={"cubic_root": root / "cubic_root.csv", "unrelated": root / "unrelated.csv"}
+        ),
+        manifold=ManifoldStepArtifacts(methods={"toolkit": manifold}),
+    )
+    return PipelineContext(
+        config=PipelineConfig(seed=0), work_dir=root / "work", report=Report(root / "report"), artifacts=artifacts
+    )
 
 
 def test_the_simulated_space_resembles_the_observers_metric(context):
@@ -79,7 +96,7 @@ def test_without_a_study_the_section_says_skipped(tmp_path):
 
 
 @pytest.mark.slow
-def test_lagunas_ceiling_row(shared_data, tmp_path, monkeypatch):
+def test_lagunas_ceiling_row(shared_data, tmp_path):
     """With the data: the human space's test accuracy as the ceiling row beside cubic root's."""
     from translucency.reports.steps.human import _lagunas_section
 
@@ -93,14 +110,8 @@ def test_lagunas_ceiling_row(shared_data, tmp_path, monkeypatch):
     ceiling = rows.index[1]
     assert "ceiling" in ceiling and rows.loc[ceiling, "majority"] > rows.loc["cubic_root", "majority"] + 0.1
     assert (rows["triplets"] == 3000).all() and (rows["ties"] == 262).all()
-    # scored once per run: the studies step's Lagunas paragraph reads the same result, computing nothing
-    import translucency.reports.steps.studies as studies_step
+    # scored once per run: given the studies step's result, the human step takes it as it is
+    from translucency.reports.steps.studies import lagunas_cubic_root
 
-    assert ctx.artifacts.lagunas_cubic_root.majority == rows.loc["cubic_root", "majority"]
-
-    def no_rescoring(*args, **kwargs):
-        raise AssertionError("cubic root scored again on the Lagunas test split")
-
-    monkeypatch.setattr(studies_step, "votes_accuracy", no_rescoring)
-    (paragraph,) = studies_step._lagunas_section(ctx, shared_data)
-    assert f"majority {rows.loc['cubic_root', 'majority']:.3f}" in paragraph
+    scored = object()
+    assert lagunas_cubic_root(ctx, folder, scored)[0] is scored

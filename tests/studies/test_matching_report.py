@@ -28,8 +28,7 @@ def test_step_without_the_data_adds_nothing(tmp_path):
     ctx = PipelineContext(
         config=PipelineConfig(data_dir=tmp_path), work_dir=tmp_path / "work", report=Report(tmp_path / "r")
     )
-    run(ctx)
-    assert ctx.report.sections == [] and ctx.artifacts.matching is None
+    assert run(ctx) is None and ctx.report.sections == []
 
 
 def test_step_on_the_real_data(shared_data, tmp_path):
@@ -65,8 +64,7 @@ def test_step_on_the_real_data(shared_data, tmp_path):
     assert (tmp_path / "work" / "matching" / "cubic_root_cells.csv").is_file()
     # the distances went into the cache: a second run computes none and gives the same table
     again = PipelineContext(config=config, work_dir=tmp_path / "work2", report=Report(tmp_path / "r2"))
-    run(again, available=two_fast)
-    results = again.artifacts.matching.results
+    results = run(again, available=two_fast).results
     assert all(r["distances"] == {"computed": 0, "cached": 216} for r in results.values())
     assert again.report.sections[0].tables[0][1].drop(columns="seconds").equals(table.drop(columns="seconds"))
 
@@ -83,9 +81,9 @@ def test_step_caches_in_its_work_folder_without_a_render_cache(shared_data, tmp_
     config = PipelineConfig(data_dir=shared_data)
     for _ in range(2):
         ctx = PipelineContext(config=config, work_dir=tmp_path / "work", report=Report(tmp_path / "r"))
-        run(ctx, available=cubic_root_only)
+        made = run(ctx, available=cubic_root_only)
     assert list((tmp_path / "work" / "matching" / "cache" / "matching-distances").glob("cubic_root-*.json"))
-    assert ctx.artifacts.matching.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
+    assert made.results["cubic_root"]["distances"] == {"computed": 0, "cached": 216}
 
 
 def test_the_learned_metric_is_evaluated_with_its_weights(shared_data, tmp_path, uniform_learned_weights):

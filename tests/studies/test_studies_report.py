@@ -6,7 +6,13 @@ import pandas as pd
 import pytest
 
 from _twoafc_helpers import make_stimulus_set
-from translucency.reports.pipeline import PipelineConfig, PipelineContext
+from translucency.reports.pipeline import (
+    MetricsArtifacts,
+    PipelineArtifacts,
+    PipelineConfig,
+    PipelineContext,
+    StimuliArtifacts,
+)
 from translucency.reports.report import Report
 
 
@@ -19,9 +25,9 @@ def test_report_step(tmp_path):
         config=PipelineConfig(study_materials=4, simulated_participants=8),
         work_dir=tmp_path / "work",
         report=Report(tmp_path / "report"),
+        artifacts=PipelineArtifacts(stimuli=StimuliArtifacts(stimuli)),
     )
-    ctx.artifacts.stimuli = stimuli
-    run(ctx)
+    study = run(ctx)
     (section,) = ctx.report.sections
     assert "SIMULATED" in section.title and "SIMULATED" in section.paragraphs[0]
     stem, table, caption = section.tables[0]
@@ -35,17 +41,9 @@ def test_report_step(tmp_path):
     assert by_metric.loc["cubic_root", "majority_all"] > 0.8
     assert by_metric.loc["cubic_root", "majority_all"] == by_metric["majority_all"].max()
     assert (by_metric["raw_all"] <= by_metric["ceiling_all"] + 1e-12).all()
-    assert ctx.artifacts.study.simulated is True
-    kept = pd.read_csv(ctx.artifacts.study.responses)
+    assert study.simulated is True and study.lagunas_cubic_root is None  # no data_dir: no Lagunas score
+    kept = pd.read_csv(study.responses)
     assert len(kept) > 0 and kept["participant_id"].str.startswith("SIMW").all()
-
-
-def test_report_step_without_stimuli(tmp_path):
-    from translucency.reports.steps.studies import run
-
-    ctx = PipelineContext(config=PipelineConfig(), work_dir=tmp_path / "work", report=Report(tmp_path / "report"))
-    run(ctx)
-    assert "Skipped" in ctx.report.sections[0].paragraphs[0]
 
 
 def test_table1_has_the_learned_metric_given_its_weights(tmp_path, uniform_learned_weights, monkeypatch):
@@ -60,10 +58,12 @@ def test_table1_has_the_learned_metric_given_its_weights(tmp_path, uniform_learn
         config=PipelineConfig(study_materials=4, simulated_participants=5, metric_weights=weights),
         work_dir=tmp_path / "work",
         report=Report(tmp_path / "report"),
+        artifacts=PipelineArtifacts(
+            stimuli=StimuliArtifacts(stimuli),
+            # as the metrics step leaves them (tests/metrics/test_metrics_report.py runs that step with weights)
+            metrics=MetricsArtifacts(options={"cubic_root": {}, "learned": {"weights": weights}}),
+        ),
     )
-    ctx.artifacts.stimuli = stimuli
-    # as the metrics step leaves them (tests/metrics/test_metrics_report.py runs that step with weights)
-    ctx.artifacts.metric_options = {"cubic_root": {}, "learned": {"weights": weights}}
     run(ctx)
     (section,) = ctx.report.sections
     table = section.tables[0][1].set_index("metric")

@@ -5,14 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-# report's --method values, from a module that imports nothing (the parser loads no pipeline)
+# report's --method values and the steps' names, from modules that import nothing heavy (the parser
+# loads no pipeline)
+from translucency.reports.plan import STEP_NAMES
 from translucency.reports.presets import METHODS
 
 __all__ = ["register"]
 
-# The pipeline's STEP_NAMES, spelled out so that building the parser does not import the pipeline
-# (tests/reports/test_report.py checks that the two agree).
-_STEP_NAMES = ("stimuli", "metrics", "studies", "matching", "manifold", "reproduction", "human", "analysis")
 # What a report folder holds (reports/report.py and reports/pipeline.py write there).
 _REPORT_FILES = ("provenance.json", "index.md", "index.html", "figures", "tables", "work")
 
@@ -124,7 +123,7 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--steps",
         metavar="STEP,STEP",
-        help="comma-separated steps to run (default all: " + ", ".join(_STEP_NAMES) + ")",
+        help="comma-separated steps to run (default all: " + ", ".join(STEP_NAMES) + ")",
     )
     p.add_argument("--generality", metavar="G,G", help="comma-separated Table 2 geometries (names or mesh paths)")
 

@@ -1,35 +1,42 @@
 """The whole pipeline, step by step, writing one report folder.
 
-Each step is an area module with ``run(ctx: PipelineContext) -> None`` that does that area's work
-in ``ctx.work_dir``, records what later steps need in ``ctx.artifacts`` (a :class:`PipelineArtifacts`:
-one typed field per thing handed on) and adds its sections to
-``ctx.report``. ``translucency demo`` runs it on the small built-in configuration;
-``translucency report`` on a configuration of the user's choice.
+Each step (:data:`~translucency.reports.plan.STEPS`: what it needs, uses and produces) is an area
+module whose ``run(ctx: PipelineContext)`` does that area's work in ``ctx.work_dir``, adds its
+sections to ``ctx.report`` and returns the record it produces
+(:mod:`translucency.reports.artifacts`), which the pipeline hands on in ``ctx.artifacts``.
+``translucency demo`` runs it on the small built-in configuration; ``translucency report`` on a
+configuration of the user's choice.
 """
 
 from __future__ import annotations
 
-import importlib
 import os
 import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from .._io import RUN_MARKER, mark_run_started, write_provenance
 from ..errors import TranslucencyError
 from ..stimuli.lighting import LIGHTINGS
 
 # The methods and the Method section's prose live in their own modules; their names stay importable from here.
+from .artifacts import (
+    ManifoldArtifacts,
+    ManifoldStepArtifacts,
+    MatchingArtifacts,
+    MetricsArtifacts,
+    PipelineArtifacts,
+    StimuliArtifacts,
+    StudyArtifacts,
+)
 from .methods import METHODS, PAPER_METHOD, TOOLKIT_METHOD, Method, methods_of
 from .ops import PIPELINE_OPS, PipelineOps
+from .plan import METRIC_STEPS, STEP_NAMES, STEPS, Step, order_steps, select_steps
 from .prose import DEPARTURES, PAPER_SILENT, method_section
 from .report import Report
-
-if TYPE_CHECKING:
-    import pandas as pd
 
 __all__ = [
     "PipelineConfig",
@@ -37,9 +44,15 @@ __all__ = [
     "PipelineArtifacts",
     "PipelineOps",
     "ManifoldArtifacts",
+    "ManifoldStepArtifacts",
+    "MetricsArtifacts",
+    "StimuliArtifacts",
     "StudyArtifacts",
     "MatchingArtifacts",
+    "Step",
     "STEPS",
+    "STEP_NAMES",
+    "select_steps",
     "DEMO_CONFIG",
     "PAPER_CONFIG",
     "configure",
@@ -55,51 +68,6 @@ __all__ = [
     "methods_of",
     "method_section",
 ]
-
-#: What each step does, for the progress lines on stderr.
-STEP_LABELS = {
-    "stimuli": "rendering the stimulus set",
-    "metrics": "distance matrices of every metric",
-    "studies": "2AFC study with simulated observers",
-    "manifold": "manifold, grid, stability and Table 2",
-    "analysis": "editing-study statistics and Figures 7 and 11",
-    "matching": "metrics ranked on real matching judgements (with --data)",
-    "reproduction": "Figure 3 judged without render noise, Figure 4's trends, the run's summary",
-    "human": "the human perceptual space from the study's triplets (with --data: Lagunas')",
-}
-
-#: Step modules in order; each has ``run(ctx)``.
-STEPS = (
-    "translucency.reports.steps.stimuli",  # render the stimulus set, contact sheet, noise figures
-    "translucency.reports.steps.metrics",  # distance matrices of every metric
-    "translucency.reports.steps.studies",  # 2AFC study with simulated observers, Table 1
-    "translucency.reports.steps.matching",  # metrics ranked on the lanza2021 matching data (with --data)
-    "translucency.reports.steps.manifold",  # manifold, Figures 2-4, stability, Table 2
-    "translucency.reports.steps.reproduction",  # Figure 3 without noise (judge_spp), Figure 4's trends, summary
-    "translucency.reports.steps.human",  # the human space from the study's triplets (beyond the paper)
-    "translucency.reports.steps.analysis",  # editing-study statistics, Figures 7 and 11
-)
-#: The steps' short names (``report --steps``), in order.
-STEP_NAMES = tuple(step.rpartition(".")[2] for step in STEPS)
-#: The steps that compute every usable metric (the ``learned`` one with ``metric_weights``).
-METRIC_STEPS = ("metrics", "studies", "matching")
-
-
-def select_steps(names: Sequence[str]) -> tuple[str, ...]:
-    """The step modules named by ``names`` (short names, :data:`STEP_NAMES`), in pipeline order.
-
-    Raises
-    ------
-    TranslucencyError
-        A name that is not a step, or no name at all.
-    """
-    wanted = [name.strip() for name in names if name.strip()]
-    unknown = [name for name in wanted if name not in STEP_NAMES]
-    if unknown or not wanted:
-        raise TranslucencyError(
-            f"unknown step(s) {', '.join(unknown) or '(none given)'}: choose from {', '.join(STEP_NAMES)}"
-        )
-    return tuple(step for step, name in zip(STEPS, STEP_NAMES) if name in wanted)
 
 
 @dataclass(frozen=True)
@@ -274,101 +242,6 @@ def configure(scale: str = "demo", *, data_dir: str | os.PathLike | None = None,
     return replace(config, **changes)
 
 
-@dataclass(frozen=True)
-class StudyArtifacts:
-    """What the studies step leaves: the SIMULATED 2AFC study."""
-
-    #: The study folder (``study design``'s output).
-    dir: Path
-    #: The simulated responses kept by the control-trial filter (CSV).
-    responses: Path
-    #: Table 1 of the simulated observers (CSV).
-    table1: Path
-    #: Always True: no person answered (the report labels the section SIMULATED).
-    simulated: bool = True
-
-
-@dataclass(frozen=True)
-class MatchingArtifacts:
-    """What the matching step leaves: the metrics against the Lanza et al. 2022 matching data."""
-
-    #: The step's work folder.
-    dir: Path
-    #: Box-average factor applied to the 512 px images before the metrics.
-    downsample: int
-    #: Metric names, best r_human first.
-    ranking: list[str]
-    #: Per metric: ``evaluate_matching_study``'s summary (``r_human``, intervals, ``distances``
-    #: computed/cached ...).
-    results: dict[str, dict[str, Any]]
-
-
-@dataclass(frozen=True)
-class ManifoldArtifacts:
-    """What the manifold step leaves per method: its manifold, grid and checks."""
-
-    #: The method's name (``paper`` or ``toolkit``).
-    method: str
-    #: Its manifold folder.
-    dir: Path
-    #: Its grid frame (``interp`` rows at every point, ``invert`` rows where inverted).
-    grid: pd.DataFrame
-    #: Mean and max leave-one-out normalised Procrustes distance.
-    d_p: float
-    d_p_max: float
-    #: Table 2: geometry -> Mantel r against the reference (empty without other geometries).
-    table2: dict[str, float]
-    #: Known-material recovery rows of this method (None without ``known``).
-    recovery: pd.DataFrame | None = None
-    #: The same at ``hires_resolution`` (None without ``known_hires``).
-    recovery_hires: pd.DataFrame | None = None
-    #: d_P of the manifold from raw (the paper's) and from debiased distances, on the same renders:
-    #: ``{"raw": StabilityResult.figures(), "debiased": ...}`` (no ``debiased`` without noise estimates).
-    d_p_both: dict[str, dict[str, float]] = field(default_factory=dict)
-
-
-@dataclass
-class PipelineArtifacts:
-    """What the steps hand on to later steps and to :func:`run_pipeline`, one field each.
-
-    A field is None (or empty) until the step that sets it has run; the step modules under
-    :mod:`translucency.reports.steps` name which they read and set.
-    """
-
-    #: stimuli step: the rendered stimulus set's folder.
-    stimuli: Path | None = None
-    #: stimuli step: the Mitsuba variant it rendered with.
-    variant: str | None = None
-    #: metrics step: metric name -> its distances CSV (mean over lightings).
-    distances: dict[str, Path] = field(default_factory=dict)
-    #: metrics step: metric name -> the options it was computed with (``available_metrics``'s), for
-    #: the studies step's Table 1.
-    metric_options: dict[str, dict[str, Any]] = field(default_factory=dict)
-    #: metrics step: ``{"cubic_root": CSV}`` debiased by the set's noise estimates (empty without them).
-    distances_debiased: dict[str, Path] = field(default_factory=dict)
-    #: manifold step: the first method's manifold folder.
-    manifold: Path | None = None
-    #: manifold step: per Table 2 geometry, how it was thickness-matched to the reference
-    #: (``render_stimulus_set``'s ``thickness_match``; None when it was not).
-    thickness_match: dict[str, dict[str, Any] | None] = field(default_factory=dict)
-    #: manifold step: per method name, its manifold, grid, d_P, Table 2 and recovery.
-    manifolds: dict[str, ManifoldArtifacts] = field(default_factory=dict)
-    #: reproduction step: the run's summary (``paper-count.json``'s fields).
-    reproduction: dict[str, Any] | None = None
-    #: manifold step under ``method="both"``: the ablation table (one row per method variant).
-    ablation: pd.DataFrame | None = None
-    #: studies step.
-    study: StudyArtifacts | None = None
-    #: studies (or human) step with the Lagunas et al. 2019 data: cubic root's ``AccuracyResult`` on
-    #: its test split, scored once for both steps' sections.
-    lagunas_cubic_root: Any = None
-    #: matching step (None when the step was skipped: no matching data).
-    matching: MatchingArtifacts | None = None
-    #: analysis step: the user-study analyses' results (``simulated_trials``, ``matching``,
-    #: ``natural`` and with the data ``lanza2021``), as written to its JSON.
-    user_study: dict[str, Any] | None = None
-
-
 class PhaseClock:
     """Wall seconds of the named parts of the steps (``clock("Table 2 renders")`` as a context
     manager), exclusive: a part entered inside another is counted once, in the inner part, so the
@@ -411,7 +284,7 @@ class PipelineContext:
     ops: PipelineOps = PIPELINE_OPS
 
 
-def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
+def check_config(config: PipelineConfig, steps: Sequence[Step] = STEPS) -> None:
     """Refuse, before anything is rendered or written, a configuration the steps cannot finish.
 
     Raises
@@ -425,7 +298,7 @@ def check_config(config: PipelineConfig, steps: Sequence[str] = STEPS) -> None:
     if config.metric_weights is not None:
         from ..metrics.io import read_channel_weights
 
-        names = [step.rpartition(".")[2] for step in steps]
+        names = [step.name for step in steps]
         if not set(names) & set(METRIC_STEPS):
             raise TranslucencyError(
                 f"--metric-weights {config.metric_weights}: none of the steps {','.join(names)} computes image metrics; "
@@ -461,11 +334,26 @@ def metric_weights_record(config: PipelineConfig) -> dict[str, Any]:
     return {"metric_weights": str(config.metric_weights), "metric_weights_sha256": file_sha256(config.metric_weights)}
 
 
+def _handed_on(artifacts: PipelineArtifacts, step: Step, record: Any) -> PipelineArtifacts:
+    """``artifacts`` with ``step``'s ``record`` in the field it declares it produces.
+
+    Raises
+    ------
+    TranslucencyError
+        A step that declares no product returned one (its declaration is wrong).
+    """
+    if step.produces is None:
+        if record is not None:
+            raise TranslucencyError(f"the {step.name} step returned a {type(record).__name__} but declares no product")
+        return artifacts
+    return replace(artifacts, **{step.produces: record})
+
+
 def run_pipeline(
     config: PipelineConfig,
     out_dir: str | os.PathLike,
     *,
-    steps: tuple[str, ...] = STEPS,
+    steps: Sequence[Step] = STEPS,
     show_progress: bool | None = None,
     log: Any = None,
     phases: PhaseClock | None = None,
@@ -478,12 +366,14 @@ def run_pipeline(
     seconds (default: new ones), which it can still read when a step fails or the run is stopped.
     ``ops`` is what the steps render, fit and recover with (:class:`~translucency.reports.ops.PipelineOps`).
 
-    The configuration is checked first (:func:`check_config`), so a run that cannot finish fails
-    before anything is created. Each step prints a line when it starts and ends on ``log``
+    The configuration and the steps are checked first (:func:`check_config`, and
+    :func:`~translucency.reports.plan.order_steps`, which also puts a step after those that
+    produce what it needs or uses), so a run that cannot finish fails before anything is created. Each step prints a line when it starts and ends on ``log``
     (default stderr), and the long work inside shows progress bars with a time-left estimate when
     stderr is a terminal (``show_progress``). A step that fails leaves an ``index.html`` and
     ``index.md`` with the sections done so far and the error, then the error is raised.
     """
+    steps = order_steps(steps)
     check_config(config, steps)
     log = sys.stderr if log is None else log
     out = Path(out_dir)
@@ -503,12 +393,12 @@ def run_pipeline(
     report.add_section(title, *paragraphs, tables=tables, order=5)
     started = time.perf_counter()
     for n, step in enumerate(steps, start=1):
-        name = step.rpartition(".")[2]  # translucency.reports.steps.<name>
-        print(f"translucency: step {n}/{len(steps)} {name}: {STEP_LABELS.get(name, step)} ...", file=log, flush=True)
-        module = importlib.import_module(step)
+        name = step.name
+        print(f"translucency: step {n}/{len(steps)} {name}: {step.label} ...", file=log, flush=True)
         t0 = time.perf_counter()
         try:
-            module.run(ctx)
+            record = step.runner()(ctx)
+            ctx.artifacts = _handed_on(ctx.artifacts, step, record)
         except BaseException as exc:
             report.add_section(
                 "Run failed",
@@ -538,7 +428,7 @@ def run_pipeline(
         out,
         config=config_record,
         seeds={"seed": config.seed},
-        variant=ctx.artifacts.variant,
+        variant=ctx.artifacts.stimuli.variant if ctx.artifacts.stimuli is not None else None,
         extra=metric_weights_record(config),
     )
     (out / RUN_MARKER).unlink(missing_ok=True)
@@ -550,6 +440,6 @@ def run_pipeline(
         "sections": len(report.sections),
         "method": config.method,
     }
-    if ctx.artifacts.ablation is not None:
-        result["ablation"] = ctx.artifacts.ablation.to_dict(orient="records")
+    if ctx.artifacts.manifold is not None and ctx.artifacts.manifold.ablation is not None:
+        result["ablation"] = ctx.artifacts.manifold.ablation.to_dict(orient="records")
     return result

@@ -36,6 +36,7 @@ from .pipeline import (
     PAPER_MESHES,
     PhaseClock,
     PipelineConfig,
+    Step,
     check_config,
     configure,
     run_pipeline,
@@ -144,8 +145,8 @@ def _stop_reason(exc: BaseException) -> str:
     return f"stopped: {type(exc).__name__}"
 
 
-def reproduce_steps(config: PipelineConfig) -> tuple[str, ...]:
-    """The step modules a reproduction runs: :data:`REPRODUCE_STEPS`, and with ``metric_weights`` the
+def reproduce_steps(config: PipelineConfig) -> tuple[Step, ...]:
+    """The steps a reproduction runs: :data:`REPRODUCE_STEPS`, and with ``metric_weights`` the
     metrics step too (every metric's matrix, the ``learned`` one's among them), in pipeline order."""
     return select_steps(REPRODUCE_STEPS + (("metrics",) if config.metric_weights is not None else ()))
 

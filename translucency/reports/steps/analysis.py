@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -189,8 +190,10 @@ def _fine_tuning_section(ctx: PipelineContext, sessions: Path, record: dict, inp
     inputs.extend([Path(sessions) / "trials.csv", Path(sessions) / "events.csv"])
 
 
-def run(ctx: PipelineContext) -> None:
-    """Analyse the simulated editing study (and lanza2021 when present); add sections and figures."""
+def run(ctx: PipelineContext) -> dict[str, Any]:
+    """Analyse the simulated editing study (and lanza2021 when present); add sections and figures.
+
+    Returns the analyses' results as written to the step's JSON (``ctx.artifacts.user_study``)."""
     out = ensure_writable_dir(Path(ctx.work_dir) / "user_study")
     seed = int(ctx.config.seed)
     record, inputs = _simulated_section(ctx, out, seed)
@@ -208,4 +211,4 @@ def run(ctx: PipelineContext) -> None:
         seeds={"simulated_editing_trials": seed},
         inputs_hash=hash_files(inputs),
     )
-    ctx.artifacts.user_study = record
+    return record

@@ -61,7 +61,7 @@ def _simulated_section(ctx: PipelineContext) -> None:
             "mantel_r_with_human_space": float("nan"),
         }
     ]
-    for metric, path in ctx.artifacts.distances.items():
+    for metric, path in (ctx.artifacts.metrics.distances if ctx.artifacts.metrics is not None else {}).items():
         matrix = read_distances(path)
         scored = votes_accuracy(_matrix_distances(matrix, held_out), metric=metric, n_boot=0)
         mantel = mantel_test(matrix, human_distances(coords), permutations=999, seed=seed)
@@ -84,7 +84,7 @@ def _simulated_section(ctx: PipelineContext) -> None:
     figures = []
     if ctx.artifacts.manifold is not None:
         compared = compare_with_human(
-            ctx.artifacts.manifold,
+            ctx.artifacts.manifold.primary.dir,
             result["coords"],
             seed=seed,
             figure=ctx.report.figure_path("human_space_simulated.png"),
@@ -123,7 +123,8 @@ def _lagunas_section(ctx: PipelineContext, folder: Path) -> None:
     result = embed_lagunas2019(
         folder, ctx.work_dir / "human_space" / "lagunas2019", dims=dims, method=method, seed=seed
     )
-    metric, test = lagunas_cubic_root(ctx, folder)
+    study = ctx.artifacts.study
+    metric, test = lagunas_cubic_root(ctx, folder, study.lagunas_cubic_root if study is not None else None)
     space = embedding_accuracy(
         read_human_coords(result["coords"]),
         test,

@@ -2,10 +2,10 @@
 
 For each method of ``config.method`` (:func:`translucency.reports.pipeline.methods_of`) it builds
 the manifold of ``ctx.artifacts.stimuli`` from the metrics step's cubic root matrix, debiased
-when the method says so and the set has noise estimates (``ctx.artifacts.distances_debiased``,
-else ``ctx.artifacts.distances``: distances.csv paths; without either it computes the matrix), with the method's Eq. 5 blend, into ``work_dir/manifold`` (the first
-method) or ``work_dir/manifold_<debias>_<blend>`` (the others), and records
-``ctx.artifacts.manifold`` (the first method's folder). Then: leave-one-out stability (d_P); a
+when the method says so and the set has noise estimates (``ctx.artifacts.metrics``' ``debiased``,
+else its ``distances``: distances.csv paths; without the metrics step it computes the matrix), with
+the method's Eq. 5 blend, into ``work_dir/manifold`` (the first method) or
+``work_dir/manifold_<debias>_<blend>`` (the others). Then: leave-one-out stability (d_P); a
 ``config.grid_size`` grid with parameter interpolation (Eq. 5) plus inverse rendering (Eq. 4, the
 method's recipe) when ``config.invert`` (the demo has it off: about half a minute per point on two
 cores); and Table 2 over ``config.generality_geometries``, for which the same materials are
@@ -14,21 +14,21 @@ method says so (``render --match-thickness``).
 
 Under ``method="both"`` the renders are shared and an ablation table is added: the paper's method,
 the paper's method with each of the toolkit's departures alone, and the toolkit's method, each with
-Table 2, d_P and Figure 3's mean errors (``ctx.artifacts.ablation``).
+Table 2, d_P and Figure 3's mean errors. The step returns each method's record and the ablation
+(:class:`~translucency.reports.artifacts.ManifoldStepArtifacts`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import pandas as pd
 
 from translucency._io import atomic_write_json, ensure_writable_dir, read_provenance
-from translucency.errors import TranslucencyError
 from translucency.manifold.inverse import get_recipe
 from translucency.manifold.build import build_manifold
 from translucency.manifold.checks import generality_table, leave_one_out_stability
@@ -42,7 +42,8 @@ from translucency.reports.manifold import (
     generality_matrix,
 )
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_MATERIALS, PAPER_TABLE2
-from translucency.reports.pipeline import DEPARTURES, ManifoldArtifacts, PipelineArtifacts, PipelineContext, methods_of
+from translucency.reports.artifacts import ManifoldArtifacts, ManifoldStepArtifacts, MetricsArtifacts
+from translucency.reports.pipeline import DEPARTURES, PipelineContext, methods_of
 from translucency.reports.steps.stimuli import render_noise_options, table2_noise_options
 from translucency.stimuli.batch import render_stimulus_set
 from translucency.stimuli.distances import NOISE_COLUMN
@@ -54,14 +55,12 @@ __all__ = ["run", "ablation_variants"]
 _ORDER = 40
 
 
-def _reuse_distances(artifacts: PipelineArtifacts, debias: bool) -> tuple[Path | None, str]:
+def _reuse_distances(metrics: MetricsArtifacts | None, debias: bool) -> tuple[Path | None, str]:
     """The metrics step's cubic root CSV for ``debias`` and how it was made ("debiased" or "raw");
-    (None, "raw") when that step left none."""
-    sources = (
-        ((artifacts.distances_debiased, "debiased"), (artifacts.distances, "raw"))
-        if debias
-        else ((artifacts.distances, "raw"),)
-    )
+    (None, "raw") when that step left none (or did not run: ``metrics`` None)."""
+    if metrics is None:
+        return None, "raw"
+    sources = ((metrics.debiased, "debiased"), (metrics.distances, "raw")) if debias else ((metrics.distances, "raw"),)
     for paths, label in sources:
         found = paths.get("cubic_root")
         if found is not None and found.is_file():
@@ -89,17 +88,65 @@ def ablation_variants(methods: tuple) -> list[tuple[str, Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class BuiltManifold:
+    """A manifold folder the step built: where, ``build_manifold``'s summary, and from which distances."""
+
+    dir: Path
+    built: dict[str, Any]
+    #: "debiased" or "raw": the cubic root distances it was built from.
+    kind: str
+
+
+class GridResult(NamedTuple):
+    """A method's grid: ``compute_grid``'s summary (with the mean errors of every row) and its frame."""
+
+    summary: dict[str, Any]
+    frame: pd.DataFrame
+
+
+# What the variants of an ablation share, keyed by what they differ in.
+class _FolderKey(NamedTuple):
+    debias: bool
+    blend: str
+    n_neighbors: int
+
+
+class _StabilityKey(NamedTuple):
+    kind: str  # the blend does not move the samples
+    n_neighbors: int
+
+
+class _GridKey(NamedTuple):
+    folder: str
+    recipe: str
+
+
+class _RenderSetKey(NamedTuple):
+    match_thickness: bool
+    first_batch: bool
+
+
+class _Table2Key(NamedTuple):
+    kind: str
+    match_thickness: bool
+    n_neighbors: int
+    first_batch: bool
+
+
 class _Shared:
     """Work shared between variants: distances, manifold folders, stability, Table 2 matrices, grids."""
 
     def __init__(self, ctx: PipelineContext, stim_dir: Path, primary: Any) -> None:
         self.ctx, self.stim_dir, self.primary = ctx, stim_dir, primary
         self.work = Path(ctx.work_dir)
-        self.folders: dict[tuple, dict] = {}
-        self.stability: dict[tuple, Any] = {}
-        self.table2: dict[tuple, pd.DataFrame | None] = {}
-        self.generality_sets: dict[tuple[bool, bool], dict[str, Path]] = {}
-        self.grids: dict[tuple, tuple[dict, pd.DataFrame]] = {}
+        self.folders: dict[_FolderKey, BuiltManifold] = {}
+        self.stability: dict[_StabilityKey, Any] = {}
+        self.table2: dict[_Table2Key, pd.DataFrame | None] = {}
+        self.generality_sets: dict[_RenderSetKey, dict[str, Path]] = {}
+        self.grids: dict[_GridKey, GridResult] = {}
+        #: Per Table 2 geometry, how its renders were thickness-matched (None: they were not).
+        self.thickness_match: dict[str, dict[str, Any] | None] = {}
         self._stim: Any = None
 
     @property
@@ -109,17 +156,17 @@ class _Shared:
             self._stim = read_stimulus_set(self.stim_dir)
         return self._stim
 
-    def manifold(self, method: Any) -> dict:
-        key = (method.debias, method.blend, method.n_neighbors)
+    def manifold(self, method: Any) -> BuiltManifold:
+        key = _FolderKey(method.debias, method.blend, method.n_neighbors)
         if key in self.folders:
             return self.folders[key]
-        distances, kind = _reuse_distances(self.ctx.artifacts, method.debias)
+        distances, kind = _reuse_distances(self.ctx.artifacts.metrics, method.debias)
         has_noise = NOISE_COLUMN in self.stim.stimuli.columns
         # Without the metrics step's matrices, compute them here (debiased only with noise estimates).
         debias = distances is None and method.debias and has_noise
         if debias:
             kind = "debiased"
-        primary_key = (self.primary.debias, self.primary.blend, self.primary.n_neighbors)
+        primary_key = _FolderKey(self.primary.debias, self.primary.blend, self.primary.n_neighbors)
         name = "manifold" if key == primary_key else f"manifold_{'debiased' if method.debias else 'raw'}_{method.blend}"
         mdir = self.work / name
         with self.ctx.phases("manifolds"):
@@ -132,16 +179,16 @@ class _Shared:
                 debias=debias,
                 blend=method.blend,
             )
-        self.folders[key] = {"dir": mdir, "built": built, "kind": kind}
+        self.folders[key] = BuiltManifold(dir=mdir, built=built, kind=kind)
         return self.folders[key]
 
     def stability_of(self, method: Any) -> Any:
         folder = self.manifold(method)
-        key = (folder["kind"], method.n_neighbors)  # the blend does not move the samples
+        key = _StabilityKey(folder.kind, method.n_neighbors)
         if key not in self.stability:
             with self.ctx.phases("stability"):
                 self.stability[key] = leave_one_out_stability(
-                    read_manifold_distances(folder["dir"]), n_neighbors=method.n_neighbors
+                    read_manifold_distances(folder.dir), n_neighbors=method.n_neighbors
                 )
         return self.stability[key]
 
@@ -151,13 +198,13 @@ class _Shared:
         out = {}
         for debias in (False, True):
             variant = replace(method, debias=debias)
-            out[self.manifold(variant)["kind"]] = self.stability_of(variant).figures()
+            out[self.manifold(variant).kind] = self.stability_of(variant).figures()
         return out
 
-    def grid(self, method: Any) -> tuple[dict, pd.DataFrame]:
+    def grid(self, method: Any) -> GridResult:
         config = self.ctx.config
         folder = self.manifold(method)
-        key = (str(folder["dir"]), method.recipe)
+        key = _GridKey(str(folder.dir), method.recipe)
         if key not in self.grids:
             options = dict(
                 size=int(config.grid_size),
@@ -168,16 +215,16 @@ class _Shared:
                 ops=self.ctx.ops.grid,
             )
             with self.ctx.phases("grid Eq. 5"):
-                summary = self.ctx.ops.compute_grid(folder["dir"], method="interp", **options)
-            frame = read_grid(folder["dir"])
+                summary = self.ctx.ops.compute_grid(folder.dir, method="interp", **options)
+            frame = read_grid(folder.dir)
             if config.invert:
                 # Inversions at invert_points points spread over the grid (all by default); Eq. 5 at every point.
                 with self.ctx.phases("grid inversions"):
-                    self.ctx.ops.compute_grid(folder["dir"], method="both", max_points=config.invert_points, **options)
-                inv_frame = read_grid(folder["dir"])
+                    self.ctx.ops.compute_grid(folder.dir, method="both", max_points=config.invert_points, **options)
+                inv_frame = read_grid(folder.dir)
                 frame = pd.concat([frame, inv_frame[inv_frame["method"].astype(str) == "invert"]], ignore_index=True)
                 summary = {**summary, "mean_error": frame.groupby("method")["image_error"].mean().to_dict()}
-            self.grids[key] = (summary, frame)
+            self.grids[key] = GridResult(summary, frame)
         return self.grids[key]
 
     def generality(self, method: Any) -> pd.DataFrame | None:
@@ -187,7 +234,7 @@ class _Shared:
         # the first batch alone where the method says so and the stimuli got more (else the same renders)
         noise_options = table2_noise_options(config, method)
         first_batch = noise_options != render_noise_options(config)
-        key = (folder["kind"], method.match_thickness, method.n_neighbors, first_batch)
+        key = _Table2Key(folder.kind, method.match_thickness, method.n_neighbors, first_batch)
         if key in self.table2:
             return self.table2[key]
         reference = _geometry_label(config.geometry)
@@ -196,8 +243,8 @@ class _Shared:
             self.table2[key] = None
             return None
         stim = self.stim
-        sets = self.generality_sets.setdefault((method.match_thickness, first_batch), {})
-        matrices = {reference: read_manifold_distances(folder["dir"])}
+        sets = self.generality_sets.setdefault(_RenderSetKey(method.match_thickness, first_batch), {})
+        matrices = {reference: read_manifold_distances(folder.dir)}
         for spec in others:
             label = _geometry_label(str(spec))
             if label not in sets:
@@ -224,16 +271,16 @@ class _Shared:
                         envmap=config.envmap,
                         **noise_options,
                     )
-                self.ctx.artifacts.thickness_match[label] = summary.get("thickness_match")
+                self.thickness_match[label] = summary.get("thickness_match")
                 sets[label] = out
-            gm = sets[label].parent / f"{sets[label].name}_manifold_{folder['kind']}"
+            gm = sets[label].parent / f"{sets[label].name}_manifold_{folder.kind}"
             with self.ctx.phases("Table 2 manifolds and Mantel tests"):
                 build_manifold(
                     sets[label],
                     gm,
                     metric="cubic_root",
                     n_neighbors=method.n_neighbors,
-                    debias=folder["kind"] == "debiased",
+                    debias=folder.kind == "debiased",
                 )
             matrices[label] = read_manifold_distances(gm)
         with self.ctx.phases("Table 2 manifolds and Mantel tests"):
@@ -255,7 +302,7 @@ def _recovery(
     at_size = {} if resolution is None else {"resolution": int(resolution)}
     frames = []
     for method in methods:
-        mdir = shared.manifold(method)["dir"]
+        mdir = shared.manifold(method).dir
         model = load_manifold(mdir)
         # One known material at a time (seed 1000 + j, as one call for all would give it), each kept in its
         # own file under MDIR/known_points, so that a killed run resumes after the last finished one.
@@ -428,13 +475,13 @@ def _figures(
         other_folder = shared.manifold(other)
         _, other_grid = shared.grid(other)
         figure_grid_error(
-            load_manifold(other_folder["dir"]), other_grid, ctx.report.figure_path(f"manifold_fig3_{other.name}.png")
+            load_manifold(other_folder.dir), other_grid, ctx.report.figure_path(f"manifold_fig3_{other.name}.png")
         )
         figures.append((f"manifold_fig3_{other.name}.png", f"Figure 3 ({other.name} method), on its own manifold."))
     return figures
 
 
-def _table2_tables(ctx: PipelineContext, primary: Any, t2: pd.DataFrame | None) -> list[tuple[str, pd.DataFrame, str]]:
+def _table2_tables(shared: _Shared, primary: Any, t2: pd.DataFrame | None) -> list[tuple[str, pd.DataFrame, str]]:
     """Table 2 as the paper's matrix and in full, and its geometries' thickness match (none without Table 2)."""
     if t2 is None:
         return []
@@ -448,7 +495,7 @@ def _table2_tables(ctx: PipelineContext, primary: Any, t2: pd.DataFrame | None) 
         ),
         ("manifold_table2_long", t2, "Table 2 in full: Mantel r, permutation p (999, seeded) and shared materials"),
     ]
-    matched = {k: v for k, v in ctx.artifacts.thickness_match.items() if v}
+    matched = {k: v for k, v in shared.thickness_match.items() if v}
     if matched and primary.match_thickness:
         tables.append(
             (
@@ -499,25 +546,25 @@ def _ablation_entry(table: pd.DataFrame) -> tuple[str, pd.DataFrame, str]:
     )
 
 
-def _record_manifolds(
-    ctx: PipelineContext,
+def _method_records(
     shared: _Shared,
     methods: tuple,
     recovery: pd.DataFrame | None,
     recovery_hires: pd.DataFrame | None,
-) -> None:
-    """``ctx.artifacts.manifolds``: each method's folder, grid, d_P, Table 2 and recovery rows."""
+) -> dict[str, ManifoldArtifacts]:
+    """Each method's folder, grid, d_P, Table 2 and recovery rows, by its name."""
 
     def rows_of(frame: pd.DataFrame | None, method: Any) -> pd.DataFrame | None:
         return None if frame is None else frame[frame["method"] == method.name].reset_index(drop=True)
 
+    records = {}
     for method in methods:
         t2m = shared.generality(method)
         stab = shared.stability_of(method)
-        ctx.artifacts.manifolds[method.name] = ManifoldArtifacts(
+        records[method.name] = ManifoldArtifacts(
             method=method.name,
-            dir=shared.manifold(method)["dir"],
-            grid=shared.grid(method)[1],
+            dir=shared.manifold(method).dir,
+            grid=shared.grid(method).frame,
             d_p=float(stab.procrustes_mean),
             d_p_max=float(stab.procrustes_max),
             d_p_both=shared.stability_both_ways(method),
@@ -525,6 +572,7 @@ def _record_manifolds(
             recovery=rows_of(recovery, method),
             recovery_hires=rows_of(recovery_hires, method),
         )
+    return records
 
 
 def _summary(
@@ -576,20 +624,17 @@ def _section_text(
     )
 
 
-def run(ctx: PipelineContext) -> None:
+def run(ctx: PipelineContext) -> ManifoldStepArtifacts:
     """Build, check and draw the manifold of each method; add the report section (and the ablation)."""
     config = ctx.config
     # --neighbors sets both methods' Isomap neighbours (and N of Eq. 3 stays 5); the paper's is 5.
     methods = tuple(replace(m, n_neighbors=int(config.neighbors)) for m in methods_of(config.method))
     primary = methods[0]
-    if ctx.artifacts.stimuli is None:
-        raise TranslucencyError("the manifold step needs the stimuli step's set: run the stimuli step first")
-    shared = _Shared(ctx, ctx.artifacts.stimuli, primary)
+    shared = _Shared(ctx, ctx.artifacts.stimuli.dir, primary)
     table = _ablation_table(shared, methods)
 
     folder = shared.manifold(primary)
-    mdir, built, distances_kind = folder["dir"], folder["built"], folder["kind"]
-    ctx.artifacts.manifold = mdir
+    mdir, built, distances_kind = folder.dir, folder.built, folder.kind
     stability = shared.stability_of(primary)
     grid, grid_frame = shared.grid(primary)
     # Variants sharing the primary's folder (same distances and blend) wrote their grid.csv after it.
@@ -599,7 +644,7 @@ def run(ctx: PipelineContext) -> None:
         figures = _figures(ctx, shared, methods, model, grid_frame, stability)
 
     t2 = shared.generality(primary)
-    tables = _table2_tables(ctx, primary, t2)
+    tables = _table2_tables(shared, primary, t2)
     table2_note = "" if t2 is not None else " Table 2 is skipped: no geometry besides the reference was configured."
     with ctx.phases("known materials"):
         recovery = _recovery(ctx, shared, methods, count=config.known)
@@ -613,11 +658,10 @@ def run(ctx: PipelineContext) -> None:
         tables.append(_recovery_table(recovery))
     if recovery_hires is not None:
         tables.append(_recovery_table(recovery_hires, int(config.hires_resolution)))
-    _record_manifolds(ctx, shared, methods, recovery, recovery_hires)
+    records = _method_records(shared, methods, recovery, recovery_hires)
     summary = _summary(built, stability, grid, grid_frame, recovery, primary)
     tables.insert(0, ("manifold_summary", summary, f"The manifold at a glance ({primary.name} method)"))
     if len(methods) > 1:
-        ctx.artifacts.ablation = table
         tables.append(_ablation_entry(table))
     ctx.report.add_section(
         "The manifold of translucent appearance",
@@ -626,4 +670,7 @@ def run(ctx: PipelineContext) -> None:
         tables=tables,
         figures=figures,
         order=_ORDER,
+    )
+    return ManifoldStepArtifacts(
+        methods=records, thickness_match=dict(shared.thickness_match), ablation=table if len(methods) > 1 else None
     )

@@ -26,7 +26,8 @@ import pandas as pd
 from translucency._io import atomic_write_csv
 from translucency.analysis.matching import paired_difference
 from translucency.reports.paper_values import PAPER_TABLE1_MAJORITY  # the ranking beside ours
-from translucency.reports.pipeline import MatchingArtifacts, PipelineContext
+from translucency.reports.artifacts import MatchingArtifacts
+from translucency.reports.pipeline import PipelineContext
 from translucency.reports.report import save_figure
 from translucency.studies.matching.evaluate import MatchingSet, evaluate_matching_study, read_lanza2021_matching
 
@@ -211,11 +212,12 @@ def _section_paragraphs(results: dict[str, dict], reasons: dict[str, str], downs
     return paragraphs
 
 
-def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | None = None) -> None:
+def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | None = None) -> MatchingArtifacts | None:
     """Evaluate every usable metric on the lanza2021 matching data; add the section and figure.
 
     ``available`` gives ``(usable metrics with their options, reasons for the others)`` like
     :func:`translucency.metrics.matrix.available_metrics` (the default); a test passes a shorter list.
+    Returns None without the matching data (no section) and where no metric can run (a section says why).
     """
     if available is None:
         from translucency.metrics.matrix import available_metrics as available
@@ -223,7 +225,7 @@ def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | N
     config = ctx.config
     data_dir = Path(config.data_dir) if config.data_dir else None
     if data_dir is None or not (data_dir / "lanza2021_dynamic").is_dir():
-        return
+        return None
     downsample = DOWNSAMPLE.get(config.label, 4)
     mset = read_lanza2021_matching(data_dir / "lanza2021_dynamic")
     usable, reasons = available(data_dir, metric_weights=config.metric_weights)
@@ -237,7 +239,7 @@ def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | N
             "Skipped: no metric can run here (" + "; ".join(f"{k}: {v}" for k, v in reasons.items()) + ").",
             order=_ORDER,
         )
-        return
+        return None
     table = ranking_table(results)
     paragraphs = _section_paragraphs(results, reasons, downsample)
     size = 512 // downsample
@@ -262,7 +264,7 @@ def run(ctx: PipelineContext, *, available: Callable[..., tuple[dict, dict]] | N
         ],
         order=_ORDER,
     )
-    ctx.artifacts.matching = MatchingArtifacts(
+    return MatchingArtifacts(
         dir=work,
         downsample=downsample,
         ranking=table["metric"].tolist(),

@@ -2,14 +2,13 @@
 
 Reads the stimulus set of the stimuli step (``ctx.artifacts.stimuli``), writes
 ``work_dir/distances/<metric>.csv`` (each with ``<metric>.csv.provenance.json``, and a
-``provenance.json`` for the folder), records ``ctx.artifacts.distances = {metric: path}`` (and,
-when the set has noise estimates, ``ctx.artifacts.distances_debiased = {"cubic_root": path}``
-for ``cubic_root_debiased.csv``) and adds
-a section with each metric's seconds and the rank correlations between the metrics' distances.
-Metrics that cannot run here (no torch; no LPIPS backbone weights; ``learned`` without
-``config.metric_weights``) are named in the report with the reason, never skipped silently. It also
-records ``ctx.artifacts.metric_options = {metric: options}`` of the metrics it computed, which the
-studies step scores Table 1 with.
+``provenance.json`` for the folder), adds a section with each metric's seconds and the rank
+correlations between the metrics' distances, and returns a
+:class:`~translucency.reports.artifacts.MetricsArtifacts`: ``distances = {metric: path}``, when the
+set has noise estimates ``debiased = {"cubic_root": path}`` of ``cubic_root_debiased.csv``, and
+``options = {metric: options}`` of the metrics it computed, which the studies step scores Table 1
+with. Metrics that cannot run here (no torch; no LPIPS backbone weights; ``learned`` without
+``config.metric_weights``) are named in the report with the reason, never skipped silently.
 """
 
 from __future__ import annotations
@@ -22,8 +21,9 @@ import numpy as np
 import pandas as pd
 
 from translucency._io import write_provenance
-from translucency.errors import MetricError, TranslucencyError
+from translucency.errors import MetricError
 from translucency.metrics.matrix import available_metrics
+from translucency.reports.artifacts import MetricsArtifacts
 from translucency.reports.pipeline import PipelineContext, metric_weights_record
 from translucency.reports.report import save_figure
 from translucency.stimuli.distances import NOISE_COLUMN, compute_distances
@@ -86,11 +86,9 @@ def _summary_row(metric: str, options: str, result: Any) -> dict[str, Any]:
     }
 
 
-def run(ctx: PipelineContext) -> None:
+def run(ctx: PipelineContext) -> MetricsArtifacts:
     """Compute and write every available metric's matrix; add the report section."""
-    stimuli = ctx.artifacts.stimuli
-    if stimuli is None:
-        raise TranslucencyError("the metrics step needs the stimuli step's set: run the stimuli step first")
+    stimuli = ctx.artifacts.stimuli.dir
     out_dir = Path(ctx.work_dir) / "distances"
     usable, skipped = available_metrics(ctx.config.data_dir, metric_weights=ctx.config.metric_weights)
     paths: dict[str, Path] = {}
@@ -126,16 +124,13 @@ def run(ctx: PipelineContext) -> None:
             "skipped": skipped,
         },
         seeds={"seed": ctx.config.seed},
-        variant=ctx.artifacts.variant,
+        variant=ctx.artifacts.stimuli.variant,
         extra={
             "files": {k: v.name for k, v in paths.items()},
             "debiased_files": {k: v.name for k, v in debiased.items()},
             **metric_weights_record(ctx.config),
         },
     )
-    ctx.artifacts.distances = paths
-    ctx.artifacts.metric_options = {k: usable[k] for k in paths}
-    ctx.artifacts.distances_debiased = debiased
 
     tables = [
         (
@@ -181,3 +176,4 @@ def run(ctx: PipelineContext) -> None:
     if skipped:
         paragraphs.append("Not computed: " + "; ".join(f"**{k}**: {v}" for k, v in skipped.items()))
     ctx.report.add_section("Image metrics", *paragraphs, tables=tables, figures=figures, order=_ORDER)
+    return MetricsArtifacts(distances=paths, options={k: usable[k] for k in paths}, debiased=debiased)

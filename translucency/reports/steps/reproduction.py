@@ -1,6 +1,6 @@
 """Pipeline step: Figure 3 judged without render noise, Figure 4's trends, and the run's summary.
 
-Reads what the manifold step left per method (``ctx.artifacts.manifolds``). With
+Reads what the manifold step left per method (``ctx.artifacts.manifold``). With
 ``config.judge_spp`` it judges every inverse-rendered grid point again where the method returned
 other parameters than Eq. 5's (where it returned Eq. 5 the difference is 0 by construction, and
 nothing is rendered): the Eq. 5 parameters and the returned ones are rendered with the debiased estimator
@@ -17,7 +17,7 @@ here either way).
 Then the rank correlations of Figure 4's reduced parameters with the manifold's axes
 (:func:`translucency.analysis.figure3.reduced_parameter_trends`), and the run's summary (the
 fields of ``paper-count.json``: :func:`run_summary`), written to ``work_dir/reproduction.json``
-and recorded in ``ctx.artifacts.reproduction``.
+and returned (``ctx.artifacts.reproduction`` for the steps after it).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from translucency.analysis.figure3 import (
     verdict_counts,
 )
 from translucency._dask import results_to_files
-from translucency.errors import ManifoldError, TranslucencyError
+from translucency.errors import ManifoldError
 from translucency.manifold.grid import point_targets, render_context, stimulus_scene_options
 from translucency.manifold.grid.points import _cached_context, _cached_model
 from translucency.manifold.io import manifold_stimuli_dir
@@ -60,8 +60,8 @@ from translucency.manifold.inverse import (
 )
 from translucency.manifold.model import load_manifold
 from translucency.reports.paper_values import PAPER_D_P, PAPER_KNOWN, PAPER_TABLE2
+from translucency.reports.artifacts import ManifoldArtifacts
 from translucency.reports.pipeline import (
-    ManifoldArtifacts,
     PipelineConfig,
     PipelineContext,
     methods_of,
@@ -332,8 +332,8 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
     judgements."""
     config = ctx.config
     methods = [m.name for m in methods_of(config.method)]
-    primary = ctx.artifacts.manifolds[methods[0]]
-    stimuli = read_stimulus_set(ctx.artifacts.stimuli).stimuli
+    primary = ctx.artifacts.manifold.methods[methods[0]]
+    stimuli = read_stimulus_set(ctx.artifacts.stimuli.dir).stimuli
     summary: dict[str, Any] = {
         "materials": int(stimuli["material_id"].nunique()),
         "resolution": int(config.resolution),
@@ -390,7 +390,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "paper": {"d_p": PAPER_D_P, "table2": dict(PAPER_TABLE2), "known": dict(PAPER_KNOWN)},
     }
     for name in methods:
-        art = ctx.artifacts.manifolds[name]
+        art = ctx.artifacts.manifold.methods[name]
         grid = art.grid
         interp = grid[grid["method"].astype(str) == "interp"]
         summary["figure3_plain"][name] = {
@@ -463,18 +463,16 @@ def _by_point(verdicts: pd.DataFrame, returned: dict[int, str]) -> list[dict[str
     ]
 
 
-def run(ctx: PipelineContext) -> None:
+def run(ctx: PipelineContext) -> dict[str, Any]:
     """Judge Figure 3 without render noise (with ``judge_spp``), Figure 4's trends, and the summary."""
     config = ctx.config
-    if not ctx.artifacts.manifolds:
-        raise TranslucencyError("the reproduction step needs the manifold step's results: run the manifold step first")
     methods = methods_of(config.method)
     differences: dict[str, pd.DataFrame] = {}
     trends: dict[str, dict] = {}
     claims: dict[str, dict] = {}
     tables = []
     for method in methods:
-        art = ctx.artifacts.manifolds[method.name]
+        art = ctx.artifacts.manifold.methods[method.name]
         if config.judge_spp:
             with ctx.phases("judging"):
                 judged = judge_grid(
@@ -514,7 +512,6 @@ def run(ctx: PipelineContext) -> None:
     summary = run_summary(ctx, differences, trends)
     summary["figure4_claims"] = claims
     atomic_write_json(Path(ctx.work_dir) / SUMMARY_FILE, summary)
-    ctx.artifacts.reproduction = summary
     counts = pd.DataFrame([{"method": m, **c} for m, c in summary["figure3"].items()])
     if len(counts):
         tables.insert(
@@ -572,3 +569,4 @@ def run(ctx: PipelineContext) -> None:
     ctx.report.add_section(
         "Reproduction: Figure 3 without noise, Figure 4's trends", *paragraphs, tables=tables, order=_ORDER
     )
+    return summary

@@ -2,8 +2,8 @@
 
 Renders ``config.materials`` Halton materials (seed ``config.seed``) on ``config.geometry`` under
 ``config.lightings`` at ``config.resolution`` and ``config.spp`` into ``work_dir/stimuli`` (cached
-in ``config.cache_dir``), and records ``ctx.artifacts.stimuli`` (that folder) and
-``ctx.artifacts.variant`` (the Mitsuba variant used).
+in ``config.cache_dir``), and returns that folder and the Mitsuba variant used
+(:class:`~translucency.reports.artifacts.StimuliArtifacts`).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from typing import Any
 
 from pathlib import Path
 
+from translucency.reports.artifacts import StimuliArtifacts
 from translucency.reports.pipeline import PipelineConfig, PipelineContext
 from translucency.reports.prose import lighting_fill
 from translucency.reports.report import save_figure
@@ -79,7 +80,7 @@ def table2_noise_options(config: PipelineConfig, method: Any) -> dict:
     return {} if method.table2_first_batch else render_noise_options(config)
 
 
-def run(ctx: PipelineContext) -> None:
+def run(ctx: PipelineContext) -> StimuliArtifacts:
     """Render the demo stimulus set into ``ctx.work_dir/"stimuli"`` and add its section."""
     config = ctx.config
     out = Path(ctx.work_dir) / "stimuli"
@@ -99,8 +100,6 @@ def run(ctx: PipelineContext) -> None:
         envmap=config.envmap,
         **render_noise_options(config),
     )
-    ctx.artifacts.stimuli = out
-    ctx.artifacts.variant = summary["variant"]
     contact_sheet(out, ctx.report.figure_path(_FIGURE))
     stimuli = read_stimulus_set(out).stimuli
 
@@ -143,3 +142,4 @@ def run(ctx: PipelineContext) -> None:
         ],
         order=_ORDER,
     )
+    return StimuliArtifacts(dir=out, variant=summary["variant"])

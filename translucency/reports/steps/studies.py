@@ -6,7 +6,7 @@ materials, exports it for MTurk, lets ``config.simulated_participants`` simulate
 tabulates every registered metric's accuracy (Table 1's shape; each metric built with the metrics
 step's options, so ``learned`` is in it with ``config.metric_weights``), labelled SIMULATED. With
 ``config.data_dir`` holding ``lagunas2019``, it adds cubic-root accuracy on that real data set's
-test split.
+test split. It returns the study's files (:class:`~translucency.reports.artifacts.StudyArtifacts`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from translucency.analysis.accuracy import triplet_distances, votes_accuracy
 from translucency.analysis.agreement import fleiss_kappa_votes
 from translucency.metrics import get as get_metric, names as metric_names
 from translucency.metrics.matrix import available_metrics
-from translucency.reports.pipeline import PipelineContext, StudyArtifacts
+from translucency.reports.artifacts import StudyArtifacts
+from translucency.reports.pipeline import PipelineContext
 from translucency.studies.triplets.design import DesignSpec, create_study
 from translucency.studies.triplets.evaluate import study_agreement, study_table
 from translucency.studies.triplets.filtering import filter_responses_file
@@ -35,25 +36,27 @@ __all__ = ["run"]
 _ORDER = 30
 
 
-def lagunas_cubic_root(ctx: PipelineContext, folder: Path) -> tuple[Any, pd.DataFrame]:
+def lagunas_cubic_root(ctx: PipelineContext, folder: Path, scored: Any = None) -> tuple[Any, pd.DataFrame]:
     """Cubic root's accuracy on the Lagunas et al. 2019 test split in ``folder`` (500 bootstrap
-    resamples, the run's seed) and the split's votes; scored once per run (the human step's
-    ceiling table shows it beside the human space)."""
+    resamples, the run's seed) and the split's votes. ``scored`` is that accuracy as the studies
+    step already scored it (:attr:`StudyArtifacts.lagunas_cubic_root`; the human step's ceiling
+    table shows it beside the human space), None to score it here."""
     votes, images_dir = lagunas2019_votes(folder, "test")
-    if ctx.artifacts.lagunas_cubic_root is None:
+    if scored is None:
         images = load_images(
             images_dir, pd.unique(votes[["reference", "candidate_a", "candidate_b"]].to_numpy().ravel())
         )
-        ctx.artifacts.lagunas_cubic_root = votes_accuracy(
+        scored = votes_accuracy(
             triplet_distances(votes, images, get_metric("cubic_root")),
             metric="cubic_root",
             n_boot=500,
             seed=ctx.config.seed,
         )
-    return ctx.artifacts.lagunas_cubic_root, votes
+    return scored, votes
 
 
-def _lagunas_section(ctx, data_dir: Path) -> list[str]:
+def _lagunas_section(ctx: PipelineContext, data_dir: Path) -> tuple[list[str], Any]:
+    """The real-data paragraph and cubic root's accuracy on the Lagunas et al. 2019 test split."""
     r, votes = lagunas_cubic_root(ctx, data_dir / "lagunas2019")
     kappa = fleiss_kappa_votes(votes, raters=2, seed=ctx.config.seed)
     return [
@@ -65,13 +68,13 @@ def _lagunas_section(ctx, data_dir: Path) -> list[str]:
         "translucent stimuli of the paper: a check of the accuracy code on real crowd answers, not a reproduction of Table 1. "
         f"Agreement (every triplet reduced to 2 answers): Randolph's free-marginal kappa {kappa.randolph:.3f}; Fleiss' kappa "
         f"{kappa.kappa:.3f} is not meaningful here because the data set lists the majority choice first."
-    ]
+    ], r
 
 
 def _table1_metrics(ctx: PipelineContext) -> dict[str, dict[str, Any]]:
     """Every registered metric, each with the options the metrics step computed it with (that step's,
     or ``available_metrics``'s when it did not run): ``learned`` gets ``config.metric_weights``."""
-    usable = ctx.artifacts.metric_options
+    usable = ctx.artifacts.metrics.options if ctx.artifacts.metrics is not None else {}
     if not usable:
         usable, _ = available_metrics(ctx.config.data_dir, metric_weights=ctx.config.metric_weights)
     given = {"learned": {"weights": ctx.config.metric_weights}} if ctx.config.metric_weights is not None else {}
@@ -80,15 +83,10 @@ def _table1_metrics(ctx: PipelineContext) -> dict[str, dict[str, Any]]:
     return {name: dict(usable.get(name) or given.get(name, {})) for name in metric_names()}
 
 
-def run(ctx: PipelineContext) -> None:
+def run(ctx: PipelineContext) -> StudyArtifacts:
     """Design, export, simulate, import, filter and tabulate; add the report section."""
     config = ctx.config
-    stimuli_dir = ctx.artifacts.stimuli
-    if stimuli_dir is None or not (stimuli_dir / "stimuli.csv").is_file():
-        ctx.report.add_section(
-            "2AFC metric study (simulated)", "Skipped: the stimuli step left no stimulus set.", order=_ORDER
-        )
-        return
+    stimuli_dir = ctx.artifacts.stimuli.dir
     work = ctx.work_dir / "study"
     study_dir = work / "design"
     # 4 controls per HIT: with 2, a random clicker passes a 0.75 threshold on one HIT with p = 1/4.
@@ -146,8 +144,10 @@ def run(ctx: PipelineContext) -> None:
     if skipped:
         paragraphs.append(f"Metrics left out (could not be computed here): {skipped}.")
     data_dir = Path(config.data_dir) if config.data_dir else None
+    lagunas = None
     if data_dir is not None and (data_dir / "lagunas2019").is_dir():
-        paragraphs.extend(_lagunas_section(ctx, data_dir))
+        real, lagunas = _lagunas_section(ctx, data_dir)
+        paragraphs.extend(real)
     shown = table["_table"].drop(columns=[c for c in table["_table"].columns if c.endswith(("_low", "_high"))])
     ctx.report.add_section(
         "2AFC metric study (SIMULATED observers): Table 1",
@@ -161,6 +161,10 @@ def run(ctx: PipelineContext) -> None:
         ],
         order=_ORDER,
     )
-    ctx.artifacts.study = StudyArtifacts(
-        dir=study_dir, responses=work / "responses_filtered_SIMULATED.csv", table1=Path(table["csv"]), simulated=True
+    return StudyArtifacts(
+        dir=study_dir,
+        responses=work / "responses_filtered_SIMULATED.csv",
+        table1=Path(table["csv"]),
+        simulated=True,
+        lagunas_cubic_root=lagunas,
     )
