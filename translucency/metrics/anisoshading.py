@@ -36,13 +36,13 @@ Vision Research 205, 108140.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from ..errors import MetricError
 from ..images import luminance
-from .base import ImageLike, Metric, as_image_batch, as_mask_batch, check_image_pair, symmetrize
+from .base import ImageLike, Images, Masks, Metric, as_image_batch, as_mask_batch, check_image_pair, symmetrize
 
 __all__ = [
     "oriented_filter_bank",
@@ -191,8 +191,8 @@ def _ratio_from_maps(
 
 
 def anisoshading_ratios(
-    images: Sequence[ImageLike] | np.ndarray,
-    masks: Sequence[Any] | None = None,
+    images: Images,
+    masks: Masks = None,
     *,
     n_orientations: int = N_ORIENTATIONS,
     filter_sigma: float = FILTER_SIGMA,
@@ -310,19 +310,13 @@ class AnisoshadingMetric(Metric):
     def options(self) -> dict[str, Any]:
         return dict(self._options)
 
-    def ratios(self, images: Sequence[ImageLike] | np.ndarray, masks: Sequence[Any] | None = None) -> np.ndarray:
+    def ratios(self, images: Images, masks: Masks = None) -> np.ndarray:
         """Each image's anisoshading ratio."""
         return anisoshading_ratios(images, masks, **self._options)
 
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
         return anisoshading_distance(image_a, image_b, mask_a=mask_a, mask_b=mask_b, **self._options)
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         r = self.ratios(images, masks)
         return symmetrize(np.abs(r[:, None] - r[None, :]))

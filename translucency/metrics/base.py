@@ -25,6 +25,8 @@ from ..images import read_image, srgb_to_linear
 __all__ = [
     "Metric",
     "ImageLike",
+    "Images",
+    "Masks",
     "as_linear_image",
     "as_image_batch",
     "check_image_pair",
@@ -39,6 +41,10 @@ __all__ = [
 ]
 
 ImageLike = Union[np.ndarray, str, os.PathLike]
+#: Several images: a sequence of :data:`ImageLike`, or one stacked N x H x W (x C) array.
+Images = Union[Sequence[ImageLike], np.ndarray]
+#: One H x W boolean object mask (or None) per image, or None for no masks.
+Masks = Union[Sequence[Any], None]
 
 
 def as_linear_image(image: ImageLike, *, label: str = "image") -> np.ndarray:
@@ -91,7 +97,7 @@ def check_image_pair(image_a: ImageLike, image_b: ImageLike) -> tuple[np.ndarray
     return a, b
 
 
-def as_image_batch(images: Sequence[ImageLike] | np.ndarray) -> np.ndarray:
+def as_image_batch(images: Images) -> np.ndarray:
     """A batch of images as linear float32 N x H x W x C, all of one shape.
 
     A 4-D array is N x H x W x C; a 3-D array is N x H x W (one channel); a sequence holds images
@@ -174,13 +180,7 @@ class Metric:
         """The distance between two linear images (masks are ignored unless :attr:`uses_masks`)."""
         raise NotImplementedError
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         """The N x N distance matrix of ``images`` (symmetric, zero diagonal, float64).
 
         ``masks`` (one H x W boolean object mask or None per image) matter only where

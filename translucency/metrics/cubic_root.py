@@ -14,11 +14,11 @@ in translucent appearance", ACM TOG 32(5).
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from .base import ImageLike, Metric, as_image_batch, check_image_pair, symmetrize
+from .base import ImageLike, Images, Masks, Metric, as_image_batch, check_image_pair, symmetrize
 from .debias import cube_root_transform
 
 __all__ = ["cubic_root_distance", "cubic_root_pairwise", "cube_root_features", "CubicRootMetric"]
@@ -69,7 +69,7 @@ def cubic_root_distance(image_a: ImageLike, image_b: ImageLike, *, rms: bool = F
     return float(np.sqrt(total / diff.size if rms else total))
 
 
-def cubic_root_pairwise(images: Sequence[ImageLike] | np.ndarray, *, rms: bool = False) -> np.ndarray:
+def cubic_root_pairwise(images: Images, *, rms: bool = False) -> np.ndarray:
     """The N x N cubic root distance matrix through one matrix product.
 
     ``||x_i - x_j||^2 = |x_i|^2 + |x_j|^2 - 2 x_i . x_j`` with the Gram matrix ``X X^T`` of the
@@ -113,11 +113,5 @@ class CubicRootMetric(Metric):
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
         return cubic_root_distance(image_a, image_b, rms=self.rms)
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         return cubic_root_pairwise(images, rms=self.rms)

@@ -35,14 +35,14 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._progress import progress
 from ..errors import MetricError
 from ._torch import display_encode, require, torch_device
-from .base import ImageLike, Metric, as_image_batch, check_image_pair, symmetrize
+from .base import ImageLike, Images, Masks, Metric, as_image_batch, check_image_pair, symmetrize
 
 __all__ = ["DEFAULT_DISPLAY", "WHITE_LUMINANCE", "display_names", "fovvideovdp_distance", "FovVideoVdpMetric"]
 
@@ -188,7 +188,7 @@ class FovVideoVdpMetric(Metric):
             return 0.0
         return float(10.0 - 0.5 * (self._jod(a, b) + self._jod(b, a)))
 
-    def jod_matrix(self, images: Sequence[ImageLike] | np.ndarray, *, show_progress: bool | None = False) -> np.ndarray:
+    def jod_matrix(self, images: Images, *, show_progress: bool | None = False) -> np.ndarray:
         """``JOD[i, j]``: image ``i`` as the test against image ``j`` as the reference (10 on the diagonal)."""
         import torch
         from pyfvvdp.fvvdp_lpyr_dec import fvvdp_contrast_pyr
@@ -238,12 +238,6 @@ class FovVideoVdpMetric(Metric):
             np.fill_diagonal(jod, 10.0)
         return jod
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         jod = self.jod_matrix(images, show_progress=show_progress)
         return symmetrize(10.0 - 0.5 * (jod + jod.T))

@@ -35,7 +35,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..errors import MetricError
-from .base import ImageLike, Metric, as_image_batch
+from .base import ImageLike, Images, Masks, Metric, as_image_batch
 from .channel_weights import ChannelWeights
 from .lpips import LpipsMetric, backbone_weights_path
 
@@ -312,11 +312,5 @@ class LearnedMetric(Metric):
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
         return self.lpips.distance(image_a, image_b)
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         return self.lpips.pairwise(as_image_batch(images), show_progress=show_progress)

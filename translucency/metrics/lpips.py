@@ -29,14 +29,14 @@ from __future__ import annotations
 import os
 import warnings
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._progress import progress
 from ..errors import MetricError
 from ._torch import display_encode, require, torch_device
-from .base import ImageLike, Metric, as_image_batch, check_image_pair, symmetrize
+from .base import ImageLike, Images, Masks, Metric, as_image_batch, check_image_pair, symmetrize
 
 __all__ = ["LPIPS_NETS", "WEIGHTS_ENV", "backbone_weights_path", "lpips_distance", "LpipsMetric"]
 
@@ -224,13 +224,7 @@ class LpipsMetric(Metric):
                     layers[k].append(feats.cpu())
         return [torch.cat(chunks) for chunks in layers]
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         import torch
 
         batch = as_image_batch(images)

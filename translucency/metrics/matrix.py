@@ -17,14 +17,14 @@ import pandas as pd
 
 from .._progress import progress
 from ..errors import MetricError
-from .base import ImageLike, Metric, debiasable_names, entry, get, names, symmetrize
+from .base import Images, Masks, Metric, debiasable_names, entry, get, names, symmetrize
 from .debias import debias_distance_matrix
 
 __all__ = ["View", "check_debiasable", "distance_matrix", "mean_distance_matrix", "metric_options", "available_metrics"]
 
 #: One view of N images: the images (N x H x W x C or a sequence), their object masks (one H x W
 #: mask or None per image, or None) and their render-noise variances (N, or None: not debiased).
-View = tuple[Sequence[ImageLike] | np.ndarray, Sequence[Any] | None, np.ndarray | None]
+View = tuple[Images, Masks, np.ndarray | None]
 
 
 def check_debiasable(metric_name: str) -> None:
@@ -107,11 +107,11 @@ def mean_distance_matrix(
 
 
 def distance_matrix(
-    images: Sequence[ImageLike] | np.ndarray,
+    images: Images,
     ids: Sequence[str],
     metric: str | Metric,
     *,
-    masks: Sequence[Any] | None = None,
+    masks: Masks = None,
     noise: np.ndarray | None = None,
     show_progress: bool | None = False,
     **options: Any,

@@ -21,14 +21,14 @@ Asilomar Conference on Signals, Systems and Computers.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._progress import progress
 from ..errors import MetricError
 from ._torch import display_encode, require, torch_device
-from .base import ImageLike, Metric, as_image_batch, check_image_pair, symmetrize
+from .base import ImageLike, Images, Masks, Metric, as_image_batch, check_image_pair, symmetrize
 
 __all__ = ["MS_SSIM_WEIGHTS", "ms_ssim_scales", "ms_ssim_distance", "MsSsimMetric"]
 
@@ -155,13 +155,7 @@ class MsSsimMetric(Metric):
             value = _ms_ssim_torch(self._encode(a[None]), self._encode(b[None]), scales=scales, win_size=win)
         return float(1.0 - value[0].item())
 
-    def pairwise(
-        self,
-        images: Sequence[ImageLike] | np.ndarray,
-        masks: Sequence[Any] | None = None,
-        *,
-        show_progress: bool | None = False,
-    ) -> np.ndarray:
+    def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         """All pairs, factored: per image and scale the local means and variances are computed
         once, and per pair only the blurred product ``E[xy]`` (1 filtering instead of the
         library's 5). Hand-written because the library filters every pair from scratch; it runs on
