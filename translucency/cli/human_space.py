@@ -19,15 +19,41 @@ __all__ = ["register"]
 _EMBEDDING_METHODS = deferred("translucency.analysis.ordinal_embedding", "EMBEDDING_METHODS")
 
 
+def format_split_accuracy(result: dict, *, test_interval: str = "") -> str:
+    """The train and test lines of a fit to triplet answers (study embed, study learn-metric);
+    ``test_interval`` follows test_accuracy (a bootstrap interval, or nothing)."""
+    return (
+        f"train_accuracy {result['train_accuracy']:.3f} on {result['train_triplets']} triplets "
+        f"({result['train_ties']} ties left out), {result['train_votes']} votes\n"
+        f"test_accuracy {result['test_accuracy']:.3f}{test_interval} on {result['test_triplets']} held-out triplets "
+        f"({result['test_ties']} ties left out), {result['test_votes']} votes\n"
+    )
+
+
+def add_triplet_source_options(p: argparse.ArgumentParser) -> None:
+    """The answers a fit to triplets reads (study embed, study learn-metric): a data set's folder
+    with --format lagunas2019, else --responses (and --study, whose help differs by command)."""
+    p.add_argument(
+        "data",
+        nargs="?",
+        type=Path,
+        metavar="DIR",
+        help="with --format lagunas2019: the data set's folder (train split fitted, test split scored)",
+    )
+    p.add_argument(
+        "--format",
+        choices=study_defaults.EMBED_FORMATS,
+        help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
+    )
+    p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
+
+
 def _format_embed(result: dict) -> str:
     label = " (SIMULATED answers)" if result.get("simulated") else ""
     return (
         f"human space{label}: {result['method']} in {result['dims']} dimensions, {result['materials']} materials\n"
-        f"train_accuracy {result['train_accuracy']:.3f} on {result['train_triplets']} triplets "
-        f"({result['train_ties']} ties left out), {result['train_votes']} votes\n"
-        f"test_accuracy {result['test_accuracy']:.3f} on {result['test_triplets']} held-out triplets "
-        f"({result['test_ties']} ties left out), {result['test_votes']} votes\n"
-        f"n_triplets {result['n_triplets']}  n_votes {result['n_votes']}  fit {result['seconds']:.1f} s\n"
+        + format_split_accuracy(result)
+        + f"n_triplets {result['n_triplets']}  n_votes {result['n_votes']}  fit {result['seconds']:.1f} s\n"
         f"wrote {result['coords']}"
     )
 
@@ -70,19 +96,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",))],
         outputs=[("out", EMBEDDING_FILES)],
     )
-    p.add_argument(
-        "data",
-        nargs="?",
-        type=Path,
-        metavar="DIR",
-        help="with --format lagunas2019: the data set's folder (train split fitted, test split scored)",
-    )
-    p.add_argument(
-        "--format",
-        choices=study_defaults.EMBED_FORMATS,
-        help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
-    )
-    p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
+    add_triplet_source_options(p)
     p.add_argument(
         "--study", type=Path, metavar="DIR", help="the study folder (its stimuli.csv maps stimuli to materials)"
     )

@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from translucency.cli import given
+from translucency.cli.human_space import add_triplet_source_options, format_split_accuracy
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no torch)
 import translucency.studies.triplets.defaults as study_defaults
@@ -23,11 +24,8 @@ def _format(result: dict) -> str:
     return (
         f"learned metric{label}: {result['nonzero_channels']} of {result['channels']} channels of {result['net']}"
         f" weighted, {result['images']} images\n"
-        f"train_accuracy {result['train_accuracy']:.3f} on {result['train_triplets']} triplets "
-        f"({result['train_ties']} ties left out), {result['train_votes']} votes\n"
-        f"test_accuracy {result['test_accuracy']:.3f}{interval} on {result['test_triplets']} held-out triplets "
-        f"({result['test_ties']} ties left out), {result['test_votes']} votes\n"
-        f"features {result['feature_seconds']:.1f} s  fit {result['fit_seconds']:.1f} s\n"
+        + format_split_accuracy(result, test_interval=interval)
+        + f"features {result['feature_seconds']:.1f} s  fit {result['fit_seconds']:.1f} s\n"
         f"wrote {result['weights']} (use: --metric learned --metric-weights {result['weights']})"
     )
 
@@ -63,19 +61,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",)), ("lpips_weights", None)],
         outputs=[("out", LEARNED_FILES)],
     )
-    p.add_argument(
-        "data",
-        nargs="?",
-        type=Path,
-        metavar="DIR",
-        help="with --format lagunas2019: the data set's folder (train split fitted, test split scored)",
-    )
-    p.add_argument(
-        "--format",
-        choices=study_defaults.EMBED_FORMATS,
-        help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
-    )
-    p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
+    add_triplet_source_options(p)
     p.add_argument("--study", type=Path, metavar="DIR", help="the study folder (its images and stimuli.csv)")
     p.add_argument(
         "--test-fraction",

@@ -41,6 +41,7 @@ from .lagunas_votes import lagunas2019_votes
 __all__ = [
     "EMBEDDING_FILES",
     "EMBED_FORMATS",
+    "check_triplet_source",
     "HUMAN_COORDS_FILE",
     "embed",
     "embed_lagunas2019",
@@ -200,6 +201,43 @@ def embed_lagunas2019(
     )
 
 
+def check_triplet_source(
+    format: str,
+    *,
+    responses: str | os.PathLike | None,
+    study: str | os.PathLike | None,
+    data: str | os.PathLike | None,
+    test_fraction: float | None,
+    command: str,
+) -> None:
+    """Check the inputs of a command that reads triplet answers in one of :data:`EMBED_FORMATS`
+    (``study embed``, ``study learn-metric``): ``format="study"`` needs ``responses`` and ``study``
+    and no ``data``; ``format="lagunas2019"`` needs ``data`` alone (its own split, so no
+    ``test_fraction``). ``command`` names the command in the error for missing study inputs.
+
+    Raises
+    ------
+    StudyError
+        An unknown format, or inputs missing or given for the other format.
+    """
+    if format not in EMBED_FORMATS:
+        raise StudyError(f"unknown format {format!r}: choose from {', '.join(EMBED_FORMATS)}")
+    if format == "lagunas2019":
+        if data is None:
+            raise StudyError("--format lagunas2019 needs the data set's folder (e.g. ../shared/data/lagunas2019)")
+        if responses is not None or study is not None:
+            raise StudyError("--format lagunas2019 reads the data set's own train/test files: drop --responses/--study")
+        if test_fraction is not None:
+            raise StudyError("--format lagunas2019 scores the data set's own test split: drop --test-fraction")
+        return
+    if data is not None:
+        raise StudyError(
+            f"a folder ({data}) is only read with --format lagunas2019; a study needs --responses and --study"
+        )
+    if responses is None or study is None:
+        raise StudyError(f"{command} needs --responses CSV and --study DIR (or --format lagunas2019 DIR)")
+
+
 def embed(
     *,
     out: str | os.PathLike,
@@ -216,22 +254,11 @@ def embed(
     """``study embed``: :func:`embed_study` (``format="study"``: ``responses`` and ``study``;
     ``test_fraction`` default 0.2) or :func:`embed_lagunas2019` (``format="lagunas2019"``: ``data``,
     whose own split is used)."""
-    if format not in EMBED_FORMATS:
-        raise StudyError(f"unknown format {format!r}: choose from {', '.join(EMBED_FORMATS)}")
+    check_triplet_source(
+        format, responses=responses, study=study, data=data, test_fraction=test_fraction, command="study embed"
+    )
     if format == "lagunas2019":
-        if data is None:
-            raise StudyError("--format lagunas2019 needs the data set's folder (e.g. ../shared/data/lagunas2019)")
-        if responses is not None or study is not None:
-            raise StudyError("--format lagunas2019 reads the data set's own train/test files: drop --responses/--study")
-        if test_fraction is not None:
-            raise StudyError("--format lagunas2019 scores the data set's own test split: drop --test-fraction")
         return embed_lagunas2019(data, out, dims=dims, method=method, seed=seed, n_init=n_init)
-    if data is not None:
-        raise StudyError(
-            f"a folder ({data}) is only read with --format lagunas2019; a study needs --responses and --study"
-        )
-    if responses is None or study is None:
-        raise StudyError("study embed needs --responses CSV and --study DIR (or --format lagunas2019 DIR)")
     return embed_study(
         responses,
         study,

@@ -41,8 +41,8 @@ from ...metrics.learned import (
     lpips_backbone,
 )
 from ...metrics.lpips import LpipsMetric
-from .defaults import EMBED_FORMATS, LEARNED_L2, LEARNED_NET, N_BOOT, TEST_FRACTION
-from .embedding import material_votes
+from .defaults import LEARNED_L2, LEARNED_NET, N_BOOT, TEST_FRACTION
+from .embedding import check_triplet_source, material_votes
 from .evaluate import is_simulated
 from ..io import load_images, read_responses, read_study
 from .lagunas_votes import lagunas2019_votes
@@ -335,15 +335,10 @@ def learn_metric(
     MetricError
         Missing backbone weights, images of different shapes.
     """
-    if format not in EMBED_FORMATS:
-        raise StudyError(f"unknown format {format!r}: choose from {', '.join(EMBED_FORMATS)}")
+    check_triplet_source(
+        format, responses=responses, study=study, data=data, test_fraction=test_fraction, command="study learn-metric"
+    )
     if format == "lagunas2019":
-        if data is None:
-            raise StudyError("--format lagunas2019 needs the data set's folder (e.g. ../shared/data/lagunas2019)")
-        if responses is not None or study is not None:
-            raise StudyError("--format lagunas2019 reads the data set's own train/test files: drop --responses/--study")
-        if test_fraction is not None:
-            raise StudyError("--format lagunas2019 scores the data set's own test split: drop --test-fraction")
         train, images_dir = lagunas2019_votes(data, "train")
         test, _ = lagunas2019_votes(data, "test")
         inputs = [images_dir.parent / f"answers_processed_{s}.json" for s in ("train", "test")]
@@ -351,12 +346,6 @@ def learn_metric(
         split = {"format": "lagunas2019", "split": "the data set's train and test files"}
         simulated = False
     else:
-        if data is not None:
-            raise StudyError(
-                f"a folder ({data}) is only read with --format lagunas2019; a study needs --responses and --study"
-            )
-        if responses is None or study is None:
-            raise StudyError("study learn-metric needs --responses CSV and --study DIR (or --format lagunas2019 DIR)")
         frame = read_responses(responses)
         if (~frame["is_control"]).sum() == 0:
             raise StudyError(f"{responses} holds only control trials; nothing to learn from")
