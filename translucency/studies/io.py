@@ -34,6 +34,7 @@ __all__ = [
     "DESIGN_COLUMNS",
     "RESPONSE_COLUMNS",
     "OPTIONAL_RESPONSE_COLUMNS",
+    "response_row",
     "MAX_RT_MS",
     "rt_ms_problem",
     "VOTE_COLUMNS",
@@ -81,6 +82,27 @@ OPTIONAL_RESPONSE_COLUMNS = ("study_id", "session_id")
 #: The longest response time taken as real (a day): more, a negative one or a non-finite one is
 #: impossible and refused by the runner and the runner-export import.
 MAX_RT_MS = 86_400_000.0
+
+
+def response_row(
+    participant_id: str, trial: Mapping[str, Any], choice: str, rt_ms: float, **extra: Any
+) -> dict[str, Any]:
+    """One row of a responses CSV: :data:`RESPONSE_COLUMNS` from who answered, the design's
+    ``trial`` (its ids, images, control flag and lighting), the choice (a or b) and the response
+    time (NaN: not recorded), then ``extra`` columns (:data:`OPTIONAL_RESPONSE_COLUMNS`)."""
+    return {
+        "participant_id": participant_id,
+        "trial_id": trial["trial_id"],
+        "reference": trial["reference"],
+        "candidate_a": trial["candidate_a"],
+        "candidate_b": trial["candidate_b"],
+        "choice": choice,
+        "is_control": bool(trial["is_control"]),
+        "expected": trial["expected"],
+        "lighting": trial["lighting"],
+        "rt_ms": rt_ms,
+        **extra,
+    }
 
 
 def rt_ms_problem(value: float) -> str | None:

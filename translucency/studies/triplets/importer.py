@@ -35,6 +35,7 @@ from ..io import (
     Study,
     read_csv_table,
     read_study,
+    response_row,
     rt_ms_problem,
     write_responses,
 )
@@ -136,20 +137,7 @@ def _assignment_responses(
         if choice not in ("a", "b"):
             raise StudyError(f"{p} row {i}: answer {slot}_choice is {choice!r}; expected a or b")
         rt = pd.to_numeric(answers.get(f"{slot}_rt_ms", ""), errors="coerce")
-        rows.append(
-            {
-                "participant_id": worker,
-                "trial_id": trial["trial_id"],
-                "reference": trial["reference"],
-                "candidate_a": trial["candidate_a"],
-                "candidate_b": trial["candidate_b"],
-                "choice": choice,
-                "is_control": bool(trial["is_control"]),
-                "expected": trial["expected"],
-                "lighting": trial["lighting"],
-                "rt_ms": float(rt) if pd.notna(rt) else np.nan,
-            }
-        )
+        rows.append(response_row(worker, trial, choice, float(rt) if pd.notna(rt) else np.nan))
     return rows
 
 
@@ -272,19 +260,7 @@ def import_runner_export(path: str | os.PathLike, study: Study) -> ImportResult:
         trial = trials[trial_id]
         rt = _runner_rt_ms(row.get("rt_ms", ""), p, i)
         rows.append(
-            {
-                "participant_id": participant,
-                "trial_id": trial_id,
-                "reference": trial["reference"],
-                "candidate_a": trial["candidate_a"],
-                "candidate_b": trial["candidate_b"],
-                "choice": choice,
-                "is_control": bool(trial["is_control"]),
-                "expected": trial["expected"],
-                "lighting": trial["lighting"],
-                "rt_ms": rt,
-                **{c: str(row.get(c) or "").strip() for c in optional},
-            }
+            response_row(participant, trial, choice, rt, **{c: str(row.get(c) or "").strip() for c in optional})
         )
     responses = pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS) + optional)
     return ImportResult(responses, int(responses["participant_id"].nunique()), 0, duplicates, False)

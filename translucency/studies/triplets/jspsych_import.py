@@ -40,7 +40,15 @@ import pandas as pd
 
 from ..._io import atomic_write_csv
 from ...errors import StudyError
-from ..io import OPTIONAL_RESPONSE_COLUMNS, RESPONSE_COLUMNS, Study, read_study, rt_ms_problem, write_responses
+from ..io import (
+    OPTIONAL_RESPONSE_COLUMNS,
+    RESPONSE_COLUMNS,
+    Study,
+    read_study,
+    response_row,
+    rt_ms_problem,
+    write_responses,
+)
 from .jspsych import DATA_FORMAT, JSPSYCH_TASK
 from .psychds import load_salt, pseudonymise
 from .runner_sessions import PARTICIPANT_ID_PATTERN
@@ -298,20 +306,7 @@ def answers_of_rows(sources: Sequence[tuple[str, Sequence[Any]]], study: Study) 
             for key in ("study_id", "session_id", "completion_code"):
                 person.setdefault(key, _text(row.get(key)))
             rows.append(
-                {
-                    "participant_id": pid,
-                    "trial_id": trial_id,
-                    "reference": trial["reference"],
-                    "candidate_a": trial["candidate_a"],
-                    "candidate_b": trial["candidate_b"],
-                    "choice": choice,
-                    "is_control": bool(trial["is_control"]),
-                    "expected": trial["expected"],
-                    "lighting": trial["lighting"],
-                    "rt_ms": rt,
-                    "study_id": person["study_id"],
-                    "session_id": person["session_id"],
-                }
+                response_row(pid, trial, choice, rt, study_id=person["study_id"], session_id=person["session_id"])
             )
         if found == 0:
             raise StudyError(
