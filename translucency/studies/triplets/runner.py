@@ -244,10 +244,16 @@ class _Runner:
         """Whether the request carries the secret issued to ``participant`` at consent."""
         return participant.holds(request.cookies.get(SECRET_COOKIE_PREFIX + participant.participant_id, ""))
 
-    def progress(self, pid: str) -> tuple[Participant, pd.DataFrame, set[str]] | None:
-        """(participant, their HIT's trials, answered trial ids), or None for an unknown participant."""
+    def progress(self, request: Request, pid: str) -> tuple[Participant, pd.DataFrame, set[str]] | Response:
+        """(participant, their HIT's trials, answered trial ids) for the browser that holds the
+        participant's session; else the response to send: to the start page for an unknown
+        participant, :meth:`not_yours` for another browser."""
         person = self.sessions.participant(pid)
-        return None if person is None else (person, self.trials_by_hit[person.hit_id], self.sessions.answered(pid))
+        if person is None:
+            return RedirectResponse("/", status_code=303)
+        if not self.holds_secret(request, person):
+            return self.not_yours(request)
+        return person, self.trials_by_hit[person.hit_id], self.sessions.answered(pid)
 
 
 def _runner(
@@ -441,12 +447,10 @@ def _trial_routes(r: _Runner) -> APIRouter:
 
     @router.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
-        progress = r.progress(participant)
-        if progress is None:
-            return RedirectResponse("/", status_code=303)
+        progress = r.progress(request, participant)
+        if isinstance(progress, Response):
+            return progress
         person, trials, done = progress
-        if not r.holds_secret(request, person):
-            return r.not_yours(request)
         remaining = trials[~trials["trial_id"].isin(done)]
         if remaining.empty:
             return _to("/done", participant)
@@ -498,12 +502,10 @@ def _trial_routes(r: _Runner) -> APIRouter:
 
     @router.get("/done", response_class=HTMLResponse)
     def finished(request: Request, participant: str = ""):
-        progress = r.progress(participant)
-        if progress is None:
-            return RedirectResponse("/", status_code=303)
+        progress = r.progress(request, participant)
+        if isinstance(progress, Response):
+            return progress
         person, trials, done = progress
-        if not r.holds_secret(request, person):
-            return r.not_yours(request)
         if len(done & set(trials["trial_id"])) < len(trials):
             return _to("/trial", participant)
         code = person.completion_code
