@@ -28,7 +28,7 @@ import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -411,28 +411,10 @@ def preview_material_renderer(
     return MaterialRenderer(**settings)
 
 
-def mitsuba_preview_renderer(
-    geometry: str | Path,
-    *,
-    width: int = 128,
-    height: int = 128,
-    cache_dir: Path | None = None,
-    variant: str | None = None,
-    stimuli: str | Path | None = None,
-    workers: int = 1,
-    rfilter: str = PREVIEW_RFILTER,
-) -> RenderFunction:
-    """A :data:`RenderFunction` that renders with :func:`preview_material_renderer` (same arguments)."""
-    renderer = preview_material_renderer(
-        geometry,
-        width=width,
-        height=height,
-        cache_dir=cache_dir,
-        variant=variant,
-        stimuli=stimuli,
-        workers=workers,
-        rfilter=rfilter,
-    )
+def mitsuba_preview_renderer(geometry: str | Path, **options: Any) -> RenderFunction:
+    """A :data:`RenderFunction` that renders with :func:`preview_material_renderer` (same arguments,
+    passed on: one list of options and defaults)."""
+    renderer = preview_material_renderer(geometry, **options)
 
     def render(material: Material, lighting: str, spp: int, seed: int) -> np.ndarray:
         return renderer.render(material, lighting, spp=spp, seed=seed)
