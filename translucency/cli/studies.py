@@ -133,6 +133,17 @@ def _answers_source(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _images_option(p: argparse.ArgumentParser) -> None:
+    """--images: the stimuli the metric compares, for the answers of :func:`_answers_source`."""
+    p.add_argument(
+        "--images",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="image folder (by file stem) or a stimulus-set/study folder",
+    )
+
+
 # the answer files of the commands that take --votes or --responses (_answers_source)
 _ANSWERS = (("votes", None), ("responses", None))
 
@@ -183,13 +194,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
         study, "accuracy", _accuracy, "raw, majority and ceiling accuracy of a metric, with bootstrap intervals"
     )
     _answers_source(p)
-    p.add_argument(
-        "--images",
-        type=Path,
-        required=True,
-        metavar="DIR",
-        help="image folder (by file stem) or a stimulus-set/study folder",
-    )
+    _images_option(p)
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
     p.add_argument(
         "--metric-weights",
@@ -221,13 +226,7 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         outputs=[("out", ("table1.csv", "table1.md", "provenance.json"))],
     )
     _answers_source(p)
-    p.add_argument(
-        "--images",
-        type=Path,
-        required=True,
-        metavar="DIR",
-        help="image folder (by file stem) or a stimulus-set/study folder",
-    )
+    _images_option(p)
     p.add_argument("--metrics", metavar="NAME,NAME", help="comma-separated metrics (default: every registered one)")
     p.add_argument(
         "--metric-weights",
