@@ -90,6 +90,14 @@ def _simulate(args: argparse.Namespace) -> dict:
     )
 
 
+def _privacy_options(p: argparse.ArgumentParser, *, keep: str, salt: str) -> None:
+    """The identifiers' choice of the commands that pseudonymise (import, export-data): either
+    --keep-identifiers or --salt-file (the pseudonyms' salt), with each command's help."""
+    privacy = p.add_mutually_exclusive_group()
+    privacy.add_argument("--keep-identifiers", action="store_true", help=keep)
+    privacy.add_argument("--salt-file", type=Path, metavar="FILE", help=salt)
+
+
 def register_design(study: argparse._SubParsersAction) -> None:
     from translucency.cli import add_command, add_deprecated_alias, deferred
 
@@ -228,17 +236,10 @@ def register_import(study: argparse._SubParsersAction) -> None:
         metavar="CSV",
         help="jspsych: the participants' browser and display CSV (default: OUT's stem + -participants.csv)",
     )
-    privacy = p.add_mutually_exclusive_group()
-    privacy.add_argument(
-        "--keep-identifiers",
-        action="store_true",
-        help="jspsych: keep participant and session ids, completion codes and User-Agents (default: pseudonyms)",
-    )
-    privacy.add_argument(
-        "--salt-file",
-        type=Path,
-        metavar="FILE",
-        help="jspsych: secret salt of the pseudonyms, created the first time (default: FILE.salt beside the first file)",
+    _privacy_options(
+        p,
+        keep="jspsych: keep participant and session ids, completion codes and User-Agents (default: pseudonyms)",
+        salt="jspsych: secret salt of the pseudonyms, created the first time (default: FILE.salt beside the first file)",
     )
 
 
@@ -272,18 +273,11 @@ def register_export_data(study: argparse._SubParsersAction) -> None:
         help="dataset name; its letters and digits label the data files (default: the source's name)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder to create (new or empty)")
-    privacy = p.add_mutually_exclusive_group()
-    privacy.add_argument(
-        "--keep-identifiers",
-        action="store_true",
-        help="keep participant and session ids, completion codes and User-Agent strings (a private "
+    _privacy_options(
+        p,
+        keep="keep participant and session ids, completion codes and User-Agent strings (a private "
         "archive; default: pseudonyms, and neither codes nor User-Agents)",
-    )
-    privacy.add_argument(
-        "--salt-file",
-        type=Path,
-        metavar="FILE",
-        help="secret salt of the pseudonyms, created the first time; keep it private and outside the "
+        salt="secret salt of the pseudonyms, created the first time; keep it private and outside the "
         "dataset (default: SOURCE.salt beside the source)",
     )
 
