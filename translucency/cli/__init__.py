@@ -37,7 +37,18 @@ from translucency._io import (
 from translucency._signals import sigterm_raises, sigterm_received
 from translucency.errors import TranslucencyError
 
-__all__ = ["main", "build_parser", "add_command", "add_deprecated_alias", "deferred", "given", "DeprecatedAlias"]
+__all__ = [
+    "main",
+    "build_parser",
+    "add_command",
+    "add_deprecated_alias",
+    "deferred",
+    "given",
+    "DeprecatedAlias",
+    "STIMULUS_SET_FILES",
+    "STUDY_FILES",
+    "MANIFOLD_FILES",
+]
 
 # Modules whose ``register(top, groups)`` adds subcommands, in the order they appear in --help.
 _COMMAND_MODULES = (
@@ -118,6 +129,12 @@ def deferred(module: str, attr: str) -> Sequence[Any]:
     needs an explicit ``metavar``: argparse lists the choices of one without, which would import
     ``module`` while the parser is built; say ``%(choices)s`` in its help instead."""
     return _Deferred(module, attr)
+
+
+# The files of the folders several commands read or write (add_command's path specs), read on first use.
+STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
+STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")
 
 
 def given(args: argparse.Namespace, *names: str) -> dict[str, Any]:

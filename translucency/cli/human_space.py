@@ -81,11 +81,9 @@ def _compare_human(args: argparse.Namespace) -> dict:
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from translucency.cli import add_command
+    from translucency.cli import MANIFOLD_FILES, STUDY_FILES, add_command
     from translucency.cli.manifold import _mantel_options
 
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
-    MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")
     EMBEDDING_FILES = deferred("translucency.studies.triplets.embedding", "EMBEDDING_FILES")
 
     p = add_command(

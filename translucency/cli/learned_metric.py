@@ -48,9 +48,8 @@ def _learn(args: argparse.Namespace) -> dict:
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
-    from translucency.cli import add_command, deferred
+    from translucency.cli import STUDY_FILES, add_command, deferred
 
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
     LEARNED_FILES = deferred("translucency.studies.triplets.learned_metric", "LEARNED_FILES")
 
     p = add_command(

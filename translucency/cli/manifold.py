@@ -77,10 +77,7 @@ def _invert(args):
 
 
 def register(top, groups) -> None:
-    from translucency.cli import add_command, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
-    MANIFOLD_FILES = deferred("translucency.manifold.io", "MANIFOLD_FILES")
+    from translucency.cli import MANIFOLD_FILES, STIMULUS_SET_FILES, add_command
 
     sub = groups["manifold"]
     p = add_command(

@@ -7,9 +7,7 @@ from typing import Any
 
 
 def register(top, groups) -> None:
-    from translucency.cli import add_command, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
+    from translucency.cli import STIMULUS_SET_FILES, add_command, deferred
 
     p = add_command(
         top,

@@ -14,9 +14,8 @@ def _lightings(text: str) -> list[str]:
 
 
 def register(top, groups) -> None:
-    from translucency.cli import add_command, deferred
+    from translucency.cli import STIMULUS_SET_FILES, add_command, deferred
 
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
     SAMPLERS = deferred("translucency.stimuli.scene", "SAMPLERS")  # the choices stay the ones build_scene accepts
     DISTRIBUTIONS = deferred("translucency.stimuli.scene", "DISTRIBUTIONS")
     RFILTERS = deferred("translucency.stimuli.scene", "RFILTERS")

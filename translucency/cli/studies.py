@@ -213,9 +213,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
 
 
 def _register_table(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
+    from translucency.cli import STIMULUS_SET_FILES, add_command
 
     p = add_command(
         study,

@@ -99,10 +99,7 @@ def _privacy_options(p: argparse.ArgumentParser, *, keep: str, salt: str) -> Non
 
 
 def register_design(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, add_deprecated_alias, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STIMULUS_SET_FILES, STUDY_FILES, add_command, add_deprecated_alias
 
     p = add_command(
         study,
@@ -156,9 +153,7 @@ def register_design(study: argparse._SubParsersAction) -> None:
 
 
 def register_export(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     # both formats' files: mturk's, then jspsych's (translucency.studies.triplets.jspsych.EXPORT_FILES)
     files = ("layout.html", "batch_input.csv", "questions", "images", "hit_properties.json", "provenance.json")
@@ -205,9 +200,7 @@ def register_export(study: argparse._SubParsersAction) -> None:
 
 
 def register_import(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     p = add_command(
         study,
@@ -244,9 +237,7 @@ def register_import(study: argparse._SubParsersAction) -> None:
 
 
 def register_export_data(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     p = add_command(
         study,
@@ -283,10 +274,7 @@ def register_export_data(study: argparse._SubParsersAction) -> None:
 
 
 def register_simulate(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STIMULUS_SET_FILES, STUDY_FILES, add_command
 
     p = add_command(
         study,
