@@ -90,11 +90,16 @@ def _simulate(args: argparse.Namespace) -> dict:
     )
 
 
-def register_design(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, add_deprecated_alias, deferred
+def _privacy_options(p: argparse.ArgumentParser, *, keep: str, salt: str) -> None:
+    """The identifiers' choice of the commands that pseudonymise (import, export-data): either
+    --keep-identifiers or --salt-file (the pseudonyms' salt), with each command's help."""
+    privacy = p.add_mutually_exclusive_group()
+    privacy.add_argument("--keep-identifiers", action="store_true", help=keep)
+    privacy.add_argument("--salt-file", type=Path, metavar="FILE", help=salt)
 
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+
+def register_design(study: argparse._SubParsersAction) -> None:
+    from translucency.cli import STIMULUS_SET_FILES, STUDY_FILES, add_command, add_deprecated_alias
 
     p = add_command(
         study,
@@ -148,9 +153,7 @@ def register_design(study: argparse._SubParsersAction) -> None:
 
 
 def register_export(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     # both formats' files: mturk's, then jspsych's (translucency.studies.triplets.jspsych.EXPORT_FILES)
     files = ("layout.html", "batch_input.csv", "questions", "images", "hit_properties.json", "provenance.json")
@@ -197,9 +200,7 @@ def register_export(study: argparse._SubParsersAction) -> None:
 
 
 def register_import(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     p = add_command(
         study,
@@ -228,24 +229,15 @@ def register_import(study: argparse._SubParsersAction) -> None:
         metavar="CSV",
         help="jspsych: the participants' browser and display CSV (default: OUT's stem + -participants.csv)",
     )
-    privacy = p.add_mutually_exclusive_group()
-    privacy.add_argument(
-        "--keep-identifiers",
-        action="store_true",
-        help="jspsych: keep participant and session ids, completion codes and User-Agents (default: pseudonyms)",
-    )
-    privacy.add_argument(
-        "--salt-file",
-        type=Path,
-        metavar="FILE",
-        help="jspsych: secret salt of the pseudonyms, created the first time (default: FILE.salt beside the first file)",
+    _privacy_options(
+        p,
+        keep="jspsych: keep participant and session ids, completion codes and User-Agents (default: pseudonyms)",
+        salt="jspsych: secret salt of the pseudonyms, created the first time (default: FILE.salt beside the first file)",
     )
 
 
 def register_export_data(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STUDY_FILES, add_command
 
     p = add_command(
         study,
@@ -272,27 +264,17 @@ def register_export_data(study: argparse._SubParsersAction) -> None:
         help="dataset name; its letters and digits label the data files (default: the source's name)",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder to create (new or empty)")
-    privacy = p.add_mutually_exclusive_group()
-    privacy.add_argument(
-        "--keep-identifiers",
-        action="store_true",
-        help="keep participant and session ids, completion codes and User-Agent strings (a private "
+    _privacy_options(
+        p,
+        keep="keep participant and session ids, completion codes and User-Agent strings (a private "
         "archive; default: pseudonyms, and neither codes nor User-Agents)",
-    )
-    privacy.add_argument(
-        "--salt-file",
-        type=Path,
-        metavar="FILE",
-        help="secret salt of the pseudonyms, created the first time; keep it private and outside the "
+        salt="secret salt of the pseudonyms, created the first time; keep it private and outside the "
         "dataset (default: SOURCE.salt beside the source)",
     )
 
 
 def register_simulate(study: argparse._SubParsersAction) -> None:
-    from translucency.cli import add_command, deferred
-
-    STIMULUS_SET_FILES = deferred("translucency.stimuli.io", "STIMULUS_SET_FILES")
-    STUDY_FILES = deferred("translucency.studies.io", "STUDY_FILES")
+    from translucency.cli import STIMULUS_SET_FILES, STUDY_FILES, add_command
 
     p = add_command(
         study,
