@@ -56,34 +56,31 @@ def test_judgements_on_a_scheduler_equal_those_in_process(synthetic_stimuli, tmp
     pd.testing.assert_frame_equal(judge_grid(art, scheduler="tcp://127.0.0.1:9", **options), local)
 
 
-def test_judgements_resumed_from_files_load_no_geometry(synthetic_stimuli, tmp_path, monkeypatch):
-    """Once every point is judged, a rerun reads the files: no render context (the mesh) is built."""
-    import translucency.reports.steps.reproduction as reproduction
+def test_judgements_resumed_from_files_render_nothing(synthetic_stimuli, tmp_path):
+    """Once every point is judged, a rerun reads the files: nothing is rendered (and so no render
+    context, the mesh, is built: it is made only for the points left to judge)."""
+    from translucency.manifold.inverse import evaluate_error_debiased
 
     art = _artifacts(synthetic_stimuli, tmp_path / "m")
     options = dict(spp=2, seeds=1, seed=0, recipe="polished", show_progress=False)
-    first = judge_grid(art, **options)
+    first = judge_grid(art, evaluate=evaluate_error_debiased, **options)
 
-    def no_context(*args, **kwargs):
-        raise AssertionError("render_context was built with nothing left to judge")
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered with nothing left to judge")
 
-    monkeypatch.setattr(reproduction, "render_context", no_context)
-    pd.testing.assert_frame_equal(judge_grid(art, **options), first)
+    pd.testing.assert_frame_equal(judge_grid(art, evaluate=no_render, **options), first)
     next((art.dir / JUDGE_DIR).glob("*.json")).unlink()
     with pytest.raises(AssertionError, match="nothing left to judge"):
-        judge_grid(art, **options)  # one point to judge again: the context is needed
+        judge_grid(art, evaluate=no_render, **options)  # one point to judge again: it renders
 
 
-def test_a_worker_loads_the_manifold_and_its_mesh_once_for_all_its_points(synthetic_stimuli, tmp_path, monkeypatch):
+def test_a_worker_loads_the_manifold_and_its_mesh_once_for_all_its_points(synthetic_stimuli, tmp_path):
     """A worker judges with the model and render context its grid points cached, not one per point."""
     import translucency.manifold.grid.points as points
     from translucency.reports.steps.reproduction import _judged_on_worker
     from translucency.stimuli.materials import Material
 
     art = _artifacts(synthetic_stimuli, tmp_path / "m")
-    built = []
-    real = points.render_context
-    monkeypatch.setattr(points, "render_context", lambda *a, **k: built.append(a) or real(*a, **k))
     points._clear_caches()
     invert = art.grid[art.grid["method"] == "invert"]
     interp = art.grid[art.grid["method"] == "interp"].set_index("point")
@@ -100,5 +97,7 @@ def test_a_worker_loads_the_manifold_and_its_mesh_once_for_all_its_points(synthe
         for row in invert.to_dict("records")
     ]
     assert [r["point"] for r in records] == [0, 1, 2] and all(r["eq5"][0] != r["inverse"][0] for r in records)
-    assert len(built) == 1
+    # the per-process caches the grid's points use: one build of each, read again for the other points
+    assert (points._cached_context.cache_info().misses, points._cached_context.cache_info().hits) == (1, 2)
+    assert points._cached_model.cache_info().misses == 1
     points._clear_caches()

@@ -77,14 +77,6 @@ def invert_manifold_point(
     context = render_context(model, geometry)
     if resolution is not None:
         recipe = recipe_at_resolution(recipe, resolution, max(context.width, context.height))
-    row = ops.invert_at(
-        model,
-        xy,
-        recipe=recipe,
-        context=context,
-        seed=seed,
-        keep_start=keep_start,
-        evaluate_error=ops.evaluate_error,
-    )
+    row = ops.invert(model, xy, recipe=recipe, context=context, seed=seed, keep_start=keep_start)
     row["interp"] = model.parameters_at(xy, method="samples").to_dict()
     return row

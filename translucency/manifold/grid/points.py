@@ -204,6 +204,10 @@ class GridOps:
     #: Refuses, in one line, a run with inversions where no differentiable Mitsuba variant is available.
     require_ad_variant: Callable[[], Any] = require_ad_variant
 
+    def invert(self, model: Any, xy: Sequence[float], **options: Any) -> dict[str, Any]:
+        """:attr:`invert_at` at ``xy`` with :attr:`evaluate_error` as its evaluator; ``options`` are its others."""
+        return self.invert_at(model, xy, evaluate_error=self.evaluate_error, **options)
+
 
 #: The real functions: every caller's default.
 GRID_OPS = GridOps()
@@ -271,14 +275,6 @@ def compute_point(
             "returned": "eq5",
             "eval_seed": evaluation_seed(seed),
         }
-    row = ops.invert_at(
-        model,
-        xy,
-        recipe=recipe,
-        context=context,
-        seed=seed,
-        interp_error=interp_error,
-        evaluate_error=ops.evaluate_error,
-    )
+    row = ops.invert(model, xy, recipe=recipe, context=context, seed=seed, interp_error=interp_error)
     row["method"] = "invert"
     return row
