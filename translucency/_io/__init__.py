@@ -33,6 +33,7 @@ from .outputs import (
 )
 from .provenance import (
     RUN_MARKER,
+    file_sha256,
     hash_files,
     mark_run_started,
     package_versions,
@@ -64,6 +65,7 @@ __all__ = [
     "check_safe_id",
     "check_inside",
     "finite_number",
+    "file_sha256",
     "hash_files",
     "package_versions",
     "write_provenance",

@@ -82,14 +82,26 @@ def provenance_command(record: Mapping[str, Any]) -> str | None:
     return " ".join(words)
 
 
+def _update_with_file(h: Any, path: str | os.PathLike) -> None:
+    """Feed a file's bytes to the hash ``h``, a megabyte at a time (large files are not held in memory)."""
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of one file's bytes (a file's identity: backbone weights, an environment map)."""
+    h = hashlib.sha256()
+    _update_with_file(h, path)
+    return h.hexdigest()
+
+
 def hash_files(paths: Iterable[str | os.PathLike]) -> str:
     """SHA-256 over the names and bytes of ``paths`` (sorted), for provenance."""
     h = hashlib.sha256()
     for p in sorted(Path(x) for x in paths):
         h.update(p.name.encode())
-        with open(p, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
+        _update_with_file(h, p)
     return h.hexdigest()
 
 

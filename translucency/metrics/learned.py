@@ -25,7 +25,6 @@ appearance", ACM TOG 38(4) (a metric learned from the same kind of triplets).
 
 from __future__ import annotations
 
-import hashlib
 import os
 import time
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from .._io import file_sha256  # here too: a public name of this module
 from ..errors import MetricError
 from .base import ImageLike, Images, Masks, Metric, as_image_batch
 from .channel_weights import ChannelWeights
@@ -56,15 +56,6 @@ Backbone = Callable[[np.ndarray], Sequence[Any]]
 
 #: Bytes of float64 Gram blocks held at once by :func:`channel_distances`.
 _BLOCK_BYTES = 256 << 20
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 of one file's bytes (the backbone's identity in a weights file)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def lpips_backbone(metric: LpipsMetric, *, show_progress: bool | None = False) -> Backbone:

@@ -42,7 +42,6 @@ resting on the ground y = 0, Y up):
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -51,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import file_sha256  # here too: a public name of this module
 from ..errors import InputFileError, StimulusError
 
 __all__ = [
@@ -140,15 +140,6 @@ def check_envmap_values(pixels: np.ndarray, path: str | os.PathLike) -> None:
     if pixels.size and not pixels.any():
         # Mitsuba normalises its sampling distribution by the map's integral: 0 gives NaN pixels.
         raise InputFileError(f"environment map {path} is black (every value is 0): give a map with some light")
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """The SHA-256 of a file's bytes (an environment map's part of a rig's key)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass(frozen=True)
