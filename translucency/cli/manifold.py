@@ -145,13 +145,7 @@ def register(top, groups) -> None:
     )
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
     p.add_argument("--max-points", type=int, metavar="N", help="only N grid points, spread evenly over the grid")
-    p.add_argument(
-        "--resolution",
-        type=int,
-        metavar="PX",
-        help="inverse-render at PX px (longest side; the targets are downsampled to it, never "
-        "upsampled; default: the recipe's, 128, or the stimuli's size when smaller)",
-    )
+    _inverse_resolution_option(p)
     p.add_argument(
         "--keep-start",
         action="store_true",
@@ -170,6 +164,12 @@ def register(top, groups) -> None:
         "--seed", type=int, metavar="K", help=f"seed of the inverse render (default {manifold_defaults.INVERSE_SEED})"
     )
     p.add_argument("--geometry", metavar="NAME|PATH", help="geometry spec when the stimulus set's is not loadable here")
+    _inverse_resolution_option(p)
+    p.add_argument("--keep-start", action="store_true", help="return Eq. 5 where a selection render beats the optimum")
+
+
+def _inverse_resolution_option(p) -> None:
+    """--resolution of the inverse renders (manifold grid, invert)."""
     p.add_argument(
         "--resolution",
         type=int,
@@ -177,7 +177,6 @@ def register(top, groups) -> None:
         help="inverse-render at PX px (longest side; the targets are downsampled to it, never "
         "upsampled; default: the recipe's, 128, or the stimuli's size when smaller)",
     )
-    p.add_argument("--keep-start", action="store_true", help="return Eq. 5 where a selection render beats the optimum")
 
 
 def _mantel_options(p) -> None:
