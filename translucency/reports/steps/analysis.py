@@ -93,24 +93,19 @@ def _simulated_section(ctx: PipelineContext, out: Path, seed: int) -> tuple[dict
 def _save_simulated_figures(ctx: PipelineContext, matching, natural) -> None:
     """Draw and save Figure 7 (matching task) and Figure 11 (natural task) of the simulated study."""
     note = "SIMULATED data (16 simulated participants, 10 of them in the natural task), not the paper's sessions"
-    fig7 = figure_7(
-        matching.descriptives,
-        matching.subject_means,
-        significance_table(matching.anova, matching.wilcoxon),
-        conditions=matching.conditions,
-        title="Figure 7 (simulated): matching task",
-        note=note,
-    )
-    save_figure(fig7, ctx.report.figure_path("figure7_matching_simulated.png"))
-    fig11 = figure_11(
-        natural.descriptives,
-        natural.subject_means,
-        significance_table(natural.anova, natural.wilcoxon),
-        conditions=natural.conditions,
-        title="Figure 11 (simulated): natural task",
-        note=note,
-    )
-    save_figure(fig11, ctx.report.figure_path("figure11_natural_simulated.png"))
+    for draw, result, title, filename in (
+        (figure_7, matching, "Figure 7 (simulated): matching task", "figure7_matching_simulated.png"),
+        (figure_11, natural, "Figure 11 (simulated): natural task", "figure11_natural_simulated.png"),
+    ):
+        fig = draw(
+            result.descriptives,
+            result.subject_means,
+            significance_table(result.anova, result.wilcoxon),
+            conditions=result.conditions,
+            title=title,
+            note=note,
+        )
+        save_figure(fig, ctx.report.figure_path(filename))
 
 
 def _lanza_section(ctx: PipelineContext, lanza_dir: Path, record: dict, inputs: list[Path]) -> None:
