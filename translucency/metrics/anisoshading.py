@@ -36,6 +36,7 @@ Vision Research 205, 108140.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -276,6 +277,9 @@ def anisoshading_distance(
     return float(abs(r[0] - r[1]))
 
 
+# A dataclass so that the options are declared once, as fields (its generated keyword-only __init__
+# is what the registry's option check binds to); eq and repr stay Metric's.
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class AnisoshadingMetric(Metric):
     """Registry wrapper: ``pairwise`` computes each image's ratio once, then ``|r_i - r_j|``.
 
@@ -285,37 +289,26 @@ class AnisoshadingMetric(Metric):
     name = "anisoshading"
     uses_masks = True
 
-    def __init__(
-        self,
-        *,
-        n_orientations: int = N_ORIENTATIONS,
-        filter_sigma: float = FILTER_SIGMA,
-        filter_size: int = FILTER_SIZE,
-        pooling_sigma: float = POOLING_SIGMA,
-        highlight_std: float = HIGHLIGHT_STD,
-        diffuse_floor: float = DIFFUSE_FLOOR,
-        mask_threshold: float = MASK_THRESHOLD,
-    ) -> None:
-        self._options = dict(
-            n_orientations=n_orientations,
-            filter_sigma=filter_sigma,
-            filter_size=filter_size,
-            pooling_sigma=pooling_sigma,
-            highlight_std=highlight_std,
-            diffuse_floor=diffuse_floor,
-            mask_threshold=mask_threshold,
-        )
-        oriented_filter_bank(n_orientations, sigma=filter_sigma, size=filter_size)  # validates
+    n_orientations: int = N_ORIENTATIONS
+    filter_sigma: float = FILTER_SIGMA
+    filter_size: int = FILTER_SIZE
+    pooling_sigma: float = POOLING_SIGMA
+    highlight_std: float = HIGHLIGHT_STD
+    diffuse_floor: float = DIFFUSE_FLOOR
+    mask_threshold: float = MASK_THRESHOLD
+
+    def __post_init__(self) -> None:
+        oriented_filter_bank(self.n_orientations, sigma=self.filter_sigma, size=self.filter_size)  # validates
 
     def options(self) -> dict[str, Any]:
-        return dict(self._options)
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def ratios(self, images: Images, masks: Masks = None) -> np.ndarray:
         """Each image's anisoshading ratio."""
-        return anisoshading_ratios(images, masks, **self._options)
+        return anisoshading_ratios(images, masks, **self.options())
 
     def distance(self, image_a: ImageLike, image_b: ImageLike, *, mask_a: Any = None, mask_b: Any = None) -> float:
-        return anisoshading_distance(image_a, image_b, mask_a=mask_a, mask_b=mask_b, **self._options)
+        return anisoshading_distance(image_a, image_b, mask_a=mask_a, mask_b=mask_b, **self.options())
 
     def pairwise(self, images: Images, masks: Masks = None, *, show_progress: bool | None = False) -> np.ndarray:
         r = self.ratios(images, masks)
