@@ -1,7 +1,8 @@
 """The one renderer of "material against target": a set's scene options, the render cache, the error.
 
-No Mitsuba: a stand-in for ``render_image`` records the scene dicts it is given (except the one
-slow test, which checks the real render against a direct one)."""
+No Mitsuba: a stand-in for ``render_image``, passed in as the renderer's ``render_image``, records
+the scene dicts it is given (except the one slow test, which checks the real render against a
+direct one)."""
 
 from __future__ import annotations
 
@@ -52,20 +53,22 @@ def write_stimulus_set(root, *, distribution="ggx", scale=0.25, size=8, spp=16):
     return root
 
 
-@pytest.fixture()
-def scenes(monkeypatch):
-    """Scene dicts handed to render_image; each render is a flat image of the call number / 10."""
-    import translucency.stimuli.render as render_module
+class SceneRecorder:
+    """A stand-in for ``render_image`` (a MaterialRenderer's ``render_image``): records the scene
+    dicts it is given; each render is a flat image of the call number / 10."""
 
-    seen = []
+    def __init__(self):
+        self.calls = []
 
-    def fake_render(scene, *, spp, seed, variant=None):
-        seen.append({"scene": scene, "spp": spp, "seed": seed})
+    def __call__(self, scene, *, spp, seed, variant=None):
+        self.calls.append({"scene": scene, "spp": spp, "seed": seed})
         film = scene["sensor"]["film"]
-        return np.full((film["height"], film["width"], 3), 0.1 * len(seen), np.float32)
+        return np.full((film["height"], film["width"], 3), 0.1 * len(self.calls), np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render)
-    return seen
+
+@pytest.fixture()
+def recorder():
+    return SceneRecorder()
 
 
 def test_for_stimulus_set_reads_geometry_size_spp_and_scene_options(tmp_path):
@@ -96,30 +99,38 @@ def test_a_bad_recorded_option_is_one_line_naming_provenance(tmp_path, distribut
     assert "provenance.json" in str(info.value) and "\n" not in str(info.value)
 
 
-def test_renders_carry_the_sets_distribution_and_scale(tmp_path, scenes):
-    renderer = MaterialRenderer.for_stimulus_set(write_stimulus_set(tmp_path / "s"), geometry="sphere", seed=3)
+def test_renders_carry_the_sets_distribution_and_scale(tmp_path, recorder):
+    renderer = MaterialRenderer.for_stimulus_set(
+        write_stimulus_set(tmp_path / "s"), geometry="sphere", seed=3, render_image=recorder
+    )
     renderer.render(MATERIAL, "side")
-    obj = scenes[0]["scene"]["obj"]
+    obj = recorder.calls[0]["scene"]["obj"]
     assert obj["bsdf"]["distribution"] == "ggx" and obj["interior"]["scale"] == 0.25
-    assert (scenes[0]["spp"], scenes[0]["seed"]) == (16, 3)
+    assert (recorder.calls[0]["spp"], recorder.calls[0]["seed"]) == (16, 3)
 
 
-def test_each_image_is_rendered_once_and_the_cache_serves_a_new_renderer(tmp_path, scenes):
-    settings = {"geometry": "sphere", "resolution": 8, "spp": 2, "cache_dir": tmp_path / "cache"}
+def test_each_image_is_rendered_once_and_the_cache_serves_a_new_renderer(tmp_path, recorder):
+    settings = {
+        "geometry": "sphere",
+        "resolution": 8,
+        "spp": 2,
+        "cache_dir": tmp_path / "cache",
+        "render_image": recorder,
+    }
     first = MaterialRenderer(**settings).render(MATERIAL, "side")
     again = MaterialRenderer(**settings)
-    assert np.array_equal(again.render(MATERIAL, "side"), first) and len(scenes) == 1
+    assert np.array_equal(again.render(MATERIAL, "side"), first) and len(recorder.calls) == 1
     again.render(MATERIAL, "side", seed=1)  # another seed is another image
     MaterialRenderer(**settings, distribution="ggx").render(MATERIAL, "side")  # another scene too
-    assert len(scenes) == 3
-    no_cache = MaterialRenderer("sphere", 8, 2)
+    assert len(recorder.calls) == 3
+    no_cache = MaterialRenderer("sphere", 8, 2, render_image=recorder)
     no_cache.render(MATERIAL, "side")
     no_cache.render(MATERIAL, "side")  # kept in memory
-    assert len(scenes) == 4
+    assert len(recorder.calls) == 4
 
 
-def test_error_to_target_is_the_plain_cube_root_distance(scenes):
-    renderer = MaterialRenderer("sphere", (6, 4), 2)
+def test_error_to_target_is_the_plain_cube_root_distance(recorder):
+    renderer = MaterialRenderer("sphere", (6, 4), 2, render_image=recorder)
     target = np.full((4, 6, 4), 0.9, np.float32)  # an alpha channel is ignored
     error = error_to_target(renderer, MATERIAL, target, "side")
     assert error == pytest.approx(cubic_root_distance(np.full((4, 6, 3), 0.9), np.full((4, 6, 3), 0.1)))
@@ -134,8 +145,8 @@ def test_error_to_target_is_the_plain_cube_root_distance(scenes):
         error_to_target(renderer, MATERIAL, np.zeros((8, 8, 3)), "side")
 
 
-def test_the_cache_description_is_read_from_the_scene_and_keys_stay_as_they_were(monkeypatch):
-    from translucency.stimuli import material_renderer, scene as scene_module
+def test_the_cache_description_is_read_from_the_scene_and_keys_stay_as_they_were():
+    from translucency.stimuli import scene as scene_module
     from translucency.stimuli.cache import software_versions
     from translucency.stimuli.lighting import get_lighting
 
@@ -161,9 +172,16 @@ def test_the_cache_description_is_read_from_the_scene_and_keys_stay_as_they_were
         "variant": "scalar_rgb",
         "versions": software_versions(),
     }
-    real = scene_module.build_scene
-    monkeypatch.setattr(material_renderer, "build_scene", lambda *a, **k: real(*a, **k, rr_depth=9))
-    assert renderer.description(MATERIAL, "side", seed=2)["rr_depth"] == 9  # a new scene default, a new key
+
+    class DeeperScenes(MaterialRenderer):
+        """Scenes as build_scene would build them with another default (``rr_depth``)."""
+
+        def scene(self, material, lighting, *, spp=None):
+            scene = super().scene(material, lighting, spp=spp)
+            return {**scene, "integrator": {**scene["integrator"], "rr_depth": 9}}
+
+    deeper = DeeperScenes("sphere", 8, 4, variant="scalar_rgb", distribution="ggx", medium_scale=0.5)
+    assert deeper.description(MATERIAL, "side", seed=2)["rr_depth"] == 9  # a new scene default, a new key
 
 
 def test_bad_settings_are_one_line():

@@ -21,14 +21,14 @@ import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from .._io import read_provenance
 from ..errors import InputFileError, StimulusError
 from ..metrics.cubic_root import cubic_root_distance
-from . import render as _render
+from .render import render_image
 from .cache import RenderCache, description_key, software_versions
 from .materials import Material
 from .scene import (
@@ -43,6 +43,7 @@ from .scene import (
 from .workers import check_workers, render_pool, result_of
 
 __all__ = [
+    "RenderImage",
     "scene_options_for_geometry",
     "MaterialRenderer",
     "error_to_target",
@@ -55,6 +56,10 @@ __all__ = [
     "recorded_stimulus_set",
     "MEMORY_ENTRIES",
 ]
+
+#: What renders a scene dict: :func:`~translucency.stimuli.render.render_image`'s signature
+#: (``scene, *, spp, seed, variant``), returning an H x W x 3 image.
+RenderImage = Callable[..., np.ndarray]
 
 #: Images a renderer keeps in memory (least recently used beyond this are dropped).
 MEMORY_ENTRIES = 64
@@ -253,6 +258,9 @@ class MaterialRenderer:
     rfilter : {"gaussian", "box"}, default=DEFAULT_RFILTER
         The film's reconstruction filter (:func:`~.scene.build_scene`); the editor's denoised
         preview renders with ``box``.
+    render_image : callable, default=:func:`~translucency.stimuli.render.render_image`
+        What renders a scene dict in this process (``workers`` = 1; the pool's processes render
+        with the real one): a test passes a stand-in here instead of patching the render module.
 
     Examples
     --------
@@ -275,6 +283,7 @@ class MaterialRenderer:
     workers: int = 1
     envmap: Path | None = None
     rfilter: str = DEFAULT_RFILTER
+    render_image: RenderImage = field(default=render_image, repr=False)
     _state: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False, repr=False, compare=False)
 
@@ -428,9 +437,7 @@ class MaterialRenderer:
             if self.workers > 1:
                 image = render_pool(self.workers, self.variant).render(scene, spp, seed)
             else:
-                image = np.asarray(
-                    _render.render_image(scene, spp=spp, seed=seed, variant=self.variant), dtype=np.float32
-                )
+                image = np.asarray(self.render_image(scene, spp=spp, seed=seed, variant=self.variant), dtype=np.float32)
             if cache is not None:
                 cache.put(key, image, description)
         with self._lock:
