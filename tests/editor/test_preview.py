@@ -111,10 +111,9 @@ def test_bad_spp_schedule():
         PreviewWorker(lambda *a: None, first_spp=8, max_spp=4)
 
 
-def test_mitsuba_preview_renders_the_stimulus_sets_scene(tmp_path, monkeypatch):
+def test_mitsuba_preview_renders_the_stimulus_sets_scene(tmp_path):
     """The preview of a manifold whose set was rendered with GGX at medium scale 0.25 renders GGX at
     0.25 (it rendered build_scene's Beckmann at scale 1 before); without a set, the defaults."""
-    import translucency.stimuli.render as render_module
     from translucency._io import write_provenance
     from translucency.editor.preview import mitsuba_preview_renderer
 
@@ -134,16 +133,16 @@ def test_mitsuba_preview_renders_the_stimulus_sets_scene(tmp_path, monkeypatch):
         )
         return np.zeros((12, 16, 3), np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render)
     write_provenance(
         tmp_path, config={"distribution": "ggx", "geometry": {"spec": "sphere", "thickness_match": {"scale": 0.25}}}
     )
     material = Material(0.1, 10.0, 0.5, 0.0)
-    render = mitsuba_preview_renderer("sphere", width=16, height=12, stimuli=tmp_path)
+    options = {"width": 16, "height": 12, "render_image": fake_render}
+    render = mitsuba_preview_renderer("sphere", **options, stimuli=tmp_path)
     assert render(material, "front", 4, 1).shape == (12, 16, 3)
-    mitsuba_preview_renderer("sphere", width=16, height=12)(material, "front", 8, 2)
+    mitsuba_preview_renderer("sphere", **options)(material, "front", 8, 2)
     # another geometry than the set's: the set's distribution, but not its thickness-matched scale
-    mitsuba_preview_renderer("cube", width=16, height=12, stimuli=tmp_path)(material, "front", 2, 3)
+    mitsuba_preview_renderer("cube", **options, stimuli=tmp_path)(material, "front", 2, 3)
     assert seen == [("ggx", 0.25, 4, 1, 16, 12), ("beckmann", 1.0, 8, 2, 16, 12), ("ggx", 1.0, 2, 3, 16, 12)]
 
 

@@ -120,9 +120,10 @@ def test_read_targets_types_and_errors(tmp_path):
         read_targets(path)
 
 
-def test_render_errors_renders_each_target_once(tmp_path, monkeypatch):
-    # no Mitsuba: a stand-in renderer counts the materials it is asked for (read back from the scene dict)
-    import translucency.stimuli.render as render_module
+def test_render_errors_renders_each_target_once(tmp_path):
+    # no Mitsuba: the renderer's stand-in render_image counts the materials it is asked for (read back
+    # from the scene dict)
+    from translucency.stimuli.material_renderer import MaterialRenderer
 
     calls = []
 
@@ -130,7 +131,6 @@ def test_render_errors_renders_each_target_once(tmp_path, monkeypatch):
         calls.append((scene["obj"]["bsdf"]["alpha"], spp, seed))
         return np.full((4, 4, 3), 0.1 * len(calls), dtype=np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render)
     (tmp_path / "targets.csv").write_text(TARGETS_CSV)
     result = {"roughness": 0.3, "sigma_t": 100.0, "albedo": 0.5, "g": 0.0}
     trials = pd.DataFrame(
@@ -149,7 +149,8 @@ def test_render_errors_renders_each_target_once(tmp_path, monkeypatch):
             for light in ("side", "back")
         ]
     )
-    out = render_errors(trials, read_targets(tmp_path / "targets.csv"), resolution=8, spp=2, seed=5)
+    renderer = MaterialRenderer("sphere", resolution=8, spp=2, seed=5, render_image=fake_render)
+    out = render_errors(trials, read_targets(tmp_path / "targets.csv"), renderer=renderer)
     assert (out["error_source"] == "rendered").all() and (out["error"] > 0).all()
     # 8 trials, one result material, one target, two lightings: 2 x 2 renders, not 2 x 8
     assert len(calls) == 4
@@ -211,10 +212,9 @@ def test_cli_renders_fills_the_error(tmp_path, capsys):
     assert "target_id 'm1' is not in the targets file" in capsys.readouterr().err
 
 
-def test_renders_with_stimuli_use_the_sets_distribution_and_scale(tmp_path, monkeypatch):
+def test_renders_with_stimuli_use_the_sets_distribution_and_scale(tmp_path):
     """A set rendered with GGX at medium scale 0.25 gets result and target renders with GGX at 0.25
     (before MaterialRenderer, analyze user-study rendered Beckmann at scale 1 whatever the set)."""
-    import translucency.stimuli.render as render_module
     from translucency._io import write_provenance
 
     stimuli = tmp_path / "stimuli"
@@ -229,7 +229,6 @@ def test_renders_with_stimuli_use_the_sets_distribution_and_scale(tmp_path, monk
         seen.append((obj["bsdf"]["distribution"], obj["interior"].get("scale", 1.0), spp, seed))
         return np.full((8, 8, 3), 0.1 * len(seen), dtype=np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render)
     (tmp_path / "targets.csv").write_text(TARGETS_CSV)
     rows = [
         {
@@ -258,6 +257,7 @@ def test_renders_with_stimuli_use_the_sets_distribution_and_scale(tmp_path, monk
         resolution=8,
         spp=4,
         seed=2,
+        render_image=fake_render,
         dvs=["error"],
         likert=None,
     )

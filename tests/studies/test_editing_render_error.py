@@ -48,10 +48,9 @@ def test_rendered_error_is_zero_for_the_target_and_grows_away_from_it(tmp_path, 
     assert (other > 0.01).all(), other.tolist()
 
 
-def test_rendered_error_renders_each_target_reference_once(monkeypatch):
+def test_rendered_error_renders_each_target_reference_once():
     """Trials sharing a (target, lighting) reuse one reference render: one render per distinct
     final material plus one per reference, not two per trial."""
-    import translucency.stimuli.render as render_module
     from translucency.studies.editing import rendered_error
 
     calls = []
@@ -61,7 +60,6 @@ def test_rendered_error_renders_each_target_reference_once(monkeypatch):
         calls.append(albedo)
         return np.full((8, 8, 3), albedo, np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render_image)
     jade = dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3)
     config = {
         "geometry": "sphere",
@@ -71,7 +69,7 @@ def test_rendered_error_renders_each_target_reference_once(monkeypatch):
         "target_images": {},
         "targets": [{"id": "jade", "material": jade, "geometry": None}],
     }
-    error = rendered_error()
+    error = rendered_error(render_image=fake_render_image)
     rows = [{"target_id": "jade", "lighting": "side", **jade, "albedo": a} for a in (0.9, 0.5, 0.2)]
     values = [error(row, config) for row in rows]
     assert values[0] == pytest.approx(0.0, abs=1e-9) and 0 < values[1] < values[2]
@@ -82,8 +80,7 @@ def test_rendered_error_renders_each_target_reference_once(monkeypatch):
     assert calls == [0.9, 0.5, 0.2, 0.9]  # a new lighting is a new reference (and here the final too)
 
 
-def test_rendered_error_renders_the_logged_scene_options_of_its_geometry(monkeypatch):
-    import translucency.stimuli.render as render_module
+def test_rendered_error_renders_the_logged_scene_options_of_its_geometry():
     from translucency.studies.editing import rendered_error
 
     seen = []
@@ -92,7 +89,6 @@ def test_rendered_error_renders_the_logged_scene_options_of_its_geometry(monkeyp
         seen.append((scene["obj"]["bsdf"]["distribution"], scene["obj"]["interior"].get("scale", 1.0)))
         return np.full((8, 8, 3), 0.5, np.float32)
 
-    monkeypatch.setattr(render_module, "render_image", fake_render_image)
     jade = dict(roughness=0.1, sigma_t=20.0, albedo=0.9, g=0.3)
     config = {
         "geometry": "sphere",
@@ -106,7 +102,7 @@ def test_rendered_error_renders_the_logged_scene_options_of_its_geometry(monkeyp
             {"id": "box", "material": jade, "geometry": "cube"},
         ],
     }
-    error = rendered_error()
+    error = rendered_error(render_image=fake_render_image)
     error({"target_id": "jade", "lighting": "side", **jade, "albedo": 0.5}, config)
     assert set(seen) == {("ggx", 0.25)}
     seen.clear()

@@ -35,8 +35,9 @@ import numpy as np
 from ..errors import EditorError, TranslucencyError
 from ..images import preview_8bit
 from ..stimuli.denoise import denoise_image, require_pyoidn
-from ..stimuli.material_renderer import MaterialRenderer, scene_options_for_geometry
+from ..stimuli.material_renderer import MaterialRenderer, RenderImage, scene_options_for_geometry
 from ..stimuli.materials import Material
+from ..stimuli.render import render_image
 
 __all__ = [
     "RenderFunction",
@@ -380,6 +381,7 @@ def preview_material_renderer(
     stimuli: str | Path | None = None,
     workers: int = 1,
     rfilter: str = PREVIEW_RFILTER,
+    render_image: RenderImage = render_image,
 ) -> MaterialRenderer:
     """The :class:`~translucency.stimuli.material_renderer.MaterialRenderer` of the previews of
     ``geometry``: like the stimuli but for the film filter.
@@ -394,6 +396,7 @@ def preview_material_renderer(
     processes (:class:`~translucency.stimuli.material_renderer.MaterialRenderer`'s ``workers``), so
     that as many preview threads can render at once. ``rfilter`` is the film's filter: ``box``
     (per-pixel noise, for :func:`oidn_preview_denoiser`), not the stimuli's ``gaussian``.
+    ``render_image`` renders the scene dicts (the renderer's field: a test passes a stand-in).
     """
     if width < 8 or height < 8 or width > 2048 or height > 2048:
         raise EditorError(f"preview size {width}x{height} must be between 8 and 2048 pixels a side")
@@ -405,6 +408,7 @@ def preview_material_renderer(
         "geometry_cache_dir": cache_dir,
         "workers": workers,
         "rfilter": rfilter,
+        "render_image": render_image,
     }
     if stimuli is not None:
         settings.update(scene_options_for_geometry(stimuli, geometry))

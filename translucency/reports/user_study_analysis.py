@@ -22,8 +22,9 @@ from .._progress import progress
 from ..analysis._tables import check_columns, numeric_column, row_label
 from ..analysis.user_study import UserStudyAnalysis, analyze_user_study
 from ..errors import AnalysisError, TranslucencyError
-from ..stimuli.material_renderer import MaterialRenderer, error_to_target
+from ..stimuli.material_renderer import MaterialRenderer, RenderImage, error_to_target
 from ..stimuli.materials import Material
+from ..stimuli.render import render_image
 from ..studies.trials import TARGET_PARAMETERS, read_targets, read_trials
 from .report import save_figure
 from .user_study import condition_comparison_figure, significance_table
@@ -43,12 +44,14 @@ def trials_renderer(
     seed: int = 0,
     variant: str | None = None,
     cache_dir: str | os.PathLike | None = None,
+    render_image: RenderImage = render_image,
 ) -> MaterialRenderer:
     """The renderer of ``--renders``: a stimulus set's (:meth:`MaterialRenderer.for_stimulus_set`,
     so results render with the set's geometry, size, spp, distribution and medium scale) with the
-    given settings replacing its own, or sphere, 64 px, 64 spp at build_scene's scene defaults."""
+    given settings replacing its own, or sphere, 64 px, 64 spp at build_scene's scene defaults.
+    ``render_image`` renders the scene dicts (the renderer's field: a test passes a stand-in)."""
     given = {k: v for k, v in (("geometry", geometry), ("resolution", resolution), ("spp", spp)) if v is not None}
-    common = {"seed": seed, "variant": variant, "cache_dir": cache_dir}
+    common = {"seed": seed, "variant": variant, "cache_dir": cache_dir, "render_image": render_image}
     if stimuli is not None:
         return MaterialRenderer.for_stimulus_set(stimuli, **given, **common)
     return MaterialRenderer(**{**DEFAULT_RENDER, **given}, **common)
@@ -159,6 +162,7 @@ def analyze_trials_file(
     variant: str | None = None,
     cache_dir: str | os.PathLike | None = None,
     figure: str | os.PathLike | None = None,
+    render_image: RenderImage = render_image,
     **options: Any,
 ) -> dict[str, Any]:
     """``translucency analyze user-study``: read, optionally render errors, analyse, optionally draw.
@@ -180,6 +184,8 @@ def analyze_trials_file(
         Render cache folder for ``renders`` (default: none).
     figure : path, optional
         Also draw the per-condition figure (:func:`analysis_figure`) to this PNG, written atomically.
+    render_image : callable, default=:func:`~translucency.stimuli.render.render_image`
+        What renders the scene dicts of ``renders`` (:func:`trials_renderer`; a test passes a stand-in).
     **options
         Passed to :func:`translucency.analysis.user_study.analyze_user_study`.
 
@@ -202,6 +208,7 @@ def analyze_trials_file(
             seed=seed,
             variant=variant,
             cache_dir=cache_dir,
+            render_image=render_image,
         )
         trials = render_errors(trials, read_targets(targets), renderer=renderer)
         rendered = int((trials["error_source"] == "rendered").sum())

@@ -10,15 +10,20 @@ from typing import Any, Mapping
 import numpy as np
 
 from ...images import read_image
-from ...stimuli.material_renderer import MaterialRenderer, error_to_target
+from ...stimuli.material_renderer import MaterialRenderer, RenderImage, error_to_target
 from ...stimuli.materials import PARAMETERS, Material
+from ...stimuli.render import render_image
 from .export import ErrorFunction
 
 __all__ = ["rendered_error"]
 
 
 def rendered_error(
-    *, variant: str | None = None, cache_dir: str | os.PathLike | None = None, render_lock: threading.Lock | None = None
+    *,
+    variant: str | None = None,
+    cache_dir: str | os.PathLike | None = None,
+    render_lock: threading.Lock | None = None,
+    render_image: RenderImage = render_image,
 ) -> ErrorFunction:
     """An :data:`ErrorFunction`: render the final parameters like the target and take the cubic
     root distance (:func:`~translucency.stimuli.material_renderer.error_to_target`).
@@ -29,6 +34,7 @@ def rendered_error(
     geometry spec -> microfacet distribution and medium scale; build_scene's defaults otherwise), and compared with the
     target's stored image (``target_images`` in the log); a target without a stored image of that
     size is rendered with the same settings. ``cache_dir`` is the folder of normalised meshes.
+    ``render_image`` renders the scene dicts (the renderers' field: a test passes a stand-in).
     """
     lock = render_lock or threading.Lock()
     renderers: dict[tuple[Any, ...], MaterialRenderer] = {}
@@ -45,6 +51,7 @@ def rendered_error(
                 seed=0,
                 variant=variant,
                 geometry_cache_dir=cache_dir,
+                render_image=render_image,
                 **dict((config.get("scene_options") or {}).get(str(geometry)) or {}),
             )
         return renderers[key]
