@@ -54,22 +54,31 @@ def test_field_tiles_follow_the_view_and_hull(client):
     assert not np.array_equal(a, zoomed)
 
 
-def test_field_thumbnails_are_made_once_per_lighting_and_size(client, monkeypatch):
+class ImagesAskedFor:
+    """A manifold (:class:`~translucency.editor.views.ManifoldView`) that records the lightings whose
+    sample images are asked for: each is one set of thumbnails made."""
+
+    def __init__(self, model):
+        self.model, self.asked = model, []
+
+    def images(self, lighting):
+        self.asked.append(lighting)
+        return self.model.images(lighting)
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+
+def test_field_thumbnails_are_made_once_per_lighting_and_size(synthetic_manifold):
     # Panning and zooming reuse the samples' thumbnails; only a new lighting or cell size makes new ones.
-    made = []
-    original = server_module.sample_thumbnails
-
-    def counting(model, lighting, px):
-        made.append((lighting, px))
-        return original(model, lighting, px)
-
-    monkeypatch.setattr(views_module, "sample_thumbnails", counting)
+    model = ImagesAskedFor(load_manifold(synthetic_manifold))
+    images = views_module.ManifoldImages(model)
     view = dict(lighting="side", x0=-1.0, y0=-1.0, x1=1.0, y1=1.0, cols=4, rows=4, px=6)
     for shift in (0.0, 0.1, 0.2):
-        png(client.get("/api/field.png", params={**view, "x0": -1.0 + shift, "x1": 1.0 + shift}))
-    png(client.get("/api/field.png", params={**view, "px": 10}))
-    png(client.get("/api/field.png", params={**view, "lighting": "back"}))
-    assert made == [("side", 6), ("side", 10), ("back", 6)]
+        images.field(**{**view, "x0": -1.0 + shift, "x1": 1.0 + shift})
+    images.field(**{**view, "px": 10})
+    images.field(**{**view, "lighting": "back"})
+    assert model.asked == ["side", "side", "back"]  # (side, 6), (side, 10), (back, 6)
 
 
 def test_field_cell_is_the_thumbnail_of_eq3(synthetic_manifold):
@@ -212,16 +221,16 @@ def test_static_cannot_leave_its_folder(client, path):
     assert r.status_code == 404 and "create_app" not in r.text and "[project]" not in r.text
 
 
-def test_static_symlink_escape_is_refused(client, tmp_path, monkeypatch):
+def test_static_symlink_escape_is_refused(tmp_path):
+    # the /static route serves static_file(name) of the editor's folder; here a folder with a link out of it
     static = tmp_path / "static"
     static.mkdir()
     (static / "ok.css").write_text("body{}")
     secret = tmp_path / "secret.txt"
     secret.write_text("secret")
     os.symlink(secret, static / "link.css")
-    monkeypatch.setattr(views_module, "STATIC_DIR", static.resolve())
-    assert client.get("/static/ok.css").status_code == 200
-    assert client.get("/static/link.css").status_code == 404
+    assert views_module.static_file("ok.css", folder=static).status_code == 200
+    assert views_module.static_file("link.css", folder=static).status_code == 404
 
 
 def test_study_routes_absent_in_editor_mode(client):

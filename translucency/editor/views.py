@@ -211,13 +211,14 @@ def page(name: str, **context: Any) -> HTMLResponse:
     return HTMLResponse(html, headers={"Cache-Control": "no-store"})
 
 
-def static_file(name: str) -> Response:
-    """``static/<name>``, or a 404 for a name outside the folder (``..``, a symlink escape) or one
-    the file system cannot take (a NUL byte, too long)."""
+def static_file(name: str, *, folder: Path = STATIC_DIR) -> Response:
+    """``<folder>/<name>`` (default: the editor's ``static/``), or a 404 for a name outside the
+    folder (``..``, a symlink escape) or one the file system cannot take (a NUL byte, too long)."""
     missing = JSONResponse({"detail": f"no static file {name[:80]!r}"}, status_code=404)
     try:
-        path = (STATIC_DIR / name).resolve()
-        if not path.is_relative_to(STATIC_DIR) or not path.is_file():
+        root = Path(folder).resolve()  # a symlink escape is a resolved path outside the resolved folder
+        path = (root / name).resolve()
+        if not path.is_relative_to(root) or not path.is_file():
             return missing
     except (ValueError, OSError):
         return missing
