@@ -69,31 +69,33 @@ def _grid_frame(model):
     )
 
 
-def test_figure3_shows_the_optimisers_own_error_and_counts_wins(mdir_synthetic, monkeypatch, tmp_path):
+def test_figure3_shows_the_optimisers_own_error_and_counts_wins(mdir_synthetic):
+    import matplotlib.pyplot as plt
+
     import translucency.reports.manifold as figs
     from translucency.manifold import load_manifold
 
-    seen = {}
-    monkeypatch.setattr(figs, "save_figure", lambda fig, path, **kw: seen.setdefault("fig", fig) and path)
     model = load_manifold(mdir_synthetic)
-    figs.figure_grid_error(model, _grid_frame(model), tmp_path / "f3.png")
-    left, right = seen["fig"].axes[:2]
+    fig = figs.grid_error_figure(model, _grid_frame(model))  # the figure figure_grid_error saves
+    left, right = fig.axes[:2]
     assert "below Eq. 5 at 1 of 2 points" in right.get_title()
     # the right panel's colours are optimizer_error (4, 7), not the returned parameters' (4, 6)
     assert sorted(right.collections[0].get_array().tolist()) == [4.0, 7.0]
     assert "mean error 5.5" in right.get_title() and "mean error 5.5" in left.get_title()
+    plt.close(fig)
 
 
-def test_figure4_marks_points_whose_parameters_are_not_the_optimisers(mdir_synthetic, monkeypatch, tmp_path):
+def test_figure4_marks_points_whose_parameters_are_not_the_optimisers(mdir_synthetic):
+    import matplotlib.pyplot as plt
+
     import translucency.reports.manifold as figs
     from translucency.manifold import load_manifold
 
-    seen = {}
-    monkeypatch.setattr(figs, "save_figure", lambda fig, path, **kw: seen.setdefault("fig", fig) and path)
     model = load_manifold(mdir_synthetic)
     frame = _grid_frame(model)
-    figs.figure_reduced_parameters(model, frame, tmp_path / "f4.png")
-    ax = seen["fig"].axes[0]
+    fig = figs.reduced_parameters_figure(model, frame)  # the figure figure_reduced_parameters saves
+    ax = fig.axes[0]
     assert "1 of 2 not from the optimiser" in ax.get_title()
     crosses = [c for c in ax.collections if c.get_offsets().shape[0] == 1]
     assert len(crosses) == 1 and tuple(crosses[0].get_offsets()[0]) == (frame["x"].iloc[3], frame["y"].iloc[3])
+    plt.close(fig)

@@ -24,7 +24,9 @@ from .report import save_figure
 __all__ = [
     "figure_manifold_images",
     "figure_grid_error",
+    "grid_error_figure",
     "figure_reduced_parameters",
+    "reduced_parameters_figure",
     "figure_stability",
     "generality_matrix",
 ]
@@ -103,7 +105,14 @@ def figure_grid_error(model: Any, grid: pd.DataFrame, path: str | os.PathLike) -
     The right panel is the optimiser's own result (``optimizer_error``: a fresh render with a seed
     the fit never used), not whatever ``keep_start`` returned, and its title says at how many
     points it is below the Eq. 5 error of the same point (``eq5_error``, same evaluation seed).
+    The figure is :func:`grid_error_figure`'s, saved to the PNG ``path``.
     """
+    return save_figure(grid_error_figure(model, grid), path, dpi=110, tight=True)
+
+
+def grid_error_figure(model: Any, grid: pd.DataFrame) -> Any:
+    """The matplotlib figure :func:`figure_grid_error` saves, drawn and left open (the caller
+    saves or closes it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -139,7 +148,7 @@ def figure_grid_error(model: Any, grid: pd.DataFrame, path: str | os.PathLike) -
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(sc, ax=list(axes[0]), label="cubic root error (mean over lightings)")
-    return save_figure(fig, path, dpi=110, tight=True)
+    return fig
 
 
 def figure_reduced_parameters(
@@ -149,8 +158,15 @@ def figure_reduced_parameters(
 
     ``method`` picks the grid rows (default: ``invert`` when present, else ``interp``). On the
     ``invert`` rows, points whose parameters did not come from the optimiser (``returned`` is
-    ``eq5`` or ``sample``, with ``keep_start``) are crossed out and counted in the title.
+    ``eq5`` or ``sample``, with ``keep_start``) are crossed out and counted in the title. The
+    figure is :func:`reduced_parameters_figure`'s, saved to the PNG ``path``.
     """
+    return save_figure(reduced_parameters_figure(model, grid, method=method), path, dpi=110, tight=True)
+
+
+def reduced_parameters_figure(model: Any, grid: pd.DataFrame, *, method: str | None = None) -> Any:
+    """The matplotlib figure :func:`figure_reduced_parameters` saves, drawn and left open (the
+    caller saves or closes it)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -203,7 +219,7 @@ def figure_reduced_parameters(
         ax.set_title(f"{title} ({source})", fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
-    return save_figure(fig, path, dpi=110, tight=True)
+    return fig
 
 
 def figure_stability(model: Any, per_material: pd.DataFrame, path: str | os.PathLike) -> Path:
