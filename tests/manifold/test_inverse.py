@@ -119,17 +119,15 @@ def test_recovers_known_parameters_of_a_rendered_sphere(artifacts_dir):
     assert len(fitted.path_) == 30 == len(fitted.loss_history_)
 
 
-def test_without_a_differentiable_variant_is_one_clear_error(monkeypatch):
-    import translucency.stimuli._mitsuba as mitsuba_setup
+def test_without_a_differentiable_variant_is_one_clear_error():
     from translucency.errors import RenderError
     from translucency.manifold.inverse import require_ad_variant
 
     def no_llvm(variant=None):
         raise RenderError("variant llvm_ad_rgb needs libLLVM >= 17: run 'apt-get install libllvm19'")
 
-    monkeypatch.setattr(mitsuba_setup, "mitsuba_module", no_llvm)
     with pytest.raises(ManifoldError, match="needs Mitsuba's llvm_ad_rgb variant .* libllvm19"):
-        require_ad_variant()
+        require_ad_variant(load_variant=no_llvm)
     with pytest.raises(ManifoldError, match="differentiable Mitsuba variant"):
         require_ad_variant("scalar_rgb")
 

@@ -171,24 +171,21 @@ def test_steps_print_progress_and_a_failed_step_leaves_an_index(tmp_path):
     check_output_folder_owner("--out", tmp_path / "bad", names, command="report", kinds=("demo",))
 
 
-def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, monkeypatch, capsys):
-    import translucency.reports.pipeline as pipeline
+def test_report_steps_option_selects_those_steps_in_pipeline_order(tmp_path, capsys):
     from translucency.cli import main
+    from translucency.reports.pipeline import select_steps
 
-    seen = {}
-
-    def fake_run(config, out, *, steps):
-        seen["steps"] = steps
-        return {"out": str(out)}
-
-    monkeypatch.setattr(pipeline, "run_pipeline", fake_run)
-    assert main(["report", "--steps", "manifold, stimuli", "--out", str(tmp_path / "r"), "--json"]) == 0
-    assert [step.name for step in seen["steps"]] == ["stimuli", "manifold"]
-    capsys.readouterr()
-    assert main(["report", "--steps", "stimuli,figures", "--out", str(tmp_path / "r")]) == 1
+    assert [step.name for step in select_steps("manifold, stimuli".split(","))] == ["stimuli", "manifold"]
+    # --steps reaches the pipeline, which refuses a step without what it needs before writing anything
+    out = tmp_path / "r"
+    assert main(["report", "--steps", "manifold,reproduction", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["translucency: the manifold step needs the stimuli artifacts: add stimuli to --steps"]
+    assert not out.exists()
+    assert main(["report", "--steps", "stimuli,figures", "--out", str(out)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown step(s) figures" in err[0] and "matching" in err[0]
-    assert main(["report", "--steps", ",", "--out", str(tmp_path / "r")]) == 1
+    assert main(["report", "--steps", ",", "--out", str(out)]) == 1
     assert "(none given)" in capsys.readouterr().err
 
 

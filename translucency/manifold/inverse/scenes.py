@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -41,17 +41,21 @@ CBRT_OFFSET = 1e-4
 _SCENES: dict[tuple, tuple[Any, Any]] = {}
 
 
-def require_ad_variant(variant: str | None = None) -> Any:
-    """The mitsuba module with a differentiable (``*_ad_*``) variant set, or a clear ManifoldError."""
+def require_ad_variant(variant: str | None = None, *, load_variant: Callable[[str], Any] | None = None) -> Any:
+    """The mitsuba module with a differentiable (``*_ad_*``) variant set, or a clear ManifoldError.
+
+    ``load_variant`` imports Mitsuba with a variant set or raises RenderError (default
+    :func:`translucency.stimuli._mitsuba.mitsuba_module`; a test passes one that fails)."""
     from ...stimuli._mitsuba import current_variant, mitsuba_module
 
+    load_variant = mitsuba_module if load_variant is None else load_variant
     wanted = variant or (current_variant() if (current_variant() or "").find("_ad_") > 0 else "llvm_ad_rgb")
     if "_ad_" not in wanted:
         raise ManifoldError(
             f"inverse rendering needs a differentiable Mitsuba variant such as llvm_ad_rgb, not {wanted}"
         )
     try:
-        return mitsuba_module(wanted)
+        return load_variant(wanted)
     except RenderError as exc:
         raise ManifoldError(
             f"inverse rendering needs Mitsuba's {wanted} variant (gradients), which cannot start here: {exc}"
