@@ -22,8 +22,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   which the acceptance test then pays to refuse).
 * ``verified-adam5``: ``verified`` with 5 Adam steps instead of 8 (the learning rate still falling
   from 0.1 to 0.02, so each step is larger; the mean of the last half of the iterates as before);
-  the line search and the polish then start from a shorter move. Adam's steps were a third of a
-  Lucy point's seconds (docs/inverse-rendering.md, section 11).
+  the line search and the polish then start from a shorter move. Measured on the Lucy grid and not
+  shipped (docs/inverse-rendering.md, section 13): 0.86 of the cost, below Eq. 5 at 5 of 30 points
+  against 8 (fewer than ``polished``'s 7).
 """
 
 from __future__ import annotations
