@@ -58,27 +58,30 @@ def test_model_reproduces_samples_and_blends(built, synthetic_stimuli):
     assert model.contains(model.clamp(far))
 
 
-def test_image_at_loads_each_lighting_once_and_blends_in_memory(built, monkeypatch):
+def test_image_at_loads_each_lighting_once_and_blends_in_memory(built, synthetic_stimuli, tmp_path):
     # Speed is measured by benchmarks/editor.py (p95 of image_at); here: the images are read from
-    # disk once per lighting, so no later call touches a file.
-    import translucency.stimuli.io as stimuli_io
-
-    reads = []
-    real_read = stimuli_io.StimulusSet.load_images
-
-    def counting(self, lighting):
-        reads.append(lighting)
-        return real_read(self, lighting)
-
-    monkeypatch.setattr(stimuli_io.StimulusSet, "load_images", counting)
+    # disk once per lighting, so no later call touches a file. Moving the image files away shows it.
     model = load_manifold(built)
     rng = np.random.default_rng(0)
     lo, hi = model.coords.min(0), model.coords.max(0)
-    images = [model.image_at(p, "front") for p in rng.uniform(lo, hi, size=(50, 2))]
-    assert reads == ["front"]
-    assert all(img.shape == images[0].shape and img.dtype == np.float32 for img in images)
+    points = rng.uniform(lo, hi, size=(50, 2))
+    first = model.image_at(points[0], "front")
+    s = read_stimulus_set(synthetic_stimuli)
+    files = [s.image_path(r) for L in s.lightings for _, r in s.rows(L).iterrows()]
+    away = tmp_path / "away"
+    away.mkdir()
+    for i, f in enumerate(files):
+        f.rename(away / str(i))
+    images = [first, *(model.image_at(p, "front") for p in points[1:])]
+    assert all(img.shape == first.shape and img.dtype == np.float32 for img in images)
+    with pytest.raises(InputFileError):  # "back" was not read with "front"
+        model.image_at(model.coords[0], "back")
+    for i, f in enumerate(files):
+        (away / str(i)).rename(f)
     model.image_at(model.coords[0], "back")
-    assert reads == ["front", "back"]
+    for f in files:  # read once: "back" too is now served from memory
+        f.unlink()
+    model.image_at(model.coords[1], "back")
 
 
 def test_errors(built, tmp_path):
