@@ -182,7 +182,7 @@ def test_missing_stimulus_set_is_clear(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
-def test_anisoshading_reads_each_mask_file_once_and_uses_it(tmp_path, monkeypatch):
+def test_anisoshading_reads_each_mask_file_once_and_uses_it(tmp_path):
     # as the renderer does: one mask file named by every stimulus of every lighting
     root, _ = make_stimulus_set(tmp_path / "set", masks=False)
     y, x = (np.mgrid[0:24, 0:24] + 0.5) / 24 * 2 - 1
@@ -192,14 +192,17 @@ def test_anisoshading_reads_each_mask_file_once_and_uses_it(tmp_path, monkeypatc
     table = pd.read_csv(root / "stimuli.csv")
     table["mask"] = "masks/mask.png"
     table.to_csv(root / "stimuli.csv", index=False)
-    from translucency.stimuli import distances
+    from translucency.stimuli.distances import _lighting_rows, _views
+    from translucency.stimuli.io import read_stimulus_set
 
-    reads = []
-    real = distances._read_mask
-    monkeypatch.setattr(distances, "_read_mask", lambda p: reads.append(p) or real(p))
     frame = stimulus_set_distances(root, "anisoshading")
-    assert reads == [root / "masks" / "mask.png"]
     metric = get("anisoshading")
+    # decoded once: every stimulus of every lighting gets the same array
+    sset = read_stimulus_set(root)
+    views = _views(sset, {L: _lighting_rows(sset, L) for L in LIGHTINGS}, metric, False)
+    masks = [m for _, view_masks, _ in views for m in view_masks]
+    assert len(masks) == 4 * len(LIGHTINGS) and all(m is masks[0] for m in masks)
+    np.testing.assert_array_equal(masks[0], upper)
     per = [metric.pairwise(np.stack([_image(i, L)[0] for i in range(4)]), [upper] * 4) for L in LIGHTINGS]
     np.testing.assert_allclose(frame.to_numpy(), (per[0] + per[1]) / 2, rtol=1e-6)
     unmasked = [metric.pairwise(np.stack([_image(i, L)[0] for i in range(4)])) for L in LIGHTINGS]
