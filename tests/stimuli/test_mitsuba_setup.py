@@ -34,8 +34,10 @@ def test_find_libllvm_reads_version_from_folder(tmp_path):
 
 def test_old_llvm_is_not_used(tmp_path, monkeypatch):
     monkeypatch.delenv("DRJIT_LIBLLVM_PATH", raising=False)
-    monkeypatch.setattr(_mitsuba, "find_libllvm", lambda: (tmp_path / "libLLVM-16.so", (16,)))
-    assert _mitsuba._configure_llvm() is None
+    _touch(tmp_path / "libLLVM-16.so")
+    patterns = (str(tmp_path / "libLLVM*"),)
+    assert _mitsuba.find_libllvm(patterns)[1] == (16,)  # found, and too old
+    assert _mitsuba._configure_llvm(patterns=patterns) is None
     assert "DRJIT_LIBLLVM_PATH" not in os.environ
 
 

@@ -89,12 +89,13 @@ def find_libllvm(patterns: tuple[str, ...] = _LLVM_GLOBS) -> tuple[Path | None, 
     return Path(best[1]), best[0]
 
 
-def _configure_llvm() -> Path | None:
-    """Set ``DRJIT_LIBLLVM_PATH`` (unless the user set it) to a usable libLLVM; return it or None."""
+def _configure_llvm(*, patterns: tuple[str, ...] = _LLVM_GLOBS) -> Path | None:
+    """Set ``DRJIT_LIBLLVM_PATH`` (unless the user set it) to a usable libLLVM found by
+    :func:`find_libllvm` in ``patterns``; return it or None."""
     user = os.environ.get("DRJIT_LIBLLVM_PATH")
     if user:
         return Path(user) if Path(user).is_file() else None
-    path, version = find_libllvm()
+    path, version = find_libllvm(patterns)
     if path is None or version is None or version[0] < MIN_LLVM_MAJOR:
         return None
     os.environ["DRJIT_LIBLLVM_PATH"] = str(path)
