@@ -216,29 +216,29 @@ def _rows(ids, lightings, **extra):
     ]
 
 
-def test_write_stimulus_set_is_read_back(tmp_path, monkeypatch):
+def test_write_stimulus_set_is_read_back(tmp_path):
     ids = ["a", "b"]
     images = {f"{m}_{L}": np.full((4, 4, 3), 0.1 + i, np.float32) for i, m in enumerate(ids) for L in ("front", "back")}
-    seen = []
-    from translucency.stimuli import io as stimuli_io
-
-    real = stimuli_io.write_materials_csv
-    monkeypatch.setattr(
-        stimuli_io,
-        "write_materials_csv",
-        lambda *a, **k: seen.append((tmp_path / "set" / RENDERING_MARKER).exists()) or real(*a, **k),
-    )
-    root = write_stimulus_set(
-        tmp_path / "set",
-        MATS,
-        _rows(ids, ("front", "back"), mask="masks/mask.png", noise_cubic_root=0.5),
-        images,
+    args = dict(
+        materials=MATS,
+        rows=_rows(ids, ("front", "back"), mask="masks/mask.png", noise_cubic_root=0.5),
+        images=images,
         material_ids=ids,
         masks={"masks/mask.png": np.eye(4, dtype=bool)},
         hash_images=True,
         provenance={"config": {"test": 1}, "seeds": {"seed": 0}},
     )
-    assert seen == [True] and not (root / RENDERING_MARKER).exists()  # marked while it was written
+    # Marked while it is written: a write that fails on its way (materials.csv cannot replace a
+    # folder) leaves the marker, and readers refuse the half-written set until a write completes.
+    (tmp_path / "set" / "materials.csv").mkdir(parents=True)
+    with pytest.raises(OSError):
+        write_stimulus_set(tmp_path / "set", **args)
+    assert (tmp_path / "set" / RENDERING_MARKER).exists()
+    with pytest.raises(StimulusError, match="is being written or its render was interrupted"):
+        read_stimulus_set(tmp_path / "set")
+    (tmp_path / "set" / "materials.csv").rmdir()
+    root = write_stimulus_set(tmp_path / "set", **args)
+    assert not (root / RENDERING_MARKER).exists()
     sset = read_stimulus_set(root)
     assert list(sset.stimuli.columns) == [*STIMULUS_COLUMNS, "mask", "noise_cubic_root", "image_sha256"]
     assert sset.material_ids == ids and sset.material("b") == MATS[1]
