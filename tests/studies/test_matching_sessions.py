@@ -11,13 +11,14 @@ import pytest
 
 from translucency.cli import main
 from translucency.images import read_image
+from translucency.stimuli.cache import RenderCache
 from translucency.stimuli.geometry import load_geometry
 from translucency.stimuli.lighting import get_lighting
 from translucency.stimuli.material_renderer import MaterialRenderer
 from translucency.stimuli.materials import Material
 from translucency.stimuli.render import render_image
 from translucency.stimuli.scene import build_scene
-from translucency.studies.matching.sessions import candidate_family
+from translucency.studies.matching.sessions import _Images, candidate_family
 
 RES, SPP = 16, 4
 TARGETS = {
@@ -195,16 +196,7 @@ def test_named_axis_shares_a_family_per_target(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_each_image_description_is_built_once(tmp_path, capsys, monkeypatch):
-    """A target recurs in every trial on it and a render needs its cache key: one description per image."""
-    built = []
-    description = MaterialRenderer.description
-
-    def counted(self, material, lighting, **options):
-        built.append((material, lighting))
-        return description(self, material, lighting, **options)
-
-    monkeypatch.setattr(MaterialRenderer, "description", counted)
+def test_each_image_is_written_once(tmp_path, capsys):
     trials, targets = _trials(tmp_path)
     out = tmp_path / "tidy"
     code, captured = _convert(
@@ -214,7 +206,28 @@ def test_each_image_description_is_built_once(tmp_path, capsys, monkeypatch):
     images = json.loads(captured.out)["images"]
     # 4 trials on 2 targets, 2 cells of 3 candidates: 8 images, none of them twice
     assert images["rendered"] + images["cached"] == 8 == len(list((out / "images").glob("*.exr")))
-    assert len(built) == 8 == len(set(built))
+
+
+def test_each_image_description_is_built_once(tmp_path):
+    """A target recurs in every trial on it and a render needs its cache key: one description per image."""
+    built = []
+
+    class Counting(MaterialRenderer):
+        def description(self, material, lighting, **options):
+            built.append((material, lighting))
+            return super().description(material, lighting, **options)
+
+    def blank(scene, **options):  # the render is not what is tested
+        return np.zeros((RES, RES, 3), np.float32)
+
+    renderer = Counting("sphere", RES, SPP, cache_dir=tmp_path / "cache", render_image=blank)
+    images = _Images(renderer, RenderCache(tmp_path / "cache"), tmp_path / "images")
+    (tmp_path / "images").mkdir()
+    t1, t2 = Material(**TARGETS["t1"]), Material(**TARGETS["t2"])
+    paths = [images.path(m, L, "row") for m in (t1, t2, t1, t2) for L in ("back", "side")]
+    assert built == [(t1, "back"), (t1, "side"), (t2, "back"), (t2, "side")]
+    assert paths[:4] == paths[4:] and len(set(paths)) == 4
+    assert images.counts == {"rendered": 4, "cached": 0} and len(list((tmp_path / "images").glob("*.exr"))) == 4
 
 
 def test_refuses_the_same_lighting(tmp_path, capsys):
