@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import errno
 import os
+import time
 import warnings
 from pathlib import Path
 
@@ -18,7 +19,7 @@ import trimesh
 
 from translucency.errors import InputFileError, StimulusError
 from translucency.stimuli import geometry as geometry_module
-from translucency.stimuli._sdf import StatueParams
+from translucency.stimuli._sdf import StatueParams, mesh_sdf, statue_sdf
 from translucency.stimuli.geometry import (
     BUILTIN_GEOMETRIES,
     Geometry,
@@ -27,6 +28,7 @@ from translucency.stimuli.geometry import (
     measure_thickness,
     thickness_matched_size,
 )
+from translucency.stimuli.geometry.meshes import _normalise_and_store
 
 STANFORD = ("lucy", "armadillo", "bunny", "xyzrgb_dragon")
 
@@ -94,13 +96,26 @@ def test_statue_pedestal_has_sharp_edges(statue):
     assert len(bottom_rim) > 0.8 * perimeter / spacing
 
 
-def test_statue_has_fine_surface_detail(geometry_cache, statue, tmp_path, monkeypatch):
+def test_statue_has_fine_surface_detail(geometry_cache, statue, tmp_path):
     # Switching off the grooves and noise smooths the figure: the angles between its neighbouring
-    # faces (above the pedestal) drop from several degrees to under one (median).
+    # faces (above the pedestal) drop from several degrees to under one (median). The smooth one is
+    # made as load_geometry makes the statue, from the generator and the shared normalisation.
     smooth = dataclasses.replace(StatueParams(), fold_depth=0.0, noise_amplitude=0.0)
-    monkeypatch.setattr(geometry_module, "StatueParams", lambda: smooth)
-    plain = load_geometry("statue", cache_dir=tmp_path)
-    assert plain.key != statue.key  # parameters enter the key
+    payload = geometry_module._builtin_payload("statue", 1.0)
+    key = geometry_module._hash({**payload, "params": smooth.as_dict()})
+    assert statue.key == geometry_module._hash(payload) and key != statue.key  # parameters enter the key
+    vertices, faces = mesh_sdf(lambda p: statue_sdf(p, smooth), *geometry_module._STATUE_BOUNDS, smooth.pitch)
+    plain = _normalise_and_store(
+        vertices,
+        faces,
+        name="statue",
+        key=key,
+        source="builtin:statue",
+        cache=tmp_path,
+        size=1.0,
+        face_normals=False,
+        started=time.perf_counter(),
+    )
 
     def median_fold_degrees(g):
         mesh = trimesh.Trimesh(*g.mesh_arrays(), process=False)
@@ -269,17 +284,15 @@ def test_stanford_lucy_matches_source_figures(shared_data, geometry_cache):
 # --- cache --------------------------------------------------------------------------------------
 
 
-def test_cache_is_reused_without_regenerating(geometry_cache, statue, monkeypatch):
-    mtime = os.stat(statue.mesh_path).st_mtime_ns
-
-    def fail(*args, **kwargs):
-        raise AssertionError("regenerated although cached")
-
-    monkeypatch.setattr(geometry_module, "_generate_builtin", fail)
-    monkeypatch.setattr(geometry_module, "_normalise_and_store", fail)
+def test_cache_is_reused_without_regenerating(geometry_cache, statue):
+    # A rebuild replaces both files atomically (new inodes): a hit leaves them, and the folder, as they were.
+    files = (statue.mesh_path, statue.mesh_path.with_suffix(".json"))
+    before = [(os.stat(f).st_ino, os.stat(f).st_mtime_ns) for f in files]
+    listing = sorted(geometry_cache.iterdir())
     again = load_geometry("statue", cache_dir=geometry_cache)
     assert again == statue
-    assert os.stat(statue.mesh_path).st_mtime_ns == mtime
+    assert [(os.stat(f).st_ino, os.stat(f).st_mtime_ns) for f in files] == before
+    assert sorted(geometry_cache.iterdir()) == listing
 
 
 def test_broken_cache_entry_is_rebuilt(tmp_path):
