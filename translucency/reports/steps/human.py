@@ -8,7 +8,8 @@ and figure against the manifold step's manifold (``compare-human``). The simulat
 answer by cubic root distance, so cubic root is the metric the space should resemble most.
 With ``config.data_dir`` holding ``lagunas2019``: the human space of its 100 real materials (train
 split fitted, test split scored) as the ceiling row beside cubic root's accuracy on that test split.
-Runs after the manifold step; its sections sit with the study's.
+Runs after the studies, metrics and manifold steps when they are selected (it uses what they
+produce, :data:`translucency.reports.plan.STEPS`); its sections sit with the study's.
 """
 
 from __future__ import annotations
