@@ -331,8 +331,8 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
     ``differences``: per judged method, :func:`~translucency.analysis.figure3.judge_differences` of its
     judgements."""
     config = ctx.config
-    methods = [m.name for m in methods_of(config.method)]
-    primary = ctx.artifacts.manifold.methods[methods[0]]
+    manifolds = ctx.artifacts.manifold
+    primary = manifolds.primary
     stimuli = read_stimulus_set(ctx.artifacts.stimuli.dir).stimuli
     summary: dict[str, Any] = {
         "materials": int(stimuli["material_id"].nunique()),
@@ -356,7 +356,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
             ),
         },
         "method": config.method,
-        "methods": methods,
+        "methods": list(manifolds.methods),
         "geometry": Path(str(config.geometry)).stem,
         "generality_geometries": [Path(str(g)).stem for g in config.generality_geometries],
         "lighting": lighting_fill(config.envmap),
@@ -389,8 +389,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "by_method": {},
         "paper": {"d_p": PAPER_D_P, "table2": dict(PAPER_TABLE2), "known": dict(PAPER_KNOWN)},
     }
-    for name in methods:
-        art = ctx.artifacts.manifold.methods[name]
+    for name, art in manifolds.methods.items():
         grid = art.grid
         interp = grid[grid["method"].astype(str) == "interp"]
         summary["figure3_plain"][name] = {
