@@ -25,6 +25,10 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   the line search and the polish then start from a shorter move. Measured on the Lucy grid and not
   shipped (docs/inverse-rendering.md, section 13): 0.86 of the cost, below Eq. 5 at 5 of 30 points
   against 8 (fewer than ``polished``'s 7).
+* ``verified-adam32``: ``verified`` with its 8 Adam steps at 32 px (a quarter of the 64-px level's
+  pixels) and twice the samples per pixel (64 primal as two halves of 32, 8 adjoint), so that each
+  step's gradient averages as many samples as before over the coarser image at about half its cost;
+  the line search, the polish, their checks and the acceptance test are ``verified``'s.
 """
 
 from __future__ import annotations
@@ -64,5 +68,10 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         RECIPES["verified"],
         name="verified-adam5",
         levels=(replace(RECIPES["verified"].levels[0], iterations=5),),
+    ),
+    "verified-adam32": replace(
+        RECIPES["verified"],
+        name="verified-adam32",
+        levels=(replace(RECIPES["verified"].levels[0], resolution=32, spp=64, spp_grad=8),),
     ),
 }
