@@ -1,6 +1,6 @@
 """Where inverse rendering's time goes, and its speed against a plain forward render (issue 22).
 
-On the sphere under the three rigs at ``--resolution`` px (a target rendered from one material, the
+On the sphere (or ``--geometry``) under the three rigs at ``--resolution`` px (a target rendered from one material, the
 start another, as the Eq. 5 start of a grid point would be):
 
 1. **reference**: a plain multi-threaded Mitsuba loop over 4 materials x 3 rigs at 32 spp, each
@@ -18,7 +18,7 @@ start another, as the Eq. 5 start of a grid point would be):
 3. **whole fits**: the recipe's Adam levels alone and the whole recipe (line search, polish), wall
    seconds with the kernel history's totals, and each as a ratio to (1).
 
-    nice -n 10 .venv/bin/python benchmarks/invert_profile.py [--resolution 128] [--recipe polished]
+    nice -n 10 .venv/bin/python benchmarks/invert_profile.py [--resolution 128] [--geometry sphere] [--recipe polished]
         [--steps 3] [--threads 0] [--no-fits] [--json-out FILE]
 
 Timings on a shared 2-core machine move with the load: the ratios to the reference measured in the
@@ -165,6 +165,7 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--resolution", type=int, default=128)
+    parser.add_argument("--geometry", default="sphere", help="a built-in geometry or a mesh file (default sphere)")
     parser.add_argument("--recipe", default="polished")
     parser.add_argument("--steps", type=int, default=3, help="Adam steps timed part by part (default 3)")
     parser.add_argument("--warm", type=int, default=2, help="steps before those (kernels compiled; default 2)")
@@ -184,7 +185,7 @@ def main(argv=None) -> int:
     if args.threads:
         dr.set_thread_count(args.threads)
     recipe = get_recipe(BASELINE_RECIPES.get(args.recipe) or args.recipe, resolution=args.resolution)
-    geometry = load_geometry("sphere")
+    geometry = load_geometry(args.geometry)
     res = args.resolution
     truth, start = Material(0.2, 5.0, 0.85, 0.3), Material(0.1, 20.0, 0.7, 0.0)
     renderer = MaterialRenderer(geometry, (res, res), 32, seed=3)

@@ -30,7 +30,7 @@ _REMOVED_RECIPE_FIELDS = {"start": "eq5", "patience": 0, "smoothing": 0.7, "min_
 _REMOVED_LEVEL_FIELDS = {"scale": 1.0, "lightings_per_step": 0}
 
 #: Level fields added later, at the value every level had before them: left out of the key then.
-_LATER_LEVEL_FIELDS = {"resolution": 0}
+_LATER_LEVEL_FIELDS = {"resolution": 0, "one_sided": False}
 
 #: Acceptance-test fields added later, at the value every test had before them: left out then.
 _LATER_ACCEPT_FIELDS = {"early_look": 0, "early_alpha": 0.0, "futility_early": 0}

@@ -29,6 +29,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   pixels) and twice the samples per pixel (64 primal as two halves of 32, 8 adjoint), so that each
   step's gradient averages as many samples as before over the coarser image at about half its cost;
   the line search, the polish, their checks and the acceptance test are ``verified``'s.
+* ``verified-onesided``: ``verified`` with its Adam level's gradient through one half of each
+  debiased pair (:attr:`~.recipes.InverseLevel.one_sided`): one adjoint pass per lighting and step
+  instead of two, the same adjoint samples.
 """
 
 from __future__ import annotations
@@ -73,5 +76,10 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         RECIPES["verified"],
         name="verified-adam32",
         levels=(replace(RECIPES["verified"].levels[0], resolution=32, spp=64, spp_grad=8),),
+    ),
+    "verified-onesided": replace(
+        RECIPES["verified"],
+        name="verified-onesided",
+        levels=(replace(RECIPES["verified"].levels[0], one_sided=True),),
     ),
 }

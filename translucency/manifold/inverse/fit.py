@@ -60,11 +60,19 @@ def _lighting_loss(
     if level.debiased:
         seed_b, seed_grad_b = renders[1]
         fit.used.extend((seed_b, seed_grad_b))
-        half, half_grad = level.spp // 2, max(1, spp_grad // 2)
-        img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
-        img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
+        half = level.spp // 2
+        if level.one_sided:  # the second half without an adjoint pass; the first's adjoint has all the samples
+            img = mi.render(scene, params, spp=half, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
+            with dr.suspend_grad():
+                img_b = mi.render(scene, params, spp=half, seed=seed_b)
+        else:
+            half_grad = max(1, spp_grad // 2)
+            img = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed, seed_grad=seed_grad)
+            img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
         diff = dr.cbrt(dr.maximum(img, 0.0) + CBRT_OFFSET) - cbrt_target
         diff_b = dr.cbrt(dr.maximum(img_b, 0.0) + CBRT_OFFSET) - cbrt_target
+        if level.one_sided:  # value sum(diff diff_b), gradient 2 sum(diff_b d diff): E equals the two-sided one
+            return dr.sum((2.0 * diff - dr.detach(diff)) * diff_b, axis=None)
         return dr.sum(diff * diff_b, axis=None)  # squared distance, noise-free in expectation
     img = mi.render(scene, params, spp=level.spp, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
     # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")

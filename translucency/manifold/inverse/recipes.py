@@ -73,6 +73,14 @@ class InverseLevel:
         This level's inverse-rendering size (longest side; the target is box-downsampled to it);
         0: the recipe's. A coarse level first (64 px: a quarter of the pixels, so about a quarter
         of a 128-px step's time) moves far for little where Eq. 5 is far off.
+    one_sided : bool, default=False
+        On a debiased level, differentiate through the first half only: the second half is a plain
+        render with no adjoint pass, and the gradient is ``2 sum (cbrt(b) - t) d cbrt(a)``, whose
+        expectation is the two-sided gradient's (the halves are independent and alike), with the
+        first half's adjoint at the whole ``spp_grad`` so that the adjoint samples stay the same.
+        The loss reported is unchanged. One adjoint pass per lighting instead of two: on Lucy at
+        64 px an adjoint pass is mostly Python and tracing, not samples (docs/inverse-rendering.md,
+        section 14).
     """
 
     iterations: int
@@ -83,8 +91,11 @@ class InverseLevel:
     average: float = 0.0
     debiased: bool = False
     resolution: int = 0
+    one_sided: bool = False
 
     def __post_init__(self) -> None:
+        if self.one_sided and not self.debiased:
+            raise ManifoldError("a one-sided gradient differentiates one of a debiased level's halves: set debiased")
         if self.debiased and self.spp < 2:
             raise ManifoldError(f"a debiased level renders two halves: spp={self.spp} must be at least 2")
         if not (0.0 <= self.average < 1.0) or self.lr_final < 0:
