@@ -2115,12 +2115,11 @@ def test_a_second_writer_of_one_out_is_refused_while_the_first_runs(world, tmp_p
         pass
 
 
-def test_library_warnings_do_not_precede_the_one_line_error(monkeypatch, capsys, tmp_path):
+def test_library_warnings_do_not_precede_the_one_line_error(capsys):
     import warnings
 
     import numpy as np
 
-    from translucency.cli import studies
     from translucency.errors import StudyError
 
     def failing(args):
@@ -2131,6 +2130,11 @@ def test_library_warnings_do_not_precede_the_one_line_error(monkeypatch, capsys,
         np.mean(np.array([]))
         return {"ok": True}
 
+    # the real command tree, with two commands whose handlers warn from NumPy's file
+    parser = cli.build_parser()
+    top = next(a for a in parser._actions if a.dest == "command")
+    cli.add_command(top, "warn-then-fail", failing, "test")
+    cli.add_command(top, "warn-then-succeed", succeeding, "test")
     import sys
 
     with warnings.catch_warnings():
@@ -2139,11 +2143,9 @@ def test_library_warnings_do_not_precede_the_one_line_error(monkeypatch, capsys,
         warnings.showwarning = lambda m, c, f, n, file=None, line=None: sys.stderr.write(
             warnings.formatwarning(m, c, f, n, line)
         )
-        monkeypatch.setattr(studies, "_agreement", failing)
-        assert cli.main(["study", "agreement", "--votes", str(tmp_path / "v.csv")]) == 1
+        assert cli.main(["warn-then-fail"], parser=parser) == 1
         assert capsys.readouterr().err == "translucency: the one line\n"
-        monkeypatch.setattr(studies, "_agreement", succeeding)
-        assert cli.main(["study", "agreement", "--votes", str(tmp_path / "v.csv")]) == 0
+        assert cli.main(["warn-then-succeed"], parser=parser) == 0
         assert "RuntimeWarning: Mean of empty slice" in capsys.readouterr().err  # shown once the command succeeded
 
 

@@ -22,25 +22,21 @@ def _fake_command(top, groups):
 
 
 @pytest.fixture
-def parser_with_fakes(monkeypatch):
-    real = cli.build_parser
-
-    def build():
-        parser = real()
-        top = next(a for a in parser._actions if a.dest == "command")
-        _fake_command(top, {})
-        return parser
-
-    monkeypatch.setattr(cli, "build_parser", build)
+def parser_with_fakes():
+    """The real command tree with the two fake commands added: handed to ``cli.main(parser=)``."""
+    parser = cli.build_parser()
+    top = next(a for a in parser._actions if a.dest == "command")
+    _fake_command(top, {})
+    return parser
 
 
 def test_json_output_hides_private_keys(parser_with_fakes, capsys):
-    assert cli.main(["fake-ok", "--json"]) == 0
+    assert cli.main(["fake-ok", "--json"], parser=parser_with_fakes) == 0
     assert json.loads(capsys.readouterr().out) == {"value": 3}
 
 
 def test_translucency_error_is_one_line_and_exit_1(parser_with_fakes, capsys):
-    assert cli.main(["fake-bad"]) == 1
+    assert cli.main(["fake-bad"], parser=parser_with_fakes) == 1
     err = capsys.readouterr().err
     assert err == "translucency: materials.csv row 2: albedo=1.5 is out of range [0, 1]\n"
 

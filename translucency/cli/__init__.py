@@ -143,6 +143,12 @@ def given(args: argparse.Namespace, *names: str) -> dict[str, Any]:
     return {n: getattr(args, n) for n in names if getattr(args, n) is not None}
 
 
+def named(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """``name=args.name`` for each of ``names``, as keyword arguments; unlike :func:`given`, an
+    option left out passes its None (the function's own "not given")."""
+    return {n: getattr(args, n) for n in names}
+
+
 class DeprecatedAlias(argparse.Action):
     """An option's old spelling, kept for one release: hidden from ``--help``, it sets the new
     option's value and prints one warning line on stderr."""
@@ -317,9 +323,11 @@ def _print_text(result: Mapping[str, Any]) -> None:
         print(f"{key}: {value}")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, parser: argparse.ArgumentParser | None = None) -> int:
+    """Run one command line; its exit status. ``parser``: the command tree (default
+    :func:`build_parser`'s; tests hand in one with fake commands added by :func:`add_command`)."""
     try:
-        return _main(argv)
+        return _main(argv, parser or build_parser())
     except BrokenPipeError:
         # The reader closed stdout early (| head): stop quietly; point stdout at /dev/null so that
         # the interpreter's final flush does not raise again.
@@ -331,8 +339,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
-def _main(argv: Sequence[str] | None) -> int:
-    parser = build_parser()
+def _main(argv: Sequence[str] | None, parser: argparse.ArgumentParser) -> int:
     try:
         args = parser.parse_args(argv)
     except _ArgumentError as exc:

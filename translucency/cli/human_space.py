@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from translucency.cli import deferred, given
+from translucency.cli import deferred, given, named
 
 # the library's defaults and allowed values, from modules that import nothing (the parser loads no study
 # or manifold code); the embedding methods are the fitter's registry, read on first use
@@ -62,12 +62,7 @@ def _embed(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.embedding import embed
 
     result = embed(
-        out=args.out,
-        dims=args.dims,
-        responses=args.responses,
-        study=args.study,
-        data=args.data,
-        test_fraction=args.test_fraction,
+        **named(args, "out", "dims", "responses", "study", "data", "test_fraction"),
         **given(args, "method", "format", "seed", "n_init"),
     )
     result["_text"] = _format_embed(result)

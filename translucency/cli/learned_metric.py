@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from translucency.cli import given
+from translucency.cli import given, named
 from translucency.cli.human_space import add_triplet_source_options, format_split_accuracy
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no torch)
@@ -34,13 +34,7 @@ def _learn(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.learned_metric import learn_metric
 
     result = learn_metric(
-        out=args.out,
-        responses=args.responses,
-        study=args.study,
-        data=args.data,
-        test_fraction=args.test_fraction,
-        lpips_weights=args.lpips_weights,
-        device=args.device,
+        **named(args, "out", "responses", "study", "data", "test_fraction", "lpips_weights", "device"),
         **given(args, "format", "seed", "l2", "n_boot", "net"),
     )
     result["_text"] = _format(result)

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from translucency.cli import deferred, given
+from translucency.cli import deferred, given, named
+from translucency.cli.options import METRIC_WEIGHTS_HELP
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no manifold code)
 import translucency.manifold.defaults as manifold_defaults
@@ -25,9 +26,7 @@ def _build(args):
     return build_manifold(
         args.stimuli,
         args.out,
-        distances=args.distances,
-        debias=args.debias,
-        metric_weights=args.metric_weights,
+        **named(args, "distances", "debias", "metric_weights"),
         **given(args, "metric", "n_neighbors", "blend"),
     )
 
@@ -51,9 +50,7 @@ def _grid(args):
         args.manifold,
         size=args.size,
         **given(args, "method", "recipe", "seed"),
-        scheduler=args.scheduler,
-        geometry=args.geometry,
-        max_points=args.max_points,
+        **named(args, "scheduler", "geometry", "max_points"),
         keep_start=args.keep_start or None,
         resolution=args.resolution,
     )
@@ -95,12 +92,7 @@ def register(top, groups) -> None:
     p.add_argument(
         "--metric", metavar="NAME", help=f"metric of the distance matrix (default {manifold_defaults.DISTANCE_METRIC})"
     )
-    p.add_argument(
-        "--metric-weights",
-        type=Path,
-        metavar="FILE",
-        help="with --metric learned: the weights.json of study learn-metric",
-    )
+    p.add_argument("--metric-weights", type=Path, metavar="FILE", help=METRIC_WEIGHTS_HELP)
     p.add_argument(
         "--neighbors",
         dest="n_neighbors",

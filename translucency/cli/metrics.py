@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from translucency.cli import named
+
 import argparse
 from typing import Any
 
 
 def register(top, groups) -> None:
     from translucency.cli import STIMULUS_SET_FILES, add_command, deferred
+    from translucency.cli.options import add_metric_options
 
     p = add_command(
         top,
@@ -28,16 +31,7 @@ def register(top, groups) -> None:
     p.add_argument("--lighting", metavar="L", help="only this lighting (default: mean over all lightings)")
     p.add_argument("--out", required=True, metavar="FILE", help="distances.csv to write (+ FILE.provenance.json)")
     p.add_argument("--debias", action="store_true", help="subtract render-noise variances (cubic_root only)")
-    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
-    p.add_argument(
-        "--lpips-weights",
-        metavar="PATH",
-        help="LPIPS backbone weights file (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)",
-    )
-    p.add_argument(
-        "--metric-weights", metavar="FILE", help="with --metric learned: the weights.json of study learn-metric"
-    )
-    p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
+    add_metric_options(p)
 
 
 def _distances(args: argparse.Namespace) -> dict[str, Any]:
@@ -47,12 +41,7 @@ def _distances(args: argparse.Namespace) -> dict[str, Any]:
         args.stimuli,
         args.metric,
         args.out,
-        lighting=args.lighting,
-        debias=args.debias,
-        lpips_net=args.lpips_net,
-        lpips_weights=args.lpips_weights,
-        device=args.device,
-        metric_weights=args.metric_weights,
+        **named(args, "lighting", "debias", "lpips_net", "lpips_weights", "device", "metric_weights"),
     )
     return {
         "metric": run.metric,

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from translucency.cli import named
+
 import argparse
 from pathlib import Path
 
 # report's --method values and the steps' names, from modules that import nothing heavy (the parser
 # loads no pipeline)
+from translucency.cli.options import add_render_options
 from translucency.reports.plan import STEP_NAMES
 from translucency.reports.presets import METHODS
 
@@ -56,13 +59,11 @@ def _add_input_options(p: argparse.ArgumentParser, name: str) -> None:
         metavar="DIR",
         help="folder with the real data sets (lagunas2019, lanza2021_dynamic, meshes)",
     )
-    p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder (default: the user cache dir)")
-    p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: llvm_ad_rgb, else scalar_rgb)")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="dask.distributed scheduler for the renders, the grid's inversions and the judgements "
+    add_render_options(
+        p,
+        scheduler_help="dask.distributed scheduler for the renders, the grid's inversions and the judgements "
         "(workers must see --cache and --out)",
+        envmap_help="lat-long HDR fill map instead of the procedural sky (the report says which was used)",
     )
     p.add_argument(
         "--sessions",
@@ -70,12 +71,6 @@ def _add_input_options(p: argparse.ArgumentParser, name: str) -> None:
         metavar="DIR",
         help="a study export-sessions folder (trials.csv, events.csv): the fine-tuning share and "
         "navigation / fine-tuning time join the report",
-    )
-    p.add_argument(
-        "--envmap",
-        type=Path,
-        metavar="FILE",
-        help="lat-long HDR fill map instead of the procedural sky (the report says which was used)",
     )
     p.add_argument(
         "--metric-weights",
@@ -171,11 +166,7 @@ def _config(args: argparse.Namespace, scale: str):
         scale,
         data_dir=args.data,
         cache_dir=args.cache,
-        variant=args.variant,
-        scheduler=args.scheduler,
-        envmap=args.envmap,
-        sessions=args.sessions,
-        metric_weights=args.metric_weights,
+        **named(args, "variant", "scheduler", "envmap", "sessions", "metric_weights"),
         generality_geometries=tuple(g.strip() for g in generality.split(",") if g.strip()) if generality else None,
         **{
             k: getattr(args, k, None)

@@ -20,6 +20,7 @@ RUN_FILES = (SUMMARY_NAME, RUNS_NAME)
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
     from translucency.cli import add_command
+    from translucency.cli.options import add_render_options
 
     p = add_command(
         top,
@@ -35,7 +36,6 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="run folder (a killed run resumes in it)")
     p.add_argument("--data", type=Path, metavar="DIR", help="folder with meshes/lucy.obj, armadillo.obj, bunny.obj")
-    p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder (default: the user cache dir)")
     p.add_argument(
         "--method",
         choices=METHODS,
@@ -87,7 +87,6 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     p.add_argument("--geometry", metavar="NAME|PATH", help="reference geometry (default: DATA/meshes/lucy.obj)")
     p.add_argument("--generality", metavar="G,G", help="Table 2 geometries (default: Armadillo, Bunny, sphere, cube)")
     p.add_argument("--neighbors", type=int, metavar="K", help="Isomap neighbours (default 5, the paper's)")
-    p.add_argument("--envmap", type=Path, metavar="FILE", help="lat-long HDR fill map instead of the procedural sky")
     p.add_argument(
         "--metric-weights",
         type=Path,
@@ -95,11 +94,8 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         help="the weights.json of study learn-metric: adds the metrics step, every metric's distances with "
         "'learned' among them (its SHA-256 goes into paper-count.json)",
     )
-    p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: llvm_ad_rgb, else scalar_rgb)")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="dask.distributed scheduler for the renders, the grid's inversions and the judgements",
+    add_render_options(
+        p, scheduler_help="dask.distributed scheduler for the renders, the grid's inversions and the judgements"
     )
     p.add_argument(
         "--page",

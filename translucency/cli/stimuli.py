@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from translucency.cli import named
+
 import argparse
 from pathlib import Path
 from typing import Any
@@ -15,6 +17,7 @@ def _lightings(text: str) -> list[str]:
 
 def register(top, groups) -> None:
     from translucency.cli import STIMULUS_SET_FILES, add_command, deferred
+    from translucency.cli.options import add_render_options
 
     SAMPLERS = deferred("translucency.stimuli.scene", "SAMPLERS")  # the choices stay the ones build_scene accepts
     DISTRIBUTIONS = deferred("translucency.stimuli.scene", "DISTRIBUTIONS")
@@ -49,12 +52,7 @@ def register(top, groups) -> None:
     )
     p.add_argument("--seed", type=int, metavar="K", help="seed of the material sampling and the renders (default 0)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
-    p.add_argument("--cache", type=Path, metavar="DIR", help="render cache (default: the user cache dir)")
-    p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")
-    p.add_argument(
-        "--envmap", type=Path, metavar="FILE", help="HDR/EXR lat-long fill environment instead of the procedural sky"
-    )
-    p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address, e.g. tcp://host:8786")
+    add_render_options(p)
     p.add_argument(
         "--workers",
         type=int,
@@ -105,22 +103,20 @@ def _render(args: argparse.Namespace) -> dict[str, Any]:
         out=args.out,
         count=args.count,
         materials_file=args.materials,
-        seed=args.seed,
-        chromatic=args.chromatic,
-        geometry=args.geometry,
-        lightings=args.lightings,
-        resolution=args.resolution,
-        spp=args.spp,
+        **named(args, "seed", "chromatic", "geometry", "lightings", "resolution", "spp"),
         cache_dir=args.cache,
-        variant=args.variant,
-        envmap=args.envmap,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        sampler=args.sampler,
-        noise_target=args.noise_target,
-        max_spp=args.max_spp,
-        noise_scale=args.noise_scale,
-        distribution=args.distribution,
-        match_thickness=args.match_thickness,
-        rfilter=args.rfilter,
+        **named(
+            args,
+            "variant",
+            "envmap",
+            "scheduler",
+            "workers",
+            "sampler",
+            "noise_target",
+            "max_spp",
+            "noise_scale",
+            "distribution",
+            "match_thickness",
+            "rfilter",
+        ),
     )

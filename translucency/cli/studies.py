@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from translucency.cli import given
+from translucency.cli import given, named
+from translucency.cli.options import add_metric_options
 
 # the library's defaults, from a module that imports nothing (the parser loads no study code)
 import translucency.studies.triplets.defaults as study_defaults
@@ -62,14 +63,9 @@ def _accuracy(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.evaluate import study_accuracy
 
     result = study_accuracy(
-        images=args.images,
-        metric=args.metric,
-        votes=args.votes,
-        responses=args.responses,
+        **named(args, "images", "metric", "votes", "responses"),
         **_bootstrap(args, "confidence", "seed"),
-        metric_weights=args.metric_weights,
-        lpips_net=args.lpips_net,
-        lpips_weights=args.lpips_weights,
+        **named(args, "metric_weights", "lpips_net", "lpips_weights"),
     )
     result["_text"] = _format_accuracy(result)
     return result
@@ -196,19 +192,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
     _answers_source(p)
     _images_option(p)
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
-    p.add_argument(
-        "--metric-weights",
-        type=Path,
-        metavar="FILE",
-        help="with --metric learned: the weights.json of study learn-metric",
-    )
-    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
-    p.add_argument(
-        "--lpips-weights",
-        type=Path,
-        metavar="PATH",
-        help="backbone weights file of lpips or learned (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache)",
-    )
+    add_metric_options(p, device=False)
     _bootstrap_options(p, confidence=True)
 
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from translucency.cli import given
+from translucency.cli import given, named
+from translucency.cli.options import add_metric_options
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no
 # study code or renderer)
@@ -46,12 +47,7 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
 
     result = evaluate_matching_study(
         args.dir,
-        metric=args.metric,
-        lpips_net=args.lpips_net,
-        lpips_weights=args.lpips_weights,
-        device=args.device,
-        metric_weights=args.metric_weights,
-        out=args.out,
+        **named(args, "metric", "lpips_net", "lpips_weights", "device", "metric_weights", "out"),
         cache_dir=args.cache,
         **given(args, "format", "downsample", "n_boot", "confidence", "seed"),
     )
@@ -79,12 +75,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
         help=f"layout of DIR: %(choices)s (default {matching_defaults.MATCHING_FORMATS[0]})",
     )
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
-    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
-    p.add_argument("--lpips-weights", metavar="PATH", help="LPIPS backbone weights file")
-    p.add_argument(
-        "--metric-weights", metavar="FILE", help="with --metric learned: the weights.json of study learn-metric"
-    )
-    p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
+    add_metric_options(p)
     p.add_argument(
         "--downsample",
         type=int,

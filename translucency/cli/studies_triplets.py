@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from translucency.cli import given
+from translucency.cli import given, named
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no study code)
 import translucency.studies.triplets.defaults as study_defaults
@@ -39,9 +39,7 @@ def _export(args: argparse.Namespace) -> dict:
             args.study,
             args.out,
             **saving,
-            completion_url=args.completion_url,
-            completion_code=args.completion_code,
-            jspsych_dir=args.jspsych_dir,
+            **named(args, "completion_url", "completion_code", "jspsych_dir"),
         )
     from translucency.studies.triplets.mturk import export_mturk
 
@@ -53,13 +51,7 @@ def _export_data(args: argparse.Namespace) -> dict:
 
     return export_psychds(
         args.out,
-        db=args.db,
-        responses=args.responses,
-        trials=args.trials,
-        study=args.study,
-        name=args.name,
-        keep_identifiers=args.keep_identifiers,
-        salt_file=args.salt_file,
+        **named(args, "db", "responses", "trials", "study", "name", "keep_identifiers", "salt_file"),
     )
 
 
@@ -72,10 +64,7 @@ def _import(args: argparse.Namespace) -> dict:
         batch_results=args.batch_results,
         runner_export=args.runner_export,
         answer_format=args.format,
-        files=args.files,
-        participants_out=args.participants_out,
-        keep_identifiers=args.keep_identifiers,
-        salt_file=args.salt_file,
+        **named(args, "files", "participants_out", "keep_identifiers", "salt_file"),
     )
 
 

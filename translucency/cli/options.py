@@ -1,0 +1,48 @@
+"""Options that several commands share, each written once (flag, type, metavar, help).
+
+Light: argparse and pathlib only, so that building the parser loads none of the areas.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["METRIC_WEIGHTS_HELP", "add_metric_options", "add_render_options"]
+
+METRIC_WEIGHTS_HELP = "with --metric learned: the weights.json of study learn-metric"
+_ENVMAP_HELP = "HDR/EXR lat-long fill environment instead of the procedural sky"
+
+
+def add_metric_options(
+    p: argparse.ArgumentParser, *, device: bool = True, metric_weights_help: str = METRIC_WEIGHTS_HELP
+) -> None:
+    """``--lpips-net``, ``--lpips-weights``, ``--metric-weights`` (the options that
+    :func:`translucency.metrics.matrix.metric_options` turns into a metric's) and, with ``device``,
+    ``--device``."""
+    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
+    p.add_argument(
+        "--lpips-weights",
+        type=Path,
+        metavar="PATH",
+        help="backbone weights file of lpips or learned (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache; "
+        "never downloaded)",
+    )
+    p.add_argument("--metric-weights", type=Path, metavar="FILE", help=metric_weights_help)
+    if device:
+        p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
+
+
+def add_render_options(
+    p: argparse.ArgumentParser,
+    *,
+    scheduler_help: str = "dask.distributed scheduler address, e.g. tcp://host:8786",
+    envmap_help: str | None = _ENVMAP_HELP,
+) -> None:
+    """``--cache``, ``--variant``, ``--scheduler`` and (unless ``envmap_help`` is None) ``--envmap``:
+    where the renders are kept, which Mitsuba variant and which machines render them, and the fill light."""
+    p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder (default: the user cache dir)")
+    p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: llvm_ad_rgb, else scalar_rgb)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
+    if envmap_help is not None:
+        p.add_argument("--envmap", type=Path, metavar="FILE", help=envmap_help)
