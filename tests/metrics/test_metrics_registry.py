@@ -70,14 +70,22 @@ def test_registry_capabilities_match_the_metric_classes():
     assert entry("nope") is None
 
 
-def test_registered_metric_capabilities_are_read(monkeypatch):
+def test_registered_metric_capabilities_are_read():
     from translucency.metrics import base
     from translucency.metrics.matrix import metric_options
 
-    monkeypatch.setattr(base, "_REGISTRY", dict(base._REGISTRY))
     base.register("plain", lambda device="cpu": get("cubic_root"), debiasable=True)
     base.register("numpy_only", lambda: get("cubic_root"), cpu_only=True)
-    assert base.debiasable_names() == ["cubic_root", "plain"]
-    assert metric_options("plain", device="cuda") == {"device": "cuda"}
-    assert metric_options("numpy_only", device="cuda") == {}
-    assert get("numpy_only").name == "cubic_root"
+    try:
+        assert base.debiasable_names() == ["cubic_root", "plain"]
+        assert metric_options("plain", device="cuda") == {"device": "cuda"}
+        assert metric_options("numpy_only", device="cuda") == {}
+        assert get("numpy_only").name == "cubic_root"
+    finally:
+        base.unregister("plain")
+        base.unregister("numpy_only")
+    assert "plain" not in base.names() and base.debiasable_names() == ["cubic_root"]
+    with pytest.raises(MetricError, match="'cubic_root' is built in"):
+        base.unregister("cubic_root")
+    with pytest.raises(MetricError, match="no metric 'plain' is registered"):
+        base.unregister("plain")

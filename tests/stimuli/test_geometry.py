@@ -407,16 +407,18 @@ def test_unwritable_cache(tmp_path):
         load_geometry("cube", cache_dir=blocker / "geometry")
 
 
-def test_read_only_cache_still_serves_hits(tmp_path, monkeypatch):
+def test_a_cache_hit_writes_nothing_so_a_read_only_cache_still_serves_it(tmp_path):
+    # root writes into a chmod-ed folder anyway, so the test looks for writes instead of refusing them:
+    # a write probe, a temporary file or a rebuild would each change a folder's modification time
     g = load_geometry("cube", cache_dir=tmp_path)
-
-    def refuse(path):
-        raise InputFileError(f"cannot write to output folder {path}: read-only")
-
-    monkeypatch.setattr(geometry_module, "ensure_writable_dir", refuse)
+    folders = [Path(root) for root, _, _ in os.walk(tmp_path)]
+    long_ago = 1_000_000_000 * 10**9
+    for folder in folders:
+        os.utime(folder, ns=(long_ago, long_ago))
     assert load_geometry("cube", cache_dir=tmp_path) == g
-    with pytest.raises(InputFileError, match="read-only"):
-        load_geometry("sphere", cache_dir=tmp_path)
+    assert [folder.stat().st_mtime_ns for folder in folders] == [long_ago] * len(folders)
+    load_geometry("sphere", cache_dir=tmp_path)  # a miss writes (and so needs a writable folder)
+    assert tmp_path.stat().st_mtime_ns != long_ago
 
 
 @pytest.mark.parametrize("size", [0.0, -1.0, float("nan")])

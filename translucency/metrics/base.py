@@ -237,6 +237,7 @@ _REGISTRY: dict[str, MetricEntry] = {
     # beyond the paper: channel weights over LPIPS's backbone fitted to triplets (study learn-metric)
     "learned": MetricEntry("translucency.metrics.learned:LearnedMetric"),
 }
+_BUILT_IN = frozenset(_REGISTRY)
 
 
 def names() -> list[str]:
@@ -259,6 +260,20 @@ def register(name: str, factory: Callable[..., Metric], *, debiasable: bool = Fa
     if not name or not name.isidentifier():
         raise MetricError(f"metric name {name!r} must be a Python identifier")
     _REGISTRY[name] = MetricEntry(factory, debiasable=debiasable, cpu_only=cpu_only)
+
+
+def unregister(name: str) -> None:
+    """Remove the metric registered as ``name`` (see :func:`register`); the built-in ones stay.
+
+    Raises
+    ------
+    MetricError
+        ``name`` is a built-in metric or not registered.
+    """
+    if name in _BUILT_IN:
+        raise MetricError(f"metric {name!r} is built in and cannot be unregistered")
+    if _REGISTRY.pop(name, None) is None:
+        raise MetricError(f"no metric {name!r} is registered")
 
 
 def get(name: str, **options: Any) -> Metric:
