@@ -21,10 +21,13 @@ __all__ = ["lazy_package"]
 
 
 def lazy_package(
-    package: str, modules: Mapping[str, Sequence[str] | None]
+    package: str, modules: Sequence[str] | Mapping[str, Sequence[str] | None]
 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """``(__getattr__, __dir__)`` for package ``package`` whose public API is, in order, each of
-    ``modules``' names (None: that module's ``__all__``)."""
+    ``modules``' names: a module's ``__all__`` where ``modules`` is a list of module names or maps
+    the module to None, else the names it maps the module to."""
+    if not isinstance(modules, Mapping):
+        modules = dict.fromkeys(modules)
     loaded: list[str] = []
     loading: list[bool] = []
 

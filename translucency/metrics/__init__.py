@@ -6,25 +6,13 @@
 (``ms_ssim``, ``fovvideovdp``, ``lpips``) import torch only when one is built, so this package
 imports, and the NumPy metrics run, without torch. See ``docs/metrics.md``.
 
-The modules load on first use (``translucency._lazy``), so that ``translucency --help`` and
-the command-line parsers import none of them.
+Lazy (``translucency._lazy``): ``translucency --help`` and the parsers import none of its modules.
 """
 
 from .._lazy import lazy_package
 
-# Public modules, in load order (None: the module's __all__).
+# Public modules, in load order.
 __getattr__, __dir__ = lazy_package(
     __name__,
-    {
-        "base": None,
-        "cubic_root": None,
-        "anisoshading": None,
-        "ms_ssim": None,
-        "fovvideovdp": None,
-        "lpips": None,
-        "learned": None,
-        "matrix": None,
-        "io": None,
-        "debias": None,
-    },
+    ["base", "cubic_root", "anisoshading", "ms_ssim", "fovvideovdp", "lpips", "learned", "matrix", "io", "debias"],
 )

@@ -1,12 +1,11 @@
 """Reports: the paper's tables and figures, written to a report folder (Markdown + HTML + PNG).
 
-The modules load on first use (``translucency._lazy``), so that ``translucency --help`` and
-the command-line parsers import none of them.
+Lazy (``translucency._lazy``): ``translucency --help`` and the parsers import none of its modules.
 """
 
 from .._lazy import lazy_package
 
-# Public modules, in load order (None: the module's __all__).
+# Public names by module, in load order.
 __getattr__, __dir__ = lazy_package(
     __name__,
     {

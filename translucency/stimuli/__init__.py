@@ -1,12 +1,11 @@
 """Stimuli: materials, geometry, lighting rigs, scenes, rendering, the render cache and batches.
 
-The modules load on first use (``translucency._lazy``), so that ``translucency --help`` and
-the command-line parsers import none of them.
+Lazy (``translucency._lazy``): ``translucency --help`` and the parsers import none of its modules.
 """
 
 from .._lazy import lazy_package
 
-# Public modules, in load order (None: the module's __all__).
+# Public names by module, in load order.
 __getattr__, __dir__ = lazy_package(
     __name__,
     {

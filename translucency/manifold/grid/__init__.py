@@ -31,51 +31,12 @@ One module per job:
 
 from __future__ import annotations
 
-from .context import (
-    RenderContext,
-    point_targets,
-    render_context,
-    render_settings,
-    stimulus_geometry,
-    stimulus_scene_options,
-)
-from .invert import invert_manifold_point, recipe_at_resolution
-from .plan import (
-    GRID_METHODS,
-    POINTS_DIR as POINTS_DIR,
-    GridJob,
-    GridPlan,
-    assemble_grid,
-    compute_grid,
-    grid_points,
-    inverse_summary,
-    plan_grid,
-    run_grid,
-    spread_indices as spread_indices,  # public, never in __all__ (translucency.manifold does not bind it)
-)
-from .points import GRID_OPS, GridOps, compute_point, invert_at, keep_start_pick
+from . import context, invert, plan, points
+from .context import *  # noqa: F403 (each module's __all__, listed once there)
+from .invert import *  # noqa: F403
+from .plan import *  # noqa: F403
+from .plan import POINTS_DIR as POINTS_DIR
+from .plan import spread_indices as spread_indices  # public, never in __all__ (translucency.manifold does not bind it)
+from .points import *  # noqa: F403
 
-__all__ = [
-    "GRID_METHODS",
-    "grid_points",
-    "stimulus_geometry",
-    "stimulus_scene_options",
-    "render_settings",
-    "RenderContext",
-    "render_context",
-    "point_targets",
-    "invert_at",
-    "keep_start_pick",
-    "compute_point",
-    "GridOps",
-    "GRID_OPS",
-    "compute_grid",
-    "GridPlan",
-    "GridJob",
-    "plan_grid",
-    "run_grid",
-    "assemble_grid",
-    "inverse_summary",
-    "invert_manifold_point",
-    "recipe_at_resolution",
-]
+__all__ = [*context.__all__, *points.__all__, *plan.__all__, *invert.__all__]
