@@ -392,6 +392,53 @@ def test_a_debiased_level_renders_two_halves_with_listed_seeds():
     assert len(fitted.loss_history_) == 3 and all(v >= 0 and math.isfinite(v) for v in fitted.loss_history_)
 
 
+def test_the_one_sided_product_keeps_the_loss_and_doubles_one_sides_gradient():
+    import drjit as dr
+    from drjit.llvm.ad import Float
+
+    from translucency.manifold.inverse.fit import one_sided_product
+
+    with pytest.raises(ManifoldError, match="one of a debiased level's halves"):
+        InverseLevel(1, 8, 0.1, one_sided=True)
+    x = Float([0.1, -0.2, 0.3])
+    dr.enable_grad(x)
+    diff, diff_b = x * x - 0.05, Float([1.0, 2.0, -3.0])
+    term = one_sided_product(diff, diff_b)
+    dr.backward(term)
+    xs, bs = np.array([0.1, -0.2, 0.3]), np.array([1.0, 2.0, -3.0])
+    assert float(term.array[0]) == pytest.approx(float(np.sum((xs**2 - 0.05) * bs)), rel=1e-6)
+    assert np.asarray(dr.grad(x)) == pytest.approx(2.0 * bs * 2.0 * xs, rel=1e-6)  # 2 diff_b d(diff)/dx
+
+
+@pytest.mark.slow
+def test_a_one_sided_level_reports_the_two_sided_loss_from_the_same_seeds():
+    from translucency.manifold.inverse import InverseRenderer
+    from translucency.stimuli.geometry import load_geometry
+    from translucency.stimuli.lighting import get_lighting
+    from translucency.stimuli.render import render_image
+    from translucency.stimuli.scene import build_scene
+
+    geom = load_geometry("sphere")
+    true = Material(0.3, 1.0, 0.8, 0.0)
+    targets = {
+        light: render_image(build_scene(true, geom, get_lighting(light), width=16, height=16, spp=64), spp=64, seed=3)
+        for light in ("side", "back")
+    }
+    level = InverseLevel(3, 8, 0.05, spp_grad=4, debiased=True)
+    fits = {
+        one_sided: InverseRenderer(
+            geom, recipe=InverseRecipe("d", (replace(level, one_sided=one_sided),), resolution=16)
+        ).fit(targets, Material(0.1, 1.0, 0.4, 0.0), seed=4)
+        for one_sided in (False, True)
+    }
+    # the first step renders the same primal halves (the second one-sided half has no adjoint pass)
+    assert fits[True].loss_history_[0] == pytest.approx(fits[False].loss_history_[0], rel=1e-6)
+    assert set(fits[True].seeds_) == set(fits[False].seeds_)
+    # the gradients differ (one side's adjoint, with all the adjoint samples), so the steps do
+    assert fits[True].loss_history_[1:] != pytest.approx(fits[False].loss_history_[1:], rel=1e-6)
+    assert fits[True].material_.as_array() != pytest.approx(Material(0.1, 1.0, 0.4, 0.0).as_array(), rel=1e-3)
+
+
 @pytest.mark.slow
 def test_the_debiased_evaluation_takes_the_renders_noise_out():
     """Against a clean target, a noisy render of the true material has a plain error of about its

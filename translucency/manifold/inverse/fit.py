@@ -36,6 +36,16 @@ def _learning_rate(level: InverseLevel, it: int) -> float | None:
     return None
 
 
+def one_sided_product(diff: Any, diff_b: Any) -> Any:
+    """``sum(diff * diff_b)`` (a Dr.Jit scalar) whose gradient is ``2 sum(diff_b * d diff)``: the
+    debiased loss of :attr:`~.recipes.InverseLevel.one_sided`, differentiated through ``diff``'s
+    render only (``diff_b``'s was rendered without an adjoint pass). With the two halves independent
+    and alike, its expectation is the gradient of ``sum(diff * diff_b)`` through both."""
+    import drjit as dr
+
+    return dr.sum((2.0 * diff - dr.detach(diff)) * diff_b, axis=None)
+
+
 def _lighting_loss(
     fit: FitState,
     level: InverseLevel,
@@ -71,8 +81,8 @@ def _lighting_loss(
             img_b = mi.render(scene, params, spp=half, spp_grad=half_grad, seed=seed_b, seed_grad=seed_grad_b)
         diff = dr.cbrt(dr.maximum(img, 0.0) + CBRT_OFFSET) - cbrt_target
         diff_b = dr.cbrt(dr.maximum(img_b, 0.0) + CBRT_OFFSET) - cbrt_target
-        if level.one_sided:  # value sum(diff diff_b), gradient 2 sum(diff_b d diff): E equals the two-sided one
-            return dr.sum((2.0 * diff - dr.detach(diff)) * diff_b, axis=None)
+        if level.one_sided:
+            return one_sided_product(diff, diff_b)
         return dr.sum(diff * diff_b, axis=None)  # squared distance, noise-free in expectation
     img = mi.render(scene, params, spp=level.spp, spp_grad=spp_grad, seed=seed, seed_grad=seed_grad)
     # The cubic root distance again, in Dr.Jit for its gradient: metrics.get("cubic_root")
