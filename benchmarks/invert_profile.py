@@ -99,6 +99,7 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
         parameter_from_latent,
         require_ad_variant,
     )
+    from translucency.manifold.inverse.fit import one_sided_product
     from translucency.stimuli.materials import PARAMETERS
     from translucency.stimuli.scene import TRAVERSAL_KEYS
 
@@ -126,6 +127,12 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
                     params[TRAVERSAL_KEYS[name]] = value
                 params.update()
                 pairs = seed_plan.adam(0, it, k)  # one render, two on a debiased level
+                if level.one_sided:  # as fit._lighting_loss: the second half without an adjoint pass
+                    (s, g), (s_b, _) = pairs
+                    first = mi.render(scene, params, spp=half, spp_grad=spp_grad, seed=s, seed_grad=g)
+                    with dr.suspend_grad():
+                        images[rig] = [first, mi.render(scene, params, spp=half, seed=s_b)]
+                    continue
                 images[rig] = [
                     mi.render(scene, params, spp=half, spp_grad=half_grad, seed=s, seed_grad=g) for s, g in pairs
                 ]
@@ -137,11 +144,12 @@ def adam_steps(geometry, targets, start, recipe, steps: int, warm: int) -> list[
             total = None
             for rig, imgs in images.items():
                 diffs = [dr.cbrt(dr.maximum(img, 0.0) + CBRT_OFFSET) - cbrt[rig] for img in imgs]
-                term = (
-                    dr.sum(diffs[0] * diffs[1], axis=None)
-                    if level.debiased
-                    else dr.sqrt(dr.sum(dr.square(diffs[0]), axis=None))
-                )
+                if level.one_sided:
+                    term = one_sided_product(*diffs)
+                elif level.debiased:
+                    term = dr.sum(diffs[0] * diffs[1], axis=None)
+                else:
+                    term = dr.sqrt(dr.sum(dr.square(diffs[0]), axis=None))
                 total = term if total is None else total + term
             total = total / len(images)
             return total, float(total.array[0])

@@ -258,3 +258,8 @@ def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
     early_look = replace(BASELINE_RECIPES["verified-2026-12-24"], name="verified")
     assert _point_key(xy, "invert", early_look, 0, "stamp") == "60da306102593ef98ce5"
     assert _point_key(xy, "invert", "verified", 0, "stamp") not in {"60da306102593ef98ce5", "989400750875ee98a59a"}
+    # verified with both halves differentiated (until the end of 2026-12-24) keeps its key; today's
+    # one-sided gradient gives another
+    two_sided = replace(BASELINE_RECIPES["verified-twosided"], name="verified")
+    assert _point_key(xy, "invert", two_sided, 0, "stamp") == "5812c4cb5d0fee7b2aad"
+    assert _point_key(xy, "invert", "verified", 0, "stamp") != "5812c4cb5d0fee7b2aad"

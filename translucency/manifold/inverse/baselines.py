@@ -29,9 +29,13 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   pixels) and twice the samples per pixel (64 primal as two halves of 32, 8 adjoint), so that each
   step's gradient averages as many samples as before over the coarser image at about half its cost;
   the line search, the polish, their checks and the acceptance test are ``verified``'s.
-* ``verified-onesided``: ``verified`` with its Adam level's gradient through one half of each
-  debiased pair (:attr:`~.recipes.InverseLevel.one_sided`): one adjoint pass per lighting and step
-  instead of two, the same adjoint samples.
+* ``verified-adam32``: measured on three Lucy points and dropped (docs/inverse-rendering.md,
+  section 14): its Adam level took as long at 32 px as at 64 px, since on Lucy a step's time is
+  mostly the adjoint pass's Python and tracing, not its samples.
+* ``verified-twosided``: ``verified`` as it shipped until the end of 2026-12-24, its Adam steps'
+  gradient through both halves of each debiased pair; ``verified`` now differentiates one
+  (:attr:`~.recipes.InverseLevel.one_sided`; the kept runs of section 14 call it
+  ``verified-onesided``): 0.90 of the cost on the Lucy grid, the same wins.
 """
 
 from __future__ import annotations
@@ -42,12 +46,20 @@ from .recipes import RECIPES, InverseLevel, InverseRecipe
 
 __all__ = ["BASELINE_RECIPES"]
 
+#: ``verified`` as it shipped until the end of 2026-12-24 (both halves differentiated): the recipe
+#: the baselines below vary, as they were measured.
+_TWO_SIDED = replace(
+    RECIPES["verified"],
+    name="verified-twosided",
+    levels=(replace(RECIPES["verified"].levels[0], one_sided=False),),
+)
+
 #: ``verified`` as it shipped on 2026-12-24, the recipe the two older baselines vary.
 _EARLY_LOOK = replace(
-    RECIPES["verified"],
+    _TWO_SIDED,
     name="verified-2026-12-24",
     polish_check_spp=0,
-    accept=replace(RECIPES["verified"].accept, futility_early=0),
+    accept=replace(_TWO_SIDED.accept, futility_early=0),
 )
 
 BASELINE_RECIPES: dict[str, InverseRecipe] = {
@@ -66,20 +78,12 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         _EARLY_LOOK, name="verified-2026-12-23", accept=replace(_EARLY_LOOK.accept, early_look=0, early_alpha=0.0)
     ),
     "verified-check64": replace(_EARLY_LOOK, name="verified-check64", polish_check_resolution=64),
-    "verified-search32": replace(RECIPES["verified"], name="verified-search32", search_spp=32),
-    "verified-adam5": replace(
-        RECIPES["verified"],
-        name="verified-adam5",
-        levels=(replace(RECIPES["verified"].levels[0], iterations=5),),
-    ),
+    "verified-search32": replace(_TWO_SIDED, name="verified-search32", search_spp=32),
+    "verified-adam5": replace(_TWO_SIDED, name="verified-adam5", levels=(replace(_TWO_SIDED.levels[0], iterations=5),)),
     "verified-adam32": replace(
-        RECIPES["verified"],
+        _TWO_SIDED,
         name="verified-adam32",
-        levels=(replace(RECIPES["verified"].levels[0], resolution=32, spp=64, spp_grad=8),),
+        levels=(replace(_TWO_SIDED.levels[0], resolution=32, spp=64, spp_grad=8),),
     ),
-    "verified-onesided": replace(
-        RECIPES["verified"],
-        name="verified-onesided",
-        levels=(replace(RECIPES["verified"].levels[0], one_sided=True),),
-    ),
+    "verified-twosided": _TWO_SIDED,
 }

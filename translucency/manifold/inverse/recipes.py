@@ -4,15 +4,17 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
 * ``paper``: the paper's Section 4.3, lr 0.025, 100 iterations at 128 x 128 from the Eq. 5 start;
   the paper gives no sample count: we use 16 spp (primal) and 16 spp (adjoint). Nothing else.
 * ``verified``, the toolkit's default (:data:`DEFAULT_RECIPE`): ``polished``'s steps coarse to
-  fine (8 Adam steps, the line search and the compass polish at 64 px, a quarter of the pixels,
-  with twice the samples in the search; the polish's check at 128 px and 32 spp), then a held-out
+  fine (8 Adam steps, their gradient through one half of each debiased pair, the line search and
+  the compass polish at 64 px, a quarter of the pixels, with twice the samples in the search; the
+  polish's check at 128 px and 32 spp), then a held-out
   acceptance test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a
   one-sided paired t-test at alpha = 0.05 in all, 0.01 of it spent on an early look after three,
   stops for futility after one and after two, corrected for the cube root's Jensen bias) that
   returns the start unless the result renders closer to the target; the optimiser's own result is
   reported either way. Until 2026-12-24 its test had no early look (the benchmarks'
   ``verified-2026-12-23``), and until later that day no futility stop after one replicate and the
-  polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`).
+  polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`); until the end of that day
+  its Adam steps differentiated both halves (``verified-twosided``).
 * ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
   and the mean of the last half of the iterates as their result, a debiased line search from the
@@ -355,10 +357,15 @@ RECIPES: dict[str, InverseRecipe] = {
     # Coarse to fine and tested: Adam's steps, the line search and the polish at 64 px (a quarter
     # of the pixels), then a held-out acceptance test at the recipe's 128 px that returns the start
     # unless the result renders closer to the target at alpha = 0.05 (docs/inverse-rendering.md,
-    # section 9).
+    # section 9). The Adam steps' gradient goes through one half of each debiased pair: an adjoint
+    # pass on Lucy is mostly Python and tracing, and one per lighting costs 0.66 of two (section 14).
     "verified": InverseRecipe(
         "verified",
-        (InverseLevel(8, 32, 0.1, spp_grad=4, lr_final=0.02, average=0.5, debiased=True, resolution=64),),
+        (
+            InverseLevel(
+                8, 32, 0.1, spp_grad=4, lr_final=0.02, average=0.5, debiased=True, resolution=64, one_sided=True
+            ),
+        ),
         resolution=128,
         search=(0.0, 0.5, 1.0, 1.5),
         search_spp=64,
