@@ -25,13 +25,14 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   the line search and the polish then start from a shorter move. Measured on the Lucy grid and not
   shipped (docs/inverse-rendering.md, section 13): 0.86 of the cost, below Eq. 5 at 5 of 30 points
   against 8 (fewer than ``polished``'s 7).
-* ``verified-adam32``: ``verified`` with its 8 Adam steps at 32 px (a quarter of the 64-px level's
-  pixels) and twice the samples per pixel (64 primal as two halves of 32, 8 adjoint), so that each
-  step's gradient averages as many samples as before over the coarser image at about half its cost;
-  the line search, the polish, their checks and the acceptance test are ``verified``'s.
-* ``verified-adam32``: measured on three Lucy points and dropped (docs/inverse-rendering.md,
-  section 14): its Adam level took as long at 32 px as at 64 px, since on Lucy a step's time is
-  mostly the adjoint pass's Python and tracing, not its samples.
+* ``verified-adam32``: ``verified-twosided`` with its 8 Adam steps at 32 px (a quarter of the
+  64-px level's pixels) and twice the samples per pixel (64 primal as two halves of 32, 8 adjoint);
+  measured on three Lucy points and in step profiles, and dropped (docs/inverse-rendering.md,
+  section 14): its level took as long at 32 px as at 64 px, since on Lucy a step's time is mostly
+  the adjoint pass's Python and tracing, not its samples.
+* ``verified-coarse``: ``verified`` (one-sided) with its Adam level at 32 px and twice the samples
+  per pixel (64 primal, 8 adjoint), the 32-px level of ``verified-adam32`` on today's gradient;
+  its steps profiled no cheaper than the 64-px ones (section 14), so it was not run on a grid.
 * ``verified-twosided``: ``verified`` as it shipped until the end of 2026-12-24, its Adam steps'
   gradient through both halves of each debiased pair; ``verified`` now differentiates one
   (:attr:`~.recipes.InverseLevel.one_sided`; the kept runs of section 14 call it
@@ -86,4 +87,9 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         levels=(replace(_TWO_SIDED.levels[0], resolution=32, spp=64, spp_grad=8),),
     ),
     "verified-twosided": _TWO_SIDED,
+    "verified-coarse": replace(
+        RECIPES["verified"],
+        name="verified-coarse",
+        levels=(replace(RECIPES["verified"].levels[0], resolution=32, spp=64, spp_grad=8),),
+    ),
 }
