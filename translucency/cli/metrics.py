@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from translucency.cli import named
-
 import argparse
 from typing import Any
+
+from translucency.cli import named
 
 
 def register(top, groups) -> None:

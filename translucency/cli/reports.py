@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from translucency.cli import named
-
 import argparse
 from pathlib import Path
 
+from translucency.cli import named
+from translucency.cli.options import add_render_options
+
 # report's --method values and the steps' names, from modules that import nothing heavy (the parser
 # loads no pipeline)
-from translucency.cli.options import add_render_options
 from translucency.reports.plan import STEP_NAMES
 from translucency.reports.presets import METHODS
 

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from translucency.cli import named
-
 import argparse
 from pathlib import Path
 from typing import Any
+
+from translucency.cli import named
 
 __all__ = ["register"]
 
@@ -103,10 +103,15 @@ def _render(args: argparse.Namespace) -> dict[str, Any]:
         out=args.out,
         count=args.count,
         materials_file=args.materials,
-        **named(args, "seed", "chromatic", "geometry", "lightings", "resolution", "spp"),
         cache_dir=args.cache,
         **named(
             args,
+            "seed",
+            "chromatic",
+            "geometry",
+            "lightings",
+            "resolution",
+            "spp",
             "variant",
             "envmap",
             "scheduler",

@@ -63,9 +63,8 @@ def _accuracy(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.evaluate import study_accuracy
 
     result = study_accuracy(
-        **named(args, "images", "metric", "votes", "responses"),
+        **named(args, "images", "metric", "votes", "responses", "metric_weights", "lpips_net", "lpips_weights"),
         **_bootstrap(args, "confidence", "seed"),
-        **named(args, "metric_weights", "lpips_net", "lpips_weights"),
     )
     result["_text"] = _format_accuracy(result)
     return result
