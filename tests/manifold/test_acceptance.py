@@ -50,6 +50,16 @@ def test_an_acceptance_test_checks_its_settings():
         AcceptanceTest(early_alpha=0.01)
     with pytest.raises(ManifoldError, match="futility_early=2"):
         AcceptanceTest(replicates=4, futility_after=2, futility_early=2)
+    with pytest.raises(ManifoldError, match="first_look=2 needs an early_look"):
+        AcceptanceTest(replicates=4, first_look=2, first_alpha=0.01)
+    with pytest.raises(ManifoldError, match="first_look=3"):
+        AcceptanceTest(replicates=4, early_look=3, early_alpha=0.01, first_look=3, first_alpha=0.01)
+    with pytest.raises(ManifoldError, match="first_alpha=0.04"):
+        AcceptanceTest(alpha=0.05, replicates=4, early_look=3, early_alpha=0.01, first_look=2, first_alpha=0.04)
+    with pytest.raises(ManifoldError, match="needs a first_look"):
+        AcceptanceTest(replicates=4, early_look=3, early_alpha=0.01, first_alpha=0.01)
+    with pytest.raises(ManifoldError, match="last_look_alpha=0.06"):
+        AcceptanceTest(alpha=0.05, last_look_alpha=0.06)
     with pytest.raises(ManifoldError, match="polish_check_spp=1"):
         InverseRecipe("x", (InverseLevel(1, 4, 0.1),), polish_check_spp=1)
     assert RECIPES["verified"].accept is not None and RECIPES["polished"].accept is None
@@ -112,11 +122,71 @@ def test_a_futility_look_after_one_replicate_keeps_the_rate_and_stops_half_the_a
     assert all((d.replicates == 1) == (row[0] >= 0) for d, row in zip(decisions, draws))
     calls = []
     decision, _ = sequential_acceptance(test, lambda r: calls.append(r) or (-10.0, -10.5, -9.5, -10.0)[r])
-    assert decision.accepted and decision.accepted_early and calls == [0, 1, 2]
+    assert decision.accepted and decision.accepted_early and calls == [0, 1]  # at the first look
     # one standard deviation closer: the first look refuses about Phi(-1) = 0.16 of them
     closer = rng.normal(-3.0, 3.0, (CASES, test.replicates))
     stopped = np.mean([sequential_acceptance(test, lambda r, d=d: d[r])[0].replicates == 1 for d in closer])
     assert 0.13 < stopped < 0.19
+
+
+def test_a_first_look_after_two_replicates_keeps_the_rate_and_stops_only_the_far_closer_cases():
+    """The shipped test's three looks (after two replicates at 0.01, after three at 0.01, the last
+    at a calibrated 0.0375): on A/A cases the three together accept at most the stated 0.05 and the
+    first alone at most its 0.01; a result closer by far more than the replicates' spread is
+    accepted after two; one closer by about the spread goes on to a later look; and the last look's
+    lower level refuses a borderline case that the test without the first look accepted (its price)."""
+    from translucency.manifold.inverse.baselines import BASELINE_RECIPES
+
+    test = RECIPES["verified"].accept
+    assert (test.first_look, test.first_alpha, test.early_look, test.last_alpha) == (2, 0.01, 3, 0.0375)
+    rng = np.random.default_rng(13)
+    draws = rng.normal(0.0, 3.0, (CASES, test.replicates))
+    decisions = [sequential_acceptance(test, lambda r, d=d: d[r])[0] for d in draws]
+    assert 0.02 < np.mean([d.accepted for d in decisions]) <= RATE_LIMIT
+    first = [d for d in decisions if d.accepted_early and d.replicates == 2]
+    assert first and len(first) / CASES <= 0.01 + 3.7 * np.sqrt(0.01 * 0.99 / CASES)
+    assert all(d.alpha == 0.05 for d in first)
+    calls = []
+    decision, _ = sequential_acceptance(test, lambda r: calls.append(r) or (-800.0, -810.0, -790.0, -800.0)[r])
+    assert decision.accepted and decision.accepted_early and calls == [0, 1]
+    calls = []  # p 0.10 after two, 0.020 after three, 0.003 after four: accepted at the last look
+    decision, _ = sequential_acceptance(test, lambda r: calls.append(r) or (-3.0, -6.0, -4.0, -5.0)[r])
+    assert decision.accepted and not decision.accepted_early and calls == [0, 1, 2, 3]
+    borderline = np.array([-1.0, 0.02, -1.2, -0.64])  # p 0.039 after four
+    before = BASELINE_RECIPES["verified-2026-12-25"].accept
+    assert sequential_acceptance(before, lambda r: borderline[r])[0].accepted
+    assert not sequential_acceptance(test, lambda r: borderline[r])[0].accepted
+
+
+@pytest.mark.parametrize("shift", [0.0, -2.0])
+def test_the_simulated_rate_decides_as_the_sequential_test_case_by_case(shift):
+    """false_acceptance_rate runs the rule on whole arrays: on the same draws it accepts exactly
+    the cases sequential_acceptance accepts and draws exactly as many replicates (A/A cases, and
+    closer ones that reach every look)."""
+    from translucency.manifold.inverse.acceptance import false_acceptance_rate
+
+    test = RECIPES["verified"].accept
+    draws = np.random.default_rng(3).standard_normal((3000, test.replicates)) + shift
+    decisions = [sequential_acceptance(test, lambda r, d=d: d[r]) for d in draws]
+    rate, drawn = false_acceptance_rate(test, cases=3000, seed=3, shift=shift)
+    assert rate == np.mean([d.accepted for d, _ in decisions])
+    assert drawn == pytest.approx(np.mean([len(used) for _, used in decisions]), abs=1e-12)
+    if shift:
+        assert {d.replicates for d, _ in decisions if d.accepted} == {2, 3, 4}
+
+
+def test_the_shipped_last_look_is_calibrated_to_the_stated_rate():
+    """Over 2 million simulated A/A cases the shipped test accepts at most 0.05 of them (within
+    3.7 standard errors) and not much less; Bonferroni's last look (0.03) would leave part of
+    alpha unspent, and a last look at 0.045 would exceed it."""
+    from translucency.manifold.inverse.acceptance import false_acceptance_rate
+
+    test = RECIPES["verified"].accept
+    limit = 0.05 + 3.7 * np.sqrt(0.05 * 0.95 / 2_000_000)
+    rate, _ = false_acceptance_rate(test, cases=2_000_000, seed=1)
+    assert 0.048 < rate <= limit
+    assert false_acceptance_rate(replace(test, last_look_alpha=0.0), cases=2_000_000, seed=1)[0] < 0.044
+    assert false_acceptance_rate(replace(test, last_look_alpha=0.045), cases=2_000_000, seed=1)[0] > limit
 
 
 def test_a_clearly_closer_candidate_is_accepted_and_a_worse_one_stops_early():

@@ -312,3 +312,8 @@ def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
     two_sided = replace(BASELINE_RECIPES["verified-twosided"], name="verified")
     assert _point_key(xy, "invert", two_sided, 0, "stamp") == "5812c4cb5d0fee7b2aad"
     assert _point_key(xy, "invert", "verified", 0, "stamp") != "5812c4cb5d0fee7b2aad"
+    # verified without the look after two replicates (until the end of 2026-12-25) keeps its key
+    # beside the two fields added for it; today's, with the look, has another
+    no_first_look = replace(BASELINE_RECIPES["verified-2026-12-25"], name="verified")
+    assert _point_key(xy, "invert", no_first_look, 0, "stamp") == "d306f0cdceee2233594a"
+    assert _point_key(xy, "invert", "verified", 0, "stamp") != "d306f0cdceee2233594a"

@@ -33,7 +33,14 @@ _REMOVED_LEVEL_FIELDS = {"scale": 1.0, "lightings_per_step": 0}
 _LATER_LEVEL_FIELDS = {"resolution": 0, "one_sided": False}
 
 #: Acceptance-test fields added later, at the value every test had before them: left out then.
-_LATER_ACCEPT_FIELDS = {"early_look": 0, "early_alpha": 0.0, "futility_early": 0}
+_LATER_ACCEPT_FIELDS = {
+    "early_look": 0,
+    "early_alpha": 0.0,
+    "futility_early": 0,
+    "first_look": 0,
+    "first_alpha": 0.0,
+    "last_look_alpha": 0.0,
+}
 
 #: Recipe fields added after point files were first written: at their defaults (what every recipe
 #: had before them) they stay out of the key, so that existing point files stay valid.

@@ -20,7 +20,7 @@ from .recipes import AcceptanceTest
 from .search import CommonSeedLoss
 from .state import FitState
 
-__all__ = ["sequential_acceptance", "corrected_difference", "acceptance"]
+__all__ = ["sequential_acceptance", "false_acceptance_rate", "corrected_difference", "acceptance"]
 
 
 def sequential_acceptance(
@@ -29,10 +29,11 @@ def sequential_acceptance(
     """Draw ``difference(r)`` (result minus start in replicate r) for r = 0, 1, ... up to
     ``test.replicates``, stopping for futility after ``test.futility_early`` and
     ``test.futility_after`` replicates when their mean is not below 0, and accepting after
-    ``test.early_look`` where the one-sided t-test's p-value is
-    below ``test.early_alpha``; otherwise :func:`~translucency.analysis.figure3.acceptance_test`
-    at ``test.last_alpha`` on all of them. The decision's ``alpha`` is ``test.alpha``, the two
-    looks' sum. Returns the decision and the differences drawn."""
+    ``test.first_look`` and after ``test.early_look`` replicates where the one-sided t-test's
+    p-value is below ``test.first_alpha`` and ``test.early_alpha``; otherwise
+    :func:`~translucency.analysis.figure3.acceptance_test` at ``test.last_alpha`` on all of them.
+    The decision's ``alpha`` is ``test.alpha``, the looks' sum. Returns the decision and the
+    differences drawn."""
     differences: list[float] = []
     for r in range(test.replicates):
         differences.append(float(difference(r)))
@@ -48,12 +49,51 @@ def sequential_acceptance(
                 return refused, differences
             decision = acceptance_test(differences, alpha=test.last_alpha, stopped_early=True)
             return replace(decision, alpha=test.alpha), differences
-        if test.early_look and n == test.early_look:
-            early = acceptance_test(differences, alpha=test.early_alpha)
-            if early.accepted:
-                return replace(early, alpha=test.alpha, accepted_early=True), differences
+        for look, look_alpha in ((test.first_look, test.first_alpha), (test.early_look, test.early_alpha)):
+            if look and n == look:
+                early = acceptance_test(differences, alpha=look_alpha)
+                if early.accepted:
+                    return replace(early, alpha=test.alpha, accepted_early=True), differences
     decision = acceptance_test(differences, alpha=test.last_alpha)
     return replace(decision, alpha=test.alpha), differences
+
+
+def false_acceptance_rate(
+    test: AcceptanceTest, *, cases: int = 1_000_000, seed: int = 0, shift: float = 0.0, chunk: int = 500_000
+) -> tuple[float, float]:
+    """How often :func:`sequential_acceptance` accepts, and how many replicates it draws on average,
+    over ``cases`` simulated sequences of independent standard normal replicate differences plus
+    ``shift`` (0: A/A cases, a result that renders as the start; negative: one closer by that many
+    of a replicate's standard deviations). The t statistics and the futility rule do not depend on
+    the differences' scale, so at ``shift=0`` this is the test's false-acceptance rate under the
+    t-test's own assumptions whatever the renders' noise: what calibrates
+    :attr:`~.recipes.AcceptanceTest.last_look_alpha`.
+
+    The same rule as :func:`sequential_acceptance` on whole arrays of sequences (that one draws a
+    replicate at a time; a million of its calls would take minutes; tests check that the two decide
+    alike case by case)."""
+    from scipy import special
+
+    rng = np.random.default_rng(seed)
+    looks = {test.first_look: test.first_alpha, test.early_look: test.early_alpha}
+    accepted = drawn = 0.0
+    for start in range(0, cases, chunk):
+        x = rng.standard_normal((min(chunk, cases - start), test.replicates)) + shift
+        alive = np.ones(len(x), dtype=bool)
+        accept = np.zeros(len(x), dtype=bool)
+        for n in range(1, test.replicates + 1):
+            drawn += float(alive.sum())
+            mean = x[:, :n].mean(axis=1)
+            level = test.last_alpha if n == test.replicates else looks.get(n, 0.0)
+            if n < test.replicates and n in (test.futility_early, test.futility_after):
+                alive &= mean < 0
+            if n >= 2 and level:
+                t = mean / (x[:, :n].std(axis=1, ddof=1) / math.sqrt(n))
+                passed = alive & (special.stdtr(n - 1, t) < level) & (mean < 0)
+                accept |= passed
+                alive &= ~passed
+        accepted += float(accept.sum())
+    return accepted / cases, drawn / cases
 
 
 def corrected_difference(test: AcceptanceTest, result: tuple[float, float], start: tuple[float, float]) -> float:

@@ -43,6 +43,9 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   dropped (docs/inverse-rendering.md, section 16): the cube root's Jensen bias takes most of a
   difference at so few samples (a point accepted after 3 replicates needed 8), and at one point
   it accepted a result that the judge finds no closer.
+* ``verified-2026-12-25``: ``verified`` as it shipped until the end of 2026-12-25: no look after
+  two replicates (the early look after three at 0.01, the last at 0.04); the kept runs of
+  docs/inverse-rendering.md up to section 18 ran it as ``verified``.
 """
 
 from __future__ import annotations
@@ -53,12 +56,19 @@ from .recipes import RECIPES, InverseLevel, InverseRecipe
 
 __all__ = ["BASELINE_RECIPES"]
 
-#: ``verified`` as it shipped until the end of 2026-12-24 (both halves differentiated): the recipe
-#: the baselines below vary, as they were measured.
-_TWO_SIDED = replace(
+#: ``verified`` as it shipped until the end of 2026-12-25 (no look after two replicates): the
+#: recipe the baselines below vary, as they were measured.
+_NO_FIRST_LOOK = replace(
     RECIPES["verified"],
+    name="verified-2026-12-25",
+    accept=replace(RECIPES["verified"].accept, first_look=0, first_alpha=0.0, last_look_alpha=0.0),
+)
+
+#: ``verified`` as it shipped until the end of 2026-12-24 (both halves differentiated).
+_TWO_SIDED = replace(
+    _NO_FIRST_LOOK,
     name="verified-twosided",
-    levels=(replace(RECIPES["verified"].levels[0], one_sided=False),),
+    levels=(replace(_NO_FIRST_LOOK.levels[0], one_sided=False),),
 )
 
 #: ``verified`` as it shipped on 2026-12-24, the recipe the two older baselines vary.
@@ -94,13 +104,14 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
     ),
     "verified-twosided": _TWO_SIDED,
     "verified-accept16": replace(
-        RECIPES["verified"],
+        _NO_FIRST_LOOK,
         name="verified-accept16",
-        accept=replace(RECIPES["verified"].accept, spp=16, replicates=8),
+        accept=replace(_NO_FIRST_LOOK.accept, spp=16, replicates=8),
     ),
+    "verified-2026-12-25": _NO_FIRST_LOOK,
     "verified-coarse": replace(
-        RECIPES["verified"],
+        _NO_FIRST_LOOK,
         name="verified-coarse",
-        levels=(replace(RECIPES["verified"].levels[0], resolution=32, spp=64, spp_grad=8),),
+        levels=(replace(_NO_FIRST_LOOK.levels[0], resolution=32, spp=64, spp_grad=8),),
     ),
 }

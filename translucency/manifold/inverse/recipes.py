@@ -8,13 +8,14 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
   the compass polish at 64 px, a quarter of the pixels, with twice the samples in the search; the
   polish's check at 128 px and 32 spp), then a held-out
   acceptance test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a
-  one-sided paired t-test at alpha = 0.05 in all, 0.01 of it spent on an early look after three,
-  stops for futility after one and after two, corrected for the cube root's Jensen bias) that
-  returns the start unless the result renders closer to the target; the optimiser's own result is
-  reported either way. Until 2026-12-24 its test had no early look (the benchmarks'
-  ``verified-2026-12-23``), and until later that day no futility stop after one replicate and the
-  polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`); until the end of that day
-  its Adam steps differentiated both halves (``verified-twosided``).
+  one-sided paired t-test at alpha = 0.05 in all, looks after two and three replicates at 0.01
+  and the last at a calibrated 0.0375, stops for futility after one and after two, corrected for the cube root's
+  Jensen bias) that returns the start unless the result renders closer to the target; the
+  optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
+  benchmarks' ``verified-2026-12-23``), and until later that day no futility stop after one
+  replicate and the polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`); until the
+  end of that day its Adam steps differentiated both halves (``verified-twosided``); until
+  2026-12-25 it had no look after two replicates (``verified-2026-12-25``).
 * ``polished``, the default until issue 29: 8 Adam steps on the debiased loss
   (:attr:`InverseLevel.debiased`) with the learning rate falling geometrically from 0.1 to 0.01
   and the mean of the last half of the iterates as their result, a debiased line search from the
@@ -169,6 +170,24 @@ class AcceptanceTest:
         (Bonferroni: the chance of either is at most the sum of the two).
     early_alpha : float, default=0.0
         The early look's level (in (0, alpha) with an early look).
+    first_look : int, default=0
+        A look before ``early_look``'s too: after this many replicates (at least 2), accept at once
+        where the p-value is below ``first_alpha`` (0: none). With two replicates the t-test has one
+        degree of freedom, so only a result that is closer by far more than the replicates' spread
+        passes (p < 0.01 needs t > 31.8), which is where most of the sphere benchmark's wins are
+        (docs/inverse-rendering.md, section 19). The last look then tests at ``alpha - early_alpha
+        - first_alpha`` (Bonferroni, as for the early look) unless ``last_look_alpha`` says otherwise.
+    first_alpha : float, default=0.0
+        The first look's level (with ``early_alpha``, below ``alpha``).
+    last_look_alpha : float, default=0.0
+        The last look's level where it is calibrated rather than Bonferroni's (0: ``alpha`` less the
+        early looks' levels, which keeps the total at most ``alpha`` whatever the looks'
+        correlation, but below it: the futility stops and the looks' overlap leave part of
+        ``alpha`` unspent). A calibrated level is the largest at which the whole sequential test
+        accepts A/A cases (normal, independent replicate differences of mean 0: the t-test's own
+        assumptions) at most ``alpha`` of the time, counted by
+        :func:`~translucency.manifold.inverse.acceptance.false_acceptance_rate` (the shipped
+        test's 0.0375: 0.0494 over 4 million simulated cases, against 0.0427 at Bonferroni's 0.03).
     """
 
     alpha: float = 0.05
@@ -179,6 +198,9 @@ class AcceptanceTest:
     early_look: int = 0
     early_alpha: float = 0.0
     futility_early: int = 0
+    first_look: int = 0
+    first_alpha: float = 0.0
+    last_look_alpha: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0.0 < self.alpha < 0.5):
@@ -204,11 +226,27 @@ class AcceptanceTest:
             )
         if not self.early_look and self.early_alpha:
             raise ManifoldError(f"acceptance early_alpha={self.early_alpha} needs an early_look")
+        if self.first_look and not (
+            self.early_look
+            and 2 <= self.first_look < self.early_look
+            and 0.0 < self.first_alpha < self.alpha - self.early_alpha
+        ):
+            raise ManifoldError(
+                f"acceptance first_look={self.first_look} needs an early_look and must be in "
+                f"2..{max(2, self.early_look - 1)}, and first_alpha={self.first_alpha} in (0, alpha - early_alpha="
+                f"{self.alpha - self.early_alpha:g})"
+            )
+        if not self.first_look and self.first_alpha:
+            raise ManifoldError(f"acceptance first_alpha={self.first_alpha} needs a first_look")
+        if not (0.0 <= self.last_look_alpha <= self.alpha):
+            raise ManifoldError(
+                f"acceptance last_look_alpha={self.last_look_alpha} must be in (0, alpha={self.alpha}] (0: Bonferroni's)"
+            )
 
     @property
     def last_alpha(self) -> float:
-        """The last look's level: ``alpha`` less what an early look spent."""
-        return self.alpha - self.early_alpha if self.early_look else self.alpha
+        """The last look's level: ``last_look_alpha`` where set, else ``alpha`` less what the early looks spent."""
+        return self.last_look_alpha or self.alpha - self.early_alpha - self.first_alpha
 
 
 @dataclass(frozen=True)
@@ -357,7 +395,7 @@ RECIPES: dict[str, InverseRecipe] = {
     # Coarse to fine and tested: Adam's steps, the line search and the polish at 64 px (a quarter
     # of the pixels), then a held-out acceptance test at the recipe's 128 px that returns the start
     # unless the result renders closer to the target at alpha = 0.05 (docs/inverse-rendering.md,
-    # section 9). The Adam steps' gradient goes through one half of each debiased pair: an adjoint
+    # sections 9 and 19: looks after two and three replicates). The Adam steps' gradient goes through one half of each debiased pair: an adjoint
     # pass on Lucy is mostly Python and tracing, and one per lighting costs 0.66 of two (section 14).
     "verified": InverseRecipe(
         "verified",
@@ -383,6 +421,9 @@ RECIPES: dict[str, InverseRecipe] = {
             jensen_correction=True,
             early_look=3,
             early_alpha=0.01,
+            first_look=2,
+            first_alpha=0.01,
+            last_look_alpha=0.0375,
         ),
     ),
 }
