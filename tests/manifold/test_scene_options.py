@@ -204,7 +204,7 @@ def test_invert_at_renders_with_its_context(synthetic_stimuli, tmp_path):
         raise Stop
 
     class FakeFit:
-        def fit(self, targets, start, *, seed):
+        def fit(self, targets, start, *, seed, before_acceptance=None):
             seen.append("fit")
             self.acceptance_, self.material_ = None, start
             return self
@@ -250,7 +250,7 @@ def test_invert_at_evaluates_eq5_beside_the_fit_with_a_render_pool(synthetic_sti
         return 1.0
 
     class FakeFit:
-        def fit(self, targets, start, *, seed):
+        def fit(self, targets, start, *, seed, before_acceptance=None):
             seen.append(("fit saw the evaluation", evaluating.wait(timeout=30)))
             raise Stop
 
@@ -262,6 +262,55 @@ def test_invert_at_evaluates_eq5_beside_the_fit_with_a_render_pool(synthetic_sti
     with pytest.raises(Stop):
         invert_at(model, (0.0, 0.0), context=context, evaluate_error=fake_error)
     assert seen == [("evaluation", True, 2), ("fit saw the evaluation", True)]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_invert_at_evaluates_the_tested_result_beside_its_acceptance_test(synthetic_stimuli, tmp_path, workers):
+    """The result a fit hands its acceptance test is reported whatever the test decides: with a
+    render pool its evaluation starts there, while the test renders (the fake test below waits for
+    it to have started), and its error is the one reported; with one worker it renders after the
+    fit, as before. Either way once, and under the point's evaluation seed."""
+    import threading
+
+    from translucency.manifold.grid import RenderContext, invert_at
+    from translucency.manifold.inverse import evaluation_seed
+    from translucency.stimuli.geometry import load_geometry
+
+    build_manifold(synthetic_stimuli, tmp_path / "m")
+    model = load_manifold(tmp_path / "m")
+    init = model.parameters_at((0.0, 0.0), method="samples")
+    found = Material(0.3, 7.0, 0.8, 0.1)
+    evaluated, seen = threading.Event(), []
+
+    def fake_error(targets, material, geometry, *, spp, seed, **scene):
+        assert seed == evaluation_seed(0)
+        seen.append("eq5" if material == init else "result")
+        if material == found:
+            evaluated.set()
+        return 1.0 if material == init else 0.5
+
+    class FakeFit:
+        def fit(self, targets, start, *, seed, before_acceptance=None):
+            before_acceptance(found)
+            seen.append(("the test saw the evaluation", evaluated.wait(timeout=30 if workers > 1 else 0.1)))
+            self.acceptance_ = {"result": found, "returned": "start"}
+            self.material_, self.search_, self.final_check_ = start, None, None
+            self.loss_history_, self.seconds_, self.iterations_ = [], 0.0, 0
+            return self
+
+    class FittingNothing(RenderContext):
+        def inverse_renderer(self, recipe):
+            return FakeFit()
+
+    context = FittingNothing(stimuli=None, width=8, height=8, spp=12, geometry=load_geometry("sphere"), workers=workers)
+    row = invert_at(model, (0.0, 0.0), context=context, evaluate_error=fake_error, interp_error=1.0)
+    assert (row["optimizer_error"], row["eq5_error"], row["returned"]) == (0.5, 1.0, "eq5")
+    beside = workers > 1
+    assert seen == (
+        ["result", ("the test saw the evaluation", True)]
+        if beside
+        else [("the test saw the evaluation", False), "result"]
+    )
 
 
 def test_recipes_keep_their_point_keys():

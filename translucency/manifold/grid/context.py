@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import os
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Iterator, Sequence, TypeVar
 
 import numpy as np
 
@@ -80,7 +82,7 @@ class RenderContext:
     ``stimuli`` is the set's folder (None for a stand-in model without one). ``workers`` > 1 runs
     the evaluations' renders as independent jobs of a render pool of that many processes (the same
     bits, every core: :func:`~translucency.stimuli.material_renderer.render_jobs`), and an
-    evaluation that does not depend on a fit renders beside it (:meth:`fit_beside`); 1 renders them
+    evaluation that does not depend on a fit renders beside it (:meth:`beside`); 1 renders them
     in this process on one Dr.Jit thread, after the fit. Leave it at 1 where grid points already
     run in parallel."""
 
@@ -108,20 +110,27 @@ class RenderContext:
         """:attr:`scene` and, with ``workers`` > 1, ``workers``: the keyword arguments of the evaluations."""
         return {**self.scene, **({"workers": self.workers} if self.workers > 1 else {})}
 
+    @contextmanager
+    def beside(self) -> Iterator[Callable[[Callable[[], float]], Callable[[], float]]]:
+        """``submit``: ``submit(evaluation)`` is a function that returns ``evaluation()``, for an
+        evaluation that what runs next (a fit) does not depend on. With a render pool (``workers``
+        > 1) it starts at once, its renders in the pool's processes while the fit runs here, on the
+        core that the fit's Python and tracing leave idle (a thread only waits for them;
+        docs/inverse-rendering.md, section 17); otherwise it runs when its value is first asked for,
+        after the fit, in this process (a fit forgets the scenes loaded before it, so rendered
+        before, the evaluation's scenes would be loaded twice). The same bits either way."""
+        if self.workers == 1:
+            yield lambda evaluation: cache(evaluation)
+            return
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="translucency-beside") as pool:
+            yield lambda evaluation: pool.submit(evaluation).result
+
     def fit_beside(self, fit: Callable[[], Fitted], evaluation: Callable[[], float]) -> tuple[Fitted, float]:
         """``(fit(), evaluation())`` for an evaluation that does not depend on the fit (Eq. 5's
-        start): with a render pool (``workers`` > 1) the evaluation's renders run in the pool's
-        processes while the fit runs here, on the core that its Python and tracing leave idle (a
-        thread only waits for them; docs/inverse-rendering.md, section 17); otherwise after the
-        fit, in this process (a fit forgets the scenes loaded before it, so rendered before, the
-        evaluation's scenes would be loaded twice). The same bits either way."""
-        if self.workers == 1:
-            fitted = fit()
-            return fitted, evaluation()
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="translucency-beside") as beside:
-            pending = beside.submit(evaluation)
-            fitted = fit()
-            return fitted, pending.result()
+        start), the evaluation beside the fit (:meth:`beside`)."""
+        with self.beside() as submit:
+            value = submit(evaluation)
+            return fit(), value()
 
     def inverse_renderer(self, recipe: str | InverseRecipe = DEFAULT_RECIPE) -> InverseRenderer:
         """An :class:`~translucency.manifold.inverse.InverseRenderer` of this context's scene."""

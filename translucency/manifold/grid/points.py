@@ -63,7 +63,8 @@ def invert_at(
         The targets' scene and the evaluations' sample count; default: the model's stimulus set's
         (:func:`render_context`). The fit renders with an
         :class:`~translucency.manifold.inverse.InverseRenderer` of this context and ``recipe``, and
-        Eq. 5's evaluation renders beside it or after it (:meth:`RenderContext.fit_beside`).
+        Eq. 5's evaluation, and the optimiser's result's once the fit hands it to its acceptance
+        test, render beside the fit or after it (:meth:`RenderContext.beside`).
     eval_spp : int, optional
         Samples per pixel of the evaluation renders (default: the context's).
     interp_error : float, optional
@@ -97,18 +98,27 @@ def invert_at(
     def error(material: Material, render_seed: int) -> float:
         return evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation)
 
-    def fit() -> InverseRenderer:
-        return context.inverse_renderer(rec).fit(targets, init, seed=seed)
+    with context.beside() as submit:
+        eq5_error = (
+            (lambda known=interp_error: known) if interp_error is not None else submit(lambda: error(init, eval_seed))
+        )
+        candidates: dict[Material, Callable[[], float]] = {}
 
-    if interp_error is None:
-        fitted, interp_error = context.fit_beside(fit, lambda: error(init, eval_seed))
-    else:
-        fitted = fit()
-    accept = fitted.acceptance_
-    # the optimiser's own result: with an acceptance test, the one it tested, whatever it returned
-    optimum = accept["result"] if accept else fitted.material_
-    # the same material under the same seed renders the same bits: no render for a fit that found nothing
-    optimizer_error = interp_error if optimum == init else error(optimum, eval_seed)
+        def evaluate_candidate(result: Material) -> None:
+            # reported whatever the acceptance test decides, so its evaluation need not wait for the test
+            if result != init:
+                candidates[result] = submit(lambda: error(result, eval_seed))
+
+        fitted = context.inverse_renderer(rec).fit(targets, init, seed=seed, before_acceptance=evaluate_candidate)
+        interp_error = eq5_error()
+        accept = fitted.acceptance_
+        # the optimiser's own result: with an acceptance test, the one it tested, whatever it returned
+        optimum = accept["result"] if accept else fitted.material_
+        # the same material under the same seed renders the same bits: no render for a fit that found nothing
+        if optimum == init:
+            optimizer_error = interp_error
+        else:
+            optimizer_error = candidates[optimum]() if optimum in candidates else error(optimum, eval_seed)
     material, image_error, returned = optimum, optimizer_error, "optimizer"
     if accept and accept["returned"] == "start":
         material, image_error, returned = init, interp_error, "eq5"

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -229,7 +229,13 @@ class InverseRenderer:
         self.envmap = envmap
 
     def fit(
-        self, targets: Mapping[str, np.ndarray], start: Material, *, seed: int = 0, free: Sequence[str] = PARAMETERS
+        self,
+        targets: Mapping[str, np.ndarray],
+        start: Material,
+        *,
+        seed: int = 0,
+        free: Sequence[str] = PARAMETERS,
+        before_acceptance: Callable[[Material], Any] | None = None,
     ) -> "InverseRenderer":
         """Optimise the parameters from ``start`` so that renders match ``targets``.
 
@@ -242,6 +248,10 @@ class InverseRenderer:
             Base seed of the renders (each render's seed is hashed from it: :class:`~.seeds.SeedPlan`).
         free : sequence of str
             Parameters to optimise; the others stay at the start's values.
+        before_acceptance : callable, optional
+            Called with the result that the recipe's acceptance test is about to test (the
+            optimiser's own), before the test renders anything (``invert_at`` starts that result's
+            evaluation there, in its render pool). Not called without a test.
         """
         t0 = time.perf_counter()
         # The render module's kept scenes (render_image's, e.g. a recovery's target renders) would
@@ -272,6 +282,8 @@ class InverseRenderer:
             tick = clock("final check", tick)
         self.acceptance_ = None
         if state.recipe.accept is not None:
+            if before_acceptance is not None:
+                before_acceptance(material_from_latent(latent))
             latent, self.acceptance_ = acceptance(state, start_latent, latent)
             self.acceptance_["result"] = material_from_latent(self.acceptance_["result"])
             tick = clock("acceptance", tick)
