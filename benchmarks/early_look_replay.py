@@ -3,8 +3,8 @@
 Every row of a kept ``invert_tested.py`` JSON whose recipe ran an acceptance test records the
 corrected difference of each replicate it drew (``acceptance.differences``). The sequential test
 of ``--recipe`` (default: the shipped ``verified``, whose test stops for futility after one and
-after two replicates, looks early after three at alpha 0.01 and tests the rest at 0.04; or a
-benchmark baseline's, by name) is replayed on those same draws: which rows it accepts, after how
+after two replicates, looks after two and after three at alpha 0.01 and tests the rest at 0.0375;
+or a benchmark baseline's, by name) is replayed on those same draws: which rows it accepts, after how
 many replicates, against the decision the run made. Replicates it would not draw are
 priced at the row's own measured seconds per replicate (its ``acceptance`` phase / replicates),
 in the row's units (its ``units`` / ``wall``). Nothing is rendered: the replay is exact for the

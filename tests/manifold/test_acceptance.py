@@ -227,10 +227,13 @@ def _tiny_target():
 
 
 @pytest.mark.slow
-def test_rendered_a_a_cases_are_rarely_accepted():
+@pytest.mark.parametrize("looks", ["one test after four", "the shipped looks"])
+def test_rendered_a_a_cases_are_rarely_accepted(looks):
     """The start against itself, each rendered with its own independent seeds (so that nothing
     cancels), through the recipe's own correction and test: over 60 such cases it accepts at most
-    7 (the chance of 8 or more at a true rate of 5 % is 0.6 %)."""
+    7 (the chance of 8 or more at a true rate of 5 % is 0.6 %). Both as one t-test after four
+    replicates and with the shipped test's looks and futility stops (its look after two replicates
+    has one degree of freedom, where the t-test leans hardest on normal differences)."""
     from translucency.manifold.inverse import InverseRenderer
     from translucency.manifold.inverse.acceptance import corrected_difference
     from translucency.manifold.inverse.search import CommonSeedLoss
@@ -239,6 +242,8 @@ def test_rendered_a_a_cases_are_rarely_accepted():
     start = Material(0.3, 2.0, 0.7, 0.2)
     latent = latent_from_material(start)
     test = AcceptanceTest(replicates=4, spp=16, futility_after=0)
+    if looks == "the shipped looks":
+        test = replace(RECIPES["verified"].accept, spp=16)
     recipe = InverseRecipe("aa", (InverseLevel(0, 4, 0.1),), resolution=16, accept=test)
     renderer = InverseRenderer(geom, recipe=recipe)
     accepted = 0
