@@ -32,8 +32,9 @@ def sequential_acceptance(
     ``test.first_look`` and after ``test.early_look`` replicates where the one-sided t-test's
     p-value is below ``test.first_alpha`` and ``test.early_alpha``; otherwise
     :func:`~translucency.analysis.figure3.acceptance_test` at ``test.last_alpha`` on all of them.
-    The decision's ``alpha`` is ``test.alpha``, the looks' sum. Returns the decision and the
-    differences drawn."""
+    The decision's ``alpha`` is ``test.alpha``, the whole test's level (the looks' sum, or with a
+    calibrated last look the rate :func:`false_acceptance_rate` holds it to). Returns the decision
+    and the differences drawn."""
     differences: list[float] = []
     for r in range(test.replicates):
         differences.append(float(difference(r)))

@@ -9,8 +9,8 @@ and the two that ship: the paper's and the toolkit's (:data:`RECIPES`).
   polish's check at 128 px and 32 spp), then a held-out
   acceptance test at 128 px (:class:`AcceptanceTest`: up to four common-seed replicates, a
   one-sided paired t-test at alpha = 0.05 in all, looks after two and three replicates at 0.01
-  and the last at a calibrated 0.0375, stops for futility after one and after two, corrected for the cube root's
-  Jensen bias) that returns the start unless the result renders closer to the target; the
+  and the last at a calibrated 0.0375, stops for futility after one and after two, corrected for
+  the cube root's Jensen bias) that returns the start unless the result renders closer to the target; the
   optimiser's own result is reported either way. Until 2026-12-24 its test had no early look (the
   benchmarks' ``verified-2026-12-23``), and until later that day no futility stop after one
   replicate and the polish check at 64 spp (``verified-2026-12-24``, :mod:`.baselines`); until the
