@@ -120,7 +120,7 @@ class RenderContext:
         after the fit, in this process (a fit forgets the scenes loaded before it, so rendered
         before, the evaluation's scenes would be loaded twice). The same bits either way."""
         if self.workers == 1:
-            yield lambda evaluation: cache(evaluation)
+            yield cache  # the evaluation, run once when first asked for
             return
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="translucency-beside") as pool:
             yield lambda evaluation: pool.submit(evaluation).result

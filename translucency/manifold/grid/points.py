@@ -99,18 +99,17 @@ def invert_at(
         return evaluate_error(targets, material, context.geometry, spp=spp, seed=render_seed, **context.evaluation)
 
     with context.beside() as submit:
-        eq5_error = (
-            (lambda known=interp_error: known) if interp_error is not None else submit(lambda: error(init, eval_seed))
-        )
-        candidates: dict[Material, Callable[[], float]] = {}
+        eq5_pending = submit(lambda: error(init, eval_seed)) if interp_error is None else None
+        tested: dict[Material, Callable[[], float]] = {}
 
-        def evaluate_candidate(result: Material) -> None:
+        def evaluate_tested(result: Material) -> None:
             # reported whatever the acceptance test decides, so its evaluation need not wait for the test
             if result != init:
-                candidates[result] = submit(lambda: error(result, eval_seed))
+                tested[result] = submit(lambda: error(result, eval_seed))
 
-        fitted = context.inverse_renderer(rec).fit(targets, init, seed=seed, before_acceptance=evaluate_candidate)
-        interp_error = eq5_error()
+        fitted = context.inverse_renderer(rec).fit(targets, init, seed=seed, before_acceptance=evaluate_tested)
+        if eq5_pending is not None:
+            interp_error = eq5_pending()
         accept = fitted.acceptance_
         # the optimiser's own result: with an acceptance test, the one it tested, whatever it returned
         optimum = accept["result"] if accept else fitted.material_
@@ -118,7 +117,7 @@ def invert_at(
         if optimum == init:
             optimizer_error = interp_error
         else:
-            optimizer_error = candidates[optimum]() if optimum in candidates else error(optimum, eval_seed)
+            optimizer_error = tested[optimum]() if optimum in tested else error(optimum, eval_seed)
     material, image_error, returned = optimum, optimizer_error, "optimizer"
     if accept and accept["returned"] == "start":
         material, image_error, returned = init, interp_error, "eq5"
