@@ -227,13 +227,14 @@ def _tiny_target():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("looks", ["one test after four", "the shipped looks"])
+@pytest.mark.parametrize("looks", ["one test after four", "the shipped looks", "the shipped looks, batched"])
 def test_rendered_a_a_cases_are_rarely_accepted(looks):
     """The start against itself, each rendered with its own independent seeds (so that nothing
     cancels), through the recipe's own correction and test: over 60 such cases it accepts at most
     7 (the chance of 8 or more at a true rate of 5 % is 0.6 %). Both as one t-test after four
     replicates and with the shipped test's looks and futility stops (its look after two replicates
-    has one degree of freedom, where the t-test leans hardest on normal differences)."""
+    has one degree of freedom, where the t-test leans hardest on normal differences), and so with
+    the shipped recipe's batched renders (each replicate's four quarters one call's copies)."""
     from translucency.manifold.inverse import InverseRenderer
     from translucency.manifold.inverse.acceptance import corrected_difference
     from translucency.manifold.inverse.search import CommonSeedLoss
@@ -242,9 +243,11 @@ def test_rendered_a_a_cases_are_rarely_accepted(looks):
     start = Material(0.3, 2.0, 0.7, 0.2)
     latent = latent_from_material(start)
     test = AcceptanceTest(replicates=4, spp=16, futility_after=0)
-    if looks == "the shipped looks":
+    if looks.startswith("the shipped looks"):
         test = replace(RECIPES["verified"].accept, spp=16)
-    recipe = InverseRecipe("aa", (InverseLevel(0, 4, 0.1),), resolution=16, accept=test)
+    recipe = InverseRecipe(
+        "aa", (InverseLevel(0, 4, 0.1),), resolution=16, accept=test, batched=looks.endswith("batched")
+    )
     renderer = InverseRenderer(geom, recipe=recipe)
     accepted = 0
     for case in range(60):

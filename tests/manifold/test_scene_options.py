@@ -366,3 +366,8 @@ def test_the_verified_recipe_of_2026_12_23_keeps_its_point_keys():
     no_first_look = replace(BASELINE_RECIPES["verified-2026-12-25"], name="verified")
     assert _point_key(xy, "invert", no_first_look, 0, "stamp") == "d306f0cdceee2233594a"
     assert _point_key(xy, "invert", "verified", 0, "stamp") != "d306f0cdceee2233594a"
+    # verified with a call per render (until 2026-12-25's second session) keeps its key beside
+    # ``batched``; today's batched renders have another
+    unbatched = replace(BASELINE_RECIPES["verified-unbatched"], name="verified")
+    assert _point_key(xy, "invert", unbatched, 0, "stamp") == "8286afa41e95957932c1"
+    assert _point_key(xy, "invert", "verified", 0, "stamp") != "8286afa41e95957932c1"

@@ -58,6 +58,7 @@ _LATER_RECIPE_FIELDS = {
         "accept",
         "polish_check_resolution",
         "polish_check_spp",
+        "batched",
     )
 }
 

@@ -43,9 +43,12 @@ offered by the CLI. Grid points computed with them keep their cache keys.
   dropped (docs/inverse-rendering.md, section 16): the cube root's Jensen bias takes most of a
   difference at so few samples (a point accepted after 3 replicates needed 8), and at one point
   it accepted a result that the judge finds no closer.
-* ``verified-2026-12-25``: ``verified`` as it shipped until the end of 2026-12-25: no look after
-  two replicates (the early look after three at 0.01, the last at 0.04); the kept runs of
+* ``verified-2026-12-25``: ``verified`` as it shipped until 2026-12-25's first session: no look
+  after two replicates (the early look after three at 0.01, the last at 0.04); the kept runs of
   docs/inverse-rendering.md up to section 18 ran it as ``verified``.
+* ``verified-unbatched``: ``verified`` as it shipped until 2026-12-25's second session, each of a
+  common-seed loss's renders its own call (``batched=False``); the kept runs of section 19 ran it
+  as ``verified``.
 """
 
 from __future__ import annotations
@@ -56,12 +59,15 @@ from .recipes import RECIPES, InverseLevel, InverseRecipe
 
 __all__ = ["BASELINE_RECIPES"]
 
-#: ``verified`` as it shipped until the end of 2026-12-25 (no look after two replicates): the
+#: ``verified`` as it shipped until 2026-12-25's second session (one call per render).
+_UNBATCHED = replace(RECIPES["verified"], name="verified-unbatched", batched=False)
+
+#: ``verified`` as it shipped until 2026-12-25's first session (no look after two replicates): the
 #: recipe the baselines below vary, as they were measured.
 _NO_FIRST_LOOK = replace(
-    RECIPES["verified"],
+    _UNBATCHED,
     name="verified-2026-12-25",
-    accept=replace(RECIPES["verified"].accept, first_look=0, first_alpha=0.0, last_look_alpha=0.0),
+    accept=replace(_UNBATCHED.accept, first_look=0, first_alpha=0.0, last_look_alpha=0.0),
 )
 
 #: ``verified`` as it shipped until the end of 2026-12-24 (both halves differentiated).
@@ -109,6 +115,7 @@ BASELINE_RECIPES: dict[str, InverseRecipe] = {
         accept=replace(_NO_FIRST_LOOK.accept, spp=16, replicates=8),
     ),
     "verified-2026-12-25": _NO_FIRST_LOOK,
+    "verified-unbatched": _UNBATCHED,
     "verified-coarse": replace(
         _NO_FIRST_LOOK,
         name="verified-coarse",

@@ -318,6 +318,18 @@ class InverseRecipe:
         A held-out acceptance test of the result against the start at the recipe's resolution,
         after everything else: the start comes back unless the test accepts
         (:class:`AcceptanceTest`). None: no test.
+    batched : bool, default=False
+        Render a lighting's independent renders at the recipe's resolution (the acceptance test's
+        four quarters; the polish check's two halves, as the means of two quarters each) in one
+        call: a scene whose camera is a Mitsuba ``batch`` sensor of four copies side by side
+        (:func:`~.scenes.batched_scene_dict`), with the lighting's first seed, instead of one call
+        per render. The renders are as independent and alike as before (other noise draws, so other
+        bits), and a call's tracing and launch is paid once. That scene takes the place of the
+        recipe-resolution scene; the line search's and the polish's renders at
+        ``search_resolution`` stay a call each, since every scene loaded in the process slows every
+        render (Dr.Jit traces each virtual call over the objects of all of them; measured: a 64-px
+        render took 0.13 s with its three scenes loaded and 0.21 s with twelve;
+        docs/inverse-rendering.md, section 20).
     """
 
     name: str
@@ -337,6 +349,7 @@ class InverseRecipe:
     accept: AcceptanceTest | None = None
     polish_check_resolution: int = 0
     polish_check_spp: int = 0
+    batched: bool = False
 
     def __post_init__(self) -> None:
         if not self.levels:
@@ -412,6 +425,7 @@ RECIPES: dict[str, InverseRecipe] = {
         polish_evaluations=8,
         polish_check=True,
         polish_check_spp=32,
+        batched=True,
         accept=AcceptanceTest(
             alpha=0.05,
             replicates=4,

@@ -9,6 +9,7 @@ the cube root, ``cbrt(x + CBRT_OFFSET)``, because the cube root's derivative is 
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any, Callable
@@ -29,6 +30,9 @@ __all__ = [
     "set_latents",
     "cbrt_targets",
     "resize_image",
+    "BATCH_MARGIN",
+    "batched_scene_dict",
+    "split_copies",
 ]
 
 #: Offset inside the differentiable cube root (d cbrt/dx is infinite at 0).
@@ -94,6 +98,58 @@ def inverse_scene_dict(
     )
 
 
+#: Columns of margin on either side of each copy of a batched render (:func:`batched_scene_dict`):
+#: the film's gaussian filter (Mitsuba's, standard deviation 0.5 px, radius 2 px) splats a sample
+#: up to 2 px away, so with 2 columns no copy's samples reach another copy's kept pixels.
+BATCH_MARGIN = 2
+
+
+def batched_scene_dict(scene_dict: dict[str, Any], copies: int, margin: int = BATCH_MARGIN) -> dict[str, Any]:
+    """``scene_dict`` with its camera replaced by a Mitsuba ``batch`` sensor of ``copies`` copies of
+    it side by side, each ``margin`` columns wider on either side (the same pixels: its vertical
+    field of view is the camera's and the pixel pitch stays), so that one render call gives
+    ``copies`` independent renders of the scene (:func:`split_copies` cuts them out): their pixels
+    draw from disjoint stretches of the sampler's stream. One call instead of ``copies`` saves the
+    per-call cost of tracing and launching (measured: four 8-spp quarters at 128 px in one call took
+    0.87 of four calls on the sphere, 0.79 on Lucy; docs/inverse-rendering.md, section 20).
+
+    A copy's edge pixels also receive the filtered samples of its margin, which a single render's
+    edge pixels do not (they see only samples inside the image): a copy differs from a single
+    render there by the same amount for every material wherever the edge shows only the
+    background, so a comparison of two materials rendered alike is unaffected."""
+    if copies < 1 or margin < 0:
+        raise ManifoldError(f"a batched render needs copies >= 1 and margin >= 0, got {copies} and {margin}")
+    camera = {k: v for k, v in scene_dict["sensor"].items() if k not in ("film", "sampler")}
+    film = dict(scene_dict["sensor"]["film"])
+    width, height = int(film["width"]), int(film["height"])
+    fov = float(camera.get("fov", 0.0))
+    axis = camera.get("fov_axis", "x")
+    if axis == "smaller":
+        axis = "x" if width < height else "y"
+    if axis not in ("x", "y"):
+        raise ManifoldError(f"a batched render keeps the pixels of fov_axis x, y or smaller, not {axis!r}")
+    if axis == "x":  # the same pixel pitch with a wider film: state the vertical field of view
+        fov = math.degrees(2.0 * math.atan(math.tan(math.radians(fov) / 2.0) * height / width))
+    copy = {**camera, "fov": fov, "fov_axis": "y", "film": {**film, "width": width + 2 * margin}}
+    sensor = {
+        "type": "batch",
+        "film": {**film, "width": copies * (width + 2 * margin)},
+        "sampler": dict(scene_dict["sensor"]["sampler"]),
+        **{f"copy_{i}": copy for i in range(copies)},
+    }
+    return {**scene_dict, "sensor": sensor}
+
+
+def split_copies(image: np.ndarray, copies: int, width: int, margin: int = BATCH_MARGIN) -> list[np.ndarray]:
+    """The ``copies`` renders of ``width`` columns in a batched render's image (:func:`batched_scene_dict`)."""
+    stride = width + 2 * margin
+    if image.shape[1] != copies * stride:
+        raise ManifoldError(
+            f"a batched render of {copies} copies of {width} columns is {copies * stride} wide, got {image.shape[1]}"
+        )
+    return [image[:, i * stride + margin : i * stride + margin + width] for i in range(copies)]
+
+
 def inverse_scene(
     mi: Any,
     geometry: Any,
@@ -106,9 +162,11 @@ def inverse_scene(
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,
     envmap: str | os.PathLike | None = None,
+    copies: int = 1,
 ) -> tuple[Any, Any]:
     """``(scene, traversal map)`` of :func:`inverse_scene_dict`, loaded once per process and key;
-    ``material`` is only the first load's (set the parameters through the map: :func:`set_latents`)."""
+    ``material`` is only the first load's (set the parameters through the map: :func:`set_latents`).
+    ``copies`` > 1: the scene of :func:`batched_scene_dict`, whose one render holds that many."""
     from ...stimuli.render import load_scene
 
     key = (
@@ -121,6 +179,7 @@ def inverse_scene(
         distribution,
         float(medium_scale),
         None if envmap is None else str(Path(envmap).resolve()),
+        copies,
     )
     if key not in _SCENES:
         scene_dict = inverse_scene_dict(
@@ -134,6 +193,8 @@ def inverse_scene(
             medium_scale=medium_scale,
             envmap=envmap,
         )
+        if copies > 1:
+            scene_dict = batched_scene_dict(scene_dict, copies)
         scene = load_scene(scene_dict, variant=mi.variant())
         _SCENES[key] = (scene, mi.traverse(scene))
     return _SCENES[key]

@@ -11,7 +11,7 @@ import numpy as np
 
 from ...errors import ManifoldError
 from ...stimuli.materials import PARAMETERS
-from .scenes import CBRT_OFFSET, set_latents
+from .scenes import CBRT_OFFSET, set_latents, split_copies
 from .state import FitState
 
 __all__ = [
@@ -23,6 +23,11 @@ __all__ = [
     "polish",
     "final_check",
 ]
+
+
+#: Copies of the camera in a batched loss's scene (:func:`~.scenes.batched_scene_dict`): the
+#: acceptance test's four quarters, or two halves of two quarters each, from one scene per lighting.
+BATCH_COPIES = 4
 
 
 def _residual(image: np.ndarray, cbrt_target: np.ndarray) -> np.ndarray:
@@ -74,28 +79,47 @@ class CommonSeedLoss:
         self.size = fit.size_at(resolution)
         self._cbrt_targets = fit.cbrt_targets(*self.size)
 
+    @property
+    def batched(self) -> bool:
+        """Whether this loss renders a lighting's renders in one call: with the recipe's
+        ``batched``, at the recipe's own resolution (the polish check's and the acceptance test's
+        renders; the line search's and the polish's at 64 px stay a call each: a batched scene
+        more in the process would slow every other render, :attr:`~.recipes.InverseRecipe.batched`)."""
+        return self.fit.recipe.batched and self.size == self.fit.size
+
     def seeds(self) -> list[int]:
-        """Every seed this loss renders with, lighting by lighting."""
+        """Every seed this loss renders with, lighting by lighting (batched: each lighting's first,
+        its one call holding all of the lighting's renders)."""
+        if self.batched:
+            return [per_lighting[0] for per_lighting in self.lighting_seeds]
         return [s for per_lighting in self.lighting_seeds for s in per_lighting]
 
-    def _seeds_of(self, k: int, count: int) -> tuple[int, ...]:
+    def _renders(self, k: int, light: str, latent: Mapping[str, float], count: int) -> list[np.ndarray]:
+        """``count`` (2 or 4) independent renders of ``latent`` under lighting ``k``, of
+        ``spp // count`` samples each (RGB): a call per seed, or batched one call of the scene of
+        :data:`BATCH_COPIES` copies with the lighting's first seed, each copy ``spp // 4`` samples;
+        two renders are then the means of copies 0, 1 and of copies 2, 3."""
+        fit = self.fit
         seeds = self.lighting_seeds[k]
         if len(seeds) != count:
             raise ManifoldError(f"this loss renders {count} seeds per lighting, got {len(seeds)} for lighting {k}")
-        return seeds
+        if self.batched:
+            scene, params = fit.scene(light, self.size, copies=BATCH_COPIES)
+            set_latents(fit.mi, params, latent)
+            image = np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 4), seed=seeds[0]))[..., :3]
+            quarters = split_copies(image, BATCH_COPIES, self.size[1])
+            return quarters if count == 4 else [0.5 * (quarters[0] + quarters[1]), 0.5 * (quarters[2] + quarters[3])]
+        scene, params = fit.scene(light, self.size)
+        set_latents(fit.mi, params, latent)
+        spp = max(1, self.spp // count)
+        return [np.asarray(fit.mi.render(scene, params, spp=spp, seed=seed))[..., :3] for seed in seeds]
 
     def _products(self, latent: Mapping[str, float]) -> list[float]:
         """Per lighting, ``sum (cbrt(a) - t) (cbrt(b) - t)`` of the two renders of ``latent``."""
-        fit = self.fit
         products = []
-        for k, light in enumerate(fit.names):
-            scene, params = fit.scene(light, self.size)
-            set_latents(fit.mi, params, latent)
-            residuals = []
-            for seed in self._seeds_of(k, 2):
-                image = np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 2), seed=seed))[..., :3]
-                residuals.append(_residual(image, self._cbrt_targets[light]))
-            products.append(float(np.sum(residuals[0] * residuals[1])))
+        for k, light in enumerate(self.fit.names):
+            a, b = (_residual(image, self._cbrt_targets[light]) for image in self._renders(k, light, latent, 2))
+            products.append(float(np.sum(a * b)))
         return products
 
     def squared(self, latent: Mapping[str, float]) -> float:
@@ -112,16 +136,9 @@ class CommonSeedLoss:
         noisier material and by less at more samples, so D depends on n; D(n) - D(n/2) says how
         much (:func:`~translucency.manifold.inverse.acceptance.acceptance` corrects with it).
         """
-        fit = self.fit
         full, half = [], []
-        for k, light in enumerate(fit.names):
-            scene, params = fit.scene(light, self.size)
-            set_latents(fit.mi, params, latent)
-            quarters = [
-                np.asarray(fit.mi.render(scene, params, spp=max(1, self.spp // 4), seed=seed))[..., :3]
-                for seed in self._seeds_of(k, 4)
-            ]
-            d_n, d_half = quartered_distances(quarters, self._cbrt_targets[light])
+        for k, light in enumerate(self.fit.names):
+            d_n, d_half = quartered_distances(self._renders(k, light, latent, 4), self._cbrt_targets[light])
             full.append(d_n)
             half.append(d_half)
         return float(np.mean(full)), float(np.mean(half))

@@ -53,11 +53,12 @@ class FitState:
         factor = min(1.0, resolution / max(th, tw))
         return (max(4, round(th * factor)), max(4, round(tw * factor)))
 
-    def scene(self, light: str, size: tuple[int, int] | None = None) -> tuple[Any, Any]:
+    def scene(self, light: str, size: tuple[int, int] | None = None, copies: int = 1) -> tuple[Any, Any]:
+        """A lighting's ``(scene, traversal map)`` at ``size`` (None: :attr:`size`); ``copies`` > 1:
+        the batched scene whose one render holds that many (:func:`~.scenes.batched_scene_dict`)."""
         h, w = size or self.size
-        return self.load_scene(
-            self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **self.scene_options
-        )
+        options = {**self.scene_options, **({"copies": copies} if copies > 1 else {})}
+        return self.load_scene(self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **options)
 
     def cbrt_targets(self, height: int, width: int) -> dict[str, np.ndarray]:
         return cbrt_targets(dict(self.targets), height, width)
