@@ -23,6 +23,13 @@ target (interleaved point by point, so that drifting load hits them alike), and 
   acceptance test may have refused) is judged the same way where it differs from the returned
   parameters, so that what the test kept out stays visible.
 
+With more than one recipe, each fit starts with only its own recipe's optimiser scenes loaded
+(:func:`~translucency.manifold.inverse.scenes.clear_inverse_scenes`; it loads them again inside
+its timed seconds, about 0.03 s a scene): every loaded scene slows every render of the process, so
+recipes that load different scenes (the batched recipe's four-copy scenes against the 128-px
+scene) would otherwise slow each other (``--shared-scenes``: keep them all, as runs before
+2026-12-25's second session did).
+
 The JSON (``--json-out``) is rewritten after every point and judgement, and a rerun with the same
 file skips what it holds (a killed run resumes).
 
@@ -64,6 +71,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-judge", action="store_true", help="invert only")
     parser.add_argument(
         "--warmup", action="store_true", help="one untimed fit (another seed) before the first timed point"
+    )
+    parser.add_argument(
+        "--shared-scenes",
+        action="store_true",
+        help="keep every recipe's optimiser scenes loaded through the run (each fit then renders beside all of them)",
     )
     parser.add_argument(
         "--eval-workers",
@@ -249,6 +261,7 @@ def main(argv=None) -> int:
     from translucency.manifold.grid import grid_points, invert_at, point_targets, render_context
     from translucency.manifold.inverse import evaluate_error, evaluation_seed, get_recipe
     from translucency.manifold.inverse.baselines import BASELINE_RECIPES
+    from translucency.manifold.inverse.scenes import clear_inverse_scenes
     from translucency.manifold.model import load_manifold
     from translucency.reports.steps.reproduction import judge_seeds
     from translucency.stimuli.io import read_stimulus_set
@@ -345,6 +358,8 @@ def main(argv=None) -> int:
                     eq5_error = evaluate_error(
                         targets, eq5, context.geometry, spp=context.spp, seed=evaluation_seed(i), **context.evaluation
                     )
+                if len(recipes) > 1 and not args.shared_scenes:
+                    clear_inverse_scenes()
                 kernels.read()
                 t, c = time.perf_counter(), time.process_time()
                 row = invert_at(model, xy, recipe=named[recipe], context=context, seed=i, interp_error=eq5_error)

@@ -33,6 +33,7 @@ __all__ = [
     "BATCH_MARGIN",
     "batched_scene_dict",
     "split_copies",
+    "clear_inverse_scenes",
 ]
 
 #: Offset inside the differentiable cube root (d cbrt/dx is infinite at 0).
@@ -198,6 +199,15 @@ def inverse_scene(
         scene = load_scene(scene_dict, variant=mi.variant())
         _SCENES[key] = (scene, mi.traverse(scene))
     return _SCENES[key]
+
+
+def clear_inverse_scenes() -> None:
+    """Forget the optimiser's loaded scenes (:func:`inverse_scene`'s). Every scene loaded in the
+    process slows every render, including those of other scenes (Dr.Jit traces each virtual call
+    over the registered objects of all loaded scenes: a 64-px render of the fit's own three scenes
+    took 0.12 s alone and 0.15 s with three more; ``benchmarks/batched_renders.py``), so a process
+    that fits with another recipe next (a benchmark's A/B) starts it with that recipe's scenes only."""
+    _SCENES.clear()
 
 
 def set_latents(mi: Any, params: Any, latent: dict[str, float]) -> None:
