@@ -328,8 +328,8 @@ class InverseRecipe:
         recipe-resolution scene; the line search's and the polish's renders at
         ``search_resolution`` stay a call each, since every scene loaded in the process slows every
         render (Dr.Jit traces each virtual call over the objects of all of them; measured: a 64-px
-        render took 0.13 s with its three scenes loaded and 0.21 s with twelve;
-        docs/inverse-rendering.md, section 20).
+        sphere render took 0.120 s with its three scenes loaded, 0.138 s with six and 0.152 s with
+        nine; docs/inverse-rendering.md, section 20).
     """
 
     name: str

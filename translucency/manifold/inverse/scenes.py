@@ -112,7 +112,7 @@ def batched_scene_dict(scene_dict: dict[str, Any], copies: int, margin: int = BA
     ``copies`` independent renders of the scene (:func:`split_copies` cuts them out): their pixels
     draw from disjoint stretches of the sampler's stream. One call instead of ``copies`` saves the
     per-call cost of tracing and launching (measured: four 8-spp quarters at 128 px in one call took
-    0.87 of four calls on the sphere, 0.79 on Lucy; docs/inverse-rendering.md, section 20).
+    0.66 of four calls on the sphere, 0.54 on Lucy; docs/inverse-rendering.md, section 20).
 
     A copy's edge pixels also receive the filtered samples of its margin, which a single render's
     edge pixels do not (they see only samples inside the image): a copy differs from a single
@@ -204,8 +204,8 @@ def inverse_scene(
 def clear_inverse_scenes() -> None:
     """Forget the optimiser's loaded scenes (:func:`inverse_scene`'s). Every scene loaded in the
     process slows every render, including those of other scenes (Dr.Jit traces each virtual call
-    over the registered objects of all loaded scenes: a 64-px render of the fit's own three scenes
-    took 0.12 s alone and 0.15 s with three more; ``benchmarks/batched_renders.py``), so a process
+    over the registered objects of all loaded scenes: a 64-px render of the fit's own three sphere
+    scenes took 0.120 s alone and 0.138 s with three more; ``benchmarks/batched_renders.py``), so a process
     that fits with another recipe next (a benchmark's A/B) starts it with that recipe's scenes only."""
     _SCENES.clear()
 
