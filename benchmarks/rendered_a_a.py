@@ -3,8 +3,8 @@
 Each case is the start against itself: two fits of the same material, each with its own seed plan,
 so that the two candidates render alike but with independent noise (nothing cancels, the hardest
 A/A case for common random numbers). Each replicate's difference goes through the recipe's own
-loss (:meth:`~translucency.manifold.inverse.search.CommonSeedLoss.quartered`, batched where the
-recipe is), its Jensen correction and its sequential test; a test that keeps its level accepts at
+loss (batched where the recipe is), its Jensen correction and its sequential test
+(:func:`~translucency.manifold.inverse.acceptance.rendered_a_a_case`); a test that keeps its level accepts at
 most ``alpha`` of the cases. Printed per recipe: the cases accepted, their share and its 95 %
 Clopper-Pearson interval (scipy's ``binomtest``), and how many replicates the cases drew. The scene
 is a ``--size``-px sphere under side lighting, ``--spp`` samples per candidate and replicate.
@@ -27,11 +27,15 @@ from _kept import write_summary
 def rendered_a_a(recipe_name: str, cases: int, size: int, spp: int) -> dict:
     from scipy.stats import binomtest
 
-    from translucency.manifold.inverse import InverseLevel, InverseRecipe, InverseRenderer, get_recipe
-    from translucency.manifold.inverse import latent_from_material
-    from translucency.manifold.inverse.acceptance import corrected_difference, sequential_acceptance
+    from translucency.manifold.inverse import (
+        InverseLevel,
+        InverseRecipe,
+        InverseRenderer,
+        get_recipe,
+        latent_from_material,
+    )
+    from translucency.manifold.inverse.acceptance import rendered_a_a_case
     from translucency.manifold.inverse.baselines import BASELINE_RECIPES
-    from translucency.manifold.inverse.search import CommonSeedLoss
     from translucency.stimuli.geometry import load_geometry
     from translucency.stimuli.lighting import get_lighting
     from translucency.stimuli.materials import Material
@@ -56,15 +60,7 @@ def rendered_a_a(recipe_name: str, cases: int, size: int, spp: int) -> dict:
     began = time.perf_counter()
     for case in range(cases):
         fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
-
-        def difference(r: int, fits=fits) -> float:
-            losses = [
-                CommonSeedLoss(f, [f.seed_plan.acceptance(r, k) for k in range(len(f.names))], test.spp) for f in fits
-            ]
-            a, b = (loss.quartered(latent) for loss in losses)
-            return corrected_difference(test, a, b)
-
-        decision, differences = sequential_acceptance(test, difference)
+        decision, differences = rendered_a_a_case(test, fits, latent)
         accepted += bool(decision.accepted)
         replicates.append(len(differences))
     interval = binomtest(accepted, cases).proportion_ci(0.95)

@@ -236,8 +236,7 @@ def test_rendered_a_a_cases_are_rarely_accepted(looks):
     has one degree of freedom, where the t-test leans hardest on normal differences), and so with
     the shipped recipe's batched renders (each replicate's four quarters one call's copies)."""
     from translucency.manifold.inverse import InverseRenderer
-    from translucency.manifold.inverse.acceptance import corrected_difference
-    from translucency.manifold.inverse.search import CommonSeedLoss
+    from translucency.manifold.inverse.acceptance import rendered_a_a_case
 
     geom, true, target = _tiny_target()
     start = Material(0.3, 2.0, 0.7, 0.2)
@@ -252,15 +251,7 @@ def test_rendered_a_a_cases_are_rarely_accepted(looks):
     accepted = 0
     for case in range(60):
         fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
-
-        def difference(r: int, fits=fits) -> float:
-            losses = [
-                CommonSeedLoss(f, [f.seed_plan.acceptance(r, k) for k in range(len(f.names))], test.spp) for f in fits
-            ]
-            a, b = (loss.quartered(latent) for loss in losses)
-            return corrected_difference(test, a, b)
-
-        accepted += sequential_acceptance(test, difference)[0].accepted
+        accepted += rendered_a_a_case(test, fits, latent)[0].accepted
     assert accepted <= 7
 
 

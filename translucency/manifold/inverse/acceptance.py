@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from .recipes import AcceptanceTest
 from .search import CommonSeedLoss
 from .state import FitState
 
-__all__ = ["sequential_acceptance", "false_acceptance_rate", "corrected_difference", "acceptance"]
+__all__ = ["sequential_acceptance", "false_acceptance_rate", "corrected_difference", "rendered_a_a_case", "acceptance"]
 
 
 def sequential_acceptance(
@@ -107,6 +107,26 @@ def corrected_difference(test: AcceptanceTest, result: tuple[float, float], star
     if not test.jensen_correction:
         return diff_n
     return diff_n + max(diff_n - diff_half, 0.0)
+
+
+def rendered_a_a_case(
+    test: AcceptanceTest, fits: Sequence[FitState], latent: Mapping[str, float]
+) -> tuple[AcceptanceDecision, list[float]]:
+    """The sequential test on a rendered A/A case: ``latent`` against itself, each side rendered
+    under its own fit's seed plan (``fits``: two states of the same fit under other seeds), so that
+    nothing cancels; each replicate through the fit's common-seed loss (batched where its recipe
+    is) and :func:`corrected_difference`. A test that keeps its level accepts such cases at most
+    ``test.alpha`` of the time (tests/manifold/test_acceptance.py; ``benchmarks/rendered_a_a.py``
+    counts thousands)."""
+
+    def difference(r: int) -> float:
+        losses = [
+            CommonSeedLoss(f, [f.seed_plan.acceptance(r, k) for k in range(len(f.names))], test.spp) for f in fits
+        ]
+        first, second = (loss.quartered(latent) for loss in losses)
+        return corrected_difference(test, first, second)
+
+    return sequential_acceptance(test, difference)
 
 
 def acceptance(
