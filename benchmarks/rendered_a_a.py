@@ -60,7 +60,7 @@ def rendered_a_a(recipe_name: str, cases: int, size: int, spp: int) -> dict:
     began = time.perf_counter()
     for case in range(cases):
         fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
-        decision, differences = rendered_a_a_case(test, fits, latent)
+        decision, differences = rendered_a_a_case(fits, latent)
         accepted += bool(decision.accepted)
         replicates.append(len(differences))
     interval = binomtest(accepted, cases).proportion_ci(0.95)

@@ -251,7 +251,7 @@ def test_rendered_a_a_cases_are_rarely_accepted(looks):
     accepted = 0
     for case in range(60):
         fits = [renderer.fit_state(target, start, 2 * case + i, ("albedo",)) for i in (0, 1)]
-        accepted += rendered_a_a_case(test, fits, latent)[0].accepted
+        accepted += rendered_a_a_case(fits, latent)[0].accepted
     assert accepted <= 7
 
 

@@ -37,7 +37,8 @@ def _scene_dict(width: int, height: int, fov_axis: str = "smaller") -> dict:
     ],
 )
 def test_a_batched_scene_keeps_the_cameras_vertical_field_of_view_and_pixel_pitch(width, height, axis, vertical_fov):
-    batched = batched_scene_dict(_scene_dict(width, height, axis), 4)
+    given = _scene_dict(width, height, axis)
+    batched = batched_scene_dict(given, 4)
     sensor = batched["sensor"]
     assert sensor["type"] == "batch" and sensor["film"]["width"] == 4 * (width + 2 * BATCH_MARGIN)
     assert sensor["film"]["height"] == height
@@ -47,10 +48,14 @@ def test_a_batched_scene_keeps_the_cameras_vertical_field_of_view_and_pixel_pitc
         assert copy["fov_axis"] == "y" and copy["fov"] == pytest.approx(vertical_fov)
         assert (copy["film"]["width"], copy["film"]["height"]) == (width + 2 * BATCH_MARGIN, height)
         assert "sampler" not in copy
-    assert batched["sensor"] is not _scene_dict(width, height)["sensor"]
+    assert given == _scene_dict(width, height, axis)  # the camera given is left as it was
 
 
 def test_a_batched_scene_refuses_what_it_cannot_keep_and_a_wrong_width_is_one_error():
+    from translucency.manifold.inverse import RECIPES, get_recipe
+
+    with pytest.raises(ManifoldError, match=r"polish_check_spp.: 30. must be multiples of 4"):
+        get_recipe(RECIPES["verified"], polish_check_spp=30)
     with pytest.raises(ManifoldError, match="fov_axis"):
         batched_scene_dict(_scene_dict(16, 16, "diagonal"), 2)
     with pytest.raises(ManifoldError, match="copies >= 1"):

@@ -20,7 +20,14 @@ from .recipes import AcceptanceTest
 from .search import CommonSeedLoss
 from .state import FitState
 
-__all__ = ["sequential_acceptance", "false_acceptance_rate", "corrected_difference", "rendered_a_a_case", "acceptance"]
+__all__ = [
+    "sequential_acceptance",
+    "false_acceptance_rate",
+    "corrected_difference",
+    "replicate_loss",
+    "rendered_a_a_case",
+    "acceptance",
+]
 
 
 def sequential_acceptance(
@@ -109,21 +116,24 @@ def corrected_difference(test: AcceptanceTest, result: tuple[float, float], star
     return diff_n + max(diff_n - diff_half, 0.0)
 
 
-def rendered_a_a_case(
-    test: AcceptanceTest, fits: Sequence[FitState], latent: Mapping[str, float]
-) -> tuple[AcceptanceDecision, list[float]]:
-    """The sequential test on a rendered A/A case: ``latent`` against itself, each side rendered
-    under its own fit's seed plan (``fits``: two states of the same fit under other seeds), so that
-    nothing cancels; each replicate through the fit's common-seed loss (batched where its recipe
-    is) and :func:`corrected_difference`. A test that keeps its level accepts such cases at most
+def replicate_loss(fit: FitState, r: int) -> CommonSeedLoss:
+    """The common-seed loss of the acceptance test's replicate ``r`` on ``fit``: the replicate's
+    four seeds per lighting (:meth:`~.seeds.SeedPlan.acceptance`) at the test's samples."""
+    seeds = [fit.seed_plan.acceptance(r, k) for k in range(len(fit.names))]
+    return CommonSeedLoss(fit, seeds, spp=fit.recipe.accept.spp)
+
+
+def rendered_a_a_case(fits: Sequence[FitState], latent: Mapping[str, float]) -> tuple[AcceptanceDecision, list[float]]:
+    """The fits' acceptance test on a rendered A/A case: ``latent`` against itself, each side
+    rendered under its own fit's seed plan (``fits``: two states of the same fit under other
+    seeds), so that nothing cancels; each replicate through :func:`replicate_loss` (batched where
+    the recipe is) and :func:`corrected_difference`. A test that keeps its level accepts such cases at most
     ``test.alpha`` of the time (tests/manifold/test_acceptance.py; ``benchmarks/rendered_a_a.py``
     counts thousands)."""
+    test = fits[0].recipe.accept
 
     def difference(r: int) -> float:
-        losses = [
-            CommonSeedLoss(f, [f.seed_plan.acceptance(r, k) for k in range(len(f.names))], test.spp) for f in fits
-        ]
-        first, second = (loss.quartered(latent) for loss in losses)
+        first, second = (replicate_loss(f, r).quartered(latent) for f in fits)
         return corrected_difference(test, first, second)
 
     return sequential_acceptance(test, difference)
@@ -152,8 +162,7 @@ def acceptance(
     raw: list[tuple[float, float]] = []
 
     def difference(r: int) -> float:
-        seeds = [fit.seed_plan.acceptance(r, k) for k in range(len(fit.names))]
-        loss = CommonSeedLoss(fit, seeds, spp=test.spp)
+        loss = replicate_loss(fit, r)
         result_d, start_d = loss.quartered(result), loss.quartered(start)
         fit.used.extend(loss.seeds())
         raw.append((result_d[0] - start_d[0], result_d[1] - start_d[1]))

@@ -377,6 +377,19 @@ class InverseRecipe:
             )
         if self.resolution < 4:
             raise ManifoldError(f"recipe resolution={self.resolution} must be at least 4")
+        if self.batched:  # a batched loss renders four copies of spp // 4 samples each
+            uneven = {
+                name: spp
+                for name, spp in (
+                    ("search_spp", self.search_spp),
+                    ("polish_check_spp", self.polish_check_spp),
+                    ("final_check_spp", self.final_check_spp),
+                    ("accept.spp", self.accept.spp if self.accept else 0),
+                )
+                if spp % 4
+            }
+            if uneven:
+                raise ManifoldError(f"a batched recipe renders quarters: {uneven} must be multiples of 4")
         for field_name in ("search_resolution", "polish_check_resolution"):
             size = getattr(self, field_name)
             if size != 0 and size < 4:
