@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["METRIC_WEIGHTS_HELP", "add_metric_options", "add_render_options"]
+__all__ = ["METRIC_WEIGHTS_HELP", "add_metric_options", "add_render_options", "add_bootstrap_options"]
 
 METRIC_WEIGHTS_HELP = "with --metric learned: the weights.json of study learn-metric"
 _ENVMAP_HELP = "HDR/EXR lat-long fill environment instead of the procedural sky"
@@ -46,3 +46,24 @@ def add_render_options(
     p.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
     if envmap_help is not None:
         p.add_argument("--envmap", type=Path, metavar="FILE", help=envmap_help)
+
+
+def add_bootstrap_options(
+    p: argparse.ArgumentParser,
+    *,
+    n_boot: int,
+    confidence: float | None,
+    resamples: str = "bootstrap replicates",
+    dest: str | None = None,
+) -> None:
+    """``--bootstrap`` (into ``dest``, default ``bootstrap``), ``--confidence`` (unless ``confidence``
+    is None: the command takes none) and ``--seed``, none with a default of its own: ``n_boot`` and
+    ``confidence`` are the library's, quoted in the help."""
+    p.add_argument(
+        "--bootstrap", dest=dest, type=int, metavar="N", help=f"{resamples} (0: no intervals; default {n_boot})"
+    )
+    if confidence is not None:
+        p.add_argument(
+            "--confidence", type=float, metavar="X", help=f"level of the bootstrap intervals (default {confidence})"
+        )
+    p.add_argument("--seed", type=int, metavar="K", help="bootstrap seed (default: the library's)")

@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from translucency.cli import given, named
-from translucency.cli.options import add_metric_options
+from translucency.cli.options import add_bootstrap_options, add_metric_options
 
 # the library's defaults, from a module that imports nothing (the parser loads no study code)
 import translucency.studies.triplets.defaults as study_defaults
@@ -192,7 +192,7 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
     _images_option(p)
     p.add_argument("--metric", required=True, metavar="NAME", help="a registered metric (translucency.metrics.names())")
     add_metric_options(p, device=False)
-    _bootstrap_options(p, confidence=True)
+    add_bootstrap_options(p, n_boot=study_defaults.N_BOOT, confidence=study_defaults.CONFIDENCE)
 
 
 def _register_table(study: argparse._SubParsersAction) -> None:
@@ -216,7 +216,7 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         help="the learned metric's weights.json (study learn-metric); without it learned is skipped with its reason",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for table1.csv and table1.md")
-    _bootstrap_options(p, confidence=False)
+    add_bootstrap_options(p, n_boot=study_defaults.N_BOOT, confidence=None)
 
 
 def _register_agreement(study: argparse._SubParsersAction) -> None:
@@ -238,21 +238,3 @@ def _register_agreement(study: argparse._SubParsersAction) -> None:
         "--seed", type=int, metavar="K", help="seed of the subsampling to --raters answers (default: the library's)"
     )
     p.add_argument("--out", type=Path, metavar="CSV", help="per-triplet agreement CSV to write")
-
-
-def _bootstrap_options(p: argparse.ArgumentParser, *, confidence: bool) -> None:
-    """--bootstrap, --confidence (where the command takes one) and --seed, of no default of their own."""
-    p.add_argument(
-        "--bootstrap",
-        type=int,
-        metavar="N",
-        help=f"bootstrap replicates (0: no intervals; default {study_defaults.N_BOOT})",
-    )
-    if confidence:
-        p.add_argument(
-            "--confidence",
-            type=float,
-            metavar="X",
-            help=f"level of the bootstrap intervals (default {study_defaults.CONFIDENCE})",
-        )
-    p.add_argument("--seed", type=int, metavar="K", help="bootstrap seed (default: the library's)")

@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from translucency.cli import given, named
-from translucency.cli.options import add_metric_options
+from translucency.cli.options import add_bootstrap_options, add_metric_options
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no
 # study code or renderer)
@@ -82,20 +82,13 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
         metavar="K",
         help=f"box-average KxK blocks of the linear images first (default {matching_defaults.DOWNSAMPLE})",
     )
-    p.add_argument(
-        "--bootstrap",
+    add_bootstrap_options(
+        p,
+        n_boot=matching_defaults.N_BOOT,
+        confidence=matching_defaults.CONFIDENCE,
+        resamples="participant resamples",
         dest="n_boot",
-        type=int,
-        metavar="N",
-        help=f"participant resamples (0: no intervals; default {matching_defaults.N_BOOT})",
     )
-    p.add_argument(
-        "--confidence",
-        type=float,
-        metavar="X",
-        help=f"level of the bootstrap intervals (default {matching_defaults.CONFIDENCE})",
-    )
-    p.add_argument("--seed", type=int, metavar="K", help="bootstrap seed (default: the library's)")
     p.add_argument("--cache", type=Path, metavar="DIR", help="folder to keep the distances in (keyed by image content)")
     p.add_argument("--out", type=Path, metavar="CSV", help="per-cell table CSV to write (atomically)")
 
