@@ -30,9 +30,12 @@ def format_split_accuracy(result: dict, *, test_interval: str = "") -> str:
     )
 
 
-def add_triplet_source_options(p: argparse.ArgumentParser) -> None:
-    """The answers a fit to triplets reads (study embed, study learn-metric): a data set's folder
-    with --format lagunas2019, else --responses (and --study, whose help differs by command)."""
+def add_triplet_source_options(
+    p: argparse.ArgumentParser, *, study_help: str, held_out: str, seed_help: str
+) -> None:
+    """The answers a fit to triplets reads and how it splits them (study embed, study learn-metric):
+    a data set's folder with --format lagunas2019, else --responses and --study (``study_help``);
+    --test-fraction (the share of ``held_out``) and --seed (``seed_help``)."""
     p.add_argument(
         "data",
         nargs="?",
@@ -46,6 +49,14 @@ def add_triplet_source_options(p: argparse.ArgumentParser) -> None:
         help=f"study (--responses and --study) or lagunas2019 (DIR) (default {study_defaults.EMBED_FORMATS[0]})",
     )
     p.add_argument("--responses", type=Path, metavar="CSV", help="responses CSV (study import); controls are left out")
+    p.add_argument("--study", type=Path, metavar="DIR", help=study_help)
+    p.add_argument(
+        "--test-fraction",
+        type=float,
+        metavar="X",
+        help=f"share of {held_out} (format study; default {study_defaults.TEST_FRACTION})",
+    )
+    p.add_argument("--seed", type=int, metavar="K", help=f"{seed_help} (default: the library's)")
 
 
 def _format_embed(result: dict) -> str:
@@ -89,9 +100,11 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",))],
         outputs=[("out", EMBEDDING_FILES)],
     )
-    add_triplet_source_options(p)
-    p.add_argument(
-        "--study", type=Path, metavar="DIR", help="the study folder (its stimuli.csv maps stimuli to materials)"
+    add_triplet_source_options(
+        p,
+        study_help="the study folder (its stimuli.csv maps stimuli to materials)",
+        held_out="the triplets held out to score the embedding",
+        seed_help="seed of the split and the starts",
     )
     p.add_argument("--dims", type=int, required=True, metavar="K", help="dimensions of the embedding")
     p.add_argument(
@@ -101,19 +114,12 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         help=f"loss: soe (soft ordinal embedding), tste (t-STE) or ckl (crowd kernel) (default {study_defaults.EMBEDDING_METHOD})",
     )
     p.add_argument(
-        "--test-fraction",
-        type=float,
-        metavar="X",
-        help=f"share of the triplets held out to score the embedding (format study; default {study_defaults.TEST_FRACTION})",
-    )
-    p.add_argument(
         "--starts",
         dest="n_init",
         type=int,
         metavar="N",
         help=f"random starts, the lowest loss kept (default {study_defaults.N_INIT})",
     )
-    p.add_argument("--seed", type=int, metavar="K", help="seed of the split and the starts (default: the library's)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for coords.csv and embedding.json")
 
     p = add_command(

@@ -54,16 +54,12 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",)), ("lpips_weights", None)],
         outputs=[("out", LEARNED_FILES)],
     )
-    add_triplet_source_options(p)
-    p.add_argument("--study", type=Path, metavar="DIR", help="the study folder (its images and stimuli.csv)")
-    p.add_argument(
-        "--test-fraction",
-        type=float,
-        metavar="X",
-        help="share of the material triplets held out, as study embed holds them out "
-        f"(format study; default {study_defaults.TEST_FRACTION})",
+    add_triplet_source_options(
+        p,
+        study_help="the study folder (its images and stimuli.csv)",
+        held_out="the material triplets held out, as study embed holds them out",
+        seed_help="seed of the split and the start",
     )
-    p.add_argument("--seed", type=int, metavar="K", help="seed of the split and the start (default: the library's)")
     p.add_argument(
         "--l2", type=float, metavar="X", help=f"penalty on the scaled weights (default {study_defaults.LEARNED_L2:g})"
     )
