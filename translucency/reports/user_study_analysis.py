@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
@@ -132,19 +132,31 @@ def render_errors(
     return out
 
 
-def analysis_figure(result: UserStudyAnalysis, *, title: str, dvs: list[str] | None = None, **options: Any) -> Any:
-    """The per-condition figure of ``result`` (the layout of Figures 7 and 11: time, the other
-    ANOVA variables, the rating, unless ``dvs`` names them); ``options`` go to
-    :func:`~translucency.reports.user_study.condition_comparison_figure`."""
-    if dvs is None:
-        dvs = ["time_s", *[d for d in result.dvs if d != "time_s"], *([result.likert] if result.likert else [])]
-    return condition_comparison_figure(
+def analysis_figure(
+    result: UserStudyAnalysis,
+    *,
+    title: str,
+    dvs: list[str] | None = None,
+    draw: Callable[..., Any] | None = None,
+    **options: Any,
+) -> Any:
+    """The per-condition figure of ``result``, drawn by ``draw`` (e.g.
+    :func:`~translucency.reports.user_study.figure_7`, with its variables unless ``dvs`` names
+    them); by default :func:`~translucency.reports.user_study.condition_comparison_figure` in the
+    layout of Figures 7 and 11: time, the other ANOVA variables, the rating. ``options`` go to
+    ``draw``."""
+    if draw is None:
+        draw = condition_comparison_figure
+        if dvs is None:
+            dvs = ["time_s", *[d for d in result.dvs if d != "time_s"], *([result.likert] if result.likert else [])]
+    if dvs is not None:
+        options["dvs"] = dvs
+    return draw(
         result.descriptives,
         result.subject_means,
         significance_table(result.anova, result.wilcoxon),
         conditions=result.conditions,
         title=title,
-        dvs=dvs,
         **options,
     )
 

@@ -18,7 +18,7 @@ import pandas as pd
 from translucency._io import ensure_writable_dir, hash_files, write_provenance
 from translucency.analysis.user_study import analyze_user_study
 from translucency.reports.pipeline import PipelineContext
-from translucency.reports.user_study import figure_7, figure_11, save_figure, significance_table, statistics_table
+from translucency.reports.user_study import figure_7, figure_11, save_figure, statistics_table
 from translucency.reports.user_study_analysis import analysis_figure, fine_tuning_from_files
 from translucency.studies.lanza_sessions import find_lanza2021_raw_dir, read_lanza2021
 from translucency.studies.trials import simulated_editing_trials, write_trials
@@ -97,14 +97,7 @@ def _save_simulated_figures(ctx: PipelineContext, matching, natural) -> None:
         (figure_7, matching, "Figure 7 (simulated): matching task", "figure7_matching_simulated.png"),
         (figure_11, natural, "Figure 11 (simulated): natural task", "figure11_natural_simulated.png"),
     ):
-        fig = draw(
-            result.descriptives,
-            result.subject_means,
-            significance_table(result.anova, result.wilcoxon),
-            conditions=result.conditions,
-            title=title,
-            note=note,
-        )
+        fig = analysis_figure(result, title=title, draw=draw, note=note)
         save_figure(fig, ctx.report.figure_path(filename))
 
 
