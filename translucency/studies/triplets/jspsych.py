@@ -10,6 +10,8 @@ Pavlovia, a lab's server, a local ``python -m http.server``), with nothing fetch
   (``npm ci`` into the checkout's ``node_modules``; the versions are checked);
 - ``study.js``: the study (its HITs, each HIT's trials in page order, the image size, how images
   are shown, where data go, the completion step), written here;
+- ``stage.js``: how a trial sizes and shows its images (the package's ``static/stage.js``, which
+  the runner's trial page loads too, so both follow one display rule);
 - ``experiment.js``: the experiment script (the package's ``static/jspsych_experiment.js``): the
   timeline and the 2AFC trial, which does what the runner's trial page does;
 - ``study.css``, ``favicon.svg``, ``images/<stimulus_id>.png``, ``README.md`` (hosting and
@@ -87,6 +89,7 @@ JSPSYCH_FILES = (
 EXPORT_FILES = (
     "index.html",
     "experiment.js",
+    "stage.js",
     "study.js",
     "study.css",
     "favicon.svg",
@@ -299,7 +302,11 @@ def export_jspsych(
     for stimulus_id in used:
         src = study.image_file(stimulus_id)
         atomic_write_bytes(images / src.name, src.read_bytes())
-    for name, target in (("jspsych_experiment.js", "experiment.js"), ("study.css", "study.css")):
+    for name, target in (
+        ("jspsych_experiment.js", "experiment.js"),
+        ("stage.js", "stage.js"),
+        ("study.css", "study.css"),
+    ):
         atomic_write_bytes(out / target, (_STATIC / name).read_bytes())
     atomic_write_bytes(out / "favicon.svg", (_STATIC / "favicon.svg").read_bytes())
     atomic_write_text(

@@ -99,6 +99,7 @@ __all__ = [
 _STATIC = Path(__file__).with_name("static")
 _STATIC_FILES = {
     "study.css": "text/css",
+    "stage.js": "text/javascript",
     "trial.js": "text/javascript",
     "instructions.js": "text/javascript",
     "consent.js": "text/javascript",

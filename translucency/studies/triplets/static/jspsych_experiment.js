@@ -56,19 +56,6 @@
     });
   }
 
-  // The largest k (image pixels per device pixel, a whole number) at which the reference above
-  // the two candidates fits the window, as the runner's trial page computes it; 0: it does not fit.
-  function fit(w, h) {
-    var dpr = window.devicePixelRatio || 1;
-    var spareW = window.innerWidth - 100, spareH = window.innerHeight - 190;
-    var fitsAt = function (k) { return 2 * k * w / dpr <= spareW && 2 * k * h / dpr <= spareH; };
-    if (!fitsAt(1)) { return 0; }
-    if (S.image_display === "native") { return 1; }
-    var k = 1;
-    while (fitsAt(k + 1) && (k + 1) * w / dpr <= 320) { k += 1; }
-    return k;
-  }
-
   // One 2AFC trial, as the runner's trial page: the images stay hidden until all three have
   // decoded, the clock starts on the frame that paints them, F/ArrowLeft or a click on the left
   // candidate answers "a", J/ArrowRight or the right one "b"; earlier presses are ignored.
@@ -122,27 +109,11 @@
     var done = false;
 
     function show() {
-      var k = fit(images[0].naturalWidth, images[0].naturalHeight);
-      var tooSmall = display.querySelector("#too-small");
-      if (k === 0) {
-        stage.hidden = true;
-        tooSmall.hidden = false;
-        form.dataset.state = "too-small";
-        return;
-      }
-      stage.hidden = false;
-      tooSmall.hidden = true;
-      var dpr = window.devicePixelRatio || 1;
-      images.forEach(function (im) {
-        im.style.width = (k * im.naturalWidth / dpr) + "px";
-        im.style.height = (k * im.naturalHeight / dpr) + "px";
-      });
-      form.dataset.scale = String(k);
-      stage.style.visibility = "visible";
-      requestAnimationFrame(function (frameTime) {
-        if (shownAt === null) { shownAt = frameTime; }  // performance.now's clock
-        form.dataset.state = "shown";
-      });
+      TranslucencyStage.show(
+        {form: form, stage: stage, images: images, tooSmall: display.querySelector("#too-small"),
+         native: S.image_display === "native"},
+        function (frameTime) { if (shownAt === null) { shownAt = frameTime; } }
+      );
     }
     function onResize() { if (shownAt !== null || form.dataset.state === "too-small") { show(); } }
 
