@@ -103,54 +103,42 @@
       '<p class="hint">Which candidate\'s material looks more similar to the reference? <kbd>F</kbd>/<kbd>&larr;</kbd> left, <kbd>J</kbd>/<kbd>&rarr;</kbd> right.</p>' +
       "</div>";
     var form = display.querySelector("#trial-form");
-    var stage = display.querySelector("#stage");
-    var images = Array.prototype.slice.call(display.querySelectorAll("img.stimulus"));
-    var shownAt = null;
     var done = false;
+    var view;
 
-    function show() {
-      TranslucencyStage.show(
-        {form: form, stage: stage, images: images, tooSmall: display.querySelector("#too-small"),
-         native: S.image_display === "native"},
-        function (frameTime) { if (shownAt === null) { shownAt = frameTime; } }
-      );
-    }
-    function onResize() { if (shownAt !== null || form.dataset.state === "too-small") { show(); } }
-
-    (function () {
-      function answer(choice) {
-        if (done || shownAt === null) { return; }
-        done = true;
-        var rt = Math.round(performance.now() - shownAt);
-        display.querySelector("#choice-" + choice).classList.add("picked");
-        document.removeEventListener("keydown", onKey);
-        window.removeEventListener("resize", onResize);
-        display.innerHTML = "";
-        jsPsych.finishTrial({
-          task: S.task,
-          trial_id: trial.trial_id,
-          reference: trial.reference,
-          candidate_a: trial.candidate_a,
-          candidate_b: trial.candidate_b,
-          choice: choice,
-          rt: rt,
-        });
-      }
-      function onKey(ev) {
-        if (ev.repeat) { return; }
-        var key = ev.key;
-        if (key === "f" || key === "F" || key === "ArrowLeft") { ev.preventDefault(); answer("a"); }
-        else if (key === "j" || key === "J" || key === "ArrowRight") { ev.preventDefault(); answer("b"); }
-      }
-      display.querySelector("#choice-a").addEventListener("click", function () { answer("a"); });
-      display.querySelector("#choice-b").addEventListener("click", function () { answer("b"); });
-      document.addEventListener("keydown", onKey);
-      window.addEventListener("resize", onResize);
-      Promise.all(images.map(function (im) { return im.decode(); })).then(show, function () {
-        display.querySelector("#load-error").hidden = false;
-        form.dataset.state = "load-error";
+    function answer(choice) {
+      if (done || view.shownAt() === null) { return; }
+      done = true;
+      var rt = Math.round(performance.now() - view.shownAt());
+      display.querySelector("#choice-" + choice).classList.add("picked");
+      document.removeEventListener("keydown", onKey);
+      view.stop();
+      display.innerHTML = "";
+      jsPsych.finishTrial({
+        task: S.task,
+        trial_id: trial.trial_id,
+        reference: trial.reference,
+        candidate_a: trial.candidate_a,
+        candidate_b: trial.candidate_b,
+        choice: choice,
+        rt: rt,
       });
-    })();
+    }
+    function onKey(ev) {
+      var choice = TranslucencyStage.keyChoice(ev);
+      if (choice) { ev.preventDefault(); answer(choice); }
+    }
+    display.querySelector("#choice-a").addEventListener("click", function () { answer("a"); });
+    display.querySelector("#choice-b").addEventListener("click", function () { answer("b"); });
+    document.addEventListener("keydown", onKey);
+    view = TranslucencyStage.start({
+      form: form,
+      stage: display.querySelector("#stage"),
+      images: Array.prototype.slice.call(display.querySelectorAll("img.stimulus")),
+      tooSmall: display.querySelector("#too-small"),
+      loadError: display.querySelector("#load-error"),
+      native: S.image_display === "native",
+    });
   };
 
   function message(text) {

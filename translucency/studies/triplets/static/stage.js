@@ -20,33 +20,58 @@ window.TranslucencyStage = (function () {
     return k;
   }
 
-  // Size and show the decoded ``images`` inside ``stage``, or show ``tooSmall`` instead when the
-  // window cannot hold them; ``form.dataset`` says the state ("too-small", then "shown") and the
-  // scale. ``onPaint(frameTime)`` runs at the frame that paints them (performance.now's clock),
-  // before the state reads "shown".
-  function show(parts, onPaint) {
+  // Show a trial's ``parts.images`` inside ``parts.stage`` once all have decoded (else
+  // ``parts.loadError``), sized at scale(), or ``parts.tooSmall`` instead while the window cannot
+  // hold them; again at every resize after that. ``parts.form.dataset`` says the state
+  // ("too-small", "load-error", then "shown", set at the frame that paints the images) and the
+  // scale. Returns {shownAt(): that frame's time (performance.now's clock; null before), stop():
+  // no more resizing}.
+  function start(parts) {
     var images = parts.images, form = parts.form;
-    var k = scale(images[0].naturalWidth, images[0].naturalHeight, parts.native);
-    if (k === 0) {
-      parts.stage.hidden = true;
-      parts.tooSmall.hidden = false;
-      form.dataset.state = "too-small";
-      return;
+    var shownAt = null;
+    function show() {
+      var k = scale(images[0].naturalWidth, images[0].naturalHeight, parts.native);
+      if (k === 0) {
+        parts.stage.hidden = true;
+        parts.tooSmall.hidden = false;
+        form.dataset.state = "too-small";
+        return;
+      }
+      parts.stage.hidden = false;
+      parts.tooSmall.hidden = true;
+      var dpr = window.devicePixelRatio || 1;
+      images.forEach(function (img) {
+        img.style.width = (k * img.naturalWidth / dpr) + "px";
+        img.style.height = (k * img.naturalHeight / dpr) + "px";
+      });
+      form.dataset.scale = String(k);
+      parts.stage.style.visibility = "visible";
+      requestAnimationFrame(function (frameTime) {
+        if (shownAt === null) { shownAt = frameTime; }
+        form.dataset.state = "shown";
+      });
     }
-    parts.stage.hidden = false;
-    parts.tooSmall.hidden = true;
-    var dpr = window.devicePixelRatio || 1;
-    images.forEach(function (img) {
-      img.style.width = (k * img.naturalWidth / dpr) + "px";
-      img.style.height = (k * img.naturalHeight / dpr) + "px";
+    function onResize() { if (shownAt !== null || form.dataset.state === "too-small") { show(); } }
+    window.addEventListener("resize", onResize);
+    Promise.all(images.map(function (img) { return img.decode(); })).then(show, function () {
+      parts.loadError.hidden = false;
+      form.dataset.state = "load-error";
     });
-    form.dataset.scale = String(k);
-    parts.stage.style.visibility = "visible";
-    requestAnimationFrame(function (frameTime) {
-      onPaint(frameTime);
-      form.dataset.state = "shown";
-    });
+    return {
+      shownAt: function () { return shownAt; },
+      stop: function () { window.removeEventListener("resize", onResize); },
+    };
   }
 
-  return {scale: scale, show: show};
+  // The answer a key press gives: F or the left arrow "a", J or the right arrow "b", else null
+  // (a held key's repeats too).
+  function keyChoice(ev) {
+    if (ev.repeat) { return null; }
+    var key = ev.key;
+    if (key === "f" || key === "F" || key === "ArrowLeft") { return "a"; }
+    if (key === "j" || key === "J" || key === "ArrowRight") { return "b"; }
+    return null;
+  }
+
+  return {scale: scale, start: start, keyChoice: keyChoice};
 })();
