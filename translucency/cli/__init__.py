@@ -193,6 +193,7 @@ def add_command(
     outputs: Sequence[tuple[str, Sequence[str] | None]] = (),
     same_kind: Sequence[str] = (),
     hold_warnings: bool = True,
+    text: Callable[[Mapping[str, Any]], str] | None = None,
     **kwargs: Any,
 ) -> argparse.ArgumentParser:
     """Add subcommand ``name`` whose handler ``func(args)`` returns a JSON-able mapping.
@@ -207,6 +208,8 @@ def add_command(
     every output file and such folder against a second writer (:func:`translucency._io.output_lock`);
     a folder without ``provenance.json`` in its names is a cache that several commands share.
     ``hold_warnings=False`` shows third-party warnings at once (a server, which runs until stopped).
+    ``text(result)`` is what the command prints without ``--json`` (default: the mapping's
+    ``_text``, else a ``key: value`` line per key).
     """
     parser = subparsers.add_parser(name, help=help, description=help, **kwargs)
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -218,6 +221,7 @@ def add_command(
         _command=command,
         _same_kind=tuple(same_kind),
         _hold_warnings=hold_warnings,
+        _text_of=text,
     )
     return parser
 
@@ -310,8 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _print_text(result: Mapping[str, Any]) -> None:
-    text = result.get("_text") if isinstance(result, Mapping) else None
+def _print_text(result: Mapping[str, Any], text_of: Callable[[Mapping[str, Any]], str] | None = None) -> None:
+    text = text_of(result) if text_of is not None else result.get("_text") if isinstance(result, Mapping) else None
     if text:
         print(text)
         return
@@ -375,7 +379,7 @@ def _main(argv: Sequence[str] | None, parser: argparse.ArgumentParser) -> int:
         public = {k: v for k, v in result.items() if not k.startswith("_")}
         print(json.dumps(_json_safe(public), default=_json_or_str, allow_nan=False))
     else:
-        _print_text(result)
+        _print_text(result, getattr(args, "_text_of", None))
     sys.stdout.flush()  # a closed pipe raises here, inside main's handler
     return 0
 

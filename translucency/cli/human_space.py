@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Mapping
 
 from translucency.cli import deferred, given, named
 
@@ -30,9 +31,7 @@ def format_split_accuracy(result: dict, *, test_interval: str = "") -> str:
     )
 
 
-def add_triplet_source_options(
-    p: argparse.ArgumentParser, *, study_help: str, held_out: str, seed_help: str
-) -> None:
+def add_triplet_source_options(p: argparse.ArgumentParser, *, study_help: str, held_out: str, seed_help: str) -> None:
     """The answers a fit to triplets reads and how it splits them (study embed, study learn-metric):
     a data set's folder with --format lagunas2019, else --responses and --study (``study_help``);
     --test-fraction (the share of ``held_out``) and --seed (``seed_help``)."""
@@ -59,7 +58,7 @@ def add_triplet_source_options(
     p.add_argument("--seed", type=int, metavar="K", help=f"{seed_help} (default: the library's)")
 
 
-def _format_embed(result: dict) -> str:
+def _format_embed(result: Mapping[str, Any]) -> str:
     label = " (SIMULATED answers)" if result.get("simulated") else ""
     return (
         f"human space{label}: {result['method']} in {result['dims']} dimensions, {result['materials']} materials\n"
@@ -72,12 +71,10 @@ def _format_embed(result: dict) -> str:
 def _embed(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.embedding import embed
 
-    result = embed(
+    return embed(
         **named(args, "out", "dims", "responses", "study", "data", "test_fraction"),
         **given(args, "method", "format", "seed", "n_init"),
     )
-    result["_text"] = _format_embed(result)
-    return result
 
 
 def _compare_human(args: argparse.Namespace) -> dict:
@@ -99,6 +96,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "the human perceptual space: an ordinal embedding of the materials fitted to the triplet answers",
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",))],
         outputs=[("out", EMBEDDING_FILES)],
+        text=_format_embed,
     )
     add_triplet_source_options(
         p,

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Mapping
 
 from translucency.cli import given, named
 from translucency.cli.human_space import add_triplet_source_options, format_split_accuracy
@@ -17,7 +18,7 @@ import translucency.studies.triplets.defaults as study_defaults
 __all__ = ["register"]
 
 
-def _format(result: dict) -> str:
+def _format(result: Mapping[str, Any]) -> str:
     label = " (SIMULATED answers)" if result.get("simulated") else ""
     ci = result["test_accuracy_ci"]
     interval = f" [{ci[0]:.3f}, {ci[1]:.3f}]" if result["n_boot"] else ""
@@ -33,12 +34,10 @@ def _format(result: dict) -> str:
 def _learn(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.learned_metric import learn_metric
 
-    result = learn_metric(
+    return learn_metric(
         **named(args, "out", "responses", "study", "data", "test_fraction", "lpips_weights", "device"),
         **given(args, "format", "seed", "l2", "n_boot", "net"),
     )
-    result["_text"] = _format(result)
-    return result
 
 
 def register(top: argparse._SubParsersAction, groups: dict) -> None:
@@ -53,6 +52,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         "an image metric learned from the triplet answers: non-negative channel weights over LPIPS's backbone",
         inputs=[("responses", None), ("study", STUDY_FILES), ("data", ("*",)), ("lpips_weights", None)],
         outputs=[("out", LEARNED_FILES)],
+        text=_format,
     )
     add_triplet_source_options(
         p,

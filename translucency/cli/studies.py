@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Mapping
 
 from translucency.cli import given, named
 from translucency.cli.options import add_bootstrap_options, add_metric_options
@@ -27,19 +28,21 @@ __all__ = ["register"]
 def _filter(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.filtering import filter_responses_file
 
-    result = filter_responses_file(
+    return filter_responses_file(
         args.responses, args.out, keep_unchecked=args.keep_unchecked, **given(args, "threshold")
     )
+
+
+def _format_filter(result: Mapping[str, Any]) -> str:
     ids = ", ".join(result["discarded_ids"]) or "none"
-    result["_text"] = ("(SIMULATED participants) " if result["simulated"] else "") + (
+    return ("(SIMULATED participants) " if result["simulated"] else "") + (
         f"kept {result['kept']} of {result['participants']} participants; discarded {result['discarded']} "
         f"({100 * result['discarded_share']:.0f}%) with control accuracy < {result['threshold']}: {ids}\n"
         f"wrote {result['out']}"
     )
-    return result
 
 
-def _format_accuracy(result: dict) -> str:
+def _format_accuracy(result: Mapping[str, Any]) -> str:
     def line(name: str, r: dict) -> str:
         return (
             f"{name:<10} majority {r['majority']:.3f} [{r['majority_ci'][0]:.3f}, {r['majority_ci'][1]:.3f}]  "
@@ -62,12 +65,10 @@ def _format_accuracy(result: dict) -> str:
 def _accuracy(args: argparse.Namespace) -> dict:
     from translucency.studies.triplets.evaluate import study_accuracy
 
-    result = study_accuracy(
+    return study_accuracy(
         **named(args, "images", "metric", "votes", "responses", "metric_weights", "lpips_net", "lpips_weights"),
         **_bootstrap(args, "confidence", "seed"),
     )
-    result["_text"] = _format_accuracy(result)
-    return result
 
 
 def _table(args: argparse.Namespace) -> dict:
@@ -84,7 +85,7 @@ def _table(args: argparse.Namespace) -> dict:
             raise StudyError(f"--metric-weights applies to the learned metric: add learned to --metrics {args.metrics}")
         # the learned metric built with the weights file; every other metric with its defaults
         metrics = {name: ({"weights": args.metric_weights} if name == "learned" else {}) for name in chosen}
-    result = study_table(
+    return study_table(
         images=args.images,
         metrics=metrics,
         out_dir=args.out,
@@ -92,11 +93,11 @@ def _table(args: argparse.Namespace) -> dict:
         responses=args.responses,
         **_bootstrap(args, "seed"),
     )
+
+
+def _format_table(result: Mapping[str, Any]) -> str:
     skipped = "".join(f"\nskipped {k}: {v}" for k, v in result["skipped"].items())
-    result["_text"] = (
-        Path(result["markdown"]).read_text() + f"\nwrote {result['csv']} and {result['markdown']}" + skipped
-    )
-    return result
+    return Path(result["markdown"]).read_text() + f"\nwrote {result['csv']} and {result['markdown']}" + skipped
 
 
 def _agreement(args: argparse.Namespace) -> dict:
@@ -168,6 +169,7 @@ def _register_filter(study: argparse._SubParsersAction) -> None:
         "discard participants whose control-trial accuracy is below a threshold",
         inputs=[("responses", None)],
         outputs=[("out", None)],
+        text=_format_filter,
     )
     p.add_argument("--responses", type=Path, required=True, metavar="CSV", help="responses CSV (study import)")
     p.add_argument(
@@ -186,7 +188,11 @@ def _register_accuracy(study: argparse._SubParsersAction) -> None:
     from translucency.cli import add_command
 
     p = add_command(
-        study, "accuracy", _accuracy, "raw, majority and ceiling accuracy of a metric, with bootstrap intervals"
+        study,
+        "accuracy",
+        _accuracy,
+        "raw, majority and ceiling accuracy of a metric, with bootstrap intervals",
+        text=_format_accuracy,
     )
     _answers_source(p)
     _images_option(p)
@@ -205,6 +211,7 @@ def _register_table(study: argparse._SubParsersAction) -> None:
         "Table 1: metrics x majority/raw accuracy per lighting (CSV and Markdown)",
         inputs=[*_ANSWERS, ("images", STIMULUS_SET_FILES), ("metric_weights", None)],
         outputs=[("out", ("table1.csv", "table1.md", "provenance.json"))],
+        text=_format_table,
     )
     _answers_source(p)
     _images_option(p)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any, Mapping
 
 from translucency.cli import given, named
 from translucency.cli.options import add_bootstrap_options, add_metric_options
@@ -18,7 +19,7 @@ import translucency.studies.matching.defaults as matching_defaults
 __all__ = ["register_evaluate_matching", "register_matching_from_sessions"]
 
 
-def _format_matching(result: dict) -> str:
+def _format_matching(result: Mapping[str, Any]) -> str:
     def ci(name: str) -> str:
         lo, hi = result.get(f"{name}_ci", (None, None))
         return "" if lo is None or hi is None else f" [{lo:.3f}, {hi:.3f}]"
@@ -52,7 +53,6 @@ def _evaluate_matching(args: argparse.Namespace) -> dict:
         **given(args, "format", "downsample", "n_boot", "confidence", "seed"),
     )
     result.pop("_result", None)
-    result["_text"] = _format_matching(result)
     return result
 
 
@@ -66,6 +66,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
         "a metric's predicted matches against people's in an asymmetric matching study (r, MAE, bootstrap)",
         inputs=[("dir", ("*",)), ("metric_weights", None)],
         outputs=[("out", None), ("cache", ("matching-distances",))],
+        text=_format_matching,
     )
     p.add_argument("dir", metavar="DIR", help="the study folder (lanza2021_dynamic, or trials.csv + candidates.csv)")
     p.add_argument(
@@ -96,7 +97,7 @@ def register_evaluate_matching(study: argparse._SubParsersAction) -> None:
 def _matching_from_sessions(args: argparse.Namespace) -> dict:
     from translucency.studies.matching.sessions import matching_from_sessions
 
-    result = matching_from_sessions(
+    return matching_from_sessions(
         args.trials,
         args.out,
         target_lighting=args.target_lighting,
@@ -105,13 +106,15 @@ def _matching_from_sessions(args: argparse.Namespace) -> dict:
         stimuli=args.stimuli,
         **given(args, "axis", "steps", "geometry", "resolution", "spp", "seed"),
     )
-    result["_text"] = (
+
+
+def _format_from_sessions(result: Mapping[str, Any]) -> str:
+    return (
         f"{result['n_trials']} trials in {result['cells']} cells, {result['n_candidates']} candidates "
         f"(axis {result['axis']}, targets under {result['target_lighting']}); images "
         f"{result['images']['rendered']} rendered, {result['images']['cached']} cached; "
         f"skipped {result['skipped']}\nwrote {result['trials']} and {result['candidates']}"
     )
-    return result
 
 
 def register_matching_from_sessions(study: argparse._SubParsersAction) -> None:
@@ -124,6 +127,7 @@ def register_matching_from_sessions(study: argparse._SubParsersAction) -> None:
         "the editing study's matching trials as a tidy matching study (for evaluate-matching --format tidy)",
         inputs=[("trials", None), ("targets", None), ("stimuli", ("*",))],
         outputs=[("out", ("trials.csv", "candidates.csv", "images", "provenance.json")), ("cache", ())],
+        text=_format_from_sessions,
     )
     p.add_argument(
         "--stimuli",
