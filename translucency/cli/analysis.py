@@ -11,6 +11,9 @@ from typing import Any
 
 from translucency.cli import deferred, given
 
+# the library's defaults and choices, from a module that imports nothing (the parser loads no pandas)
+import translucency.analysis.user_study.defaults as user_study_defaults
+
 __all__ = ["register"]
 
 
@@ -86,7 +89,9 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
     if args.events is not None:
         from translucency.reports.user_study_analysis import fine_tuning_from_files
 
-        logs = fine_tuning_from_files(args.trials, args.events, condition=args.log_condition or "manifold")
+        logs = fine_tuning_from_files(
+            args.trials, args.events, **({} if args.log_condition is None else {"condition": args.log_condition})
+        )
         result["fine_tuning"] = logs["fine_tuning"]
         result["paper_share_without_fine_tuning"] = logs["paper_share_without_fine_tuning"]
         text += "\n" + "\n".join(
@@ -122,21 +127,24 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
     p.add_argument(
         "--dv",
         metavar="A,B",
-        help="variables for the repeated-measures ANOVA (default: error,time_s, leaving out those empty in the task)",
+        help=f"variables for the repeated-measures ANOVA (default: {','.join(user_study_defaults.DVS)}, leaving out "
+        "those empty in the task)",
     )
-    p.add_argument("--likert", metavar="COLUMN", help="1..7 rating for the Wilcoxon test (default: satisfaction)")
+    p.add_argument(
+        "--likert", metavar="COLUMN", help=f"1..7 rating for the Wilcoxon test (default: {user_study_defaults.LIKERT})"
+    )
     p.add_argument("--no-likert", action="store_true", help="skip the Wilcoxon test")
-    p.add_argument("--condition", metavar="COLUMN", help="condition column (default: condition)")
+    p.add_argument("--condition", metavar="COLUMN", help=f"condition column (default: {user_study_defaults.CONDITION})")
     p.add_argument(
         "--conditions",
         metavar="A,B",
         help="conditions to compare, in order (default: all, sorted); signs of z and rbc are for A minus B",
     )
-    p.add_argument("--subject", metavar="COLUMN", help="subject column (default: participant_id)")
+    p.add_argument("--subject", metavar="COLUMN", help=f"subject column (default: {user_study_defaults.SUBJECT})")
     p.add_argument(
         "--pair-keys",
         metavar="A,B",
-        help="columns matching trials across conditions within a subject (default: target_id,lighting)",
+        help=f"columns matching trials across conditions within a subject (default: {','.join(user_study_defaults.PAIR_KEYS)})",
     )
     p.add_argument(
         "--task", metavar="TASK", help="analyse only this task (matching|natural); needed when the file has both"
@@ -146,9 +154,9 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
     )
     p.add_argument(
         "--wilcoxon-method",
-        choices=deferred("translucency.analysis.user_study.wilcoxon", "WILCOXON_METHODS"),
+        choices=user_study_defaults.WILCOXON_METHODS,
         metavar="NAME",
-        help="how the Wilcoxon p is computed: auto, exact or asymptotic (default: auto)",
+        help=f"how the Wilcoxon p is computed: %(choices)s (default: {user_study_defaults.WILCOXON_METHOD})",
     )
     p.add_argument("--figure", metavar="PNG", help="also draw the per-condition figure (Figure 7/11 style) to this PNG")
     p.add_argument(
@@ -157,7 +165,11 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
         help="study export-sessions' events.csv: add the share of trials finished "
         "without slider fine-tuning and the navigation / fine-tuning time",
     )
-    p.add_argument("--log-condition", metavar="NAME", help="interface of those log analyses (default: manifold)")
+    p.add_argument(
+        "--log-condition",
+        metavar="NAME",
+        help=f"interface of those log analyses (default: {user_study_defaults.LOG_CONDITION})",
+    )
     r = p.add_argument_group("error from renders (--renders)")
     r.add_argument(
         "--renders",
@@ -171,10 +183,15 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
         help="stimulus set the targets come from: render with its geometry, "
         "size, spp, microfacet distribution and medium scale",
     )
-    r.add_argument("--geometry", metavar="NAME|PATH", help="object rendered (default: the set's, else sphere)")
-    r.add_argument("--resolution", type=int, metavar="PX", help="image size (default: the set's, else 64)")
-    r.add_argument("--spp", type=int, metavar="N", help="samples per pixel (default: the set's, else 64)")
-    r.add_argument("--seed", type=int, metavar="K", help="render seed (default: 0)")
+    render = user_study_defaults.RENDER
+    r.add_argument(
+        "--geometry", metavar="NAME|PATH", help=f"object rendered (default: the set's, else {render['geometry']})"
+    )
+    r.add_argument(
+        "--resolution", type=int, metavar="PX", help=f"image size (default: the set's, else {render['resolution']})"
+    )
+    r.add_argument("--spp", type=int, metavar="N", help=f"samples per pixel (default: the set's, else {render['spp']})")
+    r.add_argument("--seed", type=int, metavar="K", help=f"render seed (default: {user_study_defaults.RENDER_SEED})")
     r.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: the toolkit's)")
     r.add_argument("--cache", metavar="DIR", help="render cache folder (default: none)")
 

@@ -13,6 +13,7 @@ from translucency.cli import given, named
 from translucency.cli.human_space import add_triplet_source_options, format_split_accuracy
 
 # the library's defaults and allowed values, from a module that imports nothing (the parser loads no torch)
+import translucency.metrics.defaults as metric_defaults
 import translucency.studies.triplets.defaults as study_defaults
 
 __all__ = ["register"]
@@ -81,7 +82,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         type=Path,
         metavar="PATH",
         help="backbone weights file (e.g. ../shared/data/lpips/squeezenet1_1_features.pth; default:"
-        " $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache; never downloaded)",
+        f" ${metric_defaults.WEIGHTS_ENV}, then torch's cache; never downloaded)",
     )
-    p.add_argument("--device", metavar="DEV", help="torch device of the backbone (default cpu)")
+    p.add_argument("--device", metavar="DEV", help=f"torch device of the backbone (default {metric_defaults.DEVICE})")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for weights.json and learned.json")

@@ -8,6 +8,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+# the library's defaults, from modules that import nothing
+from translucency.metrics.defaults import DEVICE, LPIPS_NET, WEIGHTS_ENV
+from translucency.stimuli.defaults import FALLBACK_VARIANT, VARIANT
+
 __all__ = ["METRIC_WEIGHTS_HELP", "add_metric_options", "add_render_options", "add_bootstrap_options"]
 
 METRIC_WEIGHTS_HELP = "with --metric learned: the weights.json of study learn-metric"
@@ -20,17 +24,19 @@ def add_metric_options(
     """``--lpips-net``, ``--lpips-weights``, ``--metric-weights`` (the options that
     :func:`translucency.metrics.matrix.metric_options` turns into a metric's) and, with ``device``,
     ``--device``."""
-    p.add_argument("--lpips-net", metavar="NAME", help="LPIPS backbone: alex, vgg or squeeze (default alex)")
+    p.add_argument("--lpips-net", metavar="NAME", help=f"LPIPS backbone: alex, vgg or squeeze (default {LPIPS_NET})")
     p.add_argument(
         "--lpips-weights",
         type=Path,
         metavar="PATH",
-        help="backbone weights file of lpips or learned (default: $TRANSLUCENCY_LPIPS_WEIGHTS, then torch's cache; "
+        help=f"backbone weights file of lpips or learned (default: ${WEIGHTS_ENV}, then torch's cache; "
         "never downloaded)",
     )
     p.add_argument("--metric-weights", type=Path, metavar="FILE", help=metric_weights_help)
     if device:
-        p.add_argument("--device", metavar="DEV", help="torch device for ms_ssim, fovvideovdp, lpips (default cpu)")
+        p.add_argument(
+            "--device", metavar="DEV", help=f"torch device for ms_ssim, fovvideovdp, lpips (default {DEVICE})"
+        )
 
 
 def add_render_options(
@@ -42,7 +48,7 @@ def add_render_options(
     """``--cache``, ``--variant``, ``--scheduler`` and (unless ``envmap_help`` is None) ``--envmap``:
     where the renders are kept, which Mitsuba variant and which machines render them, and the fill light."""
     p.add_argument("--cache", type=Path, metavar="DIR", help="render cache folder (default: the user cache dir)")
-    p.add_argument("--variant", metavar="NAME", help="Mitsuba variant (default: llvm_ad_rgb, else scalar_rgb)")
+    p.add_argument("--variant", metavar="NAME", help=f"Mitsuba variant (default: {VARIANT}, else {FALLBACK_VARIANT})")
     p.add_argument("--scheduler", metavar="ADDRESS", help=scheduler_help)
     if envmap_help is not None:
         p.add_argument("--envmap", type=Path, metavar="FILE", help=envmap_help)

@@ -11,7 +11,11 @@ from translucency.cli.options import add_render_options
 # report's --method values and the steps' names, from modules that import nothing heavy (the parser
 # loads no pipeline)
 from translucency.reports.plan import STEP_NAMES
-from translucency.reports.presets import METHODS
+from translucency.reports.presets import METHODS, PAPER_SCALE, REPORT_DEFAULTS, TOOLKIT_PAPER_RESOLUTION
+
+# the library's defaults, from modules that import nothing
+from translucency.manifold.defaults import N_NEIGHBORS
+from translucency.stimuli.defaults import GEOMETRY
 
 __all__ = ["register"]
 
@@ -113,7 +117,7 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
         type=int,
         metavar="N",
         help="also recover N known materials not in the manifold by inverse rendering, per method "
-        "(the paper's parameter MAE 0.14 and image error 0.048; default 0; needs --invert)",
+        f"(the paper's parameter MAE 0.14 and image error 0.048; default {REPORT_DEFAULTS['known']}; needs --invert)",
     )
     p.add_argument(
         "--steps",
@@ -130,31 +134,33 @@ def _add_size_options(p: argparse.ArgumentParser, add_deprecated_alias) -> None:
         dest="materials",
         type=int,
         metavar="N",
-        help="materials in the manifold (default 16; 100 at --scale paper)",
+        help=f"materials in the manifold (default {REPORT_DEFAULTS['materials']}; {PAPER_SCALE['materials']} at "
+        "--scale paper)",
     )
     add_deprecated_alias(p, "--materials", count)
     p.add_argument(
         "--resolution",
         type=int,
         metavar="PX",
-        help="image size of the renders (default 64; 512 at --scale paper, 128 with --method toolkit)",
+        help=f"image size of the renders (default {REPORT_DEFAULTS['resolution']}; {PAPER_SCALE['resolution']} at "
+        f"--scale paper, {TOOLKIT_PAPER_RESOLUTION} with --method toolkit)",
     )
     p.add_argument(
         "--spp",
         type=int,
         metavar="N",
-        help="samples per pixel of the renders (default 64; 512 at --scale paper)",
+        help=f"samples per pixel of the renders (default {REPORT_DEFAULTS['spp']}; {PAPER_SCALE['spp']} at --scale paper)",
     )
     p.add_argument(
         "--geometry",
         metavar="NAME|PATH",
-        help="object rendered: a built-in name or a mesh (default statue; Lucy at --scale paper with --data)",
+        help=f"object rendered: a built-in name or a mesh (default {GEOMETRY}; Lucy at --scale paper with --data)",
     )
     p.add_argument(
         "--neighbors",
         type=int,
         metavar="K",
-        help="Isomap neighbours of the manifold (default 5, the paper's); needs at least K + 2 materials",
+        help=f"Isomap neighbours of the manifold (default {N_NEIGHBORS}, the paper's); needs at least K + 2 materials",
     )
 
 

@@ -10,6 +10,8 @@ from pathlib import Path
 # the library's defaults and file names, from a module that imports nothing (the parser loads no pipeline)
 from translucency.reports.presets import METHODS, REPRODUCE_DEFAULTS as _DEFAULTS, RUNS_NAME, SUMMARY_NAME
 
+from translucency.manifold.defaults import N_NEIGHBORS
+
 from .reports import _REPORT_FILES
 
 __all__ = ["register"]
@@ -86,7 +88,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     )
     p.add_argument("--geometry", metavar="NAME|PATH", help="reference geometry (default: DATA/meshes/lucy.obj)")
     p.add_argument("--generality", metavar="G,G", help="Table 2 geometries (default: Armadillo, Bunny, sphere, cube)")
-    p.add_argument("--neighbors", type=int, metavar="K", help="Isomap neighbours (default 5, the paper's)")
+    p.add_argument("--neighbors", type=int, metavar="K", help=f"Isomap neighbours (default {N_NEIGHBORS}, the paper's)")
     p.add_argument(
         "--metric-weights",
         type=Path,

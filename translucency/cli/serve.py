@@ -42,7 +42,7 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
         type=int,
         default=8000,
         metavar="PORT",
-        help="TCP port (default 8000; 0: any free one, printed at start)",
+        help="TCP port (default %(default)s; 0: any free one, printed at start)",
     )
     p.add_argument(
         "--db",

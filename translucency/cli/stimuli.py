@@ -8,6 +8,9 @@ from typing import Any
 
 from translucency.cli import named
 
+# the library's defaults and allowed values, from a module that imports nothing (the parser loads no renderer)
+import translucency.stimuli.defaults as stimulus_defaults
+
 __all__ = ["register"]
 
 
@@ -16,12 +19,8 @@ def _lightings(text: str) -> list[str]:
 
 
 def register(top, groups) -> None:
-    from translucency.cli import STIMULUS_SET_FILES, add_command, deferred
+    from translucency.cli import STIMULUS_SET_FILES, add_command
     from translucency.cli.options import add_render_options
-
-    SAMPLERS = deferred("translucency.stimuli.scene", "SAMPLERS")  # the choices stay the ones build_scene accepts
-    DISTRIBUTIONS = deferred("translucency.stimuli.scene", "DISTRIBUTIONS")
-    RFILTERS = deferred("translucency.stimuli.scene", "RFILTERS")
 
     p = add_command(
         top,
@@ -31,7 +30,12 @@ def register(top, groups) -> None:
         inputs=[("materials", None), ("envmap", None)],
         outputs=[("out", STIMULUS_SET_FILES), ("cache", ())],
     )
-    p.add_argument("--count", type=int, metavar="N", help="sample N materials (Halton, paper's warps; default 16)")
+    p.add_argument(
+        "--count",
+        type=int,
+        metavar="N",
+        help=f"sample N materials (Halton, paper's warps; default {stimulus_defaults.COUNT})",
+    )
     p.add_argument(
         "--materials",
         type=Path,
@@ -44,13 +48,35 @@ def register(top, groups) -> None:
         action="store_true",
         help="sample coloured albedos too (OKLab hue and chroma at the albedo's luminance; docs/chromatic.md)",
     )
-    p.add_argument("--geometry", metavar="NAME|PATH", help="statue (default), sphere, cube, or a .ply/.obj mesh")
-    p.add_argument("--lightings", type=_lightings, metavar="L,L", help="comma-separated rigs (default front,side,back)")
-    p.add_argument("--resolution", type=int, metavar="PX", help="square image size in pixels (default 128)")
     p.add_argument(
-        "--spp", type=int, metavar="N", help="samples per pixel, a multiple of 4: four independent parts (default 256)"
+        "--geometry",
+        metavar="NAME|PATH",
+        help=f"{', '.join(stimulus_defaults.BUILTIN_GEOMETRIES)} or a .ply/.obj mesh (default {stimulus_defaults.GEOMETRY})",
     )
-    p.add_argument("--seed", type=int, metavar="K", help="seed of the material sampling and the renders (default 0)")
+    p.add_argument(
+        "--lightings",
+        type=_lightings,
+        metavar="L,L",
+        help=f"comma-separated rigs (default {','.join(stimulus_defaults.LIGHTING_NAMES)})",
+    )
+    p.add_argument(
+        "--resolution",
+        type=int,
+        metavar="PX",
+        help=f"square image size in pixels (default {stimulus_defaults.RESOLUTION})",
+    )
+    p.add_argument(
+        "--spp",
+        type=int,
+        metavar="N",
+        help=f"samples per pixel, a multiple of 4: four independent parts (default {stimulus_defaults.SPP})",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        metavar="K",
+        help=f"seed of the material sampling and the renders (default {stimulus_defaults.SEED})",
+    )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
     add_render_options(p)
     p.add_argument(
@@ -60,19 +86,23 @@ def register(top, groups) -> None:
         help="local render processes, one Dr.Jit thread each (default: the machine's cores; the same bits for any N)",
     )
     p.add_argument(
-        "--sampler", choices=SAMPLERS, metavar="NAME", help="Mitsuba sampler: %(choices)s (default independent)"
+        "--sampler",
+        choices=stimulus_defaults.SAMPLERS,
+        metavar="NAME",
+        help=f"Mitsuba sampler: %(choices)s (default {stimulus_defaults.SAMPLER})",
     )
     p.add_argument(
         "--distribution",
-        choices=DISTRIBUTIONS,
+        choices=stimulus_defaults.DISTRIBUTIONS,
         metavar="NAME",
-        help="microfacet distribution of the rough dielectric: %(choices)s (default beckmann, the paper's)",
+        help=f"microfacet distribution of the rough dielectric: %(choices)s (default {stimulus_defaults.DISTRIBUTION}, "
+        "the paper's)",
     )
     p.add_argument(
         "--rfilter",
-        choices=RFILTERS,
+        choices=stimulus_defaults.RFILTERS,
         metavar="NAME",
-        help="the film's reconstruction filter: %(choices)s (default gaussian; box gives per-pixel noise, "
+        help=f"the film's reconstruction filter: %(choices)s (default {stimulus_defaults.RFILTER}; box gives per-pixel noise, "
         "which a denoiser can remove; recorded in provenance.json when not the default)",
     )
     p.add_argument(
@@ -87,7 +117,12 @@ def register(top, groups) -> None:
         metavar="X",
         help="add samples until each stimulus's noise is below X times the median inter-material distance",
     )
-    p.add_argument("--max-spp", type=int, metavar="N", help="most spp per stimulus with --noise-target (default 4096)")
+    p.add_argument(
+        "--max-spp",
+        type=int,
+        metavar="N",
+        help=f"most spp per stimulus with --noise-target (default {stimulus_defaults.MAX_SPP})",
+    )
     p.add_argument(
         "--noise-scale",
         type=float,

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from .defaults import DEVICE
 from ..errors import MetricError
 from ..images import linear_to_srgb
 
@@ -42,10 +43,10 @@ def require(module: str, metric: str) -> Any:
 
 
 def torch_device(device: Any, metric: str) -> Any:
-    """A torch device from a name (default ``cpu``)."""
+    """A torch device from a name (default :data:`~.defaults.DEVICE`)."""
     torch = require("torch", metric)
     try:
-        dev = torch.device(device or "cpu")
+        dev = torch.device(device or DEVICE)
         torch.empty(1, device=dev)
     except (RuntimeError, TypeError, AssertionError) as exc:
         raise MetricError(

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from .defaults import LPIPS_NET, WEIGHTS_ENV
 from .._progress import progress
 from ..errors import MetricError
 from ._torch import display_encode, require, torch_device
@@ -46,8 +47,6 @@ LPIPS_NETS = {
     "vgg": "vgg16-397923af.pth",
     "squeeze": "squeezenet1_1-b8a52dc0.pth",
 }
-#: Environment variable naming a backbone weights file.
-WEIGHTS_ENV = "TRANSLUCENCY_LPIPS_WEIGHTS"
 #: Images per forward pass.
 _CHUNK = 16
 
@@ -127,7 +126,7 @@ def lpips_distance(
     image_a: ImageLike,
     image_b: ImageLike,
     *,
-    net: str = "alex",
+    net: str = LPIPS_NET,
     weights: str | os.PathLike | None = None,
     exposure: float = 0.0,
     device: str | None = None,
@@ -162,7 +161,7 @@ class LpipsMetric(Metric):
     def __init__(
         self,
         *,
-        net: str = "alex",
+        net: str = LPIPS_NET,
         weights: str | os.PathLike | None = None,
         exposure: float = 0.0,
         device: str | None = None,

@@ -20,7 +20,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 from .._io import RUN_MARKER, mark_run_started, write_provenance
 from ..errors import TranslucencyError
-from ..stimuli.lighting import LIGHTINGS
+from ..manifold.defaults import N_NEIGHBORS
+from ..stimuli import defaults as stimulus_defaults
 
 # The methods and the Method section's prose live in their own modules; their names stay importable from here.
 from .artifacts import (
@@ -34,6 +35,7 @@ from .artifacts import (
 )
 from .methods import METHODS, PAPER_METHOD, TOOLKIT_METHOD, Method, methods_of
 from .ops import PIPELINE_OPS, PipelineOps
+from .presets import PAPER_SCALE, REPORT_DEFAULTS, TOOLKIT_PAPER_RESOLUTION
 from .plan import METRIC_STEPS, STEP_NAMES, STEPS, Step, order_steps, select_steps
 from .prose import DEPARTURES, PAPER_SILENT, method_section
 from .report import Report
@@ -100,12 +102,12 @@ class PipelineConfig:
     other metrics; without it they name it as not computed.
     """
 
-    materials: int = 16
+    materials: int = REPORT_DEFAULTS["materials"]
     study_materials: int = 6
-    geometry: str = "statue"
-    lightings: tuple[str, ...] = tuple(LIGHTINGS)  # every rig of the registry
-    resolution: int = 64
-    spp: int = 64
+    geometry: str = stimulus_defaults.GEOMETRY
+    lightings: tuple[str, ...] = stimulus_defaults.LIGHTING_NAMES  # every rig
+    resolution: int = REPORT_DEFAULTS["resolution"]
+    spp: int = REPORT_DEFAULTS["spp"]
     seed: int = 1
     variant: str | None = None
     cache_dir: Path | None = None
@@ -114,12 +116,12 @@ class PipelineConfig:
     grid_size: int = 4
     invert: bool = False
     simulated_participants: int = 12
-    neighbors: int = 5
+    neighbors: int = N_NEIGHBORS
     label: str = "demo"
     method: str = "toolkit"
     scheduler: str | None = None
     invert_points: int | None = None
-    known: int = 0
+    known: int = REPORT_DEFAULTS["known"]
     known_hires: int = 0
     hires_resolution: int = 512
     envmap: Path | None = None
@@ -183,17 +185,12 @@ class PipelineConfig:
 
 
 DEMO_CONFIG = PipelineConfig()
-#: Stimulus size of ``--scale paper --method toolkit`` (measured: docs/reproduction-history.md).
-TOOLKIT_PAPER_RESOLUTION = 128
 
-#: The paper's sizes: 100 materials at the native 512 x 512 (Sec. 4.3; inverse rendering at 128) and a
-#: 12 x 12 grid. The paper gives no spp: 512 is this toolkit's choice, not the paper's.
+#: The paper's sizes (:data:`~.presets.PAPER_SCALE`) and a 12 x 12 grid.
 PAPER_CONFIG = PipelineConfig(
-    materials=100,
+    **PAPER_SCALE,
     study_materials=16,
-    geometry="statue",
-    resolution=512,
-    spp=512,
+    geometry=stimulus_defaults.GEOMETRY,
     generality_geometries=("sphere", "cube"),
     grid_size=12,
     invert=True,

@@ -1,10 +1,27 @@
-"""The defaults and file names of ``translucency reproduce``, in a module that imports nothing, so that the
-command-line parser reads them (its help texts) without loading the pipeline."""
+"""The defaults and file names of ``translucency report`` and ``reproduce``, in a module that imports
+nothing heavy, so that the command-line parser reads them (its help texts) without loading the pipeline."""
 
-__all__ = ["METHODS", "REPRODUCE_DEFAULTS", "SUMMARY_NAME", "RUNS_NAME"]
+__all__ = [
+    "METHODS",
+    "REPORT_DEFAULTS",
+    "PAPER_SCALE",
+    "TOOLKIT_PAPER_RESOLUTION",
+    "REPRODUCE_DEFAULTS",
+    "SUMMARY_NAME",
+    "RUNS_NAME",
+]
 
 #: ``--method`` values of report and reproduce: the paper's method, the toolkit's, or both on the same renders.
 METHODS = ("paper", "toolkit", "both")
+
+#: ``translucency report``'s (and ``demo``'s) sizes: :class:`~translucency.reports.pipeline.PipelineConfig`'s
+#: defaults, the demo scale.
+REPORT_DEFAULTS = {"materials": 16, "resolution": 64, "spp": 64, "known": 0}
+#: The paper's sizes (``--scale paper``): 100 materials at the native 512 x 512 (Sec. 4.3; inverse
+#: rendering at 128). The paper gives no spp: 512 is this toolkit's choice, not the paper's.
+PAPER_SCALE = {"materials": 100, "resolution": 512, "spp": 512}
+#: Stimulus size of ``--scale paper --method toolkit`` (measured: docs/reproduction-history.md).
+TOOLKIT_PAPER_RESOLUTION = 128
 
 #: The run's summary in the output folder (kept in the repo as docs/reproduction/paper-count.json).
 SUMMARY_NAME = "paper-count.json"

@@ -21,6 +21,7 @@ import pandas as pd
 from .._progress import progress
 from ..analysis._tables import check_columns, numeric_column, row_label
 from ..analysis.user_study import UserStudyAnalysis, analyze_user_study
+from ..analysis.user_study.defaults import LOG_CONDITION, RENDER, RENDER_SEED
 from ..errors import AnalysisError, TranslucencyError
 from ..stimuli.material_renderer import MaterialRenderer, RenderImage, error_to_target
 from ..stimuli.materials import Material
@@ -32,7 +33,7 @@ from .user_study import condition_comparison_figure, significance_table
 __all__ = ["render_errors", "trials_renderer", "analysis_figure", "analyze_trials_file", "fine_tuning_from_files"]
 
 #: Render settings of ``--renders`` without ``--stimuli``.
-DEFAULT_RENDER = {"geometry": "sphere", "resolution": 64, "spp": 64}
+DEFAULT_RENDER = RENDER
 
 
 def trials_renderer(
@@ -41,7 +42,7 @@ def trials_renderer(
     geometry: str | os.PathLike | None = None,
     resolution: int | None = None,
     spp: int | None = None,
-    seed: int = 0,
+    seed: int = RENDER_SEED,
     variant: str | None = None,
     cache_dir: str | os.PathLike | None = None,
     render_image: RenderImage = render_image,
@@ -62,10 +63,10 @@ def render_errors(
     targets: pd.DataFrame,
     *,
     renderer: MaterialRenderer | None = None,
-    geometry: str = "sphere",
-    resolution: int = 64,
-    spp: int = 64,
-    seed: int = 0,
+    geometry: str = RENDER["geometry"],
+    resolution: int = RENDER["resolution"],
+    spp: int = RENDER["spp"],
+    seed: int = RENDER_SEED,
     variant: str | None = None,
 ) -> pd.DataFrame:
     """Fill missing ``error`` values by rendering each result and its target.
@@ -170,7 +171,7 @@ def analyze_trials_file(
     geometry: str | os.PathLike | None = None,
     resolution: int | None = None,
     spp: int | None = None,
-    seed: int = 0,
+    seed: int = RENDER_SEED,
     variant: str | None = None,
     cache_dir: str | os.PathLike | None = None,
     figure: str | os.PathLike | None = None,
@@ -240,7 +241,7 @@ def analyze_trials_file(
 
 
 def fine_tuning_from_files(
-    trials_path: str | os.PathLike, events_path: str | os.PathLike, *, condition: str = "manifold"
+    trials_path: str | os.PathLike, events_path: str | os.PathLike, *, condition: str = LOG_CONDITION
 ) -> dict[str, Any]:
     """The share of ``condition`` trials finished without slider fine-tuning and the time spent
     navigating against fine-tuning, from ``study export-sessions``'s ``trials.csv`` and ``events.csv``

@@ -21,6 +21,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from .defaults import FALLBACK_VARIANT, VARIANT
 from ..errors import RenderError
 
 __all__ = [
@@ -33,8 +34,7 @@ __all__ = [
     "mitsuba_module",
 ]
 
-DEFAULT_VARIANT = "llvm_ad_rgb"
-FALLBACK_VARIANT = "scalar_rgb"
+DEFAULT_VARIANT = VARIANT
 #: LLVM 14-16 crash in Dr.Jit's code generation on these CPUs.
 MIN_LLVM_MAJOR = 17
 LLVM_PACKAGE = "libllvm19"

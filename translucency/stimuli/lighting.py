@@ -52,6 +52,7 @@ import numpy as np
 
 from .._io import file_sha256  # here too: a public name of this module
 from ..errors import InputFileError, StimulusError
+from .defaults import LIGHTING_NAMES
 
 __all__ = [
     "LIGHTINGS",
@@ -70,12 +71,9 @@ CAMERA_ORIGIN = (0.0, 0.6, 3.6)
 CAMERA_TARGET = (0.0, 0.5, 0.0)
 CAMERA_FOV = 22.0
 
-#: Key-light direction of each rig: (azimuth, elevation) in degrees, relative to the camera.
-LIGHTINGS = {
-    "front": (30.0, 35.0),
-    "side": (90.0, 20.0),
-    "back": (180.0, 30.0),
-}
+#: Key-light direction of each rig of :data:`~.defaults.LIGHTING_NAMES` (front, side, back):
+#: (azimuth, elevation) in degrees, relative to the camera.
+LIGHTINGS = dict(zip(LIGHTING_NAMES, ((30.0, 35.0), (90.0, 20.0), (180.0, 30.0)), strict=True))
 
 
 @lru_cache(maxsize=4)

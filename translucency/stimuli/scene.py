@@ -35,6 +35,7 @@ from typing import Any, Mapping, Protocol
 import numpy as np
 
 from ..errors import StimulusError
+from .defaults import DISTRIBUTION, DISTRIBUTIONS, RFILTER, RFILTERS, SAMPLER, SAMPLERS
 from .lighting import CAMERA_FOV, CAMERA_ORIGIN, CAMERA_TARGET, LightingRig, look_at_matrix
 from .materials import IOR, Material
 
@@ -56,17 +57,9 @@ __all__ = [
 SCENE_VERSION = 5  # 5: Beckmann instead of GGX by default (docs/reproduction-history.md)
 
 INTEGRATORS = ("volpath", "prbvolpath")
-#: Microfacet distributions of the rough dielectric (Mitsuba 3 names).
-DISTRIBUTIONS = ("beckmann", "ggx")
-#: The toolkit's distribution (the paper's is Beckmann; see the module docstring).
-DEFAULT_DISTRIBUTION = "beckmann"
-SAMPLERS = ("independent", "stratified", "multijitter", "ldsampler", "orthogonal")
-#: Reconstruction filters of the film (Mitsuba 3 names). ``gaussian`` spreads each sample over
-#: neighbouring pixels, so its noise is correlated across pixels; ``box`` keeps each sample in its
-#: pixel (per-pixel noise, what OIDN is trained on: the editor's denoised preview uses it).
-RFILTERS = ("gaussian", "box")
-#: The stimuli's filter (Mitsuba's default). Unchanged, so that existing cache keys stay as they were.
-DEFAULT_RFILTER = "gaussian"
+# The allowed values and defaults (explained there): the parser reads them without loading this module.
+DEFAULT_DISTRIBUTION = DISTRIBUTION
+DEFAULT_RFILTER = RFILTER
 
 #: Material field -> traversal key of a loaded scene.
 TRAVERSAL_KEYS = {
@@ -188,7 +181,7 @@ def build_scene(
     spp: int,
     integrator: str = "volpath",
     max_depth: int = -1,
-    sampler: str = "independent",
+    sampler: str = SAMPLER,
     rr_depth: int = 5,
     distribution: str = DEFAULT_DISTRIBUTION,
     medium_scale: float = 1.0,

@@ -26,24 +26,16 @@ paper's "Z") are stated in the module docstrings and in ``docs/user-study.md``:
     :class:`UserStudyAnalysis`.
 """
 
-from __future__ import annotations
+from ..._lazy import lazy_package
 
-from .analyze import DEFAULT_DVS as DEFAULT_DVS  # not in __all__ (never was): analyze_user_study's default dvs
-from .analyze import UserStudyAnalysis, analyze_user_study
-from .anova import greenhouse_geisser_epsilon, partial_eta_squared, repeated_measures_anova
-from .describe import describe_conditions
-from .subjects import select_complete_subjects, subject_condition_means
-from .wilcoxon import paired_trials, wilcoxon_signed_rank
-
-__all__ = [
-    "UserStudyAnalysis",
-    "analyze_user_study",
-    "subject_condition_means",
-    "repeated_measures_anova",
-    "greenhouse_geisser_epsilon",
-    "paired_trials",
-    "wilcoxon_signed_rank",
-    "describe_conditions",
-    "select_complete_subjects",
-    "partial_eta_squared",
-]
+# Lazy (``translucency._lazy``): the parser reads .defaults without loading pandas. Public names by module.
+__getattr__, __dir__ = lazy_package(
+    __name__,
+    {
+        "analyze": ("UserStudyAnalysis", "analyze_user_study"),
+        "subjects": ("subject_condition_means", "select_complete_subjects"),
+        "anova": ("repeated_measures_anova", "greenhouse_geisser_epsilon", "partial_eta_squared"),
+        "wilcoxon": ("paired_trials", "wilcoxon_signed_rank"),
+        "describe": ("describe_conditions",),
+    },
+)

@@ -11,6 +11,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from .defaults import CONDITION, DVS, LIKERT, PAIR_KEYS, SUBJECT, WILCOXON_METHOD
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .anova import repeated_measures_anova
@@ -20,7 +21,7 @@ from .wilcoxon import wilcoxon_signed_rank
 
 __all__ = ["UserStudyAnalysis", "analyze_user_study"]
 
-DEFAULT_DVS = ("error", "time_s")
+DEFAULT_DVS = DVS
 
 
 def _clean(value: Any) -> Any:
@@ -118,15 +119,15 @@ def analyze_user_study(
     trials: pd.DataFrame,
     *,
     dvs: Sequence[str] | None = None,
-    likert: str | None = "satisfaction",
-    condition: str = "condition",
-    subject: str = "participant_id",
-    pair_keys: Sequence[str] = ("target_id", "lighting"),
+    likert: str | None = LIKERT,
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
+    pair_keys: Sequence[str] = PAIR_KEYS,
     task: str | None = None,
     task_column: str = "task",
     conditions: Sequence[str] | None = None,
     drop_incomplete: bool = False,
-    wilcoxon_method: str = "auto",
+    wilcoxon_method: str = WILCOXON_METHOD,
 ) -> UserStudyAnalysis:
     """The paper's analysis of one task of an editing study (Section 5.2).
 

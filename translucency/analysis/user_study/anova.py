@@ -23,6 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .subjects import _condition_order, select_complete_subjects, subject_condition_means
@@ -96,8 +97,8 @@ def repeated_measures_anova(
     trials: pd.DataFrame,
     dvs: Sequence[str],
     *,
-    condition: str = "condition",
-    subject: str = "participant_id",
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
     conditions: Sequence[str] | None = None,
     drop_incomplete: bool = False,
 ) -> pd.DataFrame:

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .subjects import _condition_order, subject_condition_means
@@ -19,8 +20,8 @@ def describe_conditions(
     trials: pd.DataFrame,
     dvs: Sequence[str],
     *,
-    condition: str = "condition",
-    subject: str = "participant_id",
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
     conditions: Sequence[str] | None = None,
     confidence: float = 0.95,
 ) -> pd.DataFrame:

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
+from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column, row_label
 
@@ -51,8 +52,8 @@ def _condition_order(trials: pd.DataFrame, condition: str, conditions: Sequence[
 def select_complete_subjects(
     trials: pd.DataFrame,
     *,
-    condition: str = "condition",
-    subject: str = "participant_id",
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
     conditions: Sequence[str] | None = None,
     drop_incomplete: bool = False,
 ) -> tuple[pd.DataFrame, tuple[str, ...]]:
@@ -120,8 +121,8 @@ def subject_condition_means(
     trials: pd.DataFrame,
     dv: str,
     *,
-    condition: str = "condition",
-    subject: str = "participant_id",
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
 ) -> pd.DataFrame:
     """Per-subject mean of ``dv`` in each condition (rows with a missing ``dv`` left out).
 

@@ -25,6 +25,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
+from .defaults import CONDITION, PAIR_KEYS, SUBJECT, WILCOXON_METHODS
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .subjects import _check_likert, _condition_order
@@ -32,7 +33,6 @@ from .subjects import _check_likert, _condition_order
 __all__ = ["WILCOXON_METHODS", "paired_trials", "wilcoxon_signed_rank"]
 
 #: How the p-value is computed (the first: the default): exact below scipy's size limit, else asymptotic; or either.
-WILCOXON_METHODS = ("auto", "exact", "asymptotic")
 
 
 def paired_trials(
@@ -41,9 +41,9 @@ def paired_trials(
     *,
     condition_a: str,
     condition_b: str,
-    condition: str = "condition",
-    subject: str = "participant_id",
-    pair_keys: Sequence[str] = ("target_id", "lighting"),
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
+    pair_keys: Sequence[str] = PAIR_KEYS,
 ) -> pd.DataFrame:
     """Trial-level pairs: the trial of ``condition_a`` and of ``condition_b`` with the same subject and keys.
 
@@ -149,9 +149,9 @@ def wilcoxon_signed_rank(
     trials: pd.DataFrame,
     dv: str = "satisfaction",
     *,
-    condition: str = "condition",
-    subject: str = "participant_id",
-    pair_keys: Sequence[str] = ("target_id", "lighting"),
+    condition: str = CONDITION,
+    subject: str = SUBJECT,
+    pair_keys: Sequence[str] = PAIR_KEYS,
     conditions: Sequence[str] | None = None,
     method: str = WILCOXON_METHODS[0],
     likert_range: tuple[int, int] | None = (1, 7),

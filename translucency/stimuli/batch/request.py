@@ -12,7 +12,7 @@ import numpy as np
 
 from ..._io import check_safe_id
 from ...errors import StimulusError
-from ..lighting import LIGHTINGS
+from ..defaults import GEOMETRY, LIGHTING_NAMES, MAX_SPP, RESOLUTION, SAMPLER, SEED, SPP
 from ..materials import Material
 from ..parts import PARTS
 from ..scene import DEFAULT_DISTRIBUTION, DEFAULT_RFILTER, RFILTERS
@@ -28,10 +28,10 @@ __all__ = [
     "stimulus_seed",
 ]
 
-#: Default samples per pixel (all parts together); see docs/stimuli.md for the measurement.
-DEFAULT_SPP = 256
-DEFAULT_RESOLUTION = 128
-DEFAULT_MAX_SPP = 4096
+# the defaults of a set (explained there), read by the command-line parser without loading this module
+DEFAULT_SPP = SPP
+DEFAULT_RESOLUTION = RESOLUTION
+DEFAULT_MAX_SPP = MAX_SPP
 NOISE_SCALE_DESCRIPTION = "median debiased cubic root distance between different materials under the same lighting"
 #: Columns of stimuli.csv beyond DESIGN.md's.
 STIMULUS_EXTRA_COLUMNS = ("mask", "noise_cubic_root", "noise_ratio", "render_seed", "image_sha256")
@@ -69,7 +69,7 @@ class StimulusSetRequest:
     geometry : str or path, default="statue"
         A built-in name or a PLY/OBJ path (:func:`~.geometry.load_geometry`).
     lightings : tuple of str
-        Rig names (default: every rig of :data:`~.lighting.LIGHTINGS`).
+        Rig names (default: every rig, :data:`~.defaults.LIGHTING_NAMES`).
     resolution : int
         Square image size in pixels.
     spp : int
@@ -126,17 +126,17 @@ class StimulusSetRequest:
     materials: tuple[Material, ...]
     out: str | os.PathLike
     material_ids: tuple[str, ...] | None = None
-    geometry: str | os.PathLike = "statue"
-    lightings: tuple[str, ...] = tuple(LIGHTINGS)
+    geometry: str | os.PathLike = GEOMETRY
+    lightings: tuple[str, ...] = LIGHTING_NAMES
     resolution: int = DEFAULT_RESOLUTION
     spp: int = DEFAULT_SPP
-    seed: int = 0
+    seed: int = SEED
     cache_dir: str | os.PathLike | None = None
     variant: str | None = None
     envmap: str | os.PathLike | None = None
     scheduler: str | Any | None = None
     workers: int | None = None
-    sampler: str = "independent"
+    sampler: str = SAMPLER
     integrator: str = "volpath"
     noise_target: float | None = None
     max_spp: int = DEFAULT_MAX_SPP
@@ -168,7 +168,7 @@ class StimulusSetRequest:
         normalise("material_ids", ids)
         lightings = tuple(str(x).strip() for x in self.lightings if str(x).strip())
         if not lightings:
-            raise StimulusError(f"no lightings given: choose from {', '.join(LIGHTINGS)}")
+            raise StimulusError(f"no lightings given: choose from {', '.join(LIGHTING_NAMES)}")
         if len(set(lightings)) != len(lightings):
             raise StimulusError(f"lightings {','.join(lightings)} repeat a name")
         normalise("lightings", lightings)

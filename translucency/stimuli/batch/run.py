@@ -11,7 +11,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ...errors import StimulusError
-from ..lighting import LIGHTINGS
+from ..defaults import COUNT, GEOMETRY, LIGHTING_NAMES, SAMPLER, SEED
 from ..materials import Material
 from ..noise_target import refine_to_noise_target
 from ..parts import PARTS
@@ -98,17 +98,17 @@ def render_stimulus_set(
     *,
     out: str | os.PathLike,
     material_ids: Sequence[str] | None = None,
-    geometry: str | os.PathLike = "statue",
-    lightings: Sequence[str] = tuple(LIGHTINGS),
+    geometry: str | os.PathLike = GEOMETRY,
+    lightings: Sequence[str] = LIGHTING_NAMES,
     resolution: int = DEFAULT_RESOLUTION,
     spp: int = DEFAULT_SPP,
-    seed: int = 0,
+    seed: int = SEED,
     cache_dir: str | os.PathLike | None = None,
     variant: str | None = None,
     envmap: str | os.PathLike | None = None,
     scheduler: str | Any | None = None,
     workers: int | None = None,
-    sampler: str = "independent",
+    sampler: str = SAMPLER,
     integrator: str = "volpath",
     noise_target: float | None = None,
     max_spp: int = DEFAULT_MAX_SPP,
@@ -176,11 +176,12 @@ def render_set(
     out: str | os.PathLike,
     count: int | None = None,
     materials_file: str | os.PathLike | None = None,
-    seed: int | None = 0,
+    seed: int | None = SEED,
     chromatic: bool = False,
     **options: Any,
 ) -> dict[str, Any]:
-    """``translucency render``: sample ``count`` materials (Halton, seed ``seed``; default 16) or read
+    """``translucency render``: sample ``count`` materials (Halton, seed ``seed``; default
+    :data:`~.defaults.COUNT`) or read
     ``materials_file``, then :func:`render_stimulus_set` with ``options``.
 
     With ``chromatic`` the sampled materials have a per-channel albedo
@@ -199,7 +200,7 @@ def render_set(
     from ..io import read_materials_csv
     from ..materials import CHROMA_RANGE, MaterialSampler, sample_chromatic_materials
 
-    seed = 0 if seed is None else seed
+    seed = SEED if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise StimulusError(f"--seed {seed!r} must be a non-negative integer (e.g. --seed 0)")
     if materials_file is not None and count is not None:
@@ -213,7 +214,7 @@ def render_set(
     if materials_file is not None:
         ids, materials = read_materials_csv(materials_file)
     elif chromatic:
-        n = 16 if count is None else count
+        n = COUNT if count is None else count
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise StimulusError(f"--count {n!r} must be a positive integer")
         materials, clipped = sample_chromatic_materials(int(n), seed=int(seed))
@@ -224,7 +225,7 @@ def render_set(
             "clipped": [f"m{i:03d}" for i, c in enumerate(clipped) if c],
         }
     else:
-        n = 16 if count is None else count
+        n = COUNT if count is None else count
         if not isinstance(n, (int, np.integer)) or n < 1:
             raise StimulusError(f"--count {n!r} must be a positive integer")
         materials = MaterialSampler(seed=int(seed)).sample(int(n))

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..._io import ensure_writable_dir
 from ...errors import InputFileError, StimulusError
+from ..defaults import BUILTIN_GEOMETRIES, GEOMETRY
 from .._sdf import STATUE_VERSION, StatueParams, mesh_sdf, statue_sdf
 from .meshes import _normalise_and_store, _parse_mesh, _read_cached
 from .records import Geometry, ThicknessStats
@@ -64,8 +65,7 @@ __all__ = [
     "thickness_matched_size",
 ]
 
-BUILTIN_GEOMETRIES = ("statue", "sphere", "cube")
-DEFAULT_GEOMETRY = "statue"
+DEFAULT_GEOMETRY = GEOMETRY
 MESH_SUFFIXES = (".ply", ".obj")
 #: Bump when normalisation, the thickness measure or the cache record changes (enters every key).
 NORMALISE_VERSION = 1
