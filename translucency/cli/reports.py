@@ -11,7 +11,7 @@ from translucency.cli.options import add_render_options
 # report's --method values and the steps' names, from modules that import nothing heavy (the parser
 # loads no pipeline)
 from translucency.reports.plan import STEP_NAMES
-from translucency.reports.presets import METHODS, PAPER_SCALE, REPORT_DEFAULTS, TOOLKIT_PAPER_RESOLUTION
+from translucency.reports.presets import METHODS, PAPER_SCALE, REPORT_DEFAULTS, SCALES, TOOLKIT_PAPER_RESOLUTION
 
 # the library's defaults, from modules that import nothing
 from translucency.manifold.defaults import N_NEIGHBORS
@@ -89,9 +89,10 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
     """Report's scale, method, grid, inversion, steps and generality options."""
     p.add_argument(
         "--scale",
-        choices=("demo", "paper"),
-        default="demo",
-        help="demo: minutes on a laptop; paper: the paper's sizes (100 materials at 512 px: many hours on 2 cores)",
+        choices=SCALES,
+        default=SCALES[0],
+        help=f"demo: minutes on a laptop; paper: the paper's sizes ({PAPER_SCALE['materials']} materials at "
+        f"{PAPER_SCALE['resolution']} px: many hours on 2 cores)",
     )
     p.add_argument(
         "--method",

@@ -158,7 +158,12 @@ def register_export(study: argparse._SubParsersAction) -> None:
         outputs=[("out", files)],
     )
     p.add_argument("--study", type=Path, required=True, metavar="DIR", help="study folder (study design)")
-    p.add_argument("--format", choices=["mturk", "jspsych"], default="mturk", help="export layout (default: mturk)")
+    p.add_argument(
+        "--format",
+        choices=["mturk", "jspsych"],
+        default="mturk",
+        help="export layout: %(choices)s (default: %(default)s)",
+    )
     p.add_argument(
         "--image-url", metavar="URL", help="mturk: URL prefix the exported images/ folder will be served from"
     )
@@ -239,7 +244,7 @@ def register_export_data(study: argparse._SubParsersAction) -> None:
             ("salt_file", None),
         ],
     )
-    p.add_argument("--format", choices=("psych-ds",), default="psych-ds", help="dataset layout (default: psych-ds)")
+    p.add_argument("--format", choices=("psych-ds",), default="psych-ds", help="dataset layout (default: %(default)s)")
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--db", type=Path, metavar="SQLITE", help="the 2AFC runner's database (with --study)")
     source.add_argument(

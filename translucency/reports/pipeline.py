@@ -35,7 +35,7 @@ from .artifacts import (
 )
 from .methods import METHODS, PAPER_METHOD, TOOLKIT_METHOD, Method, methods_of
 from .ops import PIPELINE_OPS, PipelineOps
-from .presets import PAPER_SCALE, REPORT_DEFAULTS, TOOLKIT_PAPER_RESOLUTION
+from .presets import PAPER_SCALE, REPORT_DEFAULTS, SCALES, TOOLKIT_PAPER_RESOLUTION
 from .plan import METRIC_STEPS, STEP_NAMES, STEPS, Step, order_steps, select_steps
 from .prose import DEPARTURES, PAPER_SILENT, method_section
 from .report import Report
@@ -214,7 +214,7 @@ def configure(scale: str = "demo", *, data_dir: str | os.PathLike | None = None,
     The paper scale runs the paper's method unless ``method`` says otherwise; with
     ``method="toolkit"`` its stimuli are :data:`TOOLKIT_PAPER_RESOLUTION` px instead of 512.
     """
-    if scale not in ("demo", "paper"):
+    if scale not in SCALES:
         raise TranslucencyError(f"unknown scale {scale!r}: use demo or paper")
     config = PAPER_CONFIG if scale == "paper" else DEMO_CONFIG
     changes = {k: v for k, v in overrides.items() if v is not None}

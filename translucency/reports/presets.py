@@ -3,6 +3,7 @@ nothing heavy, so that the command-line parser reads them (its help texts) witho
 
 __all__ = [
     "METHODS",
+    "SCALES",
     "REPORT_DEFAULTS",
     "PAPER_SCALE",
     "TOOLKIT_PAPER_RESOLUTION",
@@ -14,6 +15,8 @@ __all__ = [
 #: ``--method`` values of report and reproduce: the paper's method, the toolkit's, or both on the same renders.
 METHODS = ("paper", "toolkit", "both")
 
+#: ``--scale`` of report: the demo's sizes (the default) or the paper's.
+SCALES = ("demo", "paper")
 #: ``translucency report``'s (and ``demo``'s) sizes: :class:`~translucency.reports.pipeline.PipelineConfig`'s
 #: defaults, the demo scale.
 REPORT_DEFAULTS = {"materials": 16, "resolution": 64, "spp": 64, "known": 0}
