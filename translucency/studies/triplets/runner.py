@@ -157,6 +157,14 @@ class _BadForm(Exception):
     """A request body that is not a form of the route's fields (answered 422)."""
 
 
+class _Reply(Exception):
+    """A page answers with ``response`` instead (raised by :meth:`_Runner.progress`)."""
+
+    def __init__(self, response: Response) -> None:
+        super().__init__(response.status_code)
+        self.response = response
+
+
 def _wants_json(request: Request) -> bool:
     return "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", "")
 
@@ -245,15 +253,20 @@ class _Runner:
         """Whether the request carries the secret issued to ``participant`` at consent."""
         return participant.holds(request.cookies.get(SECRET_COOKIE_PREFIX + participant.participant_id, ""))
 
-    def progress(self, request: Request, pid: str) -> tuple[Participant, pd.DataFrame, set[str]] | Response:
-        """(participant, their HIT's trials, answered trial ids) for the browser that holds the
-        participant's session; else the response to send: to the start page for an unknown
-        participant, :meth:`not_yours` for another browser."""
+    def consented(self, request: Request, pid: str) -> Participant:
+        """The participant, for the browser that holds their session; else :class:`_Reply` with
+        the response to send: to the start page for an unknown participant, :meth:`not_yours` for
+        another browser."""
         person = self.sessions.participant(pid)
         if person is None:
-            return RedirectResponse("/", status_code=303)
+            raise _Reply(RedirectResponse("/", status_code=303))
         if not self.holds_secret(request, person):
-            return self.not_yours(request)
+            raise _Reply(self.not_yours(request))
+        return person
+
+    def progress(self, request: Request, pid: str) -> tuple[Participant, pd.DataFrame, set[str]]:
+        """(participant, their HIT's trials, answered trial ids), as :meth:`consented`."""
+        person = self.consented(request, pid)
         return person, self.trials_by_hit[person.hit_id], self.sessions.answered(pid)
 
 
@@ -357,7 +370,11 @@ def create_app(
     async def bad_form(request: Request, exc: Exception) -> Response:
         return runner.refuse(422, str(exc), request)
 
+    async def reply(request: Request, exc: Exception) -> Response:
+        return exc.response  # type: ignore[attr-defined]
+
     app.add_exception_handler(_BadForm, bad_form)
+    app.add_exception_handler(_Reply, reply)
     for routes in (_consent_routes, _trial_routes, _file_routes, _admin_routes, _jspsych_routes):
         app.include_router(routes(runner))
     return app
@@ -439,19 +456,12 @@ def _trial_routes(r: _Runner) -> APIRouter:
 
     @router.get("/instructions", response_class=HTMLResponse)
     def instructions(request: Request, participant: str = ""):
-        person = r.sessions.participant(participant)
-        if person is None:
-            return RedirectResponse("/", status_code=303)
-        if not r.holds_secret(request, person):
-            return r.not_yours(request)
+        r.consented(request, participant)
         return r.page("runner_instructions.html", participant_id=participant)
 
     @router.get("/trial", response_class=HTMLResponse)
     def trial(request: Request, participant: str = ""):
-        progress = r.progress(request, participant)
-        if isinstance(progress, Response):
-            return progress
-        person, trials, done = progress
+        person, trials, done = r.progress(request, participant)
         remaining = trials[~trials["trial_id"].isin(done)]
         if remaining.empty:
             return _to("/done", participant)
@@ -503,10 +513,7 @@ def _trial_routes(r: _Runner) -> APIRouter:
 
     @router.get("/done", response_class=HTMLResponse)
     def finished(request: Request, participant: str = ""):
-        progress = r.progress(request, participant)
-        if isinstance(progress, Response):
-            return progress
-        person, trials, done = progress
+        person, trials, done = r.progress(request, participant)
         if len(done & set(trials["trial_id"])) < len(trials):
             return _to("/trial", participant)
         code = person.completion_code
