@@ -122,6 +122,26 @@ class SessionLog:
     def _write(self, fn: Callable[[sqlite3.Connection], Any]) -> Any:
         return self._store.write(fn)
 
+    def _stamp(
+        self, participant_id: str, seq: int, t: float, event: str, payload: Mapping[str, Any], **columns: Any
+    ) -> None:
+        """Set a trial's ``columns`` once (the first of them still NULL) and log ``event`` with
+        ``payload`` at time ``t``, in one transaction."""
+        assignments = ", ".join(f"{name} = ?" for name in columns)  # the callers' column names, not input
+        first = next(iter(columns))
+
+        def do(db: sqlite3.Connection) -> None:
+            db.execute(
+                f"UPDATE trials SET {assignments} WHERE participant_id = ? AND seq = ? AND {first} IS NULL",
+                (*columns.values(), participant_id, seq),
+            )
+            db.execute(
+                "INSERT INTO events (participant_id, seq, t, type, payload) VALUES (?, ?, ?, ?, ?)",
+                (participant_id, seq, t, event, json.dumps(payload)),
+            )
+
+        self._write(do)
+
     def _rows(self, sql: str, args: Sequence[Any] = ()) -> list[dict[str, Any]]:
         return self._store.rows(sql, args)
 
@@ -259,18 +279,7 @@ class SessionLog:
         trial = self._current(participant_id, seq, "trial")
         if trial["started_at"] is None:
             t = time.time() if now is None else now
-
-            def do(db: sqlite3.Connection) -> None:
-                db.execute(
-                    "UPDATE trials SET started_at = ? WHERE participant_id = ? AND seq = ? AND started_at IS NULL",
-                    (t, participant_id, seq),
-                )
-                db.execute(
-                    "INSERT INTO events (participant_id, seq, t, type, payload) VALUES (?, ?, ?, 'start', '{}')",
-                    (participant_id, seq, t),
-                )
-
-            self._write(do)
+            self._stamp(participant_id, seq, t, "start", {}, started_at=t)
             trial["started_at"] = t
         return trial
 
@@ -363,18 +372,20 @@ class SessionLog:
         t = time.time() if now is None else now
         payload = {"params": material.to_dict(), "x": xs, "y": ys, "lighting": lighting}
 
-        def do(db: sqlite3.Connection) -> None:
-            db.execute(
-                "UPDATE trials SET submitted_at = ?, roughness = ?, sigma_t = ?, albedo = ?, g = ?, x = ?, y = ? "
-                "WHERE participant_id = ? AND seq = ? AND submitted_at IS NULL",
-                (t, material.roughness, material.sigma_t, material.albedo, material.g, xs, ys, participant_id, seq),
-            )
-            db.execute(
-                "INSERT INTO events (participant_id, seq, t, type, payload) VALUES (?, ?, ?, 'submit', ?)",
-                (participant_id, seq, t, json.dumps(payload)),
-            )
-
-        self._write(do)
+        self._stamp(
+            participant_id,
+            seq,
+            t,
+            "submit",
+            payload,
+            submitted_at=t,
+            roughness=material.roughness,
+            sigma_t=material.sigma_t,
+            albedo=material.albedo,
+            g=material.g,
+            x=xs,
+            y=ys,
+        )
         return {"stored": True, "time_s": t - trial["started_at"]}
 
     def rate(self, participant_id: str, seq: int, satisfaction: Any, *, now: float | None = None) -> dict[str, Any]:
@@ -387,18 +398,7 @@ class SessionLog:
             raise SessionConflict(f"trial {seq} was already rated {rows[0]['satisfaction']}")
         self._current(participant_id, seq, "rating")
         t = time.time() if now is None else now
-
-        def do(db: sqlite3.Connection) -> None:
-            db.execute(
-                "UPDATE trials SET satisfaction = ? WHERE participant_id = ? AND seq = ? AND satisfaction IS NULL",
-                (satisfaction, participant_id, seq),
-            )
-            db.execute(
-                "INSERT INTO events (participant_id, seq, t, type, payload) VALUES (?, ?, ?, 'rate', ?)",
-                (participant_id, seq, t, json.dumps({"satisfaction": satisfaction})),
-            )
-
-        self._write(do)
+        self._stamp(participant_id, seq, t, "rate", {"satisfaction": satisfaction}, satisfaction=satisfaction)
         return {"stored": True}
 
     # -- read-outs --------------------------------------------------------------------------
