@@ -10,6 +10,7 @@ from pathlib import Path
 # the library's defaults and file names, from a module that imports nothing (the parser loads no pipeline)
 from translucency.reports.presets import METHODS, REPRODUCE_DEFAULTS as _DEFAULTS, RUNS_NAME, SUMMARY_NAME
 
+from translucency.cli import named
 from translucency.manifold.defaults import N_NEIGHBORS
 
 from .reports import _REPORT_FILES
@@ -157,31 +158,29 @@ def _reproduce(args: argparse.Namespace) -> dict:
     generality = tuple(g.strip() for g in args.generality.split(",") if g.strip()) if args.generality else None
     config = reproduce_config(
         data_dir=args.data,
-        geometry=args.geometry,
         cache_dir=args.cache,
-        variant=args.variant,
-        scheduler=args.scheduler,
         generality_geometries=generality,
-        envmap=args.envmap,
-        metric_weights=args.metric_weights,
-        **{
-            k: getattr(args, k)
-            for k in (
-                "method",
-                "materials",
-                "resolution",
-                "spp",
-                "noise_target",
-                "max_spp",
-                "grid_size",
-                "invert_points",
-                "known",
-                "known_hires",
-                "hires_resolution",
-                "judge_spp",
-                "judge_seeds",
-                "neighbors",
-            )
-        },
+        **named(
+            args,
+            "geometry",
+            "variant",
+            "scheduler",
+            "envmap",
+            "metric_weights",
+            "method",
+            "materials",
+            "resolution",
+            "spp",
+            "noise_target",
+            "max_spp",
+            "grid_size",
+            "invert_points",
+            "known",
+            "known_hires",
+            "hires_resolution",
+            "judge_spp",
+            "judge_seeds",
+            "neighbors",
+        ),
     )
     return run_reproduce(config, args.out, command=["translucency", *sys.argv[1:]] if sys.argv[0] else None)
