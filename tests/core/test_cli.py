@@ -19,6 +19,7 @@ def _fake_command(top, groups):
 
     cli.add_command(top, "fake-ok", ok, "test")
     cli.add_command(top, "fake-bad", bad, "test")
+    cli.add_command(top, "fake-text", ok, "test", text=lambda result: f"value is {result['value']}")
 
 
 @pytest.fixture
@@ -33,6 +34,15 @@ def parser_with_fakes():
 def test_json_output_hides_private_keys(parser_with_fakes, capsys):
     assert cli.main(["fake-ok", "--json"], parser=parser_with_fakes) == 0
     assert json.loads(capsys.readouterr().out) == {"value": 3}
+
+
+def test_a_commands_text_is_printed_and_json_stays_the_mapping(parser_with_fakes, capsys):
+    assert cli.main(["fake-text"], parser=parser_with_fakes) == 0
+    assert capsys.readouterr().out == "value is 3\n"
+    assert cli.main(["fake-text", "--json"], parser=parser_with_fakes) == 0
+    assert json.loads(capsys.readouterr().out) == {"value": 3}
+    assert cli.main(["fake-ok"], parser=parser_with_fakes) == 0  # no text: a line per public key
+    assert capsys.readouterr().out == "value: 3\n"
 
 
 def test_translucency_error_is_one_line_and_exit_1(parser_with_fakes, capsys):
