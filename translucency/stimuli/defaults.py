@@ -1,9 +1,7 @@
-"""The stimuli's defaults and allowed values, in a module that imports nothing.
-
-The scene builder (:mod:`.scene`), the lighting rigs (:mod:`.lighting`), the batch
-(:class:`~.batch.StimulusSetRequest`, :func:`~.batch.render_set`) and the geometry take their
-defaults from here, and the command-line parser reads them for its help texts and choices without
-loading NumPy or Mitsuba (``translucency --help`` stays fast).
+"""Defaults and allowed values of a stimulus: its count, object, rigs, size, samples, sampler,
+microfacet distribution, film filter and Mitsuba variant. Imports nothing: ``translucency render
+--help`` quotes them without loading NumPy or Mitsuba; the scene, the rigs, the batch and the
+geometry take them from here.
 """
 
 __all__ = [
