@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from .defaults import DEVICE
 from ..errors import MetricError
 from ..images import linear_to_srgb
+from .defaults import DEVICE
 
 __all__ = ["require", "torch_device", "display_encode", "quiet_cuda_notice"]
 

@@ -33,11 +33,11 @@ from typing import Any
 
 import numpy as np
 
-from .defaults import LPIPS_NET, WEIGHTS_ENV
 from .._progress import progress
 from ..errors import MetricError
 from ._torch import display_encode, require, torch_device
 from .base import ImageLike, Images, Masks, Metric, as_image_batch, check_image_pair, symmetrize
+from .defaults import LPIPS_NET, WEIGHTS_ENV
 
 __all__ = ["LPIPS_NETS", "WEIGHTS_ENV", "backbone_weights_path", "lpips_distance", "LpipsMetric"]
 

@@ -35,8 +35,8 @@ from .artifacts import (
 )
 from .methods import METHODS, PAPER_METHOD, TOOLKIT_METHOD, Method, methods_of
 from .ops import PIPELINE_OPS, PipelineOps
-from .presets import PAPER_SCALE, REPORT_DEFAULTS, SCALES, TOOLKIT_PAPER_RESOLUTION
 from .plan import METRIC_STEPS, STEP_NAMES, STEPS, Step, order_steps, select_steps
+from .presets import PAPER_SCALE, REPORT_DEFAULTS, SCALES, TOOLKIT_PAPER_RESOLUTION
 from .prose import DEPARTURES, PAPER_SILENT, method_section
 from .report import Report
 

@@ -21,8 +21,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from .defaults import FALLBACK_VARIANT, VARIANT
 from ..errors import RenderError
+from .defaults import FALLBACK_VARIANT, VARIANT
 
 __all__ = [
     "DEFAULT_VARIANT",

@@ -11,10 +11,10 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .defaults import CONDITION, DVS, LIKERT, PAIR_KEYS, SUBJECT, WILCOXON_METHOD
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
 from .anova import repeated_measures_anova
+from .defaults import CONDITION, DVS, LIKERT, PAIR_KEYS, SUBJECT, WILCOXON_METHOD
 from .describe import describe_conditions
 from .subjects import _condition_order, select_complete_subjects, subject_condition_means
 from .wilcoxon import wilcoxon_signed_rank

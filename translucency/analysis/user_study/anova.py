@@ -23,9 +23,9 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
+from .defaults import CONDITION, SUBJECT
 from .subjects import _condition_order, select_complete_subjects, subject_condition_means
 
 __all__ = ["repeated_measures_anova", "greenhouse_geisser_epsilon", "partial_eta_squared"]

@@ -8,9 +8,9 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
+from .defaults import CONDITION, SUBJECT
 from .subjects import _condition_order, subject_condition_means
 
 __all__ = ["describe_conditions"]

@@ -8,9 +8,9 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from .defaults import CONDITION, SUBJECT
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column, row_label
+from .defaults import CONDITION, SUBJECT
 
 __all__ = ["select_complete_subjects", "subject_condition_means"]
 

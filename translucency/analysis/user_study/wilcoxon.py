@@ -25,14 +25,12 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from .defaults import CONDITION, PAIR_KEYS, SUBJECT, WILCOXON_METHODS
 from ...errors import AnalysisError
 from .._tables import check_columns, numeric_column
+from .defaults import CONDITION, LIKERT, PAIR_KEYS, SUBJECT, WILCOXON_METHOD, WILCOXON_METHODS
 from .subjects import _check_likert, _condition_order
 
 __all__ = ["WILCOXON_METHODS", "paired_trials", "wilcoxon_signed_rank"]
-
-#: How the p-value is computed (the first: the default): exact below scipy's size limit, else asymptotic; or either.
 
 
 def paired_trials(
@@ -147,13 +145,13 @@ def _wilcoxon_one(pairs: pd.DataFrame, dv: str, a: str, b: str, method: str) -> 
 
 def wilcoxon_signed_rank(
     trials: pd.DataFrame,
-    dv: str = "satisfaction",
+    dv: str = LIKERT,
     *,
     condition: str = CONDITION,
     subject: str = SUBJECT,
     pair_keys: Sequence[str] = PAIR_KEYS,
     conditions: Sequence[str] | None = None,
-    method: str = WILCOXON_METHODS[0],
+    method: str = WILCOXON_METHOD,
     likert_range: tuple[int, int] | None = (1, 7),
 ) -> pd.DataFrame:
     """Wilcoxon signed-rank test of ``dv`` between conditions on trial-level pairs.

@@ -28,7 +28,7 @@ __all__ = [
     "stimulus_seed",
 ]
 
-# the defaults of a set (explained there), read by the command-line parser without loading this module
+# a set's defaults, defined (and explained) in stimuli/defaults.py, where the parser reads them
 DEFAULT_SPP = SPP
 DEFAULT_RESOLUTION = RESOLUTION
 DEFAULT_MAX_SPP = MAX_SPP

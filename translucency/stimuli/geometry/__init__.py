@@ -44,8 +44,8 @@ import numpy as np
 
 from ..._io import ensure_writable_dir
 from ...errors import InputFileError, StimulusError
-from ..defaults import BUILTIN_GEOMETRIES, GEOMETRY
 from .._sdf import STATUE_VERSION, StatueParams, mesh_sdf, statue_sdf
+from ..defaults import BUILTIN_GEOMETRIES, GEOMETRY
 from .meshes import _normalise_and_store, _parse_mesh, _read_cached
 from .records import Geometry, ThicknessStats
 from .thickness import check_thickness_measured, measure_thickness, thickness_matched_size
