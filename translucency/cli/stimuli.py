@@ -30,6 +30,22 @@ def register(top, groups) -> None:
         inputs=[("materials", None), ("envmap", None)],
         outputs=[("out", STIMULUS_SET_FILES), ("cache", ())],
     )
+    _add_material_options(p)
+    _add_image_options(p)
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
+    add_render_options(p)
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local render processes, one Dr.Jit thread each (default: the machine's cores; the same bits for any N)",
+    )
+    _add_scene_options(p)
+    _add_noise_options(p)
+
+
+def _add_material_options(p: argparse.ArgumentParser) -> None:
+    """What is rendered: sampled materials (how many, coloured or not) or a materials file's."""
     p.add_argument(
         "--count",
         type=int,
@@ -48,6 +64,10 @@ def register(top, groups) -> None:
         action="store_true",
         help="sample coloured albedos too (OKLab hue and chroma at the albedo's luminance; docs/chromatic.md)",
     )
+
+
+def _add_image_options(p: argparse.ArgumentParser) -> None:
+    """The object, the rigs, the image size, the samples and the seed."""
     p.add_argument(
         "--geometry",
         metavar="NAME|PATH",
@@ -77,14 +97,10 @@ def register(top, groups) -> None:
         metavar="K",
         help=f"seed of the material sampling and the renders (default {stimulus_defaults.SEED})",
     )
-    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="stimulus-set folder to write")
-    add_render_options(p)
-    p.add_argument(
-        "--workers",
-        type=int,
-        metavar="N",
-        help="local render processes, one Dr.Jit thread each (default: the machine's cores; the same bits for any N)",
-    )
+
+
+def _add_scene_options(p: argparse.ArgumentParser) -> None:
+    """The scene's sampler, microfacet distribution, film filter and the object's thickness."""
     p.add_argument(
         "--sampler",
         choices=stimulus_defaults.SAMPLERS,
@@ -111,6 +127,10 @@ def register(top, groups) -> None:
         help="scale the geometry to the p95 thickness of REFERENCE (a geometry spec, e.g. lucy.obj), as the "
         "paper does for Table 2; the factor and both thicknesses go into provenance and --json",
     )
+
+
+def _add_noise_options(p: argparse.ArgumentParser) -> None:
+    """More samples until a noise target holds."""
     p.add_argument(
         "--noise-target",
         type=float,

@@ -99,6 +99,13 @@ EXPORT_FILES = (
     "provenance.json",
 )
 _STATIC = Path(__file__).with_name("static")
+#: The package's static files an export copies (its name -> the export's).
+_STATIC_COPIES = {
+    "jspsych_experiment.js": "experiment.js",
+    "stage.js": "stage.js",
+    "study.css": "study.css",
+    "favicon.svg": "favicon.svg",
+}
 _TEMPLATES = Path(__file__).with_name("templates")
 
 
@@ -302,13 +309,8 @@ def export_jspsych(
     for stimulus_id in used:
         src = study.image_file(stimulus_id)
         atomic_write_bytes(images / src.name, src.read_bytes())
-    for name, target in (
-        ("jspsych_experiment.js", "experiment.js"),
-        ("stage.js", "stage.js"),
-        ("study.css", "study.css"),
-    ):
+    for name, target in _STATIC_COPIES.items():
         atomic_write_bytes(out / target, (_STATIC / name).read_bytes())
-    atomic_write_bytes(out / "favicon.svg", (_STATIC / "favicon.svg").read_bytes())
     atomic_write_text(
         out / "study.js",
         "// The study this experiment runs, written by 'translucency study export --format jspsych'.\n"
