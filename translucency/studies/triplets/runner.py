@@ -60,7 +60,7 @@ import secrets
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, quote, urlencode
+from urllib.parse import quote, urlencode
 
 import jinja2
 import pandas as pd
@@ -72,7 +72,8 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTex
 from ..._web import BodyLimit, admin_token_matches, admin_token_problem
 from ...errors import StudyError
 from .design import IMAGE_DISPLAYS  # one list: the study's setting (study.json) and serve's override
-from ..io import Study, read_study, rt_ms_problem
+from ..io import Study, read_study
+from .runner_forms import BadForm, client_values, form_data, rt_ms, wants_json
 from .runner_sessions import (
     CLIENT_FIELDS,
     COMPLETION_CODE_PATTERN,
@@ -110,51 +111,6 @@ _STATIC_FILES = {
 #: participants in one browser (a lab machine) do not log each other out.
 SECRET_COOKIE_PREFIX = "tl2afc_"
 _SECRET_MAX_AGE_S = 7 * 86400
-_FORM_FIELDS = {
-    "/consent": {"participant_id", "consent", "study_id", "session_id", *(f[0] for f in CLIENT_FIELDS)},
-    "/answer": {"participant_id", "trial_id", "choice", "rt_ms"},
-}
-
-
-def _client_values(data: dict[str, str]) -> dict[str, Any]:
-    """The display fields of a consent form, checked (missing ones are None: a browser without
-    JavaScript sends none); ValueError names a bad one."""
-    values: dict[str, Any] = {}
-    for name, kind, low, high in CLIENT_FIELDS:
-        text = data.get(name, "").strip()
-        if not text:
-            values[name] = None
-        elif kind is bool:
-            if text not in ("true", "false"):
-                raise ValueError(f"{name}={text[:20]!r} must be true or false.")
-            values[name] = int(text == "true")
-        else:
-            try:
-                number = kind(float(text)) if kind is int and float(text).is_integer() else kind(text)
-            except ValueError:
-                raise ValueError(f"{name}={text[:20]!r} is not a number.") from None
-            if not (low <= number <= high):
-                raise ValueError(f"{name}={text[:20]!r} is outside {low}..{high}.")
-            values[name] = number
-    return values
-
-
-def _rt_ms(text: str) -> float:
-    """A posted response time in ms (NaN when empty: sent without JavaScript); ValueError says why not."""
-    try:
-        rt = float(text) if text else math.nan
-        if text and math.isnan(rt):
-            raise ValueError(text)
-    except ValueError:
-        raise ValueError(f"rt_ms={text[:40]!r} is not a number of milliseconds.") from None
-    problem = rt_ms_problem(rt)
-    if problem:
-        raise ValueError(problem)
-    return rt
-
-
-class _BadForm(Exception):
-    """A request body that is not a form of the route's fields (answered 422)."""
 
 
 class _Reply(Exception):
@@ -163,41 +119,6 @@ class _Reply(Exception):
     def __init__(self, response: Response) -> None:
         super().__init__(response.status_code)
         self.response = response
-
-
-def _wants_json(request: Request) -> bool:
-    return "application/json" in request.headers.get("accept", "") or "json" in request.headers.get("content-type", "")
-
-
-async def _form_data(request: Request, route: str) -> dict[str, str]:
-    """The posted fields (form or JSON object) as strings; :class:`_BadForm` for a body that is
-    not one, or for an unknown or repeated field."""
-    raw = await request.body()
-    try:
-        body = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise _BadForm("The request body is not UTF-8 text.") from None
-    if "json" in request.headers.get("content-type", ""):
-        try:
-            data = json.loads(body or "{}")
-        except ValueError:
-            raise _BadForm("The request body is not valid JSON.") from None
-        if not isinstance(data, dict) or not all(
-            isinstance(v, (str, int, float)) and not isinstance(v, bool) for v in data.values()
-        ):
-            raise _BadForm("The request body must be a JSON object of strings and numbers.")
-        fields = {str(k): str(v) for k, v in data.items()}
-    else:
-        # Parsed by hand: FastAPI's Form() needs python-multipart, which this toolkit does not depend on.
-        parsed = parse_qs(body, keep_blank_values=True)
-        repeated = sorted(k for k, v in parsed.items() if len(v) > 1)
-        if repeated:
-            raise _BadForm(f"The field {repeated[0]!r} is given more than once.")
-        fields = {k: v[0] for k, v in parsed.items()}
-    unknown = sorted(set(fields) - _FORM_FIELDS[route])
-    if unknown:
-        raise _BadForm(f"Unknown field {unknown[0][:40]!r}; this form takes {', '.join(sorted(_FORM_FIELDS[route]))}.")
-    return fields
 
 
 def _to(path: str, participant: str) -> RedirectResponse:
@@ -232,7 +153,7 @@ class _Runner:
 
     def refuse(self, status_code: int, message: str, request: Request) -> Response:
         """The one-line refusal: JSON ``{"error": ...}`` to a JSON client, else the message page."""
-        if _wants_json(request):
+        if wants_json(request):
             return JSONResponse({"error": message}, status_code=status_code)
         return self.page("runner_message.html", status_code, title="Cannot continue", message=message)
 
@@ -373,7 +294,7 @@ def create_app(
     async def reply(request: Request, exc: Exception) -> Response:
         return exc.response  # type: ignore[attr-defined]
 
-    app.add_exception_handler(_BadForm, bad_form)
+    app.add_exception_handler(BadForm, bad_form)
     app.add_exception_handler(_Reply, reply)
     for routes in (_consent_routes, _trial_routes, _file_routes, _admin_routes, _jspsych_routes):
         app.include_router(routes(runner))
@@ -414,7 +335,7 @@ def _consent_routes(r: _Runner) -> APIRouter:
 
     @router.post("/consent")
     async def give_consent(request: Request):
-        data = await _form_data(request, "/consent")
+        data = await form_data(request, "/consent")
         pid = data.get("participant_id", "")
         if not PARTICIPANT_ID_PATTERN.match(pid):
             return r.refuse(400, "Missing or invalid participant id.", request)
@@ -425,7 +346,7 @@ def _consent_routes(r: _Runner) -> APIRouter:
             if value and not PARTICIPANT_ID_PATTERN.match(value):
                 return r.refuse(400, f"Invalid {key} (letters, digits, . _ - only).", request)
         try:
-            client = _client_values(data)
+            client = client_values(data)
         except ValueError as exc:
             return r.refuse(422, str(exc), request)
         client["user_agent"] = request.headers.get("user-agent", "")[:512]
@@ -483,7 +404,7 @@ def _trial_routes(r: _Runner) -> APIRouter:
 
     @router.post("/answer")
     async def answer(request: Request):
-        data = await _form_data(request, "/answer")
+        data = await form_data(request, "/answer")
         pid, trial_id, choice = data.get("participant_id", ""), data.get("trial_id", ""), data.get("choice", "")
         person = r.sessions.participant(pid)
         if person is None:
@@ -502,12 +423,12 @@ def _trial_routes(r: _Runner) -> APIRouter:
         if choice not in ("a", "b"):
             return r.refuse(422, "The answer must be a or b.", request)
         try:
-            rt = _rt_ms(data.get("rt_ms", "").strip())
+            rt = rt_ms(data.get("rt_ms", "").strip())
         except ValueError as exc:
             return r.refuse(422, str(exc), request)
         stored = r.sessions.record_answer(pid, trial_id, choice, None if math.isnan(rt) else rt)
         next_url = f"/trial?{urlencode({'participant': pid})}"
-        if _wants_json(request):
+        if wants_json(request):
             return JSONResponse({"stored": stored, "next": next_url})
         return RedirectResponse(next_url, status_code=303)
 
@@ -599,7 +520,7 @@ def _jspsych_routes(r: _Runner) -> APIRouter:
         text = {name: str(person[name]) for name, *_ in CLIENT_FIELDS}
         text["fullscreen"] = text["fullscreen"].lower()
         try:
-            details = _client_values(text)
+            details = client_values(text)
         except ValueError as exc:
             return refuse(422, f"The browser check's data: {exc}")
         details["user_agent"] = str(person["user_agent"])[:512] or None
