@@ -90,17 +90,17 @@ def test_a_need_without_a_producer_is_refused_before_anything_is_written(tmp_pat
 
 
 def test_manifold_step_reuses_the_metrics_steps_matrices(tmp_path):
-    from translucency.reports.steps.manifold import _reuse_distances
+    from translucency.reports.steps._manifold_work import reuse_distances
 
     raw, debiased = tmp_path / "cubic_root.csv", tmp_path / "cubic_root_debiased.csv"
     metrics = MetricsArtifacts(distances={"cubic_root": raw}, debiased={"cubic_root": debiased})
-    assert _reuse_distances(metrics, debias=True) == (None, "raw")  # neither file exists yet
+    assert reuse_distances(metrics, debias=True) == (None, "raw")  # neither file exists yet
     raw.write_text("x\n")
-    assert _reuse_distances(metrics, debias=True) == (raw, "raw")  # no debiased matrix: the raw one
+    assert reuse_distances(metrics, debias=True) == (raw, "raw")  # no debiased matrix: the raw one
     debiased.write_text("x\n")
-    assert _reuse_distances(metrics, debias=True) == (debiased, "debiased")
-    assert _reuse_distances(metrics, debias=False) == (raw, "raw")
-    assert _reuse_distances(None, debias=False) == (None, "raw")  # no metrics step
+    assert reuse_distances(metrics, debias=True) == (debiased, "debiased")
+    assert reuse_distances(metrics, debias=False) == (raw, "raw")
+    assert reuse_distances(None, debias=False) == (None, "raw")  # no metrics step
 
 
 def test_run_pipeline_hands_each_record_on_and_reports_the_variant_and_the_ablation(tmp_path):
