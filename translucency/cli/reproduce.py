@@ -100,6 +100,11 @@ def register(top: argparse._SubParsersAction, groups: dict) -> None:
     add_render_options(
         p, scheduler_help="dask.distributed scheduler for the renders, the grid's inversions and the judgements"
     )
+    _add_page_options(p)
+
+
+def _add_page_options(p: argparse.ArgumentParser) -> None:
+    """--page and what it reads: the run's summary, a further run's, the README to update."""
     p.add_argument(
         "--page",
         type=Path,

@@ -248,6 +248,28 @@ def _render(name: str, **context: Any) -> str:
     return env.get_template(name).render(**context)
 
 
+def _write_scripts_and_images(out: Path, study: Study, library: dict[str, bytes], config: dict[str, Any]) -> list[str]:
+    """Everything an export loads but its two pages: the jsPsych library, the used images, the
+    package's static files and ``study.js`` (``config``); the stimulus ids of the images."""
+    (out / "jspsych").mkdir(exist_ok=True)
+    for name, data in library.items():
+        atomic_write_bytes(out / "jspsych" / name, data)
+    images = out / "images"
+    images.mkdir(exist_ok=True)
+    used = _used_stimuli(study)
+    for stimulus_id in used:
+        src = study.image_file(stimulus_id)
+        atomic_write_bytes(images / src.name, src.read_bytes())
+    for name, target in _STATIC_COPIES.items():
+        atomic_write_bytes(out / target, (_STATIC / name).read_bytes())
+    atomic_write_text(
+        out / "study.js",
+        "// The study this experiment runs, written by 'translucency study export --format jspsych'.\n"
+        f"window.TRANSLUCENCY_STUDY = {json.dumps(config, indent=1)};\n",
+    )
+    return used
+
+
 def export_jspsych(
     study_dir: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
@@ -300,22 +322,7 @@ def export_jspsych(
     node_modules = Path(jspsych_dir) if jspsych_dir is not None else default_node_modules()
     library, licences = _library(node_modules)
     out = ensure_writable_dir(out_dir if out_dir is not None else study.root / "jspsych")
-    (out / "jspsych").mkdir(exist_ok=True)
-    for name, data in library.items():
-        atomic_write_bytes(out / "jspsych" / name, data)
-    images = out / "images"
-    images.mkdir(exist_ok=True)
-    used = _used_stimuli(study)
-    for stimulus_id in used:
-        src = study.image_file(stimulus_id)
-        atomic_write_bytes(images / src.name, src.read_bytes())
-    for name, target in _STATIC_COPIES.items():
-        atomic_write_bytes(out / target, (_STATIC / name).read_bytes())
-    atomic_write_text(
-        out / "study.js",
-        "// The study this experiment runs, written by 'translucency study export --format jspsych'.\n"
-        f"window.TRANSLUCENCY_STUDY = {json.dumps(config, indent=1)};\n",
-    )
+    used = _write_scripts_and_images(out, study, library, config)
     context = dict(
         study=config["study"],
         hits=len(config["hit_ids"]),
