@@ -338,23 +338,7 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
         "materials": int(stimuli["material_id"].nunique()),
         "resolution": int(config.resolution),
         "spp": int(stimuli["spp"].median()),
-        "spp_detail": {
-            "first_batch": int(config.spp),
-            "median": float(stimuli["spp"].median()),
-            "min": int(stimuli["spp"].min()),
-            "max": int(stimuli["spp"].max()),
-            "noise_target": config.noise_target,
-            "max_spp": config.max_spp,
-            "noise_ratio_median": float(stimuli["noise_ratio"].median()) if "noise_ratio" in stimuli else None,
-            "noise_ratio_max": float(stimuli["noise_ratio"].max()) if "noise_ratio" in stimuli else None,
-            "stimuli": int(len(stimuli)),
-            # stimuli left above the target at max_spp (render_stimulus_set warns about them)
-            "above_target": (
-                int((stimuli["noise_ratio"] > config.noise_target).sum())
-                if config.noise_target is not None and "noise_ratio" in stimuli
-                else None
-            ),
-        },
+        "spp_detail": _spp_detail(config, stimuli),
         "method": config.method,
         "methods": list(manifolds.methods),
         "geometry": Path(str(config.geometry)).stem,
@@ -441,6 +425,27 @@ def run_summary(ctx: PipelineContext, differences: dict[str, pd.DataFrame], tren
     return summary
 
 
+def _spp_detail(config: Any, stimuli: pd.DataFrame) -> dict[str, Any]:
+    """The stimuli's samples: the first batch, what the noise target added, and the noise ratios."""
+    return {
+        "first_batch": int(config.spp),
+        "median": float(stimuli["spp"].median()),
+        "min": int(stimuli["spp"].min()),
+        "max": int(stimuli["spp"].max()),
+        "noise_target": config.noise_target,
+        "max_spp": config.max_spp,
+        "noise_ratio_median": float(stimuli["noise_ratio"].median()) if "noise_ratio" in stimuli else None,
+        "noise_ratio_max": float(stimuli["noise_ratio"].max()) if "noise_ratio" in stimuli else None,
+        "stimuli": int(len(stimuli)),
+        # stimuli left above the target at max_spp (render_stimulus_set warns about them)
+        "above_target": (
+            int((stimuli["noise_ratio"] > config.noise_target).sum())
+            if config.noise_target is not None and "noise_ratio" in stimuli
+            else None
+        ),
+    }
+
+
 def _by_point(verdicts: pd.DataFrame, returned: dict[int, str]) -> list[dict[str, Any]]:
     """Each judged point's ``point`` (its index in the full grid, so its seed), ``verdict``,
     ``difference`` (inverse minus Eq. 5; 0 where Eq. 5 was returned), ``eq5`` and ``inverse``
@@ -459,6 +464,46 @@ def _by_point(verdicts: pd.DataFrame, returned: dict[int, str]) -> list[dict[str
             "returned": returned.get(int(row["point"])),
         }
         for row in verdicts.sort_values("point").to_dict("records")
+    ]
+
+
+def _paragraphs(config: Any, summary: dict[str, Any]) -> list[str]:
+    """The section's text: Figure 3's judged counts and Wilcoxon test (or why it is not judged), and
+    what Figure 4 is drawn from."""
+    return [
+        (
+            "Figure 3 judged without render noise: "
+            + "; ".join(
+                f"{m}: of {c['points']} inverse-rendered points {c['below']} below Eq. 5, {c['tie']} tied, {c['above']} above "
+                f"(mean debiased error over the {c['rendered']} points where it returned other parameters than Eq. 5: "
+                f"{c['mean_inverse']:.4g} against Eq. 5's {c['mean_eq5']:.4g})"
+                for m, c in summary["figure3"].items()
+            )
+            + f", at {config.judge_spp} spp with {config.judge_seeds} fresh seeds "
+            f"per point (a two-sided paired t-test at alpha = {JUDGE_ALPHA}). Across the grid, a Wilcoxon signed-rank "
+            "test of inverse minus Eq. 5: "
+            + "; ".join(
+                f"{m}: p = {c['wilcoxon']['p_value']:.3g} (one-sided {c['wilcoxon']['p_value_less']:.3g}), median "
+                f"difference {c['wilcoxon']['median_difference']:+.4g} (95 % bootstrap interval "
+                f"{c['wilcoxon']['median_low']:+.4g} to {c['wilcoxon']['median_high']:+.4g}); "
+                f"{c['returned_start']} points returned Eq. 5 (a difference of 0 by construction)"
+                for m, c in summary["figure3"].items()
+                if c.get("wilcoxon")
+            )
+            + "."
+        )
+        if config.judge_spp
+        else "Figure 3 is not judged without render noise in this run (judge_spp 0): its errors are single plain renders "
+        "at the stimuli's spp, whose own noise can be as large as the differences (use `translucency reproduce`).",
+        "Figure 4 is drawn from "
+        + "; ".join(
+            f"{m}: {f['source']} at {f['points']} points"
+            + (f" ({f['from_optimizer']} from the optimiser)" if f["source"] == "inverse rendering" else "")
+            for m, f in summary["figure4"].items()
+        )
+        + ". The paper (Sec. 4.4.4) describes lower sigma_t* and albedo* towards the glass-like end of a diagonal and "
+        "brightness along the horizontal axis mostly following albedo; the table gives those trends as rank correlations "
+        "(Isomap's axes have no fixed sign, so compare magnitudes and which axis carries each quantity).",
     ]
 
 
@@ -530,41 +575,7 @@ def run(ctx: PipelineContext) -> dict[str, Any]:
             "diagonals, over Figure 4's points",
         )
     )
-    paragraphs = [
-        (
-            "Figure 3 judged without render noise: "
-            + "; ".join(
-                f"{m}: of {c['points']} inverse-rendered points {c['below']} below Eq. 5, {c['tie']} tied, {c['above']} above "
-                f"(mean debiased error over the {c['rendered']} points where it returned other parameters than Eq. 5: "
-                f"{c['mean_inverse']:.4g} against Eq. 5's {c['mean_eq5']:.4g})"
-                for m, c in summary["figure3"].items()
-            )
-            + f", at {config.judge_spp} spp with {config.judge_seeds} fresh seeds "
-            f"per point (a two-sided paired t-test at alpha = {JUDGE_ALPHA}). Across the grid, a Wilcoxon signed-rank "
-            "test of inverse minus Eq. 5: "
-            + "; ".join(
-                f"{m}: p = {c['wilcoxon']['p_value']:.3g} (one-sided {c['wilcoxon']['p_value_less']:.3g}), median "
-                f"difference {c['wilcoxon']['median_difference']:+.4g} (95 % bootstrap interval "
-                f"{c['wilcoxon']['median_low']:+.4g} to {c['wilcoxon']['median_high']:+.4g}); "
-                f"{c['returned_start']} points returned Eq. 5 (a difference of 0 by construction)"
-                for m, c in summary["figure3"].items()
-                if c.get("wilcoxon")
-            )
-            + "."
-        )
-        if config.judge_spp
-        else "Figure 3 is not judged without render noise in this run (judge_spp 0): its errors are single plain renders "
-        "at the stimuli's spp, whose own noise can be as large as the differences (use `translucency reproduce`).",
-        "Figure 4 is drawn from "
-        + "; ".join(
-            f"{m}: {f['source']} at {f['points']} points"
-            + (f" ({f['from_optimizer']} from the optimiser)" if f["source"] == "inverse rendering" else "")
-            for m, f in summary["figure4"].items()
-        )
-        + ". The paper (Sec. 4.4.4) describes lower sigma_t* and albedo* towards the glass-like end of a diagonal and "
-        "brightness along the horizontal axis mostly following albedo; the table gives those trends as rank correlations "
-        "(Isomap's axes have no fixed sign, so compare magnitudes and which axis carries each quantity).",
-    ]
+    paragraphs = _paragraphs(config, summary)
     ctx.report.add_section(
         "Reproduction: Figure 3 without noise, Figure 4's trends", *paragraphs, tables=tables, order=_ORDER
     )
