@@ -100,6 +100,41 @@ def known_targets(
     return dict(zip(model.lightings, images))
 
 
+def _at_resolution(context: RenderContext, resolution: int | None) -> RenderContext:
+    """``context`` with its longest side ``resolution`` px, the aspect kept (None: as it is)."""
+    if resolution is None:
+        return context
+    if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 8:
+        raise ManifoldError(f"resolution={resolution!r} must be an integer of at least 8 pixels")
+    scale = resolution / max(context.width, context.height)
+    return replace(context, width=max(1, round(context.width * scale)), height=max(1, round(context.height * scale)))
+
+
+def _target_mask(
+    context: RenderContext, set_size: tuple[int, int], renderer: MaterialRenderer, material: Material, lighting: str
+) -> np.ndarray | None:
+    """The object's pixels at the targets' size: the set's mask at its own size, else as the set's
+    writer finds them in a render of ``material``; None without one (or an empty one)."""
+    if (context.height, context.width) == set_size:
+        mask = read_stimulus_set(context.stimuli).object_mask() if context.stimuli is not None else None
+    else:
+        mask = object_mask(renderer.scene(material, lighting), variant=renderer.variant)
+    if mask is not None and (mask.shape != (context.height, context.width) or not mask.any()):
+        return None
+    return mask
+
+
+def _parameter_errors(truth: Material, eq5: Material, found: Material) -> dict[str, float]:
+    """The mean absolute error of the recovered and the Eq. 5 parameters, normalised, in all four
+    and in the reduced ones."""
+    return {
+        "mae": float(np.abs(normalised(found) - normalised(truth)).mean()),
+        "mae_eq5": float(np.abs(normalised(eq5) - normalised(truth)).mean()),
+        "mae_reduced": float(np.abs(normalised_reduced(found) - normalised_reduced(truth)).mean()),
+        "mae_reduced_eq5": float(np.abs(normalised_reduced(eq5) - normalised_reduced(truth)).mean()),
+    }
+
+
 def recover_known(
     model: Any,
     truths: Sequence[Material],
@@ -158,23 +193,12 @@ def recover_known(
     images = [point_targets(model, xy) for xy in search]
     renderer = inverse_renderer(context, rec)
     set_size = (context.height, context.width)
-    if resolution is not None:
-        if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 8:
-            raise ManifoldError(f"resolution={resolution!r} must be an integer of at least 8 pixels")
-        scale = resolution / max(context.width, context.height)
-        context = replace(
-            context, width=max(1, round(context.width * scale)), height=max(1, round(context.height * scale))
-        )
+    context = _at_resolution(context, resolution)
     # one target renderer for every known material: the set read and its geometry loaded once, the render cache
     target_renderer = MaterialRenderer.for_stimulus_set(
         context.stimuli, cache_dir=cache_dir, resolution=(context.width, context.height), workers=context.workers
     )
-    if (context.height, context.width) == set_size:
-        mask = read_stimulus_set(context.stimuli).object_mask() if context.stimuli is not None else None
-    else:  # the set's mask is at its own size: the object's pixels at this one, as the set's writer finds them
-        mask = object_mask(target_renderer.scene(truths[0], model.lightings[0]), variant=target_renderer.variant)
-    if mask is not None and (mask.shape != (context.height, context.width) or not mask.any()):
-        mask = None
+    mask = _target_mask(context, set_size, target_renderer, truths[0], model.lightings[0])
     rows = []
     for j, truth in enumerate(truths):
         point_seed = seed + j
@@ -200,10 +224,7 @@ def recover_known(
         row: dict[str, Any] = {
             "known": j,
             "recipe": rec.name,
-            "mae": float(np.abs(normalised(found) - normalised(truth)).mean()),
-            "mae_eq5": float(np.abs(normalised(eq5) - normalised(truth)).mean()),
-            "mae_reduced": float(np.abs(normalised_reduced(found) - normalised_reduced(truth)).mean()),
-            "mae_reduced_eq5": float(np.abs(normalised_reduced(eq5) - normalised_reduced(truth)).mean()),
+            **_parameter_errors(truth, eq5, found),
             "image_error": float(error),
             "eq5_error": float(eq5_error),
             "rms_error": float(error) / math.sqrt(3 * np.prod(next(iter(targets.values())).shape[:2])),
