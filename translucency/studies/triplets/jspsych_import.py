@@ -257,32 +257,7 @@ def answers_of_rows(sources: Sequence[tuple[str, Sequence[Any]]], study: Study) 
                 continue
             found += 1
             trial_id = _text(row.get("trial_id"))
-            if _text(row.get("data_format")) != DATA_FORMAT:
-                raise StudyError(
-                    f"{at}: trial {trial_id!r} has data_format {_text(row.get('data_format'))!r}, not "
-                    f"{DATA_FORMAT!r}: data of another export; export the study again with this toolkit"
-                )
-            pid = _text(row.get("participant_id"))
-            if not PARTICIPANT_ID_PATTERN.match(pid):
-                raise StudyError(f"{at}: trial {trial_id!r} has participant_id {pid!r}; ids are letters, digits, . _ -")
-            trial = trials.get(trial_id)
-            if trial is None:
-                raise StudyError(
-                    f"{at}: trial {trial_id!r} is not in the design of {study.root}: data of another study"
-                )
-            shown = tuple(_text(row.get(c)) for c in ("reference", "candidate_a", "candidate_b"))
-            designed = (trial["reference"], trial["candidate_a"], trial["candidate_b"])
-            if shown != designed:
-                raise StudyError(
-                    f"{at}: trial {trial_id!r} shows {' / '.join(shown)} but the design of {study.root} has "
-                    f"{' / '.join(designed)} (reference / a / b): data of another study"
-                )
-            hit_id = _text(row.get("hit_id"))
-            if hit_id != trial["hit_id"]:
-                raise StudyError(
-                    f"{at}: trial {trial_id!r} is recorded in HIT {hit_id!r} but belongs to HIT "
-                    f"{trial['hit_id']!r} of {study.root}: data of another study"
-                )
+            pid, trial, hit_id = _designed_trial(at, row, trial_id, trials, study)
             person = people.setdefault(pid, {})
             if person.setdefault("hit_id", hit_id) != hit_id:
                 raise StudyError(
@@ -324,6 +299,44 @@ def answers_of_rows(sources: Sequence[tuple[str, Sequence[Any]]], study: Study) 
                 f"{hit_id!r}; trial {missing[0]!r} has no answer (an unfinished run or a truncated file)"
             )
     responses = pd.DataFrame(rows, columns=list(RESPONSE_COLUMNS) + list(OPTIONAL_RESPONSE_COLUMNS))
+    return JspsychData(responses, _participants_frame(people, responses))
+
+
+def _designed_trial(
+    at: str, row: dict[str, Any], trial_id: str, trials: dict[str, dict[str, Any]], study: Study
+) -> tuple[str, dict[str, Any], str]:
+    """(participant id, design row, HIT) of a 2AFC data row, which must be this export's (its data
+    format), a valid id's, and the design's trial as shown and in its HIT; else one line naming ``at``."""
+    if _text(row.get("data_format")) != DATA_FORMAT:
+        raise StudyError(
+            f"{at}: trial {trial_id!r} has data_format {_text(row.get('data_format'))!r}, not "
+            f"{DATA_FORMAT!r}: data of another export; export the study again with this toolkit"
+        )
+    pid = _text(row.get("participant_id"))
+    if not PARTICIPANT_ID_PATTERN.match(pid):
+        raise StudyError(f"{at}: trial {trial_id!r} has participant_id {pid!r}; ids are letters, digits, . _ -")
+    trial = trials.get(trial_id)
+    if trial is None:
+        raise StudyError(f"{at}: trial {trial_id!r} is not in the design of {study.root}: data of another study")
+    shown = tuple(_text(row.get(c)) for c in ("reference", "candidate_a", "candidate_b"))
+    designed = (trial["reference"], trial["candidate_a"], trial["candidate_b"])
+    if shown != designed:
+        raise StudyError(
+            f"{at}: trial {trial_id!r} shows {' / '.join(shown)} but the design of {study.root} has "
+            f"{' / '.join(designed)} (reference / a / b): data of another study"
+        )
+    hit_id = _text(row.get("hit_id"))
+    if hit_id != trial["hit_id"]:
+        raise StudyError(
+            f"{at}: trial {trial_id!r} is recorded in HIT {hit_id!r} but belongs to HIT "
+            f"{trial['hit_id']!r} of {study.root}: data of another study"
+        )
+    return pid, trial, hit_id
+
+
+def _participants_frame(people: dict[str, dict[str, Any]], responses: pd.DataFrame) -> pd.DataFrame:
+    """One row per participant who answered, in the order of their first answer: the browser check's
+    display and the ids, typed."""
     participants = pd.DataFrame(
         [{"participant_id": pid, **people[pid]} for pid in dict.fromkeys(responses["participant_id"])],
         columns=list(JSPSYCH_PARTICIPANT_COLUMNS),
@@ -333,7 +346,7 @@ def answers_of_rows(sources: Sequence[tuple[str, Sequence[Any]]], study: Study) 
     participants["device_pixel_ratio"] = participants["device_pixel_ratio"].map(_number)
     for column in ("fullscreen", "mobile"):
         participants[column] = participants[column].map(_flag)
-    return JspsychData(responses, participants)
+    return participants
 
 
 def import_jspsych(
