@@ -14,7 +14,7 @@ from ..errors import ManifoldError
 from ..metrics.io import read_distances
 from ..metrics.matrix import metric_options
 from ..stimuli.distances import stimulus_set_distances
-from ..stimuli.io import read_stimulus_set
+from ..stimuli.io import StimulusSet, read_stimulus_set
 from .defaults import DEFAULT_BLEND, DISTANCE_METRIC, N_NEIGHBORS
 from .embedding import IsomapManifold
 from .interpolation import check_blend
@@ -29,6 +29,37 @@ def manifold_distances(
     """The material x material distance matrix of a stimulus set, averaged over its lightings
     (``debias=True``: render noise removed, cubic root only; see docs/noise.md)."""
     return stimulus_set_distances(read_stimulus_set(stimuli_dir), metric, debias=debias)
+
+
+def _set_distances(
+    stimulus_set: StimulusSet,
+    distances: str | os.PathLike | pd.DataFrame | None,
+    metric: str,
+    debias: bool,
+    metric_weights: str | os.PathLike | None,
+) -> tuple[pd.DataFrame, str]:
+    """The set's material x material matrix, in its materials' order, and where it came from:
+    computed with ``metric`` (mean over the lightings), else the matrix or ``distances.csv`` given,
+    which must hold every material of the set."""
+    if distances is None:
+        options = metric_options(metric, metric_weights=metric_weights)
+        frame = stimulus_set_distances(stimulus_set, metric, debias=debias, **options)
+        source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
+    elif isinstance(distances, pd.DataFrame):
+        frame, source = distances, "given matrix"
+    else:
+        frame, source = read_distances(distances), str(Path(distances).resolve())
+    frame = frame.copy()
+    frame.index = [str(i) for i in frame.index]
+    frame.columns = [str(c) for c in frame.columns]
+    ids = stimulus_set.material_ids
+    missing = [m for m in ids if m not in frame.index]
+    if missing:
+        raise ManifoldError(
+            f"the distance matrix ({source}) lacks material(s) {', '.join(missing[:5])} of {stimulus_set.root}: "
+            "compute it from the same stimulus set"
+        )
+    return frame.loc[ids, ids], source
 
 
 def build_manifold(
@@ -82,25 +113,8 @@ def build_manifold(
     check_blend(blend)
     t0 = time.perf_counter()
     stimulus_set = read_stimulus_set(stimuli_dir)
-    if distances is None:
-        options = metric_options(metric, metric_weights=metric_weights)
-        frame = stimulus_set_distances(stimulus_set, metric, debias=debias, **options)
-        source = f"{metric}{' (debiased)' if debias else ''} over {', '.join(stimulus_set.lightings)}"
-    elif isinstance(distances, pd.DataFrame):
-        frame, source = distances, "given matrix"
-    else:
-        frame, source = read_distances(distances), str(Path(distances).resolve())
-    frame = frame.copy()
-    frame.index = [str(i) for i in frame.index]
-    frame.columns = [str(c) for c in frame.columns]
+    frame, source = _set_distances(stimulus_set, distances, metric, debias, metric_weights)
     ids = stimulus_set.material_ids
-    missing = [m for m in ids if m not in frame.index]
-    if missing:
-        raise ManifoldError(
-            f"the distance matrix ({source}) lacks material(s) {', '.join(missing[:5])} of {stimulus_set.root}: "
-            "compute it from the same stimulus set"
-        )
-    frame = frame.loc[ids, ids]
     fitted = IsomapManifold(n_neighbors=n_neighbors).fit(frame)
     inputs = [stimulus_set.root / "materials.csv", stimulus_set.root / "stimuli.csv"]
     if distances is not None and not isinstance(distances, pd.DataFrame):
