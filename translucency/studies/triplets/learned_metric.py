@@ -300,6 +300,39 @@ def _lpips_backbone(net: str, lpips_weights: str | os.PathLike | None, device: s
     return lpips_backbone(metric), info
 
 
+def _votes(
+    format: str,
+    responses: str | os.PathLike | None,
+    study: str | os.PathLike | None,
+    data: str | os.PathLike | None,
+    test_fraction: float | None,
+    seed: int,
+) -> tuple[pd.DataFrame, pd.DataFrame, list[Path], str | os.PathLike, dict[str, Any], bool]:
+    """(train votes, test votes, the files read, where the images are, how they were split, simulated)
+    of a lagunas2019 folder (its own split) or a study's responses (split as ``study embed`` splits)."""
+    if format == "lagunas2019":
+        train, images_dir = lagunas2019_votes(data, "train")
+        test, _ = lagunas2019_votes(data, "test")
+        inputs = [images_dir.parent / f"answers_processed_{s}.json" for s in ("train", "test")]
+        image_source: str | os.PathLike = images_dir
+        split = {"format": "lagunas2019", "split": "the data set's train and test files"}
+        simulated = False
+    else:
+        frame = read_responses(responses)
+        if (~frame["is_control"]).sum() == 0:
+            raise StudyError(f"{responses} holds only control trials; nothing to learn from")
+        study_obj = read_study(study)
+        fraction = TEST_FRACTION if test_fraction is None else test_fraction
+        train, test = split_study_votes(
+            frame, study_obj.stimuli, test_fraction=fraction, seed=seed, source=str(responses)
+        )
+        inputs = [Path(responses), Path(study) / "stimuli.csv"]
+        image_source = study
+        split = {"format": "study", "test_fraction": fraction, "split_seed": seed, "by": "material triplet"}
+        simulated = is_simulated(frame)
+    return train, test, inputs, image_source, split, simulated
+
+
 def learn_metric(
     *,
     out: str | os.PathLike,
@@ -338,26 +371,7 @@ def learn_metric(
     check_triplet_source(
         format, responses=responses, study=study, data=data, test_fraction=test_fraction, command="study learn-metric"
     )
-    if format == "lagunas2019":
-        train, images_dir = lagunas2019_votes(data, "train")
-        test, _ = lagunas2019_votes(data, "test")
-        inputs = [images_dir.parent / f"answers_processed_{s}.json" for s in ("train", "test")]
-        image_source: str | os.PathLike = images_dir
-        split = {"format": "lagunas2019", "split": "the data set's train and test files"}
-        simulated = False
-    else:
-        frame = read_responses(responses)
-        if (~frame["is_control"]).sum() == 0:
-            raise StudyError(f"{responses} holds only control trials; nothing to learn from")
-        study_obj = read_study(study)
-        fraction = TEST_FRACTION if test_fraction is None else test_fraction
-        train, test = split_study_votes(
-            frame, study_obj.stimuli, test_fraction=fraction, seed=seed, source=str(responses)
-        )
-        inputs = [Path(responses), Path(study) / "stimuli.csv"]
-        image_source = study
-        split = {"format": "study", "test_fraction": fraction, "split_seed": seed, "by": "material triplet"}
-        simulated = is_simulated(frame)
+    train, test, inputs, image_source, split, simulated = _votes(format, responses, study, data, test_fraction, seed)
     _check_sides(train, test)  # before the images and the backbone are loaded
     ids = pd.unique(pd.concat([train, test])[list(_ID_COLUMNS)].astype(str).to_numpy().ravel())
     images = load_images(image_source, ids)
