@@ -31,6 +31,16 @@ def test_bounds_are_enforced_and_named(field, value):
         Material(**params)
 
 
+def test_a_parameter_that_is_no_finite_number_is_named_as_given():
+    base = dict(roughness=0.1, sigma_t=10.0, albedo=0.5, g=0.0)
+    with pytest.raises(StimulusError, match=r"^material sigma_t=nan is not finite$"):
+        Material(**{**base, "sigma_t": np.float64("nan")})  # a NumPy number reads as a number
+    with pytest.raises(StimulusError, match=r"^material albedo='inf' is not finite$"):
+        Material(**{**base, "albedo": "inf"})  # text as written
+    with pytest.raises(StimulusError, match=r"^material g='x' is not a number$"):
+        Material(**{**base, "g": "x"})
+
+
 def test_bounds_are_inclusive_where_documented():
     Material(roughness=0.01, sigma_t=0.01, albedo=0.0, g=-0.999)
     Material(roughness=0.6, sigma_t=10000, albedo=1.0, g=0.999)

@@ -89,8 +89,9 @@ def finite_number(
             number = float(value)
         except (TypeError, ValueError):
             raise error(f"{name}={value!r} is not a number") from None
-        if not math.isfinite(number):
-            raise error(f"{name}={value!r} is not finite")
+        if not math.isfinite(number):  # text as given; a number (NumPy's too) as a number
+            shown = repr(value) if isinstance(value, str) else number
+            raise error(f"{name}={shown} is not finite")
         return number
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise error(f"{name}={value!r} must be a number")

@@ -134,6 +134,26 @@ class ChannelFit:
     seed: int
 
 
+def _checked_triplets(
+    near: Any, far: Any, votes_near: Any, votes_far: Any, l2: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The fit's inputs as float arrays: T x C terms of the nearer and the farther candidate and T
+    votes for each, with answers to fit and a positive penalty; else one MetricError line."""
+    near = np.asarray(near, dtype=np.float64)
+    far = np.asarray(far, dtype=np.float64)
+    va = np.asarray(votes_near, dtype=np.float64)
+    vb = np.asarray(votes_far, dtype=np.float64)
+    if near.shape != far.shape or near.ndim != 2 or va.shape != (len(near),) or vb.shape != (len(near),):
+        raise MetricError(
+            f"triplet terms of shapes {near.shape} and {far.shape} with {va.shape} and {vb.shape} votes; give T x C and T"
+        )
+    if not l2 > 0:
+        raise MetricError(f"penalty l2 = {l2} must be positive")
+    if float(va.sum() + vb.sum()) <= 0:
+        raise MetricError("no answers to fit")
+    return near, far, va, vb
+
+
 def fit_channel_weights(
     near: np.ndarray,
     far: np.ndarray,
@@ -187,19 +207,8 @@ def fit_channel_weights(
     from scipy.optimize import minimize
     from scipy.special import expit
 
-    near = np.asarray(near, dtype=np.float64)
-    far = np.asarray(far, dtype=np.float64)
-    va = np.asarray(votes_near, dtype=np.float64)
-    vb = np.asarray(votes_far, dtype=np.float64)
-    if near.shape != far.shape or near.ndim != 2 or va.shape != (len(near),) or vb.shape != (len(near),):
-        raise MetricError(
-            f"triplet terms of shapes {near.shape} and {far.shape} with {va.shape} and {vb.shape} votes; give T x C and T"
-        )
-    if not l2 > 0:
-        raise MetricError(f"penalty l2 = {l2} must be positive")
+    near, far, va, vb = _checked_triplets(near, far, votes_near, votes_far, l2)
     total = float(va.sum() + vb.sum())
-    if total <= 0:
-        raise MetricError("no answers to fit")
     x = far - near
     scale = np.sqrt((x * x).mean(axis=0))
     scale[scale == 0] = 1.0  # a channel that never differs gets no gradient from the data, only the penalty

@@ -33,6 +33,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .._io import finite_number
 from ..errors import StimulusError
 from ..images import LUMINANCE_WEIGHTS
 from .colour import albedo_from_hue_chroma
@@ -170,12 +171,7 @@ class Material:
             value = getattr(self, name)
             if isinstance(value, (bool, np.bool_)):  # float(True) is 1.0: a CSV's "True" is no parameter value
                 raise StimulusError(f"material {name}={value!r} is not a number")
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise StimulusError(f"material {name}={value!r} is not a number") from None
-            if not math.isfinite(value):
-                raise StimulusError(f"material {name}={value} is not finite")
+            value = finite_number(f"material {name}", value, error=StimulusError, parse_text=True)
             lo, hi = BOUNDS[name]
             if name == "g":
                 if not (lo < value < hi):
