@@ -99,13 +99,8 @@ EXPORT_FILES = (
     "provenance.json",
 )
 _STATIC = Path(__file__).with_name("static")
-#: The package's static files an export copies (its name -> the export's).
-_STATIC_COPIES = {
-    "jspsych_experiment.js": "experiment.js",
-    "stage.js": "stage.js",
-    "study.css": "study.css",
-    "favicon.svg": "favicon.svg",
-}
+#: The package's static files an export copies (its name -> the export's): the runner's own under theirs.
+_STATIC_COPIES = {"jspsych_experiment.js": "experiment.js", **{n: n for n in ("stage.js", "study.css", "favicon.svg")}}
 _TEMPLATES = Path(__file__).with_name("templates")
 
 
