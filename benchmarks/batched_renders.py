@@ -18,13 +18,16 @@ loaded scene, so a scene that is loaded and not rendered still costs every rende
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 from _kept import write_summary
 
-LIGHTINGS = ("front", "side", "back")
+from translucency.stimuli.defaults import LIGHTING_NAMES as LIGHTINGS
+
 USES = [  # (label, size, renders, spp per render, copies in the batched scene)
     ("line search / polish halves", 64, 2, 32, 2),
     ("polish check halves", 128, 2, 16, 2),
@@ -44,9 +47,10 @@ def _setup(geometry: str):
 
     material = Material(0.2, 5.0, 0.85, 0.3)
     latent = latent_from_material(material)
+    loaded_geometry = load_geometry(geometry)
 
     def scene(light: str, size: int, copies: int = 1):
-        loaded = inverse_scene(mi, load_geometry(geometry), light, size, size, -1, material, copies=copies)
+        loaded = inverse_scene(mi, loaded_geometry, light, size, size, -1, material, copies=copies)
         set_latents(mi, loaded[1], latent)
         return loaded
 
@@ -119,11 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.part:  # one part in this process (its own scenes only)
         rows = (calls_against_batched if args.part == "calls" else loaded_scenes)(args.geometry, args.rounds)
-        print("ROWS", __import__("json").dumps(rows))
+        print("ROWS", json.dumps(rows))
         return 0
-    import json
-    import subprocess
-
     parts = {}
     for part in ("calls", "loaded"):  # each part in a fresh process: the other's scenes would slow it
         done = subprocess.run(

@@ -150,3 +150,10 @@ def test_export_feeds_the_fine_tuning_analysis(app_factory, tmp_path, capsys):
     overall = [r for r in result["fine_tuning"] if r["task"] == "all"][0]
     assert overall["trials"] == n and overall["without_fine_tuning"] == n - len(moved)
     assert result["paper_share_without_fine_tuning"] == 0.42
+    assert result["fine_tuning_condition"] == "manifold"
+    # the text says the same (the command's text= function, from the result)
+    argv = ["analyze", "user-study", "--trials", str(tmp_path / "out" / "trials.csv"), "--no-likert"]
+    assert cli_main([*argv, "--events", str(tmp_path / "out" / "events.csv")]) == 0
+    text = capsys.readouterr().out
+    assert f"fine-tuning (manifold, all): {n - len(moved)} of {n} trials finished without slider fine-tuning" in text
+    assert text.startswith("task: ")

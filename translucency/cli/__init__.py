@@ -208,8 +208,8 @@ def add_command(
     every output file and such folder against a second writer (:func:`translucency._io.output_lock`);
     a folder without ``provenance.json`` in its names is a cache that several commands share.
     ``hold_warnings=False`` shows third-party warnings at once (a server, which runs until stopped).
-    ``text(result)`` is what the command prints without ``--json`` (default: the mapping's
-    ``_text``, else a ``key: value`` line per key).
+    ``text(result)`` is what the command prints without ``--json`` (default: a ``key: value`` line
+    per public key).
     """
     parser = subparsers.add_parser(name, help=help, description=help, **kwargs)
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -315,7 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _print_text(result: Mapping[str, Any], text_of: Callable[[Mapping[str, Any]], str] | None = None) -> None:
-    text = text_of(result) if text_of is not None else result.get("_text") if isinstance(result, Mapping) else None
+    text = text_of(result) if text_of is not None else None
     if text:
         print(text)
         return

@@ -7,7 +7,7 @@ passed on).
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import Any, Mapping
 
 from translucency.cli import deferred, given
 
@@ -21,7 +21,7 @@ def _names(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
 
 
-def _format_analysis(result: dict[str, Any]) -> str:
+def _format_analysis(result: Mapping[str, Any]) -> str:
     def num(v: Any, spec: str = ".4g") -> str:
         return "nan" if v is None else format(v, spec)
 
@@ -51,6 +51,13 @@ def _format_analysis(result: dict[str, Any]) -> str:
         lines.append(f"note: {note}")
     if result.get("figure"):
         lines.append(f"figure: {result['figure']}")
+    for r in result.get("fine_tuning", ()):  # with --events
+        lines.append(
+            f"fine-tuning ({result['fine_tuning_condition']}, {r['task']}): {r['without_fine_tuning']} of {r['trials']} "
+            f"trials finished without slider fine-tuning ({100 * r['share_without_fine_tuning']:.0f} %; paper "
+            f"{100 * result['paper_share_without_fine_tuning']:.0f} %); navigation {r['navigation_s_mean']:.1f} s, "
+            f"fine-tuning {r['fine_tuning_s_mean']:.1f} s on average"
+        )
     return "\n".join(lines)
 
 
@@ -85,7 +92,6 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
     if args.conditions is not None:
         options["conditions"] = _names(args.conditions)
     result = analyze_trials_file(args.trials, drop_incomplete=args.drop_incomplete, renders=args.renders, **options)
-    text = _format_analysis(result)
     if args.events is not None:
         from translucency.reports.user_study_analysis import fine_tuning_from_files
 
@@ -93,15 +99,8 @@ def _analyze_user_study(args: argparse.Namespace) -> dict[str, Any]:
             args.trials, args.events, **({} if args.log_condition is None else {"condition": args.log_condition})
         )
         result["fine_tuning"] = logs["fine_tuning"]
+        result["fine_tuning_condition"] = logs["condition"]
         result["paper_share_without_fine_tuning"] = logs["paper_share_without_fine_tuning"]
-        text += "\n" + "\n".join(
-            f"fine-tuning ({logs['condition']}, {r['task']}): {r['without_fine_tuning']} of {r['trials']} trials finished "
-            f"without slider fine-tuning ({100 * r['share_without_fine_tuning']:.0f} %; paper "
-            f"{100 * logs['paper_share_without_fine_tuning']:.0f} %); navigation {r['navigation_s_mean']:.1f} s, "
-            f"fine-tuning {r['fine_tuning_s_mean']:.1f} s on average"
-            for r in logs["fine_tuning"]
-        )
-    result["_text"] = text
     return result
 
 
@@ -122,6 +121,7 @@ def register(top: argparse._SubParsersAction, groups: dict[str, argparse._SubPar
         "repeated-measures ANOVA, Wilcoxon signed-rank and descriptives of an editing study's trials table",
         inputs=[("trials", None), ("targets", None), ("stimuli", ("*",)), ("events", None)],
         outputs=[("figure", None)],
+        text=_format_analysis,
     )
     p.add_argument("--trials", required=True, metavar="CSV", help="trials CSV (DESIGN.md user-study trials table)")
     p.add_argument(

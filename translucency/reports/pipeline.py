@@ -190,7 +190,6 @@ DEMO_CONFIG = PipelineConfig()
 PAPER_CONFIG = PipelineConfig(
     **PAPER_SCALE,
     study_materials=16,
-    geometry=stimulus_defaults.GEOMETRY,
     generality_geometries=("sphere", "cube"),
     grid_size=12,
     invert=True,

@@ -33,7 +33,6 @@ from .user_study import condition_comparison_figure, significance_table
 __all__ = ["render_errors", "trials_renderer", "analysis_figure", "analyze_trials_file", "fine_tuning_from_files"]
 
 #: Render settings of ``--renders`` without ``--stimuli``.
-DEFAULT_RENDER = RENDER
 
 
 def trials_renderer(
@@ -55,7 +54,7 @@ def trials_renderer(
     common = {"seed": seed, "variant": variant, "cache_dir": cache_dir, "render_image": render_image}
     if stimuli is not None:
         return MaterialRenderer.for_stimulus_set(stimuli, **given, **common)
-    return MaterialRenderer(**{**DEFAULT_RENDER, **given}, **common)
+    return MaterialRenderer(**{**RENDER, **given}, **common)
 
 
 def render_errors(

@@ -57,7 +57,8 @@ __all__ = [
 SCENE_VERSION = 5  # 5: Beckmann instead of GGX by default (docs/reproduction-history.md)
 
 INTEGRATORS = ("volpath", "prbvolpath")
-# The allowed values and defaults (explained there): the parser reads them without loading this module.
+# The distribution's and the film filter's defaults, defined (and explained) in stimuli/defaults.py, where
+# the parser reads them without loading this module; the names here are the ones the package has used.
 DEFAULT_DISTRIBUTION = DISTRIBUTION
 DEFAULT_RFILTER = RFILTER
 

@@ -21,8 +21,6 @@ from .wilcoxon import wilcoxon_signed_rank
 
 __all__ = ["UserStudyAnalysis", "analyze_user_study"]
 
-DEFAULT_DVS = DVS
-
 
 def _clean(value: Any) -> Any:
     if isinstance(value, (float, np.floating)):
@@ -231,7 +229,7 @@ def _chosen_dvs(
     skipped: list[str] = []
     if dvs is None:
         chosen = []
-        for dv in DEFAULT_DVS:
+        for dv in DVS:
             if dv in frame.columns and numeric_column(frame, dv).notna().any():
                 chosen.append(dv)
             else:
