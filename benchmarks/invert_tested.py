@@ -25,7 +25,8 @@ target (interleaved point by point, so that drifting load hits them alike), and 
 
 With more than one recipe, each fit starts with only its own recipe's optimiser scenes loaded
 (:func:`~translucency.manifold.inverse.scenes.clear_inverse_scenes`; it loads them again inside
-its timed seconds, about 0.03 s a scene): every loaded scene slows every render of the process, so
+its timed seconds: 0.02 s a sphere scene, 0.09-0.10 s a Lucy scene, ``benchmarks/scene_load.py``):
+every loaded scene slows every render of the process, so
 recipes that load different scenes (the batched recipe's four-copy scenes against the 128-px
 scene) would otherwise slow each other (``--shared-scenes``: keep them all, as runs before
 2026-12-25's second session did).
