@@ -183,7 +183,7 @@ def test_the_fit_renders_with_the_renderers_options():
     state = replace(state, load_scene=fake_scene)  # the fit's scenes, faked: nothing renders
     with pytest.raises(Stop):
         fit_module.run_level(state, 0, get_recipe("polished").levels[0], latent_from_material(start))
-    assert seen == [{"distribution": "ggx", "medium_scale": 0.25}]
+    assert seen == [{"copies": 1, "distribution": "ggx", "medium_scale": 0.25}]
 
 
 def test_invert_at_renders_with_its_context(synthetic_stimuli, tmp_path):

@@ -57,8 +57,9 @@ class FitState:
         """A lighting's ``(scene, traversal map)`` at ``size`` (None: :attr:`size`); ``copies`` > 1:
         the batched scene whose one render holds that many (:func:`~.scenes.batched_scene_dict`)."""
         h, w = size or self.size
-        options = {**self.scene_options, **({"copies": copies} if copies > 1 else {})}
-        return self.load_scene(self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, **options)
+        return self.load_scene(
+            self.mi, self.geometry, light, w, h, self.recipe.max_depth, self.start, copies=copies, **self.scene_options
+        )
 
     def cbrt_targets(self, height: int, width: int) -> dict[str, np.ndarray]:
         return cbrt_targets(dict(self.targets), height, width)
